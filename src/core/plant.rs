@@ -1,0 +1,392 @@
+//! The rig: two first-order rotor thrust lags, the torque they make about the pivot and the bar's
+//! inertia, i.e. eq. (4) of the paper, G(s) = 2 l b / (J s^3 + a s^2), from u = (u_R - u_L)/2 to
+//! theta, written per motor so that per-motor PWM effects have somewhere to act.
+//!
+//! Reading of eq. (4) (see ARCHITECTURE.md): theta is in degrees, as the paper's gains are, and
+//! each rotor's thrust obeys T' = -(a/J) T + b u_pwm, so the motor pole is at s = -a/J
+//! (= -14.29 rad/s, a 70 ms time constant with Table 2) and the torque gives
+//! theta'' = (l/J)(T_R - T_L). Multiplying out gives exactly eq. (4).
+//!
+//! State: [theta (deg), omega (deg/s), T_R, T_L] (thrust in the model's units). The linear part is
+//! discretized exactly (zero-order hold through the matrix exponential). When a state
+//! nonlinearity (Coulomb friction or the pendulum term) is switched on, the step is integrated by
+//! RK4 on 1 ms sub-steps instead.
+
+use super::{ConfigError, check, linalg, non_negative, positive, sample_period};
+use nalgebra::DMatrix;
+
+const DEG: f64 = 180.0 / std::f64::consts::PI;
+
+/// Width (deg/s) of the tanh that regularizes Coulomb friction near zero speed, so that the
+/// integrator does not chatter. Documented in ARCHITECTURE.md.
+pub const COULOMB_EPS: f64 = 0.5;
+
+/// Physical rig parameters: Table 2 of the paper, the PWM operating point and the optional
+/// nonlinear effects (all off by default).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct RigParams {
+    /// Motor model coefficient a (Table 2).
+    pub a: f64,
+    /// Motor model coefficient b (Table 2).
+    pub b: f64,
+    /// Rotor-to-pivot distance l (m).
+    pub l: f64,
+    /// Bar moment of inertia J (kg m^2).
+    pub j: f64,
+    /// Nominal PWM of both motors (percent of full scale); u_R = u_nom + u, u_L = u_nom - u.
+    pub u_nom: f64,
+    /// Lowest PWM a motor accepts (percent).
+    pub pwm_min: f64,
+    /// Highest PWM a motor accepts (percent).
+    pub pwm_max: f64,
+    /// Clamp each motor's PWM to [pwm_min, pwm_max] (off by default: the linear plant).
+    pub saturation: bool,
+    /// ESC dead band (PWM percent): a change of a motor's PWM from u_nom smaller than this gives
+    /// no change of thrust, larger changes are reduced by it.
+    pub dead_band: f64,
+    /// Viscous friction: theta'' gets -viscous * omega (1/s).
+    pub viscous: f64,
+    /// Coulomb friction: theta'' gets -coulomb * sign(omega) (deg/s^2).
+    pub coulomb: f64,
+    /// Pendulum term: theta'' gets -pendulum * sin(theta), in rad/s^2 (= m g d / J; positive
+    /// means the centre of mass is below the pivot).
+    pub pendulum: f64,
+}
+
+impl Default for RigParams {
+    fn default() -> Self {
+        RigParams {
+            a: 0.3129,
+            b: 10.0,
+            l: 0.25,
+            j: 0.0219,
+            u_nom: 50.0,
+            pwm_min: 0.0,
+            pwm_max: 100.0,
+            saturation: false,
+            dead_band: 0.0,
+            viscous: 0.0,
+            coulomb: 0.0,
+            pendulum: 0.0,
+        }
+    }
+}
+
+impl RigParams {
+    /// The same rig with the nonlinear effects that the paper blames for its overshoot switched
+    /// on at plausible sizes: PWM saturation, a 1 % ESC dead band, viscous and Coulomb friction
+    /// and a slightly bottom-heavy bar.
+    pub fn with_nonlinear_effects(mut self) -> Self {
+        self.saturation = true;
+        self.dead_band = 1.0;
+        self.viscous = 0.2;
+        self.coulomb = 5.0;
+        self.pendulum = 1.0;
+        self
+    }
+
+    /// Rejects non-finite or out-of-range values, naming the parameter.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("a", self.a)?;
+        positive("b", self.b)?;
+        positive("l", self.l)?;
+        positive("J", self.j)?;
+        let (lo, hi) = (self.pwm_min, self.pwm_max);
+        check("pwm_min", lo, |_| true, "")?;
+        check("pwm_max", hi, |v| v > lo, &format!("must be > pwm_min = {lo}"))?;
+        check(
+            "u_nom",
+            self.u_nom,
+            |v| v > lo && v < hi,
+            &format!("must be inside (pwm_min, pwm_max) = ({lo}, {hi})"),
+        )?;
+        non_negative("dead_band", self.dead_band)?;
+        non_negative("viscous", self.viscous)?;
+        non_negative("coulomb", self.coulomb)?;
+        check("pendulum", self.pendulum, |_| true, "")?;
+        Ok(())
+    }
+
+    /// The motor pole a/J (rad/s).
+    pub fn motor_pole(&self) -> f64 {
+        self.a / self.j
+    }
+
+    /// The gain 2 l b / J of the monic plant denominator s^2 (s + a/J).
+    pub fn loop_gain(&self) -> f64 {
+        2.0 * self.l * self.b / self.j
+    }
+
+    /// Numerator and denominator of eq. (4), ascending powers: 2lb / (J s^3 + a s^2), with the
+    /// viscous term if set.
+    pub fn transfer_function(&self) -> (Vec<f64>, Vec<f64>) {
+        // s (J s + a)(s + viscous) ... written out: J s^3 + (a + J c) s^2 + a c s
+        let c = self.viscous;
+        (
+            vec![2.0 * self.l * self.b],
+            vec![0.0, self.a * c, self.a + self.j * c, self.j],
+        )
+    }
+
+    /// Thrust of one motor in steady state at constant PWM `pwm`.
+    pub fn steady_thrust(&self, pwm: f64) -> f64 {
+        self.b * self.j / self.a * pwm
+    }
+
+    /// The PWM a motor sees after saturation and the dead band.
+    pub fn effective_pwm(&self, pwm: f64) -> f64 {
+        let mut p = pwm;
+        if self.saturation {
+            p = p.clamp(self.pwm_min, self.pwm_max);
+        }
+        if self.dead_band > 0.0 {
+            let d = p - self.u_nom;
+            p = self.u_nom + d.signum() * (d.abs() - self.dead_band).max(0.0);
+        }
+        p
+    }
+
+    fn has_state_nonlinearity(&self) -> bool {
+        self.coulomb != 0.0 || self.pendulum != 0.0
+    }
+}
+
+/// The plant's state and its angular acceleration at this instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantState {
+    /// Angle (deg).
+    pub theta: f64,
+    /// Rate (deg/s).
+    pub omega: f64,
+    /// Angular acceleration (deg/s^2).
+    pub alpha: f64,
+    /// Right rotor thrust (model units).
+    pub thrust_r: f64,
+    /// Left rotor thrust (model units).
+    pub thrust_l: f64,
+}
+
+/// The rig model, stepped at a fixed period with the PWM inputs held (zero-order hold).
+#[derive(Debug, Clone)]
+pub struct Plant {
+    p: RigParams,
+    ts: f64,
+    phi: [[f64; 4]; 4],
+    gam: [[f64; 2]; 4],
+    substeps: usize,
+    x: [f64; 4],
+    last_pwm: [f64; 2],
+    /// Count of steps whose inputs were not finite (the previous input was held instead).
+    pub rejected_inputs: u64,
+}
+
+impl Plant {
+    /// Builds the plant for sample period `ts`, at rest at theta = 0 with both motors at u_nom.
+    pub fn new(p: RigParams, ts: f64) -> Result<Self, ConfigError> {
+        p.validate()?;
+        sample_period(ts)?;
+        let k = p.l / p.j;
+        let m = p.motor_pole();
+        #[rustfmt::skip]
+        let a = DMatrix::from_row_slice(4, 4, &[
+            0.0, 1.0, 0.0, 0.0,
+            0.0, -p.viscous, k, -k,
+            0.0, 0.0, -m, 0.0,
+            0.0, 0.0, 0.0, -m,
+        ]);
+        #[rustfmt::skip]
+        let b = DMatrix::from_row_slice(4, 2, &[
+            0.0, 0.0,
+            0.0, 0.0,
+            p.b, 0.0,
+            0.0, p.b,
+        ]);
+        let (phi_m, gam_m) = linalg::zoh(&a, &b, ts);
+        let mut phi = [[0.0; 4]; 4];
+        let mut gam = [[0.0; 2]; 4];
+        for i in 0..4 {
+            for j in 0..4 {
+                phi[i][j] = phi_m[(i, j)];
+            }
+            for j in 0..2 {
+                gam[i][j] = gam_m[(i, j)];
+            }
+        }
+        let substeps = (ts / 1e-3).ceil().max(1.0) as usize;
+        let mut plant = Plant {
+            p,
+            ts,
+            phi,
+            gam,
+            substeps,
+            x: [0.0; 4],
+            last_pwm: [p.u_nom; 2],
+            rejected_inputs: 0,
+        };
+        plant.reset(0.0, 0.0);
+        Ok(plant)
+    }
+
+    /// The parameters the plant was built with.
+    pub fn params(&self) -> &RigParams {
+        &self.p
+    }
+
+    /// The sample period.
+    pub fn ts(&self) -> f64 {
+        self.ts
+    }
+
+    /// Puts the bar at `theta` (deg) and `omega` (deg/s) with both rotors in steady state at u_nom.
+    pub fn reset(&mut self, theta: f64, omega: f64) {
+        let t0 = self.p.steady_thrust(self.p.effective_pwm(self.p.u_nom));
+        self.x = [theta, omega, t0, t0];
+        self.last_pwm = [self.p.u_nom; 2];
+    }
+
+    /// The raw state vector [theta, omega, T_R, T_L].
+    pub fn raw_state(&self) -> [f64; 4] {
+        self.x
+    }
+
+    /// Restores a raw state vector, e.g. from an FMU snapshot.
+    pub fn set_raw_state(&mut self, x: [f64; 4], last_pwm: [f64; 2]) {
+        self.x = x;
+        self.last_pwm = last_pwm;
+    }
+
+    /// The last PWM pair applied (after replacing non-finite inputs).
+    pub fn last_pwm(&self) -> [f64; 2] {
+        self.last_pwm
+    }
+
+    fn accel(&self, x: &[f64; 4]) -> f64 {
+        let p = &self.p;
+        let mut a = p.l / p.j * (x[2] - x[3]) - p.viscous * x[1];
+        if p.coulomb != 0.0 {
+            a -= p.coulomb * (x[1] / COULOMB_EPS).tanh();
+        }
+        if p.pendulum != 0.0 {
+            a -= p.pendulum * DEG * (x[0] / DEG).sin();
+        }
+        a
+    }
+
+    /// The current state and angular acceleration.
+    pub fn state(&self) -> PlantState {
+        PlantState {
+            theta: self.x[0],
+            omega: self.x[1],
+            alpha: self.accel(&self.x),
+            thrust_r: self.x[2],
+            thrust_l: self.x[3],
+        }
+    }
+
+    /// Advances one sample period with the PWM inputs `u_r`, `u_l` held. A non-finite input is
+    /// replaced by the previous one and counted in `rejected_inputs`.
+    pub fn step(&mut self, u_r: f64, u_l: f64) {
+        let mut pwm = [u_r, u_l];
+        for (i, v) in pwm.iter_mut().enumerate() {
+            if !v.is_finite() {
+                *v = self.last_pwm[i];
+                self.rejected_inputs += 1;
+            }
+        }
+        self.last_pwm = pwm;
+        let e = [self.p.effective_pwm(pwm[0]), self.p.effective_pwm(pwm[1])];
+        if self.p.has_state_nonlinearity() {
+            self.rk4(e);
+        } else {
+            let x = self.x;
+            let mut y = [0.0; 4];
+            for (i, yi) in y.iter_mut().enumerate() {
+                let r = &self.phi[i];
+                *yi = r[0] * x[0]
+                    + r[1] * x[1]
+                    + r[2] * x[2]
+                    + r[3] * x[3]
+                    + self.gam[i][0] * e[0]
+                    + self.gam[i][1] * e[1];
+            }
+            self.x = y;
+        }
+    }
+
+    fn deriv(&self, x: &[f64; 4], e: [f64; 2]) -> [f64; 4] {
+        let m = self.p.motor_pole();
+        [
+            x[1],
+            self.accel(x),
+            -m * x[2] + self.p.b * e[0],
+            -m * x[3] + self.p.b * e[1],
+        ]
+    }
+
+    fn rk4(&mut self, e: [f64; 2]) {
+        let h = self.ts / self.substeps as f64;
+        let add = |x: &[f64; 4], k: &[f64; 4], s: f64| {
+            [
+                x[0] + s * k[0],
+                x[1] + s * k[1],
+                x[2] + s * k[2],
+                x[3] + s * k[3],
+            ]
+        };
+        let mut x = self.x;
+        for _ in 0..self.substeps {
+            let k1 = self.deriv(&x, e);
+            let k2 = self.deriv(&add(&x, &k1, h / 2.0), e);
+            let k3 = self.deriv(&add(&x, &k2, h / 2.0), e);
+            let k4 = self.deriv(&add(&x, &k3, h), e);
+            for i in 0..4 {
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+        }
+        self.x = x;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_bad_values_are_named() {
+        RigParams::default().validate().expect("defaults");
+        let p = RigParams {
+            j: 0.0,
+            ..Default::default()
+        };
+        assert!(p.validate().unwrap_err().to_string().starts_with("J = 0"));
+        let p = RigParams {
+            u_nom: 150.0,
+            ..Default::default()
+        };
+        assert!(p.validate().unwrap_err().to_string().contains("u_nom"));
+        assert!(Plant::new(RigParams::default(), 0.0).is_err());
+    }
+
+    #[test]
+    fn saturation_and_dead_band_act_per_motor() {
+        let p = RigParams {
+            saturation: true,
+            dead_band: 2.0,
+            ..Default::default()
+        };
+        assert_eq!(p.effective_pwm(120.0), 98.0);
+        assert_eq!(p.effective_pwm(51.5), 50.0);
+        assert_eq!(p.effective_pwm(47.0), 49.0);
+    }
+
+    #[test]
+    fn non_finite_input_holds_previous() {
+        let mut pl = Plant::new(RigParams::default(), 0.01).expect("plant");
+        pl.step(60.0, 40.0);
+        pl.step(f64::NAN, f64::INFINITY);
+        assert_eq!(pl.last_pwm(), [60.0, 40.0]);
+        assert_eq!(pl.rejected_inputs, 2);
+        assert!(pl.state().theta.is_finite());
+    }
+}

@@ -1,0 +1,179 @@
+//! Closed-loop simulation at the controller period: plant, sensors, estimator and controller.
+//!
+//! Order within period k (t_k = k Ts): sample the sensors at the plant state x(t_k), run the
+//! control law on those readings, record the sample, then hold the command over [t_k, t_k+1)
+//! while the plant advances (zero-order hold, no computation delay).
+
+use super::control::{ControlLaw, LawConfig};
+use super::estimator::{Estimate, Estimator};
+use super::metrics::{StepMetrics, step_metrics};
+use super::plant::{Plant, RigParams};
+use super::scenario::Scenario;
+use super::sensors::{Readings, SensorParams, Sensors};
+use super::{ConfigError, check};
+
+/// One recorded period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Time (s).
+    pub t: f64,
+    /// Reference (deg).
+    pub theta_ref: f64,
+    /// Encoder angle (deg).
+    pub theta: f64,
+    /// Estimated angle (deg).
+    pub theta_hat: f64,
+    /// Accelerometer inclination (deg).
+    pub y_a: f64,
+    /// Gyro (deg/s).
+    pub y_g: f64,
+    /// Differential command (PWM).
+    pub u: f64,
+    /// Right motor PWM.
+    pub u_r: f64,
+    /// Left motor PWM.
+    pub u_l: f64,
+    /// True (unquantized) angle (deg); not part of the CSV.
+    pub theta_true: f64,
+    /// Estimated gyro bias (deg/s); not part of the CSV.
+    pub bias_hat: f64,
+}
+
+/// The simulated rig: plant and sensors.
+#[derive(Debug, Clone)]
+pub struct SimRig {
+    /// The plant.
+    pub plant: Plant,
+    /// The sensors.
+    pub sensors: Sensors,
+}
+
+impl SimRig {
+    /// A rig at rest at theta = 0.
+    pub fn new(rig: RigParams, sensors: SensorParams, ts: f64, seed: u64) -> Result<Self, ConfigError> {
+        Ok(SimRig {
+            plant: Plant::new(rig, ts)?,
+            sensors: Sensors::new(sensors, seed)?,
+        })
+    }
+
+    /// Reads the sensors at the current instant.
+    pub fn read(&mut self) -> Readings {
+        let s = self.plant.state();
+        let ts = self.plant.ts();
+        self.sensors.sample(&s, ts)
+    }
+
+    /// Holds the PWM pair over one period.
+    pub fn apply(&mut self, u_r: f64, u_l: f64) {
+        self.plant.step(u_r, u_l);
+    }
+}
+
+/// Everything a simulation needs.
+#[derive(Debug, Clone)]
+pub struct SimConfig {
+    /// Plant parameters.
+    pub rig: RigParams,
+    /// Sensor parameters.
+    pub sensors: SensorParams,
+    /// Estimator, controller and Ts.
+    pub law: LawConfig,
+    /// Scenario.
+    pub scenario: Scenario,
+    /// Duration (s); `None` for the scenario's own.
+    pub duration: Option<f64>,
+    /// Noise seed.
+    pub seed: u64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            rig: RigParams::default(),
+            sensors: SensorParams::default(),
+            law: LawConfig::default(),
+            scenario: Scenario::paper_steps(10.0),
+            duration: None,
+            seed: 1,
+        }
+    }
+}
+
+/// Runs the configured simulation and returns one sample per period.
+pub fn simulate(cfg: &SimConfig) -> Result<Vec<Sample>, ConfigError> {
+    let ts = cfg.law.ts;
+    let dur = cfg.duration.unwrap_or_else(|| cfg.scenario.default_duration());
+    check("duration", dur, |v| v > 0.0 && v <= 1e7, "must be in (0, 1e7] s")?;
+    let n = (dur / ts).round() as usize;
+    let mut law = ControlLaw::new(cfg.law)?;
+    let mut rig = SimRig::new(cfg.rig, cfg.sensors, ts, cfg.seed)?;
+    let mut out = Vec::with_capacity(n);
+    if let Scenario::Handshake(hand) = &cfg.scenario {
+        // Rotors off: the hand moves the bar, the estimator watches.
+        for k in 0..n {
+            let t = k as f64 * ts;
+            let (theta, omega, alpha) = hand.at(t);
+            let st = super::plant::PlantState {
+                theta,
+                omega,
+                alpha,
+                ..Default::default()
+            };
+            let r = rig.sensors.sample(&st, ts);
+            let est = law.filter_mut().update(r.y_a, r.y_g);
+            out.push(record(t, 0.0, &r, &est, [0.0; 3], theta));
+        }
+        return Ok(out);
+    }
+    for k in 0..n {
+        let t = k as f64 * ts;
+        let r_ref = cfg.scenario.reference(t);
+        let theta_true = rig.plant.state().theta;
+        let r = rig.read();
+        let o = law.step(r_ref, r.y_a, r.y_g);
+        out.push(record(
+            t,
+            r_ref,
+            &r,
+            &o.est,
+            [o.out.u, o.out.u_r, o.out.u_l],
+            theta_true,
+        ));
+        rig.apply(o.out.u_r, o.out.u_l);
+    }
+    Ok(out)
+}
+
+fn record(t: f64, theta_ref: f64, r: &Readings, e: &Estimate, u: [f64; 3], truth: f64) -> Sample {
+    Sample {
+        t,
+        theta_ref,
+        theta: r.theta_enc,
+        theta_hat: e.theta,
+        y_a: r.y_a,
+        y_g: r.y_g,
+        u: u[0],
+        u_r: u[1],
+        u_l: u[2],
+        theta_true: truth,
+        bias_hat: e.bias,
+    }
+}
+
+/// Step metrics of the encoder angle for each step of the scenario; each step's window ends at
+/// the next step or at the end of the run.
+pub fn scenario_metrics(scenario: &Scenario, samples: &[Sample]) -> Vec<StepMetrics> {
+    let t: Vec<f64> = samples.iter().map(|s| s.t).collect();
+    let y: Vec<f64> = samples.iter().map(|s| s.theta).collect();
+    let steps = scenario.steps();
+    let t_last = t.last().copied().unwrap_or(0.0) + 1e-9;
+    steps
+        .iter()
+        .enumerate()
+        .filter_map(|(i, &(ts, from, to))| {
+            let end = steps.get(i + 1).map_or(t_last, |n| n.0);
+            step_metrics(&t, &y, ts, end, from, to)
+        })
+        .collect()
+}

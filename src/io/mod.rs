@@ -1,0 +1,3 @@
+//! The I/O layer: files in and out. Only this layer and `cli` touch the file system.
+
+pub mod csv;

@@ -1,0 +1,8 @@
+//! tworotor: attitude estimation and control of the two-rotor 1-DOF rig of Suh et al. (2005).
+//!
+//! `core` is the pure model (no I/O, no clock, no `unsafe`); `io` reads and writes files;
+//! `cli` is the `tworotor` command line. See ARCHITECTURE.md for the code map.
+
+pub mod cli;
+pub mod core;
+pub mod io;
