@@ -1,6 +1,431 @@
-//! The `tworotor` command line.
+//! The `tworotor` command line: `design`, `estimate`, `dataset` and `simulate`.
+//!
+//! Every error is one line on stderr naming the problem, and a non-zero exit (1 for a failed
+//! job, 2 for bad usage).
 
-/// Runs the CLI and returns the process exit code.
+use crate::core::controller::{ControllerConfig, Gains, Limits, Structure};
+use crate::core::control::LawConfig;
+use crate::core::cra::{self, Mode};
+use crate::core::estimator::{FilterConfig, FilterKind, FilterParams, run_log};
+use crate::core::metrics::{performance_index, rms};
+use crate::core::plant::RigParams;
+use crate::core::scenario::{HandMotion, Scenario};
+use crate::core::sensors::SensorParams;
+use crate::core::sim::{SimConfig, scenario_metrics, simulate};
+use crate::core::{ConfigError, TS_PAPER};
+use crate::io::csv::{self, CsvError};
+use clap::{Args, Parser, Subcommand};
+use serde_json::json;
+use std::path::PathBuf;
+
+/// A failed command.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error("{0}")]
+    Config(#[from] ConfigError),
+    #[error("{0}")]
+    Csv(#[from] CsvError),
+    #[error("{0}")]
+    Usage(String),
+}
+
+#[derive(Debug, Parser)]
+#[command(name = "tworotor", version, about = "Attitude estimation and control of the two-rotor 1-DOF rig (Suh et al. 2005)")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Design PID gains by characteristic ratio assignment and analyse the loop.
+    Design(DesignArgs),
+    /// Run an estimator over a sensor log (CSV t,theta,y_a,y_g) and score it against theta.
+    Estimate(EstimateArgs),
+    /// Write a synthetic sensor log.
+    Dataset(DatasetArgs),
+    /// Simulate the closed loop (plant, sensors, estimator, controller at Ts).
+    Simulate(SimulateArgs),
+}
+
+#[derive(Debug, Args)]
+struct DesignArgs {
+    /// First characteristic ratio alpha_1 (the paper chose 2.6).
+    #[arg(long, default_value_t = 2.6)]
+    alpha1: f64,
+    /// Impose this generalized time constant tau (s) instead of alpha_3.
+    #[arg(long)]
+    tau: Option<f64>,
+    /// Analyse these gains b2,b1,b0 instead of designing.
+    #[arg(long, value_name = "B2,B1,B0")]
+    analyze: Option<String>,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args, Clone)]
+struct FilterArgs {
+    /// Estimator: cf (complementary), kf (Kalman), ikf (indirect Kalman), bkf (bias Kalman).
+    #[arg(long, default_value = "cf")]
+    filter: String,
+    /// Complementary filter corner a_c (rad/s).
+    #[arg(long = "a-c")]
+    a_c: Option<f64>,
+    /// Kalman filter process noise Q ((deg/s^2)^2 s).
+    #[arg(long)]
+    q: Option<f64>,
+    /// Accelerometer noise variance R_a (deg^2).
+    #[arg(long = "r-a")]
+    r_a: Option<f64>,
+    /// Gyro noise variance R_g ((deg/s)^2).
+    #[arg(long = "r-g")]
+    r_g: Option<f64>,
+    /// Bias random-walk intensity of the bias filter ((deg/s)^2/s).
+    #[arg(long = "q-bias")]
+    q_bias: Option<f64>,
+}
+
+impl FilterArgs {
+    fn config(&self) -> Result<FilterConfig, ConfigError> {
+        let d = FilterParams::default();
+        let cfg = FilterConfig {
+            kind: FilterKind::parse(&self.filter)?,
+            params: FilterParams {
+                a_c: self.a_c.unwrap_or(d.a_c),
+                q: self.q.unwrap_or(d.q),
+                r_a: self.r_a.unwrap_or(d.r_a),
+                r_g: self.r_g.unwrap_or(d.r_g),
+                q_bias: self.q_bias,
+                bias_p0: d.bias_p0,
+            },
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+#[derive(Debug, Args)]
+struct EstimateArgs {
+    /// Input CSV with header t,theta,y_a,y_g.
+    #[arg(long)]
+    input: PathBuf,
+    #[command(flatten)]
+    filter: FilterArgs,
+    /// Sample period (s); default: the mean step of the t column.
+    #[arg(long)]
+    ts: Option<f64>,
+    /// Write t,theta,y_a,y_g,theta_hat,bias_hat here.
+    #[arg(long)]
+    output: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args, Clone)]
+struct SensorArgs {
+    /// Constant gyro bias (deg/s).
+    #[arg(long, default_value_t = 0.0)]
+    gyro_bias: f64,
+    /// Gyro bias random-walk intensity ((deg/s)^2/s).
+    #[arg(long, default_value_t = 0.0)]
+    gyro_bias_rw: f64,
+    /// Accelerometer lever arm from the pivot (m).
+    #[arg(long, default_value_t = 0.0)]
+    lever_arm: f64,
+    /// Switch off sensor noise.
+    #[arg(long)]
+    no_noise: bool,
+}
+
+impl SensorArgs {
+    fn params(&self) -> SensorParams {
+        SensorParams {
+            noise: !self.no_noise,
+            gyro_bias: self.gyro_bias,
+            gyro_bias_rw: self.gyro_bias_rw,
+            lever_arm: self.lever_arm,
+            ..Default::default()
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+struct DatasetArgs {
+    /// Scenario: handshake (rotors off, bar moved by hand).
+    #[arg(long, default_value = "handshake")]
+    scenario: String,
+    /// Noise and motion seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Duration (s).
+    #[arg(long, default_value_t = 30.0)]
+    duration: f64,
+    /// RMS angle of the hand motion (deg).
+    #[arg(long, default_value_t = 20.0)]
+    rms: f64,
+    /// Sample period (s).
+    #[arg(long, default_value_t = TS_PAPER)]
+    ts: f64,
+    #[command(flatten)]
+    sensors: SensorArgs,
+    /// Output CSV (t,theta,y_a,y_g).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct SimulateArgs {
+    /// Scenario: paper-steps, step:X or handshake.
+    #[arg(long, default_value = "paper-steps")]
+    scenario: String,
+    #[command(flatten)]
+    filter: FilterArgs,
+    /// Gains b2,b1,b0 (D on gyro, P, I); default the paper's hardware gains 0.86,0.38,0.3.
+    #[arg(long, value_name = "B2,B1,B0")]
+    gains: Option<String>,
+    /// Controller structure: pi-d (the paper's Fig. 4) or i-pd.
+    #[arg(long, default_value = "pi-d")]
+    structure: String,
+    /// Switch on the plant's nonlinear effects (saturation, dead band, friction, pendulum).
+    #[arg(long)]
+    nonlinear: bool,
+    #[command(flatten)]
+    sensors: SensorArgs,
+    /// Controller period (s).
+    #[arg(long, default_value_t = TS_PAPER)]
+    ts: f64,
+    /// Duration (s); default the scenario's.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output CSV (t,theta_ref,theta,theta_hat,y_a,y_g,u,u_R,u_L).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the step metrics as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Parses "b2,b1,b0".
+pub fn parse_gains(s: &str) -> Result<Gains, ConfigError> {
+    let v: Vec<&str> = s.split(',').map(str::trim).collect();
+    if v.len() != 3 {
+        return Err(ConfigError::Invalid(format!(
+            "gains '{s}': expected three numbers b2,b1,b0"
+        )));
+    }
+    let mut b = [0.0; 3];
+    for (i, x) in v.iter().enumerate() {
+        b[i] = x.parse().map_err(|_| {
+            ConfigError::Invalid(format!("gains '{s}': '{x}' is not a number"))
+        })?;
+    }
+    Gains::from_b(b[0], b[1], b[2])
+}
+
+/// Prints a line to stdout; a closed pipe (`| head`) is not an error worth a panic.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+fn print_json(v: &serde_json::Value) {
+    say!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
+}
+
+fn design_json(d: &cra::Analysis) -> serde_json::Value {
+    json!({
+        "b2": d.gains.kd, "b1": d.gains.kp, "b0": d.gains.ki,
+        "tau": d.tau, "alphas": d.alphas, "poles": d.poles, "stable": d.stable,
+        "poly": d.poly,
+        "predicted": { "fig4": d.fig4, "ipd": d.ipd },
+    })
+}
+
+fn run_design(a: &DesignArgs) -> Result<(), CliError> {
+    let rig = RigParams::default();
+    let (analysis, extra) = if let Some(g) = &a.analyze {
+        (cra::analyze(&rig, &parse_gains(g)?), json!({}))
+    } else {
+        let mode = a.tau.map_or(Mode::Ratios, Mode::Tau);
+        let d = cra::design(&rig, a.alpha1, mode)?;
+        let extra = json!({ "alpha1": d.alpha1, "mode": d.mode, "targets": d.targets });
+        (d.analysis, extra)
+    };
+    let mut v = design_json(&analysis);
+    if let (Some(o), Some(e)) = (v.as_object_mut(), extra.as_object()) {
+        o.extend(e.clone());
+    }
+    if a.json {
+        print_json(&v);
+    } else {
+        let g = &analysis.gains;
+        say!("gains      b2 = {:.6}  b1 = {:.6}  b0 = {:.6}", g.kd, g.kp, g.ki);
+        say!("tau        {:.6} s", analysis.tau);
+        let al: Vec<String> = analysis.alphas.iter().map(|x| format!("{x:.4}")).collect();
+        say!("alphas     {}", al.join(", "));
+        for p in &analysis.poles {
+            say!("pole       {:+.5} {:+.5}j", p[0], p[1]);
+        }
+        say!("stable     {}", analysis.stable);
+        for (name, m) in [("fig4", &analysis.fig4), ("i-pd", &analysis.ipd)] {
+            if let Some(m) = m {
+                say!(
+                    "{name:10} overshoot {:.2} %, settling {} s",
+                    m.overshoot_pct,
+                    m.settling_time.map_or("-".into(), |t| format!("{t:.3}"))
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
+    let cfg = a.filter.config()?;
+    let log = csv::read_sensor_log(&a.input)?;
+    let ts = match a.ts {
+        Some(t) => t,
+        None => log.mean_period().ok_or_else(|| {
+            CliError::Usage(format!(
+                "{}: one sample is not enough to infer Ts; give --ts",
+                a.input.display()
+            ))
+        })?,
+    };
+    let mut f = cfg.build(ts)?;
+    let est = run_log(&mut f, &log.y_a, &log.y_g);
+    let th: Vec<f64> = est.iter().map(|e| e.theta).collect();
+    let p = performance_index(&th, &log.theta);
+    let r = rms(&th, &log.theta);
+    if let Some(out) = &a.output {
+        let rows: Vec<[f64; 6]> = (0..log.len())
+            .map(|i| [log.t[i], log.theta[i], log.y_a[i], log.y_g[i], th[i], est[i].bias])
+            .collect();
+        csv::write_table(
+            out,
+            &["t", "theta", "y_a", "y_g", "theta_hat", "bias_hat"],
+            rows.iter().map(|r| &r[..]),
+        )?;
+    }
+    if a.json {
+        print_json(&json!({
+            "P": p, "rms": r, "n": log.len(), "filter": cfg.kind.name(), "ts": ts,
+            "params": cfg.params, "q_bias": cfg.params.q_bias(),
+        }));
+    } else {
+        say!("{}: n = {}, P = {p:.3} deg^2, rms = {r:.4} deg", cfg.kind.name(), log.len());
+    }
+    Ok(())
+}
+
+fn run_dataset(a: &DatasetArgs) -> Result<(), CliError> {
+    if a.scenario != "handshake" {
+        return Err(CliError::Usage(format!(
+            "dataset --scenario '{}': only handshake is a dataset (use simulate for closed-loop runs)",
+            a.scenario
+        )));
+    }
+    crate::core::check("rms", a.rms, |v| v > 0.0 && v <= 80.0, "must be in (0, 80] deg")?;
+    let cfg = SimConfig {
+        sensors: a.sensors.params(),
+        law: LawConfig {
+            ts: a.ts,
+            ..Default::default()
+        },
+        scenario: Scenario::Handshake(HandMotion::new(a.seed, a.rms)),
+        duration: Some(a.duration),
+        seed: a.seed,
+        ..Default::default()
+    };
+    let s = simulate(&cfg)?;
+    csv::write_sensor_log(&a.out, &s)?;
+    Ok(())
+}
+
+fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
+    let gains = a.gains.as_deref().map(parse_gains).transpose()?.unwrap_or_default();
+    let mut rig = RigParams::default();
+    if a.nonlinear {
+        rig = rig.with_nonlinear_effects();
+    }
+    let cfg = SimConfig {
+        rig,
+        sensors: a.sensors.params(),
+        law: LawConfig {
+            filter: a.filter.config()?,
+            controller: ControllerConfig {
+                gains,
+                structure: Structure::parse(&a.structure)?,
+                limits: Limits::default(),
+            },
+            ts: a.ts,
+        },
+        scenario: Scenario::parse(&a.scenario, a.seed)?,
+        duration: a.duration,
+        seed: a.seed,
+    };
+    let s = simulate(&cfg)?;
+    if let Some(out) = &a.out {
+        csv::write_run(out, &s)?;
+    }
+    let th: Vec<f64> = s.iter().map(|x| x.theta_hat).collect();
+    let tr: Vec<f64> = s.iter().map(|x| x.theta).collect();
+    let steps = scenario_metrics(&cfg.scenario, &s);
+    let max_u = s.iter().map(|x| x.u.abs()).fold(0.0, f64::max);
+    if a.json {
+        print_json(&json!({
+            "n": s.len(), "ts": a.ts, "steps": steps,
+            "estimation": { "P": performance_index(&th, &tr), "rms": rms(&th, &tr) },
+            "max_abs_u": max_u,
+        }));
+    } else {
+        say!("{} samples at Ts = {} s, max |u| = {max_u:.3}", s.len(), a.ts);
+        for m in &steps {
+            say!(
+                "step {:+.1} -> {:+.1} at {:.2} s: overshoot {:.2} %, settling {} s, ess {:.3}",
+                m.from,
+                m.to,
+                m.t_step,
+                m.overshoot_pct,
+                m.settling_time.map_or("-".into(), |t| format!("{t:.3}")),
+                m.steady_state_error
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Runs the CLI on the process arguments and returns the exit code.
 pub fn main() -> i32 {
-    0
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    let r = match &cli.cmd {
+        Cmd::Design(a) => run_design(a),
+        Cmd::Estimate(a) => run_estimate(a),
+        Cmd::Dataset(a) => run_dataset(a),
+        Cmd::Simulate(a) => run_simulate(a),
+    };
+    match r {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("tworotor: error: {e}");
+            match e {
+                CliError::Usage(_) => 2,
+                _ => 1,
+            }
+        }
+    }
 }

@@ -1,1 +1,246 @@
-//! CSV.
+//! Reading and writing the CSV logs: sensor logs with header `t,theta,y_a,y_g` (extra columns
+//! are allowed, columns are found by name) and simulation runs.
+//!
+//! A malformed, missing or non-finite value is an error that names the file, the line and the
+//! column; it is never read as zero.
+
+use crate::core::sim::Sample;
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A CSV problem, with its place.
+#[derive(Debug, thiserror::Error)]
+pub enum CsvError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}:{line}: {msg}")]
+    Bad {
+        path: PathBuf,
+        line: usize,
+        msg: String,
+    },
+}
+
+/// A sensor log: encoder truth and the two sensors, sampled at a fixed period.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SensorLog {
+    /// Time (s).
+    pub t: Vec<f64>,
+    /// Encoder angle (deg).
+    pub theta: Vec<f64>,
+    /// Accelerometer inclination (deg).
+    pub y_a: Vec<f64>,
+    /// Gyro (deg/s).
+    pub y_g: Vec<f64>,
+}
+
+impl SensorLog {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// True when there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// The mean sample period, (t_last - t_first)/(n - 1).
+    pub fn mean_period(&self) -> Option<f64> {
+        let n = self.t.len();
+        (n >= 2).then(|| (self.t[n - 1] - self.t[0]) / (n - 1) as f64)
+    }
+}
+
+/// Parses a sensor log from text. `path` is only used in messages.
+pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> {
+    let bad = |line: usize, msg: String| CsvError::Bad {
+        path: path.to_path_buf(),
+        line,
+        msg,
+    };
+    let mut lines = text.lines().enumerate();
+    let header = loop {
+        match lines.next() {
+            Some((_, l)) if l.trim().is_empty() => continue,
+            Some((i, l)) => break (i + 1, l),
+            None => return Err(bad(1, "empty file: expected a header t,theta,y_a,y_g".into())),
+        }
+    };
+    let names: Vec<&str> = header.1.split(',').map(|s| s.trim()).collect();
+    let col = |want: &str| {
+        names.iter().position(|n| *n == want).ok_or_else(|| {
+            bad(
+                header.0,
+                format!("header has no column '{want}' (need t,theta,y_a,y_g; got {})", header.1),
+            )
+        })
+    };
+    let idx = [col("t")?, col("theta")?, col("y_a")?, col("y_g")?];
+    let want = ["t", "theta", "y_a", "y_g"];
+    let ncols = names.len();
+    let mut log = SensorLog::default();
+    let mut fields: Vec<&str> = Vec::with_capacity(ncols);
+    let mut last_t = f64::NEG_INFINITY;
+    for (i, l) in lines {
+        let line = i + 1;
+        if l.trim().is_empty() {
+            continue;
+        }
+        fields.clear();
+        fields.extend(l.split(','));
+        if fields.len() != ncols {
+            return Err(bad(
+                line,
+                format!("expected {ncols} fields as in the header, found {}", fields.len()),
+            ));
+        }
+        let mut v = [0.0; 4];
+        for k in 0..4 {
+            let raw = fields[idx[k]].trim();
+            let x: f64 = raw.parse().map_err(|_| {
+                bad(line, format!("column '{}': '{raw}' is not a number", want[k]))
+            })?;
+            if !x.is_finite() {
+                return Err(bad(
+                    line,
+                    format!("column '{}': '{raw}' is not a finite number", want[k]),
+                ));
+            }
+            v[k] = x;
+        }
+        if v[0] <= last_t {
+            return Err(bad(
+                line,
+                format!("column 't': {} does not follow {} (time must increase)", v[0], last_t),
+            ));
+        }
+        last_t = v[0];
+        log.t.push(v[0]);
+        log.theta.push(v[1]);
+        log.y_a.push(v[2]);
+        log.y_g.push(v[3]);
+    }
+    if log.is_empty() {
+        return Err(bad(header.0, "no data rows after the header".into()));
+    }
+    Ok(log)
+}
+
+/// Reads a sensor log from a file.
+pub fn read_sensor_log(path: &Path) -> Result<SensorLog, CsvError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CsvError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_sensor_log(&text, path)
+}
+
+fn create(path: &Path) -> Result<std::io::BufWriter<std::fs::File>, CsvError> {
+    std::fs::File::create(path)
+        .map(|f| std::io::BufWriter::with_capacity(1 << 16, f))
+        .map_err(|source| CsvError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+}
+
+/// Writes a table: a header and rows of numbers, shortest round-trip formatting.
+pub fn write_table<'a>(
+    path: &Path,
+    header: &[&str],
+    rows: impl Iterator<Item = &'a [f64]>,
+) -> Result<(), CsvError> {
+    let io = |source| CsvError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut w = create(path)?;
+    let mut line = String::with_capacity(256);
+    line.push_str(&header.join(","));
+    line.push('\n');
+    for row in rows {
+        for (i, v) in row.iter().enumerate() {
+            if i > 0 {
+                line.push(',');
+            }
+            let _ = write!(line, "{v}");
+        }
+        line.push('\n');
+        if line.len() > 1 << 15 {
+            w.write_all(line.as_bytes()).map_err(io)?;
+            line.clear();
+        }
+    }
+    w.write_all(line.as_bytes()).map_err(io)?;
+    w.flush().map_err(io)
+}
+
+/// The columns of a simulation run.
+pub const RUN_HEADER: [&str; 9] = [
+    "t",
+    "theta_ref",
+    "theta",
+    "theta_hat",
+    "y_a",
+    "y_g",
+    "u",
+    "u_R",
+    "u_L",
+];
+
+/// Writes a simulation run with [`RUN_HEADER`] columns.
+pub fn write_run(path: &Path, samples: &[Sample]) -> Result<(), CsvError> {
+    let rows: Vec<[f64; 9]> = samples
+        .iter()
+        .map(|s| [s.t, s.theta_ref, s.theta, s.theta_hat, s.y_a, s.y_g, s.u, s.u_r, s.u_l])
+        .collect();
+    write_table(path, &RUN_HEADER, rows.iter().map(|r| &r[..]))
+}
+
+/// Writes a sensor log (`t,theta,y_a,y_g`).
+pub fn write_sensor_log(path: &Path, samples: &[Sample]) -> Result<(), CsvError> {
+    let rows: Vec<[f64; 4]> = samples.iter().map(|s| [s.t, s.theta, s.y_a, s.y_g]).collect();
+    write_table(path, &["t", "theta", "y_a", "y_g"], rows.iter().map(|r| &r[..]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(s: &str) -> Result<SensorLog, CsvError> {
+        parse_sensor_log(s, Path::new("x.csv"))
+    }
+
+    #[test]
+    fn reads_by_column_name() {
+        let log = parse("y_g,t,extra,theta,y_a\n1,0,9,2,3\n4,0.5,9,5,6\n").expect("log");
+        assert_eq!(log.t, vec![0.0, 0.5]);
+        assert_eq!(log.theta, vec![2.0, 5.0]);
+        assert_eq!(log.y_a, vec![3.0, 6.0]);
+        assert_eq!(log.y_g, vec![1.0, 4.0]);
+        assert_eq!(log.mean_period(), Some(0.5));
+    }
+
+    #[test]
+    fn errors_name_line_and_column() {
+        let e = parse("t,theta,y_a,y_g\n0,0,0,0\n1,0,abc,0\n").unwrap_err().to_string();
+        assert_eq!(e, "x.csv:3: column 'y_a': 'abc' is not a number");
+        let e = parse("t,theta,y_a,y_g\n0,0,0,0\n1,0,,0\n").unwrap_err().to_string();
+        assert!(e.starts_with("x.csv:3: column 'y_a'"), "{e}");
+        let e = parse("t,theta,y_a,y_g\n0,NaN,0,0\n").unwrap_err().to_string();
+        assert!(e.contains("not a finite number"), "{e}");
+        let e = parse("t,theta,y_a,y_g\n0,0,0\n").unwrap_err().to_string();
+        assert!(e.contains("expected 4 fields"), "{e}");
+        let e = parse("t,theta,y_a\n").unwrap_err().to_string();
+        assert!(e.contains("no column 'y_g'"), "{e}");
+        let e = parse("t,theta,y_a,y_g\n1,0,0,0\n1,0,0,0\n").unwrap_err().to_string();
+        assert!(e.contains("time must increase"), "{e}");
+        assert!(parse("").is_err());
+        assert!(parse("t,theta,y_a,y_g\n").unwrap_err().to_string().contains("no data"));
+    }
+}
