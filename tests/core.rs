@@ -2,8 +2,8 @@
 //! Riccati solver written here, partial fractions, and statistics of the noise.
 
 use nalgebra::{Complex, DMatrix};
-use tworotor::core::controller::{ControllerConfig, Gains, Limits, Structure};
 use tworotor::core::control::LawConfig;
+use tworotor::core::controller::{ControllerConfig, Gains, Limits, Structure};
 use tworotor::core::cra::{self, Mode};
 use tworotor::core::estimator::{Estimator, Filter, FilterConfig, FilterKind};
 use tworotor::core::linalg::roots;
@@ -18,7 +18,12 @@ const TS: f64 = 0.0243;
 /// Steady-state a-priori covariance of the filter Riccati equation by the structured doubling
 /// algorithm (dual of the control DARE with A = F', B = H'), independent of the filters' own
 /// recursion.
-fn dare_filter(f: &DMatrix<f64>, h: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>) -> DMatrix<f64> {
+fn dare_filter(
+    f: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> DMatrix<f64> {
     let n = f.nrows();
     let i = DMatrix::<f64>::identity(n, n);
     let mut a = f.transpose();
@@ -59,7 +64,10 @@ fn discretized_plant_matches_the_analytic_step_response_of_eq4() {
         // Inverse Laplace of K du / (s^3 (s + p)).
         let want = k * du * (t * t / (2.0 * p) - t / (p * p) + (1.0 - (-p * t).exp()) / p.powi(3));
         let got = plant.state().theta;
-        assert!((got - want).abs() <= 1e-9 * want.abs().max(1.0), "t = {t}: {got} vs {want}");
+        assert!(
+            (got - want).abs() <= 1e-9 * want.abs().max(1.0),
+            "t = {t}: {got} vs {want}"
+        );
     }
 }
 
@@ -78,7 +86,12 @@ fn kalman_filter_gain_converges_to_the_riccati_solution() {
     let qd = DMatrix::from_row_slice(
         2,
         2,
-        &[q * TS.powi(3) / 3.0, q * TS * TS / 2.0, q * TS * TS / 2.0, q * TS],
+        &[
+            q * TS.powi(3) / 3.0,
+            q * TS * TS / 2.0,
+            q * TS * TS / 2.0,
+            q * TS,
+        ],
     );
     let r = DMatrix::from_row_slice(2, 2, &[3.42, 0.0, 0.0, 1.22]);
     let kss = kalman_gain(&dare_filter(&fm, &hm, &qd, &r), &hm, &r);
@@ -86,7 +99,10 @@ fn kalman_filter_gain_converges_to_the_riccati_solution() {
     for i in 0..2 {
         for j in 0..2 {
             let (a, b) = (got[i][j], kss[(i, j)]);
-            assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "K[{i}][{j}] {a} vs {b}");
+            assert!(
+                (a - b).abs() < 1e-9 * (1.0 + b.abs()),
+                "K[{i}][{j}] {a} vs {b}"
+            );
         }
     }
 }
@@ -110,7 +126,11 @@ fn bias_filter_gain_converges_to_the_riccati_solution() {
     let got = bkf.gain();
     for i in 0..2 {
         let b = kss[(i, 0)];
-        assert!((got[i] - b).abs() < 1e-7 * b.abs(), "K[{i}] {} vs {b}", got[i]);
+        assert!(
+            (got[i] - b).abs() < 1e-7 * b.abs(),
+            "K[{i}] {} vs {b}",
+            got[i]
+        );
     }
 }
 
@@ -151,7 +171,12 @@ fn complementary_filter_frequency_response_is_a_c_over_s_plus_a_c() {
         let want = Complex::new(a_c, 0.0) / Complex::new(a_c, w);
         // The discrete filter equals the continuous one up to O(w Ts) (phase) and O((a_c Ts)^2).
         let tol = 0.01 + 0.6 * w * TS;
-        assert!((got.norm() - want.norm()).abs() < 0.01, "w = {w}: |H| {} vs {}", got.norm(), want.norm());
+        assert!(
+            (got.norm() - want.norm()).abs() < 0.01,
+            "w = {w}: |H| {} vs {}",
+            got.norm(),
+            want.norm()
+        );
         assert!((got - want).norm() < tol, "w = {w}: H {got} vs {want}");
     }
 }
@@ -166,10 +191,15 @@ fn cra_gains_reproduce_the_requested_ratios() {
             let g = d.analysis.gains;
             // P(s) = J s^4 + a s^3 + K b2 s^2 + K b1 s + K b0, written out by hand.
             let p = [k * g.ki, k * g.kp, k * g.kd, a, j];
-            let al: Vec<f64> = (1..4).map(|i| p[i] * p[i] / (p[i - 1] * p[i + 1])).collect();
+            let al: Vec<f64> = (1..4)
+                .map(|i| p[i] * p[i] / (p[i - 1] * p[i + 1]))
+                .collect();
             let s2 = 0.5f64.sqrt();
             assert!((al[0] - alpha1).abs() < 1e-9, "{mode:?} alpha1 {}", al[0]);
-            assert!((al[1] - alpha1 * (1.0 + s2) / 2.0).abs() < 1e-9, "{mode:?} alpha2");
+            assert!(
+                (al[1] - alpha1 * (1.0 + s2) / 2.0).abs() < 1e-9,
+                "{mode:?} alpha2"
+            );
             match mode {
                 Mode::Ratios => assert!((al[2] - alpha1).abs() < 1e-9, "alpha3 {}", al[2]),
                 Mode::Tau(tau) => assert!((p[1] / p[0] - tau).abs() < 1e-9, "tau"),
@@ -187,7 +217,10 @@ fn allpole_residues(poly: &[f64]) -> Vec<(Complex<f64>, Complex<f64>)> {
     roots(poly)
         .into_iter()
         .map(|p| {
-            let dpp = dp.iter().rev().fold(Complex::new(0.0, 0.0), |acc, &c| acc * p + c);
+            let dpp = dp
+                .iter()
+                .rev()
+                .fold(Complex::new(0.0, 0.0), |acc, &c| acc * p + c);
             (Complex::new(poly[0], 0.0) / (p * dpp), p)
         })
         .collect()
@@ -216,7 +249,11 @@ fn predicted_overshoot_matches_partial_fractions() {
             .map(|k| allpole_step(&res, k as f64 * 1e-4))
             .fold(f64::NEG_INFINITY, f64::max);
         let os = ((peak - 1.0) * 100.0).max(0.0);
-        assert!((m.overshoot_pct - os).abs() < 0.05, "alpha1 {alpha1}: {} vs {os}", m.overshoot_pct);
+        assert!(
+            (m.overshoot_pct - os).abs() < 0.05,
+            "alpha1 {alpha1}: {} vs {os}",
+            m.overshoot_pct
+        );
     }
 }
 
@@ -252,7 +289,12 @@ fn closed_loop_poles_from_simulation_match_the_characteristic_roots() {
             ..Default::default()
         };
         let s = simulate(&cfg).expect("sim");
-        let y: Vec<f64> = s.iter().step_by(stride).skip(2).map(|x| x.theta_true - 1.0).collect();
+        let y: Vec<f64> = s
+            .iter()
+            .step_by(stride)
+            .skip(2)
+            .map(|x| x.theta_true - 1.0)
+            .collect();
         let order = 5;
         let rows = y.len() - order;
         let a = DMatrix::from_fn(rows, order, |i, j| y[i + order - 1 - j]);
@@ -273,8 +315,14 @@ fn closed_loop_poles_from_simulation_match_the_characteristic_roots() {
         let want = cra::analyze(&RigParams::default(), &gains).poles;
         for w in want {
             let w = Complex::new(w[0], w[1]);
-            let d = sim_poles.iter().map(|z| (z - w).norm()).fold(f64::INFINITY, f64::min);
-            assert!(d < 0.03 * w.norm(), "{structure:?}: pole {w} not in {sim_poles:?}");
+            let d = sim_poles
+                .iter()
+                .map(|z| (z - w).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                d < 0.03 * w.norm(),
+                "{structure:?}: pole {w} not in {sim_poles:?}"
+            );
         }
     }
 }
@@ -306,7 +354,10 @@ fn p_on_noise_only_data_matches_its_expected_value() {
         let p = performance_index(&est, &vec![0.0; n]);
         let var = (phi * phi * TS * TS * r_g + (1.0 - phi).powi(2) * r_a) / (1.0 - phi * phi);
         let expect = n as f64 * var;
-        assert!((p / expect - 1.0).abs() < 0.05, "{kind:?}: P {p} vs E[P] {expect}");
+        assert!(
+            (p / expect - 1.0).abs() < 0.05,
+            "{kind:?}: P {p} vs E[P] {expect}"
+        );
     }
 }
 
@@ -346,34 +397,49 @@ fn fig4_overshoots_where_i_pd_does_not() {
             ..Default::default()
         };
         let s = simulate(&cfg).expect("sim");
-        let peak = s.iter().map(|x| x.theta_true).fold(f64::NEG_INFINITY, f64::max);
+        let peak = s
+            .iter()
+            .map(|x| x.theta_true)
+            .fold(f64::NEG_INFINITY, f64::max);
         (peak - 10.0) / 10.0 * 100.0
     };
     let (os_fig4, os_ipd) = (run(Structure::PiD), run(Structure::IPd));
     let pred = d.analysis.fig4.expect("stable").overshoot_pct;
-    assert!(os_fig4 > 25.0 && os_ipd < 8.0, "fig4 {os_fig4} ipd {os_ipd}");
+    assert!(
+        os_fig4 > 25.0 && os_ipd < 8.0,
+        "fig4 {os_fig4} ipd {os_ipd}"
+    );
     // The filter and Ts add some overshoot beyond the continuous prediction, but not double.
-    assert!(os_fig4 > 0.8 * pred && os_fig4 < 1.6 * pred, "{os_fig4} vs predicted {pred}");
+    assert!(
+        os_fig4 > 0.8 * pred && os_fig4 < 1.6 * pred,
+        "{os_fig4} vs predicted {pred}"
+    );
 }
 
 #[test]
 fn switching_filters_mid_flight_does_not_bump_the_command() {
     let cfg = LawConfig::default();
     let mut law = tworotor::core::control::ControlLaw::new(cfg).expect("law");
-    let mut rig = tworotor::core::sim::SimRig::new(RigParams::default(), SensorParams::ideal(), TS, 1)
-        .expect("rig");
+    let mut rig =
+        tworotor::core::sim::SimRig::new(RigParams::default(), SensorParams::ideal(), TS, 1)
+            .expect("rig");
     let mut last_u = 0.0;
     for k in 0..2000 {
         if k == 300 || k == 900 || k == 1500 {
             let kind = [FilterKind::Kf, FilterKind::Bkf, FilterKind::Ikf][k / 600];
             let before = law.filter().estimate().theta;
-            law.set_filter(FilterConfig::default_for(kind)).expect("switch");
+            law.set_filter(FilterConfig::default_for(kind))
+                .expect("switch");
             assert_eq!(law.filter().estimate().theta, before);
         }
         let r = rig.read();
         let o = law.step(if k > 100 { 10.0 } else { 0.0 }, r.y_a, r.y_g);
         if k > 110 {
-            assert!((o.out.u - last_u).abs() < 1.0, "k = {k}: u jumped {last_u} -> {}", o.out.u);
+            assert!(
+                (o.out.u - last_u).abs() < 1.0,
+                "k = {k}: u jumped {last_u} -> {}",
+                o.out.u
+            );
         }
         last_u = o.out.u;
         rig.apply(o.out.u_r, o.out.u_l);

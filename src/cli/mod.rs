@@ -3,8 +3,8 @@
 //! Every error is one line on stderr naming the problem, and a non-zero exit (1 for a failed
 //! job, 2 for bad usage).
 
-use crate::core::controller::{ControllerConfig, Gains, Limits, Structure};
 use crate::core::control::LawConfig;
+use crate::core::controller::{ControllerConfig, Gains, Limits, Structure};
 use crate::core::cra::{self, Mode};
 use crate::core::estimator::{FilterConfig, FilterKind, FilterParams, run_log};
 use crate::core::metrics::{performance_index, rms};
@@ -30,7 +30,11 @@ pub enum CliError {
 }
 
 #[derive(Debug, Parser)]
-#[command(name = "tworotor", version, about = "Attitude estimation and control of the two-rotor 1-DOF rig (Suh et al. 2005)")]
+#[command(
+    name = "tworotor",
+    version,
+    about = "Attitude estimation and control of the two-rotor 1-DOF rig (Suh et al. 2005)"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -39,12 +43,16 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Cmd {
     /// Design PID gains by characteristic ratio assignment and analyse the loop.
+    #[command(allow_negative_numbers = true)]
     Design(DesignArgs),
     /// Run an estimator over a sensor log (CSV t,theta,y_a,y_g) and score it against theta.
+    #[command(allow_negative_numbers = true)]
     Estimate(EstimateArgs),
     /// Write a synthetic sensor log.
+    #[command(allow_negative_numbers = true)]
     Dataset(DatasetArgs),
     /// Simulate the closed loop (plant, sensors, estimator, controller at Ts).
+    #[command(allow_negative_numbers = true)]
     Simulate(SimulateArgs),
 }
 
@@ -220,9 +228,9 @@ pub fn parse_gains(s: &str) -> Result<Gains, ConfigError> {
     }
     let mut b = [0.0; 3];
     for (i, x) in v.iter().enumerate() {
-        b[i] = x.parse().map_err(|_| {
-            ConfigError::Invalid(format!("gains '{s}': '{x}' is not a number"))
-        })?;
+        b[i] = x
+            .parse()
+            .map_err(|_| ConfigError::Invalid(format!("gains '{s}': '{x}' is not a number")))?;
     }
     Gains::from_b(b[0], b[1], b[2])
 }
@@ -266,7 +274,12 @@ fn run_design(a: &DesignArgs) -> Result<(), CliError> {
         print_json(&v);
     } else {
         let g = &analysis.gains;
-        say!("gains      b2 = {:.6}  b1 = {:.6}  b0 = {:.6}", g.kd, g.kp, g.ki);
+        say!(
+            "gains      b2 = {:.6}  b1 = {:.6}  b0 = {:.6}",
+            g.kd,
+            g.kp,
+            g.ki
+        );
         say!("tau        {:.6} s", analysis.tau);
         let al: Vec<String> = analysis.alphas.iter().map(|x| format!("{x:.4}")).collect();
         say!("alphas     {}", al.join(", "));
@@ -306,7 +319,16 @@ fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
     let r = rms(&th, &log.theta);
     if let Some(out) = &a.output {
         let rows: Vec<[f64; 6]> = (0..log.len())
-            .map(|i| [log.t[i], log.theta[i], log.y_a[i], log.y_g[i], th[i], est[i].bias])
+            .map(|i| {
+                [
+                    log.t[i],
+                    log.theta[i],
+                    log.y_a[i],
+                    log.y_g[i],
+                    th[i],
+                    est[i].bias,
+                ]
+            })
             .collect();
         csv::write_table(
             out,
@@ -320,7 +342,11 @@ fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
             "params": cfg.params, "q_bias": cfg.params.q_bias(),
         }));
     } else {
-        say!("{}: n = {}, P = {p:.3} deg^2, rms = {r:.4} deg", cfg.kind.name(), log.len());
+        say!(
+            "{}: n = {}, P = {p:.3} deg^2, rms = {r:.4} deg",
+            cfg.kind.name(),
+            log.len()
+        );
     }
     Ok(())
 }
@@ -332,7 +358,12 @@ fn run_dataset(a: &DatasetArgs) -> Result<(), CliError> {
             a.scenario
         )));
     }
-    crate::core::check("rms", a.rms, |v| v > 0.0 && v <= 80.0, "must be in (0, 80] deg")?;
+    crate::core::check(
+        "rms",
+        a.rms,
+        |v| v > 0.0 && v <= 80.0,
+        "must be in (0, 80] deg",
+    )?;
     let cfg = SimConfig {
         sensors: a.sensors.params(),
         law: LawConfig {
@@ -350,7 +381,12 @@ fn run_dataset(a: &DatasetArgs) -> Result<(), CliError> {
 }
 
 fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
-    let gains = a.gains.as_deref().map(parse_gains).transpose()?.unwrap_or_default();
+    let gains = a
+        .gains
+        .as_deref()
+        .map(parse_gains)
+        .transpose()?
+        .unwrap_or_default();
     let mut rig = RigParams::default();
     if a.nonlinear {
         rig = rig.with_nonlinear_effects();
@@ -386,7 +422,11 @@ fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
             "max_abs_u": max_u,
         }));
     } else {
-        say!("{} samples at Ts = {} s, max |u| = {max_u:.3}", s.len(), a.ts);
+        say!(
+            "{} samples at Ts = {} s, max |u| = {max_u:.3}",
+            s.len(),
+            a.ts
+        );
         for m in &steps {
             say!(
                 "step {:+.1} -> {:+.1} at {:.2} s: overshoot {:.2} %, settling {} s, ess {:.3}",

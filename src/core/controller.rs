@@ -136,7 +136,12 @@ impl Limits {
     pub fn validate(&self) -> Result<(), ConfigError> {
         check("u_min", self.u_min, |_| true, "")?;
         let lo = self.u_min;
-        check("u_max", self.u_max, |v| v > lo, &format!("must be > u_min = {lo}"))?;
+        check(
+            "u_max",
+            self.u_max,
+            |v| v > lo,
+            &format!("must be > u_min = {lo}"),
+        )?;
         let hi = self.u_max;
         check(
             "u_nom",
@@ -359,8 +364,18 @@ mod tests {
 
     #[test]
     fn bad_values_are_refused_or_flagged() {
-        assert!(Gains::from_b(f64::NAN, 1.0, 1.0).unwrap_err().to_string().contains("kd"));
-        assert!(Gains::from_b(1.0, -1.0, 1.0).unwrap_err().to_string().contains("kp"));
+        assert!(
+            Gains::from_b(f64::NAN, 1.0, 1.0)
+                .unwrap_err()
+                .to_string()
+                .contains("kd")
+        );
+        assert!(
+            Gains::from_b(1.0, -1.0, 1.0)
+                .unwrap_err()
+                .to_string()
+                .contains("kp")
+        );
         let lim = Limits {
             u_nom: 0.0,
             ..Default::default()

@@ -141,7 +141,11 @@ pub fn analyze(rig: &RigParams, gains: &Gains) -> Analysis {
     Analysis {
         gains: *gains,
         alphas: char_ratios(&p),
-        tau: if p[0] != 0.0 { p[1] / p[0] } else { f64::INFINITY },
+        tau: if p[0] != 0.0 {
+            p[1] / p[0]
+        } else {
+            f64::INFINITY
+        },
         poly: monic,
         poles: poles.iter().map(|z| [z.re, z.im]).collect(),
         stable,
@@ -153,7 +157,12 @@ pub fn analyze(rig: &RigParams, gains: &Gains) -> Analysis {
 /// CRA design of (b2, b1, b0) for the rig's linear model.
 pub fn design(rig: &RigParams, alpha1: f64, mode: Mode) -> Result<Design, ConfigError> {
     rig.validate()?;
-    check("alpha1", alpha1, |v| v > 1.0 && v <= 100.0, "must be in (1, 100]")?;
+    check(
+        "alpha1",
+        alpha1,
+        |v| v > 1.0 && v <= 100.0,
+        "must be in (1, 100]",
+    )?;
     let (num, den) = rig.transfer_function();
     // Raw coefficients of s D(s): [0, den0, den1, den2, den3] -> a4 = den3, a3 = den2, and the
     // plant's own contributions to a2 and a1 (non-zero only with viscous friction).
@@ -220,6 +229,11 @@ mod tests {
         let rig = RigParams::default();
         assert!(design(&rig, 0.5, Mode::Ratios).is_err());
         assert!(design(&rig, f64::NAN, Mode::Ratios).is_err());
-        assert!(design(&rig, 2.6, Mode::Tau(-1.0)).unwrap_err().to_string().contains("tau"));
+        assert!(
+            design(&rig, 2.6, Mode::Tau(-1.0))
+                .unwrap_err()
+                .to_string()
+                .contains("tau")
+        );
     }
 }

@@ -83,7 +83,9 @@ impl FilterKind {
             .get(usize::try_from(c).unwrap_or(usize::MAX))
             .copied()
             .ok_or_else(|| {
-                ConfigError::Invalid(format!("filter = {c} is out of range: must be 0, 1, 2 or 3"))
+                ConfigError::Invalid(format!(
+                    "filter = {c} is out of range: must be 0, 1, 2 or 3"
+                ))
             })
     }
 }
@@ -150,10 +152,20 @@ impl FilterConfig {
         let var = |name, v| check(name, v, |v| v > 0.0 && v <= 1e9, "must be in (0, 1e9]");
         match self.kind {
             FilterKind::Cf => {
-                check("a_c", p.a_c, |v| v > 0.0 && v <= 1e4, "must be in (0, 1e4] rad/s")?;
+                check(
+                    "a_c",
+                    p.a_c,
+                    |v| v > 0.0 && v <= 1e4,
+                    "must be in (0, 1e4] rad/s",
+                )?;
             }
             FilterKind::Kf => {
-                check("kf_q", p.q, |v| v > 0.0 && v <= 1e12, "must be in (0, 1e12]")?;
+                check(
+                    "kf_q",
+                    p.q,
+                    |v| v > 0.0 && v <= 1e12,
+                    "must be in (0, 1e12]",
+                )?;
                 var("r_a", p.r_a)?;
                 var("r_g", p.r_g)?;
             }
@@ -165,7 +177,12 @@ impl FilterConfig {
                 var("r_a", p.r_a)?;
                 var("r_g", p.r_g)?;
                 if let Some(q) = p.q_bias {
-                    check("q_bias", q, |v| (0.0..=1e6).contains(&v), "must be in [0, 1e6]")?;
+                    check(
+                        "q_bias",
+                        q,
+                        |v| (0.0..=1e6).contains(&v),
+                        "must be in [0, 1e6]",
+                    )?;
                 }
                 non_negative("bias_p0", p.bias_p0)?;
             }
@@ -586,7 +603,9 @@ mod tests {
     use super::*;
 
     fn build(kind: FilterKind) -> Filter {
-        FilterConfig::default_for(kind).build(0.0243).expect("filter")
+        FilterConfig::default_for(kind)
+            .build(0.0243)
+            .expect("filter")
     }
 
     #[test]
@@ -653,6 +672,11 @@ mod tests {
         assert!(c.build(0.01).unwrap_err().to_string().contains("r_g"));
         assert!(FilterKind::from_code(4).is_err());
         assert_eq!(FilterKind::from_code(3).ok(), Some(FilterKind::Bkf));
-        assert!(FilterKind::parse("xyz").unwrap_err().to_string().contains("xyz"));
+        assert!(
+            FilterKind::parse("xyz")
+                .unwrap_err()
+                .to_string()
+                .contains("xyz")
+        );
     }
 }

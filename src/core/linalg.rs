@@ -86,10 +86,7 @@ pub fn roots(p: &[f64]) -> Vec<Complex<f64>> {
 
 /// A strictly proper or biproper transfer function num(s)/den(s) in controllable canonical
 /// state-space form (den normalized to monic). Returns (A, B, C, D).
-pub fn tf_to_ss(
-    num: &[f64],
-    den: &[f64],
-) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, f64) {
+pub fn tf_to_ss(num: &[f64], den: &[f64]) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, f64) {
     let den = trim(den);
     let n = den.len() - 1;
     let lead = den[n];
@@ -148,7 +145,10 @@ mod tests {
         assert_eq!(r.len(), 4);
         for want in [(-2.0, 0.0), (-1.0, -2.0), (-1.0, 0.0), (-1.0, 2.0)] {
             let w = Complex::new(want.0, want.1);
-            let d = r.iter().map(|z| (z - w).norm()).fold(f64::INFINITY, f64::min);
+            let d = r
+                .iter()
+                .map(|z| (z - w).norm())
+                .fold(f64::INFINITY, f64::min);
             assert!(d < 1e-9, "{w} not among {r:?}");
         }
     }

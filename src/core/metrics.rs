@@ -134,7 +134,11 @@ mod tests {
             .collect();
         let m = step_metrics(&t, &y, 0.0, 20.0, 0.0, 1.0).expect("metrics");
         let os = (-std::f64::consts::PI * zeta / (1.0 - zeta * zeta).sqrt()).exp() * 100.0;
-        assert!((m.overshoot_pct - os).abs() < 1e-3, "{} vs {os}", m.overshoot_pct);
+        assert!(
+            (m.overshoot_pct - os).abs() < 1e-3,
+            "{} vs {os}",
+            m.overshoot_pct
+        );
         // 2 % settling of this response is near 4/(zeta wn) = 6.67 s (envelope rule, loose).
         let ts = m.settling_time.expect("settles");
         assert!(ts > 4.0 && ts < 7.5, "{ts}");

@@ -94,7 +94,12 @@ impl RigParams {
         positive("J", self.j)?;
         let (lo, hi) = (self.pwm_min, self.pwm_max);
         check("pwm_min", lo, |_| true, "")?;
-        check("pwm_max", hi, |v| v > lo, &format!("must be > pwm_min = {lo}"))?;
+        check(
+            "pwm_max",
+            hi,
+            |v| v > lo,
+            &format!("must be > pwm_min = {lo}"),
+        )?;
         check(
             "u_nom",
             self.u_nom,

@@ -163,7 +163,12 @@ mod tests {
         assert_eq!(p.default_duration(), 50.0);
         assert!(Scenario::parse("step:abc", 0).is_err());
         assert!(Scenario::parse("step:NaN", 0).is_err());
-        assert!(Scenario::parse("walk", 0).unwrap_err().to_string().contains("walk"));
+        assert!(
+            Scenario::parse("walk", 0)
+                .unwrap_err()
+                .to_string()
+                .contains("walk")
+        );
     }
 
     #[test]
@@ -174,8 +179,14 @@ mod tests {
             let (a0, v0, acc0) = h.at(t);
             let (ap, vp, _) = h.at(t + d);
             let (am, vm, _) = h.at(t - d);
-            assert!(((ap - am) / (2.0 * d) - v0).abs() < 1e-4 * (1.0 + v0.abs()), "rate at {t}");
-            assert!(((vp - vm) / (2.0 * d) - acc0).abs() < 1e-3 * (1.0 + acc0.abs()), "acc at {t}");
+            assert!(
+                ((ap - am) / (2.0 * d) - v0).abs() < 1e-4 * (1.0 + v0.abs()),
+                "rate at {t}"
+            );
+            assert!(
+                ((vp - vm) / (2.0 * d) - acc0).abs() < 1e-3 * (1.0 + acc0.abs()),
+                "acc at {t}"
+            );
             assert!(a0.is_finite());
         }
         assert_eq!(h.at(0.0).0, 0.0);

@@ -67,8 +67,18 @@ impl SensorParams {
     pub fn validate(&self) -> Result<(), ConfigError> {
         non_negative("r_a", self.r_a)?;
         non_negative("r_g", self.r_g)?;
-        check("lever_arm", self.lever_arm, |v| v.abs() <= 10.0, "|lever_arm| <= 10 m")?;
-        check("gyro_bias", self.gyro_bias, |v| v.abs() <= 1e4, "|gyro_bias| <= 1e4 deg/s")?;
+        check(
+            "lever_arm",
+            self.lever_arm,
+            |v| v.abs() <= 10.0,
+            "|lever_arm| <= 10 m",
+        )?;
+        check(
+            "gyro_bias",
+            self.gyro_bias,
+            |v| v.abs() <= 1e4,
+            "|gyro_bias| <= 1e4 deg/s",
+        )?;
         non_negative("gyro_bias_rw", self.gyro_bias_rw)?;
         Ok(())
     }

@@ -50,7 +50,12 @@ pub struct SimRig {
 
 impl SimRig {
     /// A rig at rest at theta = 0.
-    pub fn new(rig: RigParams, sensors: SensorParams, ts: f64, seed: u64) -> Result<Self, ConfigError> {
+    pub fn new(
+        rig: RigParams,
+        sensors: SensorParams,
+        ts: f64,
+        seed: u64,
+    ) -> Result<Self, ConfigError> {
         Ok(SimRig {
             plant: Plant::new(rig, ts)?,
             sensors: Sensors::new(sensors, seed)?,
@@ -103,8 +108,15 @@ impl Default for SimConfig {
 /// Runs the configured simulation and returns one sample per period.
 pub fn simulate(cfg: &SimConfig) -> Result<Vec<Sample>, ConfigError> {
     let ts = cfg.law.ts;
-    let dur = cfg.duration.unwrap_or_else(|| cfg.scenario.default_duration());
-    check("duration", dur, |v| v > 0.0 && v <= 1e7, "must be in (0, 1e7] s")?;
+    let dur = cfg
+        .duration
+        .unwrap_or_else(|| cfg.scenario.default_duration());
+    check(
+        "duration",
+        dur,
+        |v| v > 0.0 && v <= 1e7,
+        "must be in (0, 1e7] s",
+    )?;
     let n = (dur / ts).round() as usize;
     let mut law = ControlLaw::new(cfg.law)?;
     let mut rig = SimRig::new(cfg.rig, cfg.sensors, ts, cfg.seed)?;

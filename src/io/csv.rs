@@ -64,11 +64,17 @@ pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> 
         msg,
     };
     let mut lines = text.lines().enumerate();
+    // (line number, text) of the first non-blank line.
     let header = loop {
         match lines.next() {
             Some((_, l)) if l.trim().is_empty() => continue,
             Some((i, l)) => break (i + 1, l),
-            None => return Err(bad(1, "empty file: expected a header t,theta,y_a,y_g".into())),
+            None => {
+                return Err(bad(
+                    1,
+                    "empty file: expected a header t,theta,y_a,y_g".into(),
+                ));
+            }
         }
     };
     let names: Vec<&str> = header.1.split(',').map(|s| s.trim()).collect();
@@ -76,47 +82,120 @@ pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> 
         names.iter().position(|n| *n == want).ok_or_else(|| {
             bad(
                 header.0,
-                format!("header has no column '{want}' (need t,theta,y_a,y_g; got {})", header.1),
+                format!(
+                    "header has no column '{want}' (need t,theta,y_a,y_g; got {})",
+                    header.1
+                ),
             )
         })
     };
     let idx = [col("t")?, col("theta")?, col("y_a")?, col("y_g")?];
     let want = ["t", "theta", "y_a", "y_g"];
+    // Which of the four values each column feeds, if any.
     let ncols = names.len();
+    let mut slot = vec![usize::MAX; ncols];
+    for (k, &c) in idx.iter().enumerate() {
+        slot[c] = k;
+    }
     let mut log = SensorLog::default();
-    let mut fields: Vec<&str> = Vec::with_capacity(ncols);
+    let guess = text.len() / 40;
+    for v in [&mut log.t, &mut log.theta, &mut log.y_a, &mut log.y_g] {
+        v.reserve(guess);
+    }
     let mut last_t = f64::NEG_INFINITY;
-    for (i, l) in lines {
-        let line = i + 1;
-        if l.trim().is_empty() {
+    // One pass over the bytes: numbers are parsed in place (no per-line splitting), which is what
+    // makes `estimate` fast on large logs.
+    let bytes = text.as_bytes();
+    let body_start = text
+        .split_inclusive('\n')
+        .take(header.0)
+        .map(str::len)
+        .sum::<usize>();
+    let mut pos = body_start;
+    let mut line = header.0;
+    let is_blank = |c: u8| c == b' ' || c == b'\t';
+    while pos < bytes.len() {
+        line += 1;
+        let eol = memchr::memchr(b'\n', &bytes[pos..]).map_or(bytes.len(), |n| pos + n);
+        let mut row = &bytes[pos..eol];
+        pos = eol + 1;
+        if let Some((&b'\r', rest)) = row.split_last() {
+            row = rest;
+        }
+        if row.iter().all(|&c| is_blank(c)) {
             continue;
         }
-        fields.clear();
-        fields.extend(l.split(','));
-        if fields.len() != ncols {
-            return Err(bad(
-                line,
-                format!("expected {ncols} fields as in the header, found {}", fields.len()),
-            ));
-        }
         let mut v = [0.0; 4];
-        for k in 0..4 {
-            let raw = fields[idx[k]].trim();
-            let x: f64 = raw.parse().map_err(|_| {
-                bad(line, format!("column '{}': '{raw}' is not a number", want[k]))
-            })?;
-            if !x.is_finite() {
+        let mut col = 0usize;
+        let mut i = 0usize;
+        loop {
+            if col >= ncols {
                 return Err(bad(
                     line,
-                    format!("column '{}': '{raw}' is not a finite number", want[k]),
+                    format!("expected {ncols} fields as in the header, found more"),
                 ));
             }
-            v[k] = x;
+            while i < row.len() && is_blank(row[i]) {
+                i += 1;
+            }
+            let k = slot[col];
+            let field_end = if k == usize::MAX {
+                memchr::memchr(b',', &row[i..]).map_or(row.len(), |n| i + n)
+            } else {
+                // Parse in place; the number must run up to blanks and the next comma.
+                let parsed = fast_float2::parse_partial::<f64, _>(&row[i..]);
+                let mut end = i + parsed.as_ref().map_or(0, |p| p.1);
+                let num_end = end;
+                while end < row.len() && is_blank(row[end]) {
+                    end += 1;
+                }
+                let clean = end == row.len() || row[end] == b',';
+                let field_end = if clean {
+                    end
+                } else {
+                    memchr::memchr(b',', &row[i..]).map_or(row.len(), |n| i + n)
+                };
+                let shown = || {
+                    let raw = &row[i..field_end];
+                    String::from_utf8_lossy(raw).trim().to_string()
+                };
+                let x = match parsed {
+                    Ok((x, _)) if clean && num_end > i => x,
+                    _ => {
+                        return Err(bad(
+                            line,
+                            format!("column '{}': '{}' is not a number", want[k], shown()),
+                        ));
+                    }
+                };
+                if !x.is_finite() {
+                    return Err(bad(
+                        line,
+                        format!("column '{}': '{}' is not a finite number", want[k], shown()),
+                    ));
+                }
+                v[k] = x;
+                field_end
+            };
+            col += 1;
+            if field_end >= row.len() {
+                break;
+            }
+            i = field_end + 1;
+        }
+        if col != ncols {
+            return Err(bad(
+                line,
+                format!("expected {ncols} fields as in the header, found {col}"),
+            ));
         }
         if v[0] <= last_t {
             return Err(bad(
                 line,
-                format!("column 't': {} does not follow {} (time must increase)", v[0], last_t),
+                format!(
+                    "column 't': {} does not follow {} (time must increase)",
+                    v[0], last_t
+                ),
             ));
         }
         last_t = v[0];
@@ -197,15 +276,34 @@ pub const RUN_HEADER: [&str; 9] = [
 pub fn write_run(path: &Path, samples: &[Sample]) -> Result<(), CsvError> {
     let rows: Vec<[f64; 9]> = samples
         .iter()
-        .map(|s| [s.t, s.theta_ref, s.theta, s.theta_hat, s.y_a, s.y_g, s.u, s.u_r, s.u_l])
+        .map(|s| {
+            [
+                s.t,
+                s.theta_ref,
+                s.theta,
+                s.theta_hat,
+                s.y_a,
+                s.y_g,
+                s.u,
+                s.u_r,
+                s.u_l,
+            ]
+        })
         .collect();
     write_table(path, &RUN_HEADER, rows.iter().map(|r| &r[..]))
 }
 
 /// Writes a sensor log (`t,theta,y_a,y_g`).
 pub fn write_sensor_log(path: &Path, samples: &[Sample]) -> Result<(), CsvError> {
-    let rows: Vec<[f64; 4]> = samples.iter().map(|s| [s.t, s.theta, s.y_a, s.y_g]).collect();
-    write_table(path, &["t", "theta", "y_a", "y_g"], rows.iter().map(|r| &r[..]))
+    let rows: Vec<[f64; 4]> = samples
+        .iter()
+        .map(|s| [s.t, s.theta, s.y_a, s.y_g])
+        .collect();
+    write_table(
+        path,
+        &["t", "theta", "y_a", "y_g"],
+        rows.iter().map(|r| &r[..]),
+    )
 }
 
 #[cfg(test)]
@@ -227,20 +325,49 @@ mod tests {
     }
 
     #[test]
+    fn crlf_blank_lines_and_spaces_are_tolerated() {
+        let log = parse("\n t , theta,y_a,y_g\r\n0, 1 ,2,3\r\n\r\n1,4,5, 6\r\n").expect("log");
+        assert_eq!(log.t, vec![0.0, 1.0]);
+        assert_eq!(log.theta, vec![1.0, 4.0]);
+        assert_eq!(log.y_g, vec![3.0, 6.0]);
+        let e = parse("t,theta,y_a,y_g\n0,0,0,0,9\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("x.csv:2: expected 4 fields"), "{e}");
+        let e = parse("t,theta,y_a,y_g\n0,0,0,1e\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("'1e' is not a number"), "{e}");
+    }
+
+    #[test]
     fn errors_name_line_and_column() {
-        let e = parse("t,theta,y_a,y_g\n0,0,0,0\n1,0,abc,0\n").unwrap_err().to_string();
+        let e = parse("t,theta,y_a,y_g\n0,0,0,0\n1,0,abc,0\n")
+            .unwrap_err()
+            .to_string();
         assert_eq!(e, "x.csv:3: column 'y_a': 'abc' is not a number");
-        let e = parse("t,theta,y_a,y_g\n0,0,0,0\n1,0,,0\n").unwrap_err().to_string();
+        let e = parse("t,theta,y_a,y_g\n0,0,0,0\n1,0,,0\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("x.csv:3: column 'y_a'"), "{e}");
-        let e = parse("t,theta,y_a,y_g\n0,NaN,0,0\n").unwrap_err().to_string();
+        let e = parse("t,theta,y_a,y_g\n0,NaN,0,0\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not a finite number"), "{e}");
         let e = parse("t,theta,y_a,y_g\n0,0,0\n").unwrap_err().to_string();
         assert!(e.contains("expected 4 fields"), "{e}");
         let e = parse("t,theta,y_a\n").unwrap_err().to_string();
         assert!(e.contains("no column 'y_g'"), "{e}");
-        let e = parse("t,theta,y_a,y_g\n1,0,0,0\n1,0,0,0\n").unwrap_err().to_string();
+        let e = parse("t,theta,y_a,y_g\n1,0,0,0\n1,0,0,0\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("time must increase"), "{e}");
         assert!(parse("").is_err());
-        assert!(parse("t,theta,y_a,y_g\n").unwrap_err().to_string().contains("no data"));
+        assert!(
+            parse("t,theta,y_a,y_g\n")
+                .unwrap_err()
+                .to_string()
+                .contains("no data")
+        );
     }
 }

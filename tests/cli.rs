@@ -1,0 +1,250 @@
+//! The `tworotor` binary: its JSON contract, agreement with the library, and its errors.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+use tworotor::core::estimator::{FilterConfig, FilterKind, run_log};
+use tworotor::core::metrics::performance_index;
+
+fn tworotor(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args(args)
+        .output()
+        .expect("run tworotor")
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("tworotor-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("tmp dir");
+    d.join(name)
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn design_prints_the_contracted_fields() {
+    let v = json(&tworotor(&["design", "--alpha1", "2.6", "--json"]));
+    for k in ["b2", "b1", "b0", "tau", "alphas", "poles"] {
+        assert!(v.get(k).is_some(), "missing {k}");
+    }
+    let a = v["alphas"].as_array().expect("alphas");
+    assert!((a[0].as_f64().expect("num") - 2.6).abs() < 1e-9);
+    // Independent check: b0 = a0 J/(2lb) with a0 = a1^2/(alpha1 a2), a1 = a2^2/(alpha2 a3),
+    // a2 = a3^2/alpha3 (monic), a3 = a/J.
+    let a3: f64 = 0.3129 / 0.0219;
+    let al2 = 2.6 * (1.0 + 0.5f64.sqrt()) / 2.0;
+    let a2 = a3 * a3 / 2.6;
+    let a1 = a2 * a2 / (al2 * a3);
+    let a0 = a1 * a1 / (2.6 * a2);
+    let k = 2.0 * 0.25 * 10.0 / 0.0219;
+    assert!((v["b0"].as_f64().expect("b0") - a0 / k).abs() < 1e-9);
+    assert!((v["b2"].as_f64().expect("b2") - a2 / k).abs() < 1e-9);
+    let t = json(&tworotor(&[
+        "design", "--alpha1", "2.6", "--tau", "1.5", "--json",
+    ]));
+    assert!((t["tau"].as_f64().expect("tau") - 1.5).abs() < 1e-9);
+}
+
+#[test]
+fn estimate_agrees_with_the_library_on_a_generated_dataset() {
+    let data = tmp("hs.csv");
+    let d = data.to_str().expect("utf8");
+    let out = tworotor(&[
+        "dataset",
+        "--scenario",
+        "handshake",
+        "--seed",
+        "5",
+        "--duration",
+        "12",
+        "--out",
+        d,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let log = tworotor::io::csv::read_sensor_log(&data).expect("log");
+    assert_eq!(log.len(), (12.0f64 / 0.0243).round() as usize);
+    for (name, kind) in [
+        ("cf", FilterKind::Cf),
+        ("kf", FilterKind::Kf),
+        ("ikf", FilterKind::Ikf),
+        ("bkf", FilterKind::Bkf),
+    ] {
+        let v = json(&tworotor(&[
+            "estimate", "--input", d, "--filter", name, "--json",
+        ]));
+        let ts = log.mean_period().expect("ts");
+        let mut f = FilterConfig::default_for(kind).build(ts).expect("filter");
+        let est: Vec<f64> = run_log(&mut f, &log.y_a, &log.y_g)
+            .iter()
+            .map(|e| e.theta)
+            .collect();
+        let p = performance_index(&est, &log.theta);
+        assert_eq!(v["n"].as_u64(), Some(log.len() as u64));
+        assert!((v["P"].as_f64().expect("P") - p).abs() < 1e-9 * p, "{name}");
+        let rms = v["rms"].as_f64().expect("rms");
+        assert!((rms - (p / log.len() as f64).sqrt()).abs() < 1e-12);
+    }
+    // A different a_c gives a different P; the same seed gives the same file.
+    let p1 = json(&tworotor(&[
+        "estimate", "--input", d, "--a-c", "1.0", "--json",
+    ]))["P"]
+        .clone();
+    let p2 = json(&tworotor(&["estimate", "--input", d, "--json"]))["P"].clone();
+    assert_ne!(p1, p2);
+    let again = tmp("hs2.csv");
+    tworotor(&[
+        "dataset",
+        "--seed",
+        "5",
+        "--duration",
+        "12",
+        "--out",
+        again.to_str().expect("utf8"),
+    ]);
+    assert_eq!(
+        std::fs::read(&data).expect("a"),
+        std::fs::read(&again).expect("b")
+    );
+}
+
+#[test]
+fn estimate_output_has_one_row_per_sample() {
+    let data = tmp("in.csv");
+    std::fs::write(
+        &data,
+        "t,theta,y_a,y_g\n0,0,0,0\n0.01,1,1,100\n0.02,2,2,100\n",
+    )
+    .expect("write");
+    let est = tmp("est.csv");
+    let v = json(&tworotor(&[
+        "estimate",
+        "--input",
+        data.to_str().expect("utf8"),
+        "--filter",
+        "cf",
+        "--output",
+        est.to_str().expect("utf8"),
+        "--json",
+    ]));
+    assert_eq!(v["n"], 3);
+    assert!((v["ts"].as_f64().expect("ts") - 0.01).abs() < 1e-15);
+    let text = std::fs::read_to_string(&est).expect("est");
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "t,theta,y_a,y_g,theta_hat,bias_hat");
+    assert_eq!(lines.len(), 4);
+    // Second sample by hand: phi = exp(-5.3*0.01); theta = phi (0 + 0.01*100) + (1 - phi) * 1 = 1.
+    let th: f64 = lines[2]
+        .split(',')
+        .nth(4)
+        .expect("col")
+        .parse()
+        .expect("num");
+    assert!((th - 1.0).abs() < 1e-12, "{th}");
+}
+
+#[test]
+fn bad_csv_names_the_line_and_never_reads_zero() {
+    let data = tmp("bad.csv");
+    std::fs::write(&data, "t,theta,y_a,y_g\n0,0,0,0\n0.0243,0,inf,0\n").expect("write");
+    let out = tworotor(&[
+        "estimate",
+        "--input",
+        data.to_str().expect("utf8"),
+        "--json",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let e = stderr(&out);
+    assert!(
+        e.contains("bad.csv:3: column 'y_a': 'inf' is not a finite number"),
+        "{e}"
+    );
+    assert_eq!(e.lines().count(), 1, "{e}");
+    std::fs::write(&data, "t,theta,y_a,y_g\n0,0,0,0\n0.0243,0,,0\n").expect("write");
+    let e = stderr(&tworotor(&[
+        "estimate",
+        "--input",
+        data.to_str().expect("utf8"),
+    ]));
+    assert!(e.contains(":3: column 'y_a': '' is not a number"), "{e}");
+    let e = stderr(&tworotor(&["estimate", "--input", "/nonexistent/x.csv"]));
+    assert!(e.contains("/nonexistent/x.csv"), "{e}");
+}
+
+#[test]
+fn bad_arguments_are_one_line_errors() {
+    for (args, needle) in [
+        (
+            vec!["estimate", "--input", "x.csv", "--filter", "xf"],
+            "unknown filter 'xf'",
+        ),
+        (vec!["simulate", "--gains", "1,2"], "expected three numbers"),
+        (
+            vec!["simulate", "--gains", "1,NaN,2"],
+            "kp must be a finite number",
+        ),
+        (
+            vec!["simulate", "--scenario", "step:abc"],
+            "not a number of degrees",
+        ),
+        (vec!["simulate", "--a-c", "-1"], "a_c = -1 is out of range"),
+        (vec!["simulate", "--ts", "0"], "Ts = 0 is out of range"),
+        (
+            vec!["design", "--alpha1", "0.9"],
+            "alpha1 = 0.9 is out of range",
+        ),
+        (
+            vec!["simulate", "--structure", "pd"],
+            "unknown structure 'pd'",
+        ),
+    ] {
+        let out = tworotor(&args);
+        assert!(!out.status.success(), "{args:?}");
+        let e = stderr(&out);
+        assert!(e.contains(needle), "{args:?}: {e}");
+        assert_eq!(e.trim().lines().count(), 1, "{args:?}: {e}");
+    }
+}
+
+#[test]
+fn simulate_writes_the_run_and_reports_step_metrics() {
+    let run = tmp("run.csv");
+    let v = json(&tworotor(&[
+        "simulate",
+        "--scenario",
+        "paper-steps",
+        "--out",
+        run.to_str().expect("utf8"),
+        "--json",
+    ]));
+    let text = std::fs::read_to_string(&run).expect("run");
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t,theta_ref,theta,theta_hat,y_a,y_g,u,u_R,u_L")
+    );
+    let n = (50.0f64 / 0.0243).round() as usize;
+    assert_eq!(lines.count(), n);
+    let steps = v["steps"].as_array().expect("steps");
+    assert_eq!(steps.len(), 4);
+    let to: Vec<f64> = steps
+        .iter()
+        .map(|s| s["to"].as_f64().expect("to"))
+        .collect();
+    assert_eq!(to, vec![-15.0, 0.0, 15.0, 0.0]);
+    // The paper's hardware gains in Fig. 4 overshoot: about 41 % predicted by the linear loop.
+    let os = steps[0]["overshoot_pct"].as_f64().expect("os");
+    assert!(os > 30.0 && os < 55.0, "{os}");
+    // I-PD with the same gains overshoots less.
+    let w = json(&tworotor(&["simulate", "--structure", "i-pd", "--json"]));
+    assert!(w["steps"][0]["overshoot_pct"].as_f64().expect("os") < os - 5.0);
+}
