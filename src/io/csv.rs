@@ -90,32 +90,105 @@ pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> 
         })
     };
     let idx = [col("t")?, col("theta")?, col("y_a")?, col("y_g")?];
-    let want = ["t", "theta", "y_a", "y_g"];
     // Which of the four values each column feeds, if any.
     let ncols = names.len();
     let mut slot = vec![usize::MAX; ncols];
     for (k, &c) in idx.iter().enumerate() {
         slot[c] = k;
     }
-    let mut log = SensorLog::default();
-    let guess = text.len() / 40;
-    for v in [&mut log.t, &mut log.theta, &mut log.y_a, &mut log.y_g] {
-        v.reserve(guess);
-    }
-    let mut last_t = f64::NEG_INFINITY;
-    // One pass over the bytes: numbers are parsed in place (no per-line splitting), which is what
-    // makes `estimate` fast on large logs.
     let bytes = text.as_bytes();
     let body_start = text
         .split_inclusive('\n')
         .take(header.0)
         .map(str::len)
         .sum::<usize>();
-    let mut pos = body_start;
-    let mut line = header.0;
+    // Large logs are cut at line boundaries into one chunk per core and parsed in parallel.
+    let threads = if bytes.len() - body_start > 4 << 20 {
+        std::thread::available_parallelism().map_or(1, |n| n.get().min(8))
+    } else {
+        1
+    };
+    let mut cuts = vec![body_start];
+    for k in 1..threads {
+        let want = body_start + (bytes.len() - body_start) * k / threads;
+        let prev = *cuts.last().unwrap_or(&body_start);
+        let at = memchr::memchr(b'\n', &bytes[want.max(prev)..])
+            .map_or(bytes.len(), |n| want.max(prev) + n + 1);
+        cuts.push(at);
+    }
+    cuts.push(bytes.len());
+    let chunks: Vec<&[u8]> = cuts.windows(2).map(|w| &bytes[w[0]..w[1]]).collect();
+    let results: Vec<Result<SensorLog, (usize, String)>> = if chunks.len() == 1 {
+        vec![parse_rows(chunks[0], &slot)]
+    } else {
+        std::thread::scope(|sc| {
+            let hs: Vec<_> = chunks
+                .iter()
+                .map(|c| sc.spawn(|| parse_rows(c, &slot)))
+                .collect();
+            hs.into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err((0, "the CSV parser thread panicked".into())))
+                })
+                .collect()
+        })
+    };
+    let mut log = SensorLog::default();
+    let mut line_base = header.0;
+    for (k, r) in results.into_iter().enumerate() {
+        match r {
+            Ok(mut part) => {
+                if let (Some(&prev), Some(&first)) = (log.t.last(), part.t.first())
+                    && first <= prev
+                {
+                    let line = line_base + 1 + first_data_line(chunks[k]);
+                    return Err(bad(
+                        line,
+                        format!("column 't': {first} does not follow {prev} (time must increase)"),
+                    ));
+                }
+                log.t.append(&mut part.t);
+                log.theta.append(&mut part.theta);
+                log.y_a.append(&mut part.y_a);
+                log.y_g.append(&mut part.y_g);
+            }
+            Err((line, msg)) => return Err(bad(line_base + line, msg)),
+        }
+        line_base += memchr::memchr_iter(b'\n', chunks[k]).count();
+    }
+    if log.is_empty() {
+        return Err(bad(header.0, "no data rows after the header".into()));
+    }
+    Ok(log)
+}
+
+/// Index (0-based) of the first non-blank line of a chunk.
+fn first_data_line(chunk: &[u8]) -> usize {
+    chunk
+        .split(|&c| c == b'\n')
+        .position(|l| l.iter().any(|&c| !matches!(c, b' ' | b'\t' | b'\r')))
+        .unwrap_or(0)
+}
+
+/// Parses data rows; `slot[col]` says which of t, theta, y_a, y_g a column feeds. Errors carry
+/// the 1-based line number within `bytes`.
+fn parse_rows(bytes: &[u8], slot: &[usize]) -> Result<SensorLog, (usize, String)> {
+    let want = ["t", "theta", "y_a", "y_g"];
+    let ncols = slot.len();
+    let mut log = SensorLog::default();
+    let guess = bytes.len() / 40;
+    for v in [&mut log.t, &mut log.theta, &mut log.y_a, &mut log.y_g] {
+        v.reserve(guess);
+    }
+    let mut last_t = f64::NEG_INFINITY;
     let is_blank = |c: u8| c == b' ' || c == b'\t';
+    let mut pos = 0usize;
+    let mut line = 0usize;
+    // One pass over the bytes: numbers are parsed in place (no per-line splitting).
     while pos < bytes.len() {
         line += 1;
+        let bad = |msg: String| (line, msg);
         let eol = memchr::memchr(b'\n', &bytes[pos..]).map_or(bytes.len(), |n| pos + n);
         let mut row = &bytes[pos..eol];
         pos = eol + 1;
@@ -130,10 +203,9 @@ pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> 
         let mut i = 0usize;
         loop {
             if col >= ncols {
-                return Err(bad(
-                    line,
-                    format!("expected {ncols} fields as in the header, found more"),
-                ));
+                return Err(bad(format!(
+                    "expected {ncols} fields as in the header, found more"
+                )));
             }
             while i < row.len() && is_blank(row[i]) {
                 i += 1;
@@ -143,6 +215,7 @@ pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> 
                 memchr::memchr(b',', &row[i..]).map_or(row.len(), |n| i + n)
             } else {
                 // Parse in place; the number must run up to blanks and the next comma.
+                // fast-float2 parses the grammar of `str::parse` at several times its speed.
                 let parsed = fast_float2::parse_partial::<f64, _>(&row[i..]);
                 let mut end = i + parsed.as_ref().map_or(0, |p| p.1);
                 let num_end = end;
@@ -156,23 +229,26 @@ pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> 
                     memchr::memchr(b',', &row[i..]).map_or(row.len(), |n| i + n)
                 };
                 let shown = || {
-                    let raw = &row[i..field_end];
-                    String::from_utf8_lossy(raw).trim().to_string()
+                    String::from_utf8_lossy(&row[i..field_end])
+                        .trim()
+                        .to_string()
                 };
                 let x = match parsed {
                     Ok((x, _)) if clean && num_end > i => x,
                     _ => {
-                        return Err(bad(
-                            line,
-                            format!("column '{}': '{}' is not a number", want[k], shown()),
-                        ));
+                        return Err(bad(format!(
+                            "column '{}': '{}' is not a number",
+                            want[k],
+                            shown()
+                        )));
                     }
                 };
                 if !x.is_finite() {
-                    return Err(bad(
-                        line,
-                        format!("column '{}': '{}' is not a finite number", want[k], shown()),
-                    ));
+                    return Err(bad(format!(
+                        "column '{}': '{}' is not a finite number",
+                        want[k],
+                        shown()
+                    )));
                 }
                 v[k] = x;
                 field_end
@@ -184,28 +260,21 @@ pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> 
             i = field_end + 1;
         }
         if col != ncols {
-            return Err(bad(
-                line,
-                format!("expected {ncols} fields as in the header, found {col}"),
-            ));
+            return Err(bad(format!(
+                "expected {ncols} fields as in the header, found {col}"
+            )));
         }
         if v[0] <= last_t {
-            return Err(bad(
-                line,
-                format!(
-                    "column 't': {} does not follow {} (time must increase)",
-                    v[0], last_t
-                ),
-            ));
+            return Err(bad(format!(
+                "column 't': {} does not follow {} (time must increase)",
+                v[0], last_t
+            )));
         }
         last_t = v[0];
         log.t.push(v[0]);
         log.theta.push(v[1]);
         log.y_a.push(v[2]);
         log.y_g.push(v[3]);
-    }
-    if log.is_empty() {
-        return Err(bad(header.0, "no data rows after the header".into()));
     }
     Ok(log)
 }
@@ -322,6 +391,37 @@ mod tests {
         assert_eq!(log.y_a, vec![3.0, 6.0]);
         assert_eq!(log.y_g, vec![1.0, 4.0]);
         assert_eq!(log.mean_period(), Some(0.5));
+    }
+
+    #[test]
+    fn large_logs_parse_in_chunks_with_true_line_numbers() {
+        let mut text = String::from("t,theta,y_a,y_g\n");
+        let n = 200_000;
+        for k in 0..n {
+            text.push_str(&format!(
+                "{},{},{},{}\n",
+                k,
+                k as f64 * 0.5,
+                -(k as f64),
+                1e-3 * k as f64
+            ));
+        }
+        let log = parse(&text).expect("log");
+        assert_eq!(log.len(), n);
+        assert!(log.t.iter().enumerate().all(|(k, &t)| t == k as f64));
+        assert_eq!(log.theta[n - 1], (n - 1) as f64 * 0.5);
+        // A bad value near the end is reported at its own line (header is line 1).
+        let bad_at = n - 10;
+        let broken = text.replacen(&format!("\n{bad_at},"), &format!("\n{bad_at},x"), 1);
+        let e = parse(&broken).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("x.csv:{}: column 'theta'", bad_at + 2)),
+            "{e}"
+        );
+        // Time going backwards across any chunk boundary is caught.
+        let back = text.replacen(&format!("\n{},", n / 2), "\n3,", 1);
+        let e = parse(&back).unwrap_err().to_string();
+        assert!(e.contains("time must increase"), "{e}");
     }
 
     #[test]
