@@ -26,6 +26,8 @@ pub enum CliError {
     #[error("{0}")]
     Csv(#[from] CsvError),
     #[error("{0}")]
+    Report(#[from] crate::report::ReportError),
+    #[error("{0}")]
     Usage(String),
 }
 
@@ -54,6 +56,21 @@ enum Cmd {
     /// Simulate the closed loop (plant, sensors, estimator, controller at Ts).
     #[command(allow_negative_numbers = true)]
     Simulate(SimulateArgs),
+    /// Regenerate the paper's figures and tables with report.md into a directory.
+    Reproduce(ReproduceArgs),
+}
+
+#[derive(Debug, Args)]
+struct ReproduceArgs {
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed of the hand motion and all noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Debug, Args)]
@@ -446,10 +463,17 @@ fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
 pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
-        Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
+        Err(e) if !e.use_stderr() => {
+            // --help and --version
             let _ = e.print();
-            return code;
+            return 0;
+        }
+        Err(e) => {
+            // One line: clap's first line ("error: ...") without the usage block.
+            let text = e.to_string();
+            let first = text.lines().next().unwrap_or("bad arguments");
+            eprintln!("tworotor: {first} (see --help)");
+            return 2;
         }
     };
     let r = match &cli.cmd {
@@ -457,6 +481,22 @@ pub fn main() -> i32 {
         Cmd::Estimate(a) => run_estimate(a),
         Cmd::Dataset(a) => run_dataset(a),
         Cmd::Simulate(a) => run_simulate(a),
+        Cmd::Reproduce(a) => crate::report::run(&crate::report::Options {
+            out: a.out.clone(),
+            seed: a.seed,
+            quiet: a.quiet,
+        })
+        .map(|s| {
+            if !a.quiet {
+                eprintln!(
+                    "wrote {} (complementary optimum a_c = {:.3}, P = {:.0})",
+                    a.out.join("report.md").display(),
+                    s.cf_best.0,
+                    s.cf_best.1
+                );
+            }
+        })
+        .map_err(CliError::from),
     };
     match r {
         Ok(()) => 0,
