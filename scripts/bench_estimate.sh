@@ -2,7 +2,7 @@
 # Whole-process time to filter a 10^6-row sensor log: `tworotor estimate` (release) against the
 # same single-axis job in Python with imufusion (x-io Fusion's C core), in the same run.
 # Prints the median of RUNS runs of each, and the ratio. Needs .venv with imufusion, numpy and
-# pandas (scripts/setup_python.sh makes it).
+# pandas: python3 -m venv .venv && .venv/bin/pip install imufusion numpy pandas
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS=${RUNS:-5}

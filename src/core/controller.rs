@@ -7,8 +7,9 @@
 //! - **I-PD ("i-pd")**: u = ki integral(e) - kp theta_hat - kd rate: only the integral sees the
 //!   reference, so the linear closed loop is the all-pole polynomial that CRA designs.
 //!
-//! The integral is held as its contribution to u (i_k = i_{k-1} + ki Ts e_k, backward Euler), so
-//! a gain change never bumps u. Output limits come from the per-motor PWM range: u_R = u_nom + u
+//! The integral is held as its contribution to u (i_k = i_{k-1} + ki Ts e_k, backward Euler).
+//! A change of gains or structure is bumpless: the integral absorbs the change of the P and D
+//! terms at the last inputs (within the output range). Output limits come from the per-motor PWM range: u_R = u_nom + u
 //! and u_L = u_nom - u must both lie in [u_min, u_max]. Anti-windup is conditional integration:
 //! while u is saturated the integral does not grow in the saturating direction, and it is itself
 //! kept within the output range.
@@ -202,6 +203,8 @@ pub struct Controller {
     ts: f64,
     i_term: f64,
     last_ref: f64,
+    last_y: f64,
+    last_rate: f64,
 }
 
 impl Controller {
@@ -215,6 +218,8 @@ impl Controller {
             ts,
             i_term: 0.0,
             last_ref: 0.0,
+            last_y: 0.0,
+            last_rate: 0.0,
         })
     }
 
@@ -225,6 +230,8 @@ impl Controller {
             ts: TS_PAPER,
             i_term: 0.0,
             last_ref: 0.0,
+            last_y: 0.0,
+            last_rate: 0.0,
         }
     }
 
@@ -233,13 +240,25 @@ impl Controller {
         &self.cfg
     }
 
-    /// Changes gains and structure without a bump (the integral keeps its contribution to u).
+    /// The P and D terms of `cfg` at the last inputs.
+    fn pd(&self, cfg: &ControllerConfig) -> f64 {
+        let g = &cfg.gains;
+        let p = match cfg.structure {
+            Structure::PiD => g.kp * (self.last_ref - self.last_y),
+            Structure::IPd => -g.kp * self.last_y,
+        };
+        p - g.kd * self.last_rate
+    }
+
+    /// Changes gains, structure or limits without a bump: the integral takes over the change of
+    /// the P and D terms at the last inputs, so the next command continues from the last one.
     pub fn set_config(&mut self, cfg: ControllerConfig) -> Result<(), ConfigError> {
         cfg.gains.validate()?;
         cfg.limits.validate()?;
+        let shift = self.pd(&self.cfg) - self.pd(&cfg);
         self.cfg = cfg;
         let (lo, hi) = cfg.limits.u_range();
-        self.i_term = self.i_term.clamp(lo, hi);
+        self.i_term = (self.i_term + shift).clamp(lo, hi);
         Ok(())
     }
 
@@ -262,7 +281,7 @@ impl Controller {
     }
 
     /// One control period: reference `theta_ref` (deg), estimate `theta_hat` (deg) and rate
-    /// (deg/s). Never fails; non-finite inputs are replaced and flagged.
+    /// (deg/s). Never fails; a non-finite input is replaced by its last finite value and flagged.
     #[inline]
     pub fn step(&mut self, theta_ref: f64, theta_hat: f64, rate: f64) -> ControlOutput {
         let mut rejected = false;
@@ -274,10 +293,12 @@ impl Controller {
             self.last_ref
         };
         let (y, rate) = if theta_hat.is_finite() && rate.is_finite() {
+            self.last_y = theta_hat;
+            self.last_rate = rate;
             (theta_hat, rate)
         } else {
             rejected = true;
-            (r, 0.0)
+            (self.last_y, self.last_rate)
         };
         let g = &self.cfg.gains;
         let e = r - y;
@@ -350,16 +371,30 @@ mod tests {
     }
 
     #[test]
-    fn gain_change_is_bumpless() {
+    fn gain_and_structure_changes_are_bumpless() {
         let mut c = Controller::paper();
+        let mut last = 0.0;
         for _ in 0..50 {
-            c.step(5.0, 0.0, 0.0);
+            last = c.step(5.0, 1.0, 2.0).u;
         }
-        let i = c.integral();
+        // Change every gain, then the structure: with the same inputs the next command moves
+        // only by the new integral increment ki Ts e, not by the P or D difference.
         let mut cfg = *c.config();
-        cfg.gains.ki = 3.0;
+        cfg.gains = Gains {
+            kp: 1.5,
+            ki: 0.8,
+            kd: 0.3,
+        };
         c.set_config(cfg).expect("config");
-        assert_eq!(c.integral(), i);
+        let u = c.step(5.0, 1.0, 2.0).u;
+        assert!(
+            (u - last - 0.8 * 0.0243 * 4.0).abs() < 1e-12,
+            "{last} -> {u}"
+        );
+        cfg.structure = Structure::IPd;
+        c.set_config(cfg).expect("config");
+        let u2 = c.step(5.0, 1.0, 2.0).u;
+        assert!((u2 - u - 0.8 * 0.0243 * 4.0).abs() < 1e-12, "{u} -> {u2}");
     }
 
     #[test]
@@ -382,8 +417,10 @@ mod tests {
         };
         assert!(lim.validate().unwrap_err().to_string().contains("u_nom"));
         let mut c = Controller::paper();
-        c.step(3.0, 0.0, 0.0);
+        let first = c.step(3.0, 1.0, 0.5);
         let out = c.step(f64::NAN, f64::NAN, 0.0);
         assert!(out.rejected && out.u.is_finite());
+        // The last good inputs are held: only the integral advances.
+        assert!((out.u - first.u - 0.3 * 0.0243 * 2.0).abs() < 1e-12);
     }
 }

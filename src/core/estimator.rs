@@ -21,8 +21,10 @@
 //!
 //! The Kalman filters propagate their covariance (starting from diag(R_a, R_g) or
 //! diag(R_a, bias_p0)), so their gains converge to the discrete Riccati solution.
-//! `update` never fails: a non-finite y_a skips the correction, a non-finite y_g is replaced by
-//! the last finite one, and both are reported in [`Estimate::rejected`].
+//! `update` never fails: a non-finite y_a skips the accelerometer correction; a non-finite y_g is
+//! replaced by the last finite one in the filters that integrate the gyro (and skips the rate
+//! correction in the Kalman filter, which predicts the rate itself). Both are reported in
+//! [`Estimate::rejected`].
 
 use super::{ConfigError, check, non_negative, sample_period};
 

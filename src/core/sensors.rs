@@ -33,7 +33,8 @@ pub struct SensorParams {
     pub lever_arm: f64,
     /// Constant gyro bias (deg/s).
     pub gyro_bias: f64,
-    /// Gyro bias random-walk intensity ((deg/s)^2/s); 0 for a constant bias.
+    /// Gyro bias random-walk intensity ((deg/s)^2/s); 0 for a constant bias. The walk is random,
+    /// so it is frozen (the bias stays constant) when `noise` is off.
     pub gyro_bias_rw: f64,
     /// Encoder counts per revolution; 0 for an unquantized encoder.
     pub encoder_counts: u32,

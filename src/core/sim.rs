@@ -107,7 +107,7 @@ impl Default for SimConfig {
 
 /// Runs the configured simulation and returns one sample per period.
 pub fn simulate(cfg: &SimConfig) -> Result<Vec<Sample>, ConfigError> {
-    let ts = cfg.law.ts;
+    let ts = super::sample_period(cfg.law.ts)?;
     let dur = cfg
         .duration
         .unwrap_or_else(|| cfg.scenario.default_duration());

@@ -58,6 +58,8 @@ impl SensorLog {
 
 /// Parses a sensor log from text. `path` is only used in messages.
 pub fn parse_sensor_log(text: &str, path: &Path) -> Result<SensorLog, CsvError> {
+    // A UTF-8 byte-order mark (spreadsheet exports) is not part of the first column's name.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let bad = |line: usize, msg: String| CsvError::Bad {
         path: path.to_path_buf(),
         line,
@@ -422,6 +424,12 @@ mod tests {
         let back = text.replacen(&format!("\n{},", n / 2), "\n3,", 1);
         let e = parse(&back).unwrap_err().to_string();
         assert!(e.contains("time must increase"), "{e}");
+    }
+
+    #[test]
+    fn byte_order_mark_is_ignored() {
+        let log = parse("\u{feff}t,theta,y_a,y_g\n0,1,2,3\n").expect("log");
+        assert_eq!(log.theta, vec![1.0]);
     }
 
     #[test]
