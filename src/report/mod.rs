@@ -98,7 +98,7 @@ pub fn argmin(v: &[(f64, f64)]) -> usize {
     best
 }
 
-/// The a_c grid of Fig. 6: 156 values from 0.5 to 20 in steps of 0.125 + 0.5... (uniform).
+/// The a_c grid of Fig. 6: 157 values from 0.5 to 20 in steps of 0.125.
 pub fn ac_grid() -> Vec<f64> {
     (0..157).map(|k| 0.5 + 0.125 * k as f64).collect()
 }
@@ -319,14 +319,6 @@ fn sweep(
         .collect();
     pb.finish_and_clear();
     r
-}
-
-fn f(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.4}")
-    } else {
-        "-".into()
-    }
 }
 
 /// Everything the report states, for tests and the summary line.
@@ -681,7 +673,7 @@ pub fn run(opts: &Options) -> Result<Summary, ReportError> {
         table3,
         fig12: f12,
     };
-    let md = report_md(&summary, &cf, &kf, p53, p5e4, &runs, biased.len())?;
+    let md = report_md(&summary, &kf, p53, p5e4, &runs, biased.len())?;
     let path = out.join("report.md");
     std::fs::write(&path, md).map_err(io_err(&path))?;
     Ok(summary)
@@ -693,7 +685,6 @@ fn agree(ok: bool) -> &'static str {
 
 fn report_md(
     s: &Summary,
-    cf: &[(f64, f64)],
     kf: &[(f64, f64)],
     p53: f64,
     p5e4: f64,
@@ -734,10 +725,8 @@ fn report_md(
         "| # | claim (section) | paper | ours | verdict | why |\n|---|---|---|---|---|---|"
     );
     let mut row = |c: &str, p: String, o: String, v: &str, why: &str| {
-        let why = why.to_string();
         let k = m.matches("\n| ").count();
         let _ = writeln!(m, "| {k} | {c} | {p} | {o} | {v} | {why} |");
-        let _ = &why;
     };
     row(
         "a_0 = 2lb b_0/J with b_0 = 1 (4)",
@@ -895,14 +884,8 @@ fn report_md(
             os("cra_ipd")
         ),
         "disagree",
-        "the linear Fig. 4 loop with the hardware gains already overshoots (predicted {:.1} % continuous): the zero at -b0/b1 of the structure and the gains' slow, lightly damped pole pair (alpha_1 = 0.56) cause it; our nonlinear effects (friction above all) reduce it rather than cause it",
-    );
-    let _ = hw.fig4.map(|m| m.overshoot_pct);
-    let _ = cf;
-    m = m.replace(
-        "(predicted {:.1} % continuous)",
         &format!(
-            "(predicted {:.1} % continuous)",
+            "the linear Fig. 4 loop with the hardware gains already overshoots (predicted {:.1} % continuous): the zero at -b0/b1 of the structure and the gains' slow, lightly damped pole pair (alpha_1 = 0.56) cause it; our nonlinear effects (friction above all) reduce it rather than cause it",
             hw.fig4.map_or(f64::NAN, |m| m.overshoot_pct)
         ),
     );
@@ -952,6 +935,5 @@ fn report_md(
     ] {
         let _ = writeln!(m, "### {c}\n\n![{c}]({f})\n");
     }
-    let _ = f(0.0);
     Ok(m)
 }
