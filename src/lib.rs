@@ -3,7 +3,10 @@
 //! `core` is the pure model (no I/O, no clock, no `unsafe`); `io` reads and writes files;
 //! `cli` is the `tworotor` command line. See ARCHITECTURE.md for the code map.
 
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod core;
+#[cfg(feature = "cli")]
 pub mod io;
+#[cfg(feature = "cli")]
 pub mod report;

@@ -38,7 +38,7 @@ pub struct LawOutput {
 }
 
 /// Estimator plus controller.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ControlLaw {
     cfg: LawConfig,
     filter: Filter,

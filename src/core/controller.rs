@@ -197,7 +197,7 @@ pub struct ControlOutput {
 }
 
 /// The controller and its state.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Controller {
     cfg: ControllerConfig,
     ts: f64,

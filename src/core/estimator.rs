@@ -243,7 +243,7 @@ pub trait Estimator {
 
 /// First-order fusion theta_k = (1 - g)(theta_{k-1} + Ts y_g) + g y_a: the complementary filter
 /// (g = 1 - exp(-a_c Ts)) and the indirect Kalman filter (g = K).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Fusion {
     cfg: FilterConfig,
     ts: f64,
@@ -310,7 +310,7 @@ impl Estimator for Fusion {
 }
 
 /// The paper's two-state Kalman filter, state [theta, theta'].
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Kalman {
     cfg: FilterConfig,
     ts: f64,
@@ -435,7 +435,7 @@ impl Estimator for Kalman {
 }
 
 /// Our bias-estimating Kalman filter, state [theta, gyro bias].
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BiasKalman {
     cfg: FilterConfig,
     ts: f64,
@@ -527,7 +527,7 @@ impl Estimator for BiasKalman {
 }
 
 /// Any of the estimators, dispatched without a vtable.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Filter {
     /// Complementary or indirect Kalman filter.
     Fusion(Fusion),

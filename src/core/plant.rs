@@ -173,7 +173,7 @@ pub struct PlantState {
 }
 
 /// The rig model, stepped at a fixed period with the PWM inputs held (zero-order hold).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Plant {
     p: RigParams,
     ts: f64,

@@ -5,7 +5,7 @@
 //! every platform.
 
 /// xoshiro256++ seeded through splitmix64; Gaussian draws by Marsaglia's polar method.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Rng {
     s: [u64; 4],
     spare: Option<f64>,

@@ -86,7 +86,7 @@ impl SensorParams {
 }
 
 /// One sample of the sensors.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Readings {
     /// Accelerometer inclination (deg).
     pub y_a: f64,
@@ -99,7 +99,7 @@ pub struct Readings {
 }
 
 /// The sensor set with its noise generator and bias state.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Sensors {
     p: SensorParams,
     rng: Rng,

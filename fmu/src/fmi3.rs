@@ -1,0 +1,1279 @@
+//! The FMI 3.0 C boundary: every function of `fmi3Functions.h`, and nothing else. Co-simulation
+//! without event mode is implemented; Model Exchange, Scheduled Execution, clocks, configuration
+//! mode and the other optional parts answer fmi3Error with a log message that says so.
+//!
+//! As in `fmi2`: every function checks its pointers, runs inside `catch_unwind`, delegates to
+//! [`Instance`], and is checked against its header type at compile time.
+#![allow(
+    non_camel_case_types,
+    non_snake_case,
+    non_upper_case_globals,
+    clippy::missing_safety_doc
+)]
+
+use crate::instance::{Instance, LogFn, Refused, Severity, Snapshot};
+use crate::vars::{Fmi, Kind, Ty, token};
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+pub type fmi3Instance = *mut c_void;
+pub type fmi3InstanceEnvironment = *mut c_void;
+pub type fmi3FMUState = *mut c_void;
+pub type fmi3ValueReference = u32;
+pub type fmi3Float32 = f32;
+pub type fmi3Float64 = f64;
+pub type fmi3Int8 = i8;
+pub type fmi3UInt8 = u8;
+pub type fmi3Int16 = i16;
+pub type fmi3UInt16 = u16;
+pub type fmi3Int32 = i32;
+pub type fmi3UInt32 = u32;
+pub type fmi3Int64 = i64;
+pub type fmi3UInt64 = u64;
+pub type fmi3Boolean = bool;
+pub type fmi3Char = c_char;
+pub type fmi3String = *const fmi3Char;
+pub type fmi3Byte = u8;
+pub type fmi3Binary = *const fmi3Byte;
+pub type fmi3Clock = bool;
+pub type fmi3Status = c_int;
+pub type fmi3DependencyKind = c_int;
+pub type fmi3IntervalQualifier = c_int;
+
+pub const fmi3OK: fmi3Status = 0;
+pub const fmi3Warning: fmi3Status = 1;
+pub const fmi3Error: fmi3Status = 3;
+pub const fmi3Fatal: fmi3Status = 4;
+
+pub type fmi3LogMessageCallback =
+    Option<unsafe extern "C" fn(fmi3InstanceEnvironment, fmi3Status, fmi3String, fmi3String)>;
+pub type fmi3ClockUpdateCallback = Option<unsafe extern "C" fn(fmi3InstanceEnvironment)>;
+pub type fmi3IntermediateUpdateCallback = Option<
+    unsafe extern "C" fn(
+        fmi3InstanceEnvironment,
+        fmi3Float64,
+        fmi3Boolean,
+        fmi3Boolean,
+        fmi3Boolean,
+        fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Float64,
+    ),
+>;
+pub type fmi3LockPreemptionCallback = Option<unsafe extern "C" fn()>;
+pub type fmi3UnlockPreemptionCallback = Option<unsafe extern "C" fn()>;
+
+const MAX_N: usize = 1 << 20;
+
+fn run(
+    c: fmi3Instance,
+    func: &str,
+    f: impl FnOnce(&mut Instance) -> Result<fmi3Status, Refused>,
+) -> fmi3Status {
+    // SAFETY: a non-null fmi3Instance is the pointer fmi3InstantiateCoSimulation returned and
+    // fmi3FreeInstance has not been called on it (the host hands back what it got).
+    let Some(inst) = (unsafe { (c as *mut Instance).as_mut() }) else {
+        return fmi3Error;
+    };
+    match catch_unwind(AssertUnwindSafe(|| f(&mut *inst))) {
+        Ok(Ok(s)) => s,
+        Ok(Err(msg)) => {
+            inst.log_error(func, &msg);
+            fmi3Error
+        }
+        Err(_) => {
+            inst.log_error(
+                func,
+                "internal error: a panic was caught at the FMI boundary",
+            );
+            fmi3Fatal
+        }
+    }
+}
+
+fn unsupported(c: fmi3Instance, func: &str, what: &str) -> fmi3Status {
+    run(c, func, |_| {
+        Err(format!("{what} is not supported by this FMU"))
+    })
+}
+
+/// # Safety
+/// `p` must point to `n` valid elements when it is not null.
+unsafe fn arr<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T], Refused> {
+    if n == 0 {
+        return Ok(&[]);
+    }
+    if p.is_null() {
+        return Err(format!("{what} is NULL with {n} elements"));
+    }
+    if n > MAX_N {
+        return Err(format!("{what}: {n} elements is more than {MAX_N}"));
+    }
+    // SAFETY: non-null, and the caller promises n elements.
+    Ok(unsafe { std::slice::from_raw_parts(p, n) })
+}
+
+/// # Safety
+/// `p` must point to `n` writable elements when it is not null.
+unsafe fn arr_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Result<&'a mut [T], Refused> {
+    if n == 0 {
+        return Ok(&mut []);
+    }
+    if p.is_null() {
+        return Err(format!("{what} is NULL with {n} elements"));
+    }
+    if n > MAX_N {
+        return Err(format!("{what}: {n} elements is more than {MAX_N}"));
+    }
+    // SAFETY: non-null, and the caller promises n writable elements.
+    Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
+}
+
+/// # Safety
+/// `s` must be null or NUL-terminated.
+unsafe fn string(s: fmi3String) -> Option<String> {
+    // SAFETY: checked for null; the caller promises NUL termination.
+    (!s.is_null()).then(|| unsafe { CStr::from_ptr(s) }.to_string_lossy().into_owned())
+}
+
+fn logger(log: fmi3LogMessageCallback, env: fmi3InstanceEnvironment) -> LogFn {
+    let env = env as usize;
+    Box::new(move |sev, cat, msg| {
+        let Some(f) = log else { return };
+        let status = match sev {
+            Severity::Ok => fmi3OK,
+            Severity::Warning => fmi3Warning,
+            Severity::Error => fmi3Error,
+        };
+        let ccat = CString::new(cat).unwrap_or_default();
+        let cmsg = CString::new(msg.replace('\0', "")).unwrap_or_default();
+        // SAFETY: the host's callback with its own environment and strings valid for the call.
+        unsafe {
+            f(
+                env as fmi3InstanceEnvironment,
+                status,
+                ccat.as_ptr(),
+                cmsg.as_ptr(),
+            )
+        }
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetVersion() -> *const c_char {
+    c"3.0".as_ptr()
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetDebugLogging(
+    c: fmi3Instance,
+    loggingOn: fmi3Boolean,
+    n: usize,
+    categories: *const fmi3String,
+) -> fmi3Status {
+    run(c, "fmi3SetDebugLogging", |i| {
+        // SAFETY: the host passes n category strings.
+        let cats = unsafe { arr(categories, n, "categories") }?;
+        // SAFETY: each is NUL-terminated or null.
+        let names: Vec<String> = cats
+            .iter()
+            .map(|&s| unsafe { string(s) }.unwrap_or_default())
+            .collect();
+        let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+        i.set_debug_logging(loggingOn, &refs).map(|_| fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3InstantiateModelExchange(
+    _n: fmi3String,
+    _t: fmi3String,
+    _r: fmi3String,
+    _v: fmi3Boolean,
+    _l: fmi3Boolean,
+    env: fmi3InstanceEnvironment,
+    log: fmi3LogMessageCallback,
+) -> fmi3Instance {
+    let _ = catch_unwind(|| {
+        logger(log, env)(
+            Severity::Error,
+            "logStatusError",
+            "fmi3InstantiateModelExchange: this FMU supports co-simulation only",
+        )
+    });
+    std::ptr::null_mut()
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
+    instanceName: fmi3String,
+    instantiationToken: fmi3String,
+    _resourcePath: fmi3String,
+    _visible: fmi3Boolean,
+    loggingOn: fmi3Boolean,
+    eventModeUsed: fmi3Boolean,
+    _earlyReturnAllowed: fmi3Boolean,
+    _requiredIntermediateVariables: *const fmi3ValueReference,
+    _nRequiredIntermediateVariables: usize,
+    instanceEnvironment: fmi3InstanceEnvironment,
+    logMessage: fmi3LogMessageCallback,
+    _intermediateUpdate: fmi3IntermediateUpdateCallback,
+) -> fmi3Instance {
+    let r = catch_unwind(|| {
+        let log = logger(logMessage, instanceEnvironment);
+        let fail = |msg: String| {
+            log(
+                Severity::Error,
+                "logStatusError",
+                &format!("fmi3InstantiateCoSimulation: {msg}"),
+            );
+            None
+        };
+        // SAFETY: NUL-terminated or null.
+        let name = unsafe { string(instanceName) }.unwrap_or_default();
+        if name.is_empty() {
+            return fail("instanceName is NULL or empty".into());
+        }
+        if eventModeUsed {
+            return fail(
+                "eventModeUsed = true, but this FMU has no event mode (hasEventMode = false)"
+                    .into(),
+            );
+        }
+        // SAFETY: NUL-terminated or null.
+        let tok = unsafe { string(instantiationToken) }.unwrap_or_default();
+        let Some(kind) = Kind::ALL.into_iter().find(|k| token(*k, Fmi::V3) == tok) else {
+            return fail(format!(
+                "instantiationToken {tok} does not match this binary's models ({} or {})",
+                token(Kind::Controller, Fmi::V3),
+                token(Kind::Plant, Fmi::V3)
+            ));
+        };
+        Some(Box::into_raw(Box::new(Instance::new(&name, kind, log, loggingOn))) as fmi3Instance)
+    });
+    r.ok().flatten().unwrap_or(std::ptr::null_mut())
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
+    _n: fmi3String,
+    _t: fmi3String,
+    _r: fmi3String,
+    _v: fmi3Boolean,
+    _l: fmi3Boolean,
+    env: fmi3InstanceEnvironment,
+    log: fmi3LogMessageCallback,
+    _cu: fmi3ClockUpdateCallback,
+    _lp: fmi3LockPreemptionCallback,
+    _up: fmi3UnlockPreemptionCallback,
+) -> fmi3Instance {
+    let _ = catch_unwind(|| {
+        logger(log, env)(
+            Severity::Error,
+            "logStatusError",
+            "fmi3InstantiateScheduledExecution: this FMU supports co-simulation only",
+        )
+    });
+    std::ptr::null_mut()
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3FreeInstance(c: fmi3Instance) {
+    if c.is_null() {
+        return;
+    }
+    let _ = catch_unwind(|| {
+        // SAFETY: c came from Box::into_raw in fmi3InstantiateCoSimulation; freed once, here.
+        drop(unsafe { Box::from_raw(c as *mut Instance) });
+    });
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3EnterInitializationMode(
+    c: fmi3Instance,
+    _toleranceDefined: fmi3Boolean,
+    _tolerance: fmi3Float64,
+    startTime: fmi3Float64,
+    stopTimeDefined: fmi3Boolean,
+    stopTime: fmi3Float64,
+) -> fmi3Status {
+    run(c, "fmi3EnterInitializationMode", |i| {
+        i.setup_experiment(startTime, stopTimeDefined.then_some(stopTime))?;
+        i.enter_initialization().map(|_| fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3ExitInitializationMode(c: fmi3Instance) -> fmi3Status {
+    run(c, "fmi3ExitInitializationMode", |i| {
+        i.exit_initialization().map(|_| fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3EnterEventMode(c: fmi3Instance) -> fmi3Status {
+    unsupported(c, "fmi3EnterEventMode", "event mode (hasEventMode = false)")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3Terminate(c: fmi3Instance) -> fmi3Status {
+    run(c, "fmi3Terminate", |i| i.terminate().map(|_| fmi3OK))
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3Reset(c: fmi3Instance) -> fmi3Status {
+    run(c, "fmi3Reset", |i| {
+        i.reset();
+        Ok(fmi3OK)
+    })
+}
+
+fn get_into<T>(
+    c: fmi3Instance,
+    func: &str,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    value: *mut T,
+    nv: usize,
+    ty: Ty,
+    conv: impl Fn(f64) -> T,
+) -> fmi3Status {
+    run(c, func, |i| {
+        if nv != n {
+            return Err(format!(
+                "nValues = {nv} differs from nValueReferences = {n} (all variables are scalars)"
+            ));
+        }
+        // SAFETY: the host passes n references and room for nv values.
+        let vrs = unsafe { arr(vr, n, "valueReferences") }?;
+        // SAFETY: as above.
+        let out = unsafe { arr_mut(value, nv, "values") }?;
+        let mut buf = vec![0.0; n];
+        i.get(vrs, ty, &mut buf)?;
+        for (o, b) in out.iter_mut().zip(buf) {
+            *o = conv(b);
+        }
+        Ok(fmi3OK)
+    })
+}
+
+fn set_from<T: Copy>(
+    c: fmi3Instance,
+    func: &str,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    value: *const T,
+    nv: usize,
+    ty: Ty,
+    conv: impl Fn(T) -> f64,
+) -> fmi3Status {
+    run(c, func, |i| {
+        if nv != n {
+            return Err(format!(
+                "nValues = {nv} differs from nValueReferences = {n} (all variables are scalars)"
+            ));
+        }
+        // SAFETY: the host passes n references and nv values.
+        let vrs = unsafe { arr(vr, n, "valueReferences") }?;
+        // SAFETY: as above.
+        let vals = unsafe { arr(value, nv, "values") }?;
+        let v: Vec<f64> = vals.iter().map(|&x| conv(x)).collect();
+        i.set(vrs, ty, &v).map(|_| fmi3OK)
+    })
+}
+
+/// A variable type this model does not have: any value reference is unknown.
+fn no_such_type(
+    c: fmi3Instance,
+    func: &str,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    ty: &str,
+) -> fmi3Status {
+    run(c, func, |_| {
+        if n == 0 {
+            return Ok(fmi3OK);
+        }
+        // SAFETY: the host passes n value references.
+        let vrs = unsafe { arr(vr, n, "valueReferences") }?;
+        Err(format!(
+            "unknown value reference {} (this model has no {ty} variables)",
+            vrs[0]
+        ))
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetFloat64(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    v: *mut fmi3Float64,
+    nv: usize,
+) -> fmi3Status {
+    get_into(c, "fmi3GetFloat64", vr, n, v, nv, Ty::Real, |x| x)
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetInt32(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    v: *mut fmi3Int32,
+    nv: usize,
+) -> fmi3Status {
+    get_into(c, "fmi3GetInt32", vr, n, v, nv, Ty::Integer, |x| x as i32)
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetBoolean(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    v: *mut fmi3Boolean,
+    nv: usize,
+) -> fmi3Status {
+    get_into(c, "fmi3GetBoolean", vr, n, v, nv, Ty::Boolean, |x| x != 0.0)
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetFloat64(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    v: *const fmi3Float64,
+    nv: usize,
+) -> fmi3Status {
+    set_from(c, "fmi3SetFloat64", vr, n, v, nv, Ty::Real, |x| x)
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetInt32(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    v: *const fmi3Int32,
+    nv: usize,
+) -> fmi3Status {
+    set_from(c, "fmi3SetInt32", vr, n, v, nv, Ty::Integer, f64::from)
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetBoolean(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    v: *const fmi3Boolean,
+    nv: usize,
+) -> fmi3Status {
+    set_from(c, "fmi3SetBoolean", vr, n, v, nv, Ty::Boolean, |x| {
+        if x { 1.0 } else { 0.0 }
+    })
+}
+
+macro_rules! absent_get {
+    ($name:ident, $t:ty, $tyname:literal) => {
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $name(
+            c: fmi3Instance,
+            vr: *const fmi3ValueReference,
+            n: usize,
+            _v: *mut $t,
+            _nv: usize,
+        ) -> fmi3Status {
+            no_such_type(c, stringify!($name), vr, n, $tyname)
+        }
+    };
+}
+
+macro_rules! absent_set {
+    ($name:ident, $t:ty, $tyname:literal) => {
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $name(
+            c: fmi3Instance,
+            vr: *const fmi3ValueReference,
+            n: usize,
+            _v: *const $t,
+            _nv: usize,
+        ) -> fmi3Status {
+            no_such_type(c, stringify!($name), vr, n, $tyname)
+        }
+    };
+}
+
+absent_get!(fmi3GetFloat32, fmi3Float32, "Float32");
+absent_get!(fmi3GetInt8, fmi3Int8, "Int8");
+absent_get!(fmi3GetUInt8, fmi3UInt8, "UInt8");
+absent_get!(fmi3GetInt16, fmi3Int16, "Int16");
+absent_get!(fmi3GetUInt16, fmi3UInt16, "UInt16");
+absent_get!(fmi3GetUInt32, fmi3UInt32, "UInt32");
+absent_get!(fmi3GetInt64, fmi3Int64, "Int64");
+absent_get!(fmi3GetUInt64, fmi3UInt64, "UInt64");
+absent_get!(fmi3GetString, fmi3String, "String");
+absent_set!(fmi3SetFloat32, fmi3Float32, "Float32");
+absent_set!(fmi3SetInt8, fmi3Int8, "Int8");
+absent_set!(fmi3SetUInt8, fmi3UInt8, "UInt8");
+absent_set!(fmi3SetInt16, fmi3Int16, "Int16");
+absent_set!(fmi3SetUInt16, fmi3UInt16, "UInt16");
+absent_set!(fmi3SetUInt32, fmi3UInt32, "UInt32");
+absent_set!(fmi3SetInt64, fmi3Int64, "Int64");
+absent_set!(fmi3SetUInt64, fmi3UInt64, "UInt64");
+absent_set!(fmi3SetString, fmi3String, "String");
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetBinary(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    _sizes: *mut usize,
+    _v: *mut fmi3Binary,
+    _nv: usize,
+) -> fmi3Status {
+    no_such_type(c, "fmi3GetBinary", vr, n, "Binary")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetBinary(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    _sizes: *const usize,
+    _v: *const fmi3Binary,
+    _nv: usize,
+) -> fmi3Status {
+    no_such_type(c, "fmi3SetBinary", vr, n, "Binary")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetClock(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    _v: *mut fmi3Clock,
+) -> fmi3Status {
+    no_such_type(c, "fmi3GetClock", vr, n, "Clock")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetClock(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    n: usize,
+    _v: *const fmi3Clock,
+) -> fmi3Status {
+    no_such_type(c, "fmi3SetClock", vr, n, "Clock")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(
+    c: fmi3Instance,
+    _vr: fmi3ValueReference,
+    _n: *mut usize,
+) -> fmi3Status {
+    unsupported(
+        c,
+        "fmi3GetNumberOfVariableDependencies",
+        "dependency information",
+    )
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetVariableDependencies(
+    c: fmi3Instance,
+    _d: fmi3ValueReference,
+    _e: *mut usize,
+    _i: *mut fmi3ValueReference,
+    _ei: *mut usize,
+    _k: *mut fmi3DependencyKind,
+    _n: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetVariableDependencies", "dependency information")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetFMUState(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
+    run(c, "fmi3GetFMUState", |i| {
+        if state.is_null() {
+            return Err("FMUState is NULL".into());
+        }
+        let snap = i.snapshot();
+        // SAFETY: state points to a (possibly null) state pointer from this library.
+        let slot = unsafe { &mut *state };
+        if slot.is_null() {
+            *slot = Box::into_raw(Box::new(snap)) as fmi3FMUState;
+        } else {
+            // SAFETY: a non-null state is a Snapshot allocated by this library.
+            unsafe { *(*slot as *mut Snapshot) = snap };
+        }
+        Ok(fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetFMUState(c: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
+    run(c, "fmi3SetFMUState", |i| {
+        // SAFETY: a non-null state is a Snapshot from this library, not yet freed.
+        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUState is NULL")?;
+        i.restore(s).map(|_| fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3FreeFMUState(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
+    run(c, "fmi3FreeFMUState", |_| {
+        if state.is_null() {
+            return Err("FMUState is NULL".into());
+        }
+        // SAFETY: state points to a state pointer from this library (or null).
+        let slot = unsafe { &mut *state };
+        if !slot.is_null() {
+            // SAFETY: allocated by Box::into_raw in this file.
+            drop(unsafe { Box::from_raw(*slot as *mut Snapshot) });
+            *slot = std::ptr::null_mut();
+        }
+        Ok(fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
+    c: fmi3Instance,
+    state: fmi3FMUState,
+    size: *mut usize,
+) -> fmi3Status {
+    run(c, "fmi3SerializedFMUStateSize", |_| {
+        // SAFETY: a non-null state is a Snapshot from this library.
+        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUState is NULL")?;
+        // SAFETY: valid out-pointer or null.
+        let out = unsafe { size.as_mut() }.ok_or("size is NULL")?;
+        *out = s.to_bytes().len();
+        Ok(fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SerializeFMUState(
+    c: fmi3Instance,
+    state: fmi3FMUState,
+    bytes: *mut fmi3Byte,
+    size: usize,
+) -> fmi3Status {
+    run(c, "fmi3SerializeFMUState", |_| {
+        // SAFETY: a non-null state is a Snapshot from this library.
+        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUState is NULL")?;
+        let b = s.to_bytes();
+        if size < b.len() {
+            return Err(format!(
+                "buffer of {size} bytes is smaller than the state ({} bytes)",
+                b.len()
+            ));
+        }
+        // SAFETY: the host passes a buffer of `size` bytes.
+        let out = unsafe { arr_mut(bytes, b.len(), "serializedState") }?;
+        out.copy_from_slice(&b);
+        Ok(fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3DeserializeFMUState(
+    c: fmi3Instance,
+    bytes: *const fmi3Byte,
+    size: usize,
+    state: *mut fmi3FMUState,
+) -> fmi3Status {
+    run(c, "fmi3DeserializeFMUState", |i| {
+        // SAFETY: the host passes `size` bytes.
+        let b = unsafe { arr(bytes, size, "serializedState") }?;
+        let snap = Snapshot::from_bytes(b)?;
+        if snap.kind() != i.kind() {
+            return Err("the serialized state belongs to another model".into());
+        }
+        if state.is_null() {
+            return Err("FMUState is NULL".into());
+        }
+        // SAFETY: state points to a state pointer slot.
+        let slot = unsafe { &mut *state };
+        if !slot.is_null() {
+            // SAFETY: a non-null slot holds a Snapshot from this library.
+            drop(unsafe { Box::from_raw(*slot as *mut Snapshot) });
+        }
+        *slot = Box::into_raw(Box::new(snap)) as fmi3FMUState;
+        Ok(fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetDirectionalDerivative(
+    c: fmi3Instance,
+    _u: *const fmi3ValueReference,
+    _nu: usize,
+    _k: *const fmi3ValueReference,
+    _nk: usize,
+    _s: *const fmi3Float64,
+    _ns: usize,
+    _o: *mut fmi3Float64,
+    _no: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetDirectionalDerivative", "directional derivatives")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetAdjointDerivative(
+    c: fmi3Instance,
+    _u: *const fmi3ValueReference,
+    _nu: usize,
+    _k: *const fmi3ValueReference,
+    _nk: usize,
+    _s: *const fmi3Float64,
+    _ns: usize,
+    _o: *mut fmi3Float64,
+    _no: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetAdjointDerivative", "adjoint derivatives")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3EnterConfigurationMode(c: fmi3Instance) -> fmi3Status {
+    unsupported(
+        c,
+        "fmi3EnterConfigurationMode",
+        "configuration mode (no structural parameters)",
+    )
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3ExitConfigurationMode(c: fmi3Instance) -> fmi3Status {
+    unsupported(
+        c,
+        "fmi3ExitConfigurationMode",
+        "configuration mode (no structural parameters)",
+    )
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetIntervalDecimal(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _i: *mut fmi3Float64,
+    _q: *mut fmi3IntervalQualifier,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetIntervalDecimal", "clocks")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetIntervalFraction(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _cn: *mut fmi3UInt64,
+    _r: *mut fmi3UInt64,
+    _q: *mut fmi3IntervalQualifier,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetIntervalFraction", "clocks")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetShiftDecimal(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _s: *mut fmi3Float64,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetShiftDecimal", "clocks")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetShiftFraction(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _cn: *mut fmi3UInt64,
+    _r: *mut fmi3UInt64,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetShiftFraction", "clocks")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetIntervalDecimal(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _i: *const fmi3Float64,
+) -> fmi3Status {
+    unsupported(c, "fmi3SetIntervalDecimal", "clocks")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetIntervalFraction(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _cn: *const fmi3UInt64,
+    _r: *const fmi3UInt64,
+) -> fmi3Status {
+    unsupported(c, "fmi3SetIntervalFraction", "clocks")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetShiftDecimal(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _s: *const fmi3Float64,
+) -> fmi3Status {
+    unsupported(c, "fmi3SetShiftDecimal", "clocks")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetShiftFraction(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _cn: *const fmi3UInt64,
+    _r: *const fmi3UInt64,
+) -> fmi3Status {
+    unsupported(c, "fmi3SetShiftFraction", "clocks")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3EvaluateDiscreteStates(c: fmi3Instance) -> fmi3Status {
+    unsupported(c, "fmi3EvaluateDiscreteStates", "event mode")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3UpdateDiscreteStates(
+    c: fmi3Instance,
+    _a: *mut fmi3Boolean,
+    _b: *mut fmi3Boolean,
+    _cb: *mut fmi3Boolean,
+    _d: *mut fmi3Boolean,
+    _e: *mut fmi3Boolean,
+    _f: *mut fmi3Float64,
+) -> fmi3Status {
+    unsupported(c, "fmi3UpdateDiscreteStates", "event mode")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3EnterContinuousTimeMode(c: fmi3Instance) -> fmi3Status {
+    unsupported(c, "fmi3EnterContinuousTimeMode", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3CompletedIntegratorStep(
+    c: fmi3Instance,
+    _n: fmi3Boolean,
+    _e: *mut fmi3Boolean,
+    _t: *mut fmi3Boolean,
+) -> fmi3Status {
+    unsupported(c, "fmi3CompletedIntegratorStep", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetTime(c: fmi3Instance, _t: fmi3Float64) -> fmi3Status {
+    unsupported(c, "fmi3SetTime", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetContinuousStates(
+    c: fmi3Instance,
+    _x: *const fmi3Float64,
+    _n: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3SetContinuousStates", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
+    c: fmi3Instance,
+    _x: *mut fmi3Float64,
+    _n: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetContinuousStateDerivatives", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetEventIndicators(
+    c: fmi3Instance,
+    _x: *mut fmi3Float64,
+    _n: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetEventIndicators", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetContinuousStates(
+    c: fmi3Instance,
+    _x: *mut fmi3Float64,
+    _n: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetContinuousStates", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
+    c: fmi3Instance,
+    _x: *mut fmi3Float64,
+    _n: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetNominalsOfContinuousStates", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetNumberOfEventIndicators(
+    c: fmi3Instance,
+    _n: *mut usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetNumberOfEventIndicators", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetNumberOfContinuousStates(
+    c: fmi3Instance,
+    _n: *mut usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetNumberOfContinuousStates", "model exchange")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> fmi3Status {
+    unsupported(
+        c,
+        "fmi3EnterStepMode",
+        "event mode (exitInitializationMode enters step mode directly)",
+    )
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetOutputDerivatives(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _o: *const fmi3Int32,
+    _v: *mut fmi3Float64,
+    _nv: usize,
+) -> fmi3Status {
+    unsupported(c, "fmi3GetOutputDerivatives", "output derivatives")
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3DoStep(
+    c: fmi3Instance,
+    t: fmi3Float64,
+    h: fmi3Float64,
+    _noSetFMUStatePriorToCurrentPoint: fmi3Boolean,
+    eventHandlingNeeded: *mut fmi3Boolean,
+    terminateSimulation: *mut fmi3Boolean,
+    earlyReturn: *mut fmi3Boolean,
+    lastSuccessfulTime: *mut fmi3Float64,
+) -> fmi3Status {
+    run(c, "fmi3DoStep", |i| {
+        if eventHandlingNeeded.is_null()
+            || terminateSimulation.is_null()
+            || earlyReturn.is_null()
+            || lastSuccessfulTime.is_null()
+        {
+            return Err("an output argument is NULL".into());
+        }
+        let r = i.do_step(t, h);
+        // SAFETY: all four checked non-null above; the host owns them for the call.
+        unsafe {
+            *eventHandlingNeeded = false;
+            *terminateSimulation = false;
+            *earlyReturn = false;
+            *lastSuccessfulTime = i.time();
+        }
+        r.map(|_| fmi3OK)
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3ActivateModelPartition(
+    c: fmi3Instance,
+    _clock: fmi3ValueReference,
+    _t: fmi3Float64,
+) -> fmi3Status {
+    unsupported(c, "fmi3ActivateModelPartition", "scheduled execution")
+}
+
+/// Header types (fmi3FunctionTypes.h), checked against the exports at compile time.
+mod types {
+    use super::*;
+    pub type GetVersion = unsafe extern "C" fn() -> *const c_char;
+    pub type SetDebugLogging =
+        unsafe extern "C" fn(fmi3Instance, fmi3Boolean, usize, *const fmi3String) -> fmi3Status;
+    pub type InstantiateModelExchange = unsafe extern "C" fn(
+        fmi3String,
+        fmi3String,
+        fmi3String,
+        fmi3Boolean,
+        fmi3Boolean,
+        fmi3InstanceEnvironment,
+        fmi3LogMessageCallback,
+    ) -> fmi3Instance;
+    pub type InstantiateCoSimulation = unsafe extern "C" fn(
+        fmi3String,
+        fmi3String,
+        fmi3String,
+        fmi3Boolean,
+        fmi3Boolean,
+        fmi3Boolean,
+        fmi3Boolean,
+        *const fmi3ValueReference,
+        usize,
+        fmi3InstanceEnvironment,
+        fmi3LogMessageCallback,
+        fmi3IntermediateUpdateCallback,
+    ) -> fmi3Instance;
+    pub type InstantiateScheduledExecution = unsafe extern "C" fn(
+        fmi3String,
+        fmi3String,
+        fmi3String,
+        fmi3Boolean,
+        fmi3Boolean,
+        fmi3InstanceEnvironment,
+        fmi3LogMessageCallback,
+        fmi3ClockUpdateCallback,
+        fmi3LockPreemptionCallback,
+        fmi3UnlockPreemptionCallback,
+    ) -> fmi3Instance;
+    pub type FreeInstance = unsafe extern "C" fn(fmi3Instance);
+    pub type EnterInitializationMode = unsafe extern "C" fn(
+        fmi3Instance,
+        fmi3Boolean,
+        fmi3Float64,
+        fmi3Float64,
+        fmi3Boolean,
+        fmi3Float64,
+    ) -> fmi3Status;
+    pub type Plain = unsafe extern "C" fn(fmi3Instance) -> fmi3Status;
+    pub type Get<T> = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *mut T,
+        usize,
+    ) -> fmi3Status;
+    pub type Set<T> = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *const T,
+        usize,
+    ) -> fmi3Status;
+    pub type GetBinary = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *mut usize,
+        *mut fmi3Binary,
+        usize,
+    ) -> fmi3Status;
+    pub type SetBinary = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *const usize,
+        *const fmi3Binary,
+        usize,
+    ) -> fmi3Status;
+    pub type GetClock = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *mut fmi3Clock,
+    ) -> fmi3Status;
+    pub type SetClock = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *const fmi3Clock,
+    ) -> fmi3Status;
+    pub type GetNumberOfVariableDependencies =
+        unsafe extern "C" fn(fmi3Instance, fmi3ValueReference, *mut usize) -> fmi3Status;
+    pub type GetVariableDependencies = unsafe extern "C" fn(
+        fmi3Instance,
+        fmi3ValueReference,
+        *mut usize,
+        *mut fmi3ValueReference,
+        *mut usize,
+        *mut fmi3DependencyKind,
+        usize,
+    ) -> fmi3Status;
+    pub type GetFMUState = unsafe extern "C" fn(fmi3Instance, *mut fmi3FMUState) -> fmi3Status;
+    pub type SetFMUState = unsafe extern "C" fn(fmi3Instance, fmi3FMUState) -> fmi3Status;
+    pub type SerializedFMUStateSize =
+        unsafe extern "C" fn(fmi3Instance, fmi3FMUState, *mut usize) -> fmi3Status;
+    pub type SerializeFMUState =
+        unsafe extern "C" fn(fmi3Instance, fmi3FMUState, *mut fmi3Byte, usize) -> fmi3Status;
+    pub type DeserializeFMUState =
+        unsafe extern "C" fn(fmi3Instance, *const fmi3Byte, usize, *mut fmi3FMUState) -> fmi3Status;
+    pub type Derivative = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *const fmi3ValueReference,
+        usize,
+        *const fmi3Float64,
+        usize,
+        *mut fmi3Float64,
+        usize,
+    ) -> fmi3Status;
+    pub type GetIntervalDecimal = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *mut fmi3Float64,
+        *mut fmi3IntervalQualifier,
+    ) -> fmi3Status;
+    pub type GetIntervalFraction = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *mut fmi3UInt64,
+        *mut fmi3UInt64,
+        *mut fmi3IntervalQualifier,
+    ) -> fmi3Status;
+    pub type GetShiftDecimal = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *mut fmi3Float64,
+    ) -> fmi3Status;
+    pub type GetShiftFraction = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *mut fmi3UInt64,
+        *mut fmi3UInt64,
+    ) -> fmi3Status;
+    pub type SetIntervalDecimal = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *const fmi3Float64,
+    ) -> fmi3Status;
+    pub type SetIntervalFraction = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *const fmi3UInt64,
+        *const fmi3UInt64,
+    ) -> fmi3Status;
+    pub type UpdateDiscreteStates = unsafe extern "C" fn(
+        fmi3Instance,
+        *mut fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Float64,
+    ) -> fmi3Status;
+    pub type CompletedIntegratorStep = unsafe extern "C" fn(
+        fmi3Instance,
+        fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Boolean,
+    ) -> fmi3Status;
+    pub type SetTime = unsafe extern "C" fn(fmi3Instance, fmi3Float64) -> fmi3Status;
+    pub type StatesIn = unsafe extern "C" fn(fmi3Instance, *const fmi3Float64, usize) -> fmi3Status;
+    pub type StatesOut = unsafe extern "C" fn(fmi3Instance, *mut fmi3Float64, usize) -> fmi3Status;
+    pub type Count = unsafe extern "C" fn(fmi3Instance, *mut usize) -> fmi3Status;
+    pub type GetOutputDerivatives = unsafe extern "C" fn(
+        fmi3Instance,
+        *const fmi3ValueReference,
+        usize,
+        *const fmi3Int32,
+        *mut fmi3Float64,
+        usize,
+    ) -> fmi3Status;
+    pub type DoStep = unsafe extern "C" fn(
+        fmi3Instance,
+        fmi3Float64,
+        fmi3Float64,
+        fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Boolean,
+        *mut fmi3Float64,
+    ) -> fmi3Status;
+    pub type ActivateModelPartition =
+        unsafe extern "C" fn(fmi3Instance, fmi3ValueReference, fmi3Float64) -> fmi3Status;
+}
+
+const _: types::GetVersion = fmi3GetVersion;
+const _: types::SetDebugLogging = fmi3SetDebugLogging;
+const _: types::InstantiateModelExchange = fmi3InstantiateModelExchange;
+const _: types::InstantiateCoSimulation = fmi3InstantiateCoSimulation;
+const _: types::InstantiateScheduledExecution = fmi3InstantiateScheduledExecution;
+const _: types::FreeInstance = fmi3FreeInstance;
+const _: types::EnterInitializationMode = fmi3EnterInitializationMode;
+const _: types::Plain = fmi3ExitInitializationMode;
+const _: types::Plain = fmi3EnterEventMode;
+const _: types::Plain = fmi3Terminate;
+const _: types::Plain = fmi3Reset;
+const _: types::Get<fmi3Float32> = fmi3GetFloat32;
+const _: types::Get<fmi3Float64> = fmi3GetFloat64;
+const _: types::Get<fmi3Int8> = fmi3GetInt8;
+const _: types::Get<fmi3UInt8> = fmi3GetUInt8;
+const _: types::Get<fmi3Int16> = fmi3GetInt16;
+const _: types::Get<fmi3UInt16> = fmi3GetUInt16;
+const _: types::Get<fmi3Int32> = fmi3GetInt32;
+const _: types::Get<fmi3UInt32> = fmi3GetUInt32;
+const _: types::Get<fmi3Int64> = fmi3GetInt64;
+const _: types::Get<fmi3UInt64> = fmi3GetUInt64;
+const _: types::Get<fmi3Boolean> = fmi3GetBoolean;
+const _: types::Get<fmi3String> = fmi3GetString;
+const _: types::GetBinary = fmi3GetBinary;
+const _: types::GetClock = fmi3GetClock;
+const _: types::Set<fmi3Float32> = fmi3SetFloat32;
+const _: types::Set<fmi3Float64> = fmi3SetFloat64;
+const _: types::Set<fmi3Int8> = fmi3SetInt8;
+const _: types::Set<fmi3UInt8> = fmi3SetUInt8;
+const _: types::Set<fmi3Int16> = fmi3SetInt16;
+const _: types::Set<fmi3UInt16> = fmi3SetUInt16;
+const _: types::Set<fmi3Int32> = fmi3SetInt32;
+const _: types::Set<fmi3UInt32> = fmi3SetUInt32;
+const _: types::Set<fmi3Int64> = fmi3SetInt64;
+const _: types::Set<fmi3UInt64> = fmi3SetUInt64;
+const _: types::Set<fmi3Boolean> = fmi3SetBoolean;
+const _: types::Set<fmi3String> = fmi3SetString;
+const _: types::SetBinary = fmi3SetBinary;
+const _: types::SetClock = fmi3SetClock;
+const _: types::GetNumberOfVariableDependencies = fmi3GetNumberOfVariableDependencies;
+const _: types::GetVariableDependencies = fmi3GetVariableDependencies;
+const _: types::GetFMUState = fmi3GetFMUState;
+const _: types::SetFMUState = fmi3SetFMUState;
+const _: types::GetFMUState = fmi3FreeFMUState;
+const _: types::SerializedFMUStateSize = fmi3SerializedFMUStateSize;
+const _: types::SerializeFMUState = fmi3SerializeFMUState;
+const _: types::DeserializeFMUState = fmi3DeserializeFMUState;
+const _: types::Derivative = fmi3GetDirectionalDerivative;
+const _: types::Derivative = fmi3GetAdjointDerivative;
+const _: types::Plain = fmi3EnterConfigurationMode;
+const _: types::Plain = fmi3ExitConfigurationMode;
+const _: types::GetIntervalDecimal = fmi3GetIntervalDecimal;
+const _: types::GetIntervalFraction = fmi3GetIntervalFraction;
+const _: types::GetShiftDecimal = fmi3GetShiftDecimal;
+const _: types::GetShiftFraction = fmi3GetShiftFraction;
+const _: types::SetIntervalDecimal = fmi3SetIntervalDecimal;
+const _: types::SetIntervalFraction = fmi3SetIntervalFraction;
+const _: types::SetIntervalDecimal = fmi3SetShiftDecimal;
+const _: types::SetIntervalFraction = fmi3SetShiftFraction;
+const _: types::Plain = fmi3EvaluateDiscreteStates;
+const _: types::UpdateDiscreteStates = fmi3UpdateDiscreteStates;
+const _: types::Plain = fmi3EnterContinuousTimeMode;
+const _: types::CompletedIntegratorStep = fmi3CompletedIntegratorStep;
+const _: types::SetTime = fmi3SetTime;
+const _: types::StatesIn = fmi3SetContinuousStates;
+const _: types::StatesOut = fmi3GetContinuousStateDerivatives;
+const _: types::StatesOut = fmi3GetEventIndicators;
+const _: types::StatesOut = fmi3GetContinuousStates;
+const _: types::StatesOut = fmi3GetNominalsOfContinuousStates;
+const _: types::Count = fmi3GetNumberOfEventIndicators;
+const _: types::Count = fmi3GetNumberOfContinuousStates;
+const _: types::Plain = fmi3EnterStepMode;
+const _: types::GetOutputDerivatives = fmi3GetOutputDerivatives;
+const _: types::DoStep = fmi3DoStep;
+const _: types::ActivateModelPartition = fmi3ActivateModelPartition;

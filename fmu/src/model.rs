@@ -1,0 +1,266 @@
+//! The two models behind the FMI functions, on top of the core: what to build from the
+//! parameter values, what a communication step does, and what the outputs are.
+//!
+//! Values of all variables live in one `Vec<f64>` indexed like the variable table (integers and
+//! booleans are exact in an f64).
+
+use crate::vars::{Kind, Var};
+use tworotor::core::control::{ControlLaw, LawConfig};
+use tworotor::core::controller::{ControllerConfig, Gains, Limits, Structure};
+use tworotor::core::estimator::{Estimator, FilterConfig, FilterKind, FilterParams};
+use tworotor::core::plant::{Plant, RigParams};
+use tworotor::core::sensors::{Readings, SensorParams, Sensors};
+
+/// Index of a named variable in a table.
+pub fn index(vars: &[Var], name: &str) -> usize {
+    vars.iter()
+        .position(|v| v.name == name)
+        .unwrap_or_else(|| unreachable!("no variable {name} in the table"))
+}
+
+/// Index of a value reference in a table.
+pub fn index_of_vr(vars: &[Var], vr: u32) -> Option<usize> {
+    vars.iter().position(|v| v.vr == vr)
+}
+
+/// Start values of a table (NaN where there is none; outputs are computed).
+pub fn start_values(kind: Kind) -> Vec<f64> {
+    kind.vars().iter().map(|v| v.start.unwrap_or(0.0)).collect()
+}
+
+struct Get<'a> {
+    vars: &'static [Var],
+    vals: &'a [f64],
+}
+
+impl Get<'_> {
+    fn f(&self, name: &str) -> f64 {
+        self.vals[index(self.vars, name)]
+    }
+    fn i(&self, name: &str) -> i32 {
+        self.f(name) as i32
+    }
+    fn b(&self, name: &str) -> bool {
+        self.f(name) != 0.0
+    }
+}
+
+fn law_config(vals: &[f64]) -> Result<LawConfig, String> {
+    let g = Get {
+        vars: Kind::Controller.vars(),
+        vals,
+    };
+    let cfg = LawConfig {
+        filter: FilterConfig {
+            kind: FilterKind::from_code(g.i("filter")).map_err(|e| e.to_string())?,
+            params: FilterParams {
+                a_c: g.f("a_c"),
+                q: g.f("kf_q"),
+                r_a: g.f("r_a"),
+                r_g: g.f("r_g"),
+                q_bias: Some(g.f("q_bias")),
+                ..FilterParams::default()
+            },
+        },
+        controller: ControllerConfig {
+            gains: Gains {
+                kp: g.f("kp"),
+                ki: g.f("ki"),
+                kd: g.f("kd"),
+            },
+            structure: Structure::from_code(g.i("structure")).map_err(|e| e.to_string())?,
+            limits: Limits {
+                u_nom: g.f("u_nom"),
+                u_min: g.f("u_min"),
+                u_max: g.f("u_max"),
+            },
+        },
+        ts: g.f("Ts"),
+    };
+    cfg.filter.validate().map_err(|e| e.to_string())?;
+    Ok(cfg)
+}
+
+fn rig_config(vals: &[f64]) -> (RigParams, SensorParams, u64, f64) {
+    let g = Get {
+        vars: Kind::Plant.vars(),
+        vals,
+    };
+    let rig = RigParams {
+        a: g.f("a"),
+        b: g.f("b"),
+        l: g.f("l"),
+        j: g.f("J"),
+        u_nom: g.f("u_nom"),
+        pwm_min: g.f("pwm_min"),
+        pwm_max: g.f("pwm_max"),
+        saturation: g.b("saturation"),
+        dead_band: g.f("dead_band"),
+        viscous: g.f("viscous"),
+        coulomb: g.f("coulomb"),
+        pendulum: g.f("pendulum"),
+    };
+    let sensors = SensorParams {
+        noise: g.b("noise"),
+        r_a: g.f("r_a"),
+        r_g: g.f("r_g"),
+        lever_arm: g.f("lever_arm"),
+        gyro_bias: g.f("gyro_bias"),
+        gyro_bias_rw: 0.0,
+        encoder_counts: 0,
+    };
+    (rig, sensors, g.i("seed") as u64, g.f("theta0"))
+}
+
+/// The controller: the core's control law sampled at its own period.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ControllerModel {
+    law: ControlLaw,
+    t_start: f64,
+    k: u64,
+    out: [f64; 5],
+}
+
+/// The plant: the core's rig model and sensors.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlantModel {
+    rig: RigParams,
+    plant: Plant,
+    sensors: Sensors,
+    readings: Readings,
+}
+
+/// Either model.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Model {
+    /// TwoRotorController.
+    Controller(ControllerModel),
+    /// TwoRotorPlant.
+    Plant(PlantModel),
+}
+
+const PLANT_MAX_SUBSTEP: f64 = 1.0;
+
+impl Model {
+    /// Builds the model from parameter values at start time `t0`. The error names the parameter.
+    pub fn build(kind: Kind, vals: &[f64], t0: f64) -> Result<Model, String> {
+        match kind {
+            Kind::Controller => {
+                let cfg = law_config(vals)?;
+                let law = ControlLaw::new(cfg).map_err(|e| e.to_string())?;
+                let u_nom = cfg.controller.limits.u_nom;
+                Ok(Model::Controller(ControllerModel {
+                    law,
+                    t_start: t0,
+                    k: 0,
+                    out: [0.0, u_nom, u_nom, 0.0, 0.0],
+                }))
+            }
+            Kind::Plant => {
+                let (rig, sp, seed, theta0) = rig_config(vals);
+                let mut plant = Plant::new(rig, 0.0243).map_err(|e| e.to_string())?;
+                plant.reset(theta0, 0.0);
+                let mut sensors = Sensors::new(sp, seed).map_err(|e| e.to_string())?;
+                let readings = sensors.sample(&plant.state(), 0.0243);
+                Ok(Model::Plant(PlantModel {
+                    rig,
+                    plant,
+                    sensors,
+                    readings,
+                }))
+            }
+        }
+    }
+
+    /// Writes the outputs into `vals`.
+    pub fn write_outputs(&self, vals: &mut [f64]) {
+        match self {
+            Model::Controller(m) => {
+                let vars = Kind::Controller.vars();
+                for (name, v) in ["u", "u_R", "u_L", "theta_hat", "bias_hat"]
+                    .iter()
+                    .zip(m.out)
+                {
+                    vals[index(vars, name)] = v;
+                }
+            }
+            Model::Plant(m) => {
+                let vars = Kind::Plant.vars();
+                let s = m.plant.state();
+                vals[index(vars, "theta")] = s.theta;
+                vals[index(vars, "theta_dot")] = s.omega;
+                vals[index(vars, "y_a")] = m.readings.y_a;
+                vals[index(vars, "y_g")] = m.readings.y_g;
+            }
+        }
+    }
+
+    /// Applies changed tunable parameters (bumplessly). On error nothing changes.
+    pub fn retune(&mut self, vals: &[f64]) -> Result<(), String> {
+        match self {
+            Model::Controller(m) => {
+                let cfg = law_config(vals)?;
+                let mut law = m.law.clone();
+                if cfg.filter != law.config().filter {
+                    law.set_filter(cfg.filter).map_err(|e| e.to_string())?;
+                }
+                if cfg.controller != law.config().controller {
+                    law.set_controller(cfg.controller)
+                        .map_err(|e| e.to_string())?;
+                }
+                m.law = law;
+                Ok(())
+            }
+            Model::Plant(_) => Ok(()),
+        }
+    }
+
+    /// Advances from `t` by `h` with the inputs in `vals`; then writes the outputs.
+    pub fn do_step(&mut self, vals: &mut [f64], t: f64, h: f64) {
+        match self {
+            Model::Controller(m) => {
+                let vars = Kind::Controller.vars();
+                let (r, ya, yg) = (
+                    vals[index(vars, "theta_ref")],
+                    vals[index(vars, "y_a")],
+                    vals[index(vars, "y_g")],
+                );
+                let ts = m.law.config().ts;
+                let end = t + h;
+                let eps = 1e-9 * ts;
+                // Every sample instant t_k = t_start + k Ts in [t, t + h) reads the (held) inputs.
+                while m.t_start + m.k as f64 * ts < end - eps {
+                    let o = m.law.step(r, ya, yg);
+                    m.out = [o.out.u, o.out.u_r, o.out.u_l, o.est.theta, o.est.bias];
+                    m.k += 1;
+                }
+            }
+            Model::Plant(m) => {
+                let vars = Kind::Plant.vars();
+                let (ur, ul) = (vals[index(vars, "u_R")], vals[index(vars, "u_L")]);
+                let n = (h / PLANT_MAX_SUBSTEP).ceil().max(1.0);
+                let hs = h / n;
+                if m.plant.ts() != hs {
+                    // Exact ZOH for this step size; the state carries over.
+                    if let Ok(mut p) = Plant::new(m.rig, hs) {
+                        p.set_raw_state(m.plant.raw_state(), m.plant.last_pwm());
+                        m.plant = p;
+                    }
+                }
+                for _ in 0..n as u64 {
+                    m.plant.step(ur, ul);
+                }
+                m.readings = m.sensors.sample(&m.plant.state(), h);
+            }
+        }
+        self.write_outputs(vals);
+    }
+
+    /// The controller's current estimate, for logging.
+    pub fn theta_hat(&self) -> Option<f64> {
+        match self {
+            Model::Controller(m) => Some(m.law.filter().estimate().theta),
+            Model::Plant(_) => None,
+        }
+    }
+}
