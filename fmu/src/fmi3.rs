@@ -8,7 +8,8 @@
     non_camel_case_types,
     non_snake_case,
     non_upper_case_globals,
-    clippy::missing_safety_doc
+    clippy::missing_safety_doc,
+    clippy::too_many_arguments
 )]
 
 use crate::instance::{Instance, LogFn, Refused, Severity, Snapshot};
