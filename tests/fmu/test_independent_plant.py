@@ -70,6 +70,11 @@ def test_controller_with_independent_plant(unpack, core_run, tworotor, independe
     err = np.abs(theta - core["theta"])  # the core's theta is the 12-bit encoder
     k = int(np.argmax(err))
     assert err[k] <= 0.05, f"theta off by {err[k]:.4f} deg at t={core['t'][k]}: {theta[k]} vs {core['theta'][k]}"
+    # Sharper: with noise off and no lever arm the core's y_a column is asin(sin(theta_true)),
+    # i.e. its unquantized angle; the two plants (matrix exponential vs RK4) agree to ~1e-12.
+    err = np.abs(theta - core["y_a"])
+    k = int(np.argmax(err))
+    assert err[k] <= 1e-8, f"theta off the core's true angle by {err[k]:.3e} deg at t={core['t'][k]}"
     # overshoot, computed as the core's step_metrics does (peak of (y - from)/(to - from) - 1)
     (step,) = metrics["steps"]
     assert step["from"] == 0.0 and step["to"] == 10.0 and step["t_step"] == 1.0

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.ssp.simulation import simulate_ssp
-from fmpy.ssp.ssd import find_components, get_connections, read_ssd
+from fmpy.ssp.ssd import find_components, read_ssd
 
 from conftest import TS, VERSIONS
 from fmuhelpers import closed_loop
@@ -111,10 +111,20 @@ CONTRACT = {
 
 
 def _ssd(artifacts):
-    ssd = read_ssd(str(artifacts["ssp"]))  # validates against the SSP schema
+    """The SSD read by fmpy (validated against the SSP schema), its components and its
+    connections as (startElement, startConnector, endElement, endConnector) read straight from
+    the SSD (not through fmpy's get_connections, which needs every input connected)."""
+    ssd = read_ssd(str(artifacts["ssp"]))
     comps = {c.name: c for c in find_components(ssd.system)}
-    conns = {(a.parent.name, a.name, b.parent.name, b.name) for a, b in get_connections(ssd.system)}
+    conns = {(c.startElement, c.startConnector, c.endElement, c.endConnector)
+             for c in ssd.system.connections}
     return ssd, comps, conns
+
+
+def _unconnected_inputs(ssd, conns):
+    ends = {(e, c) for _, _, e, c in conns} | {(e, c) for e, c, _, _ in conns}
+    return [f"{comp.name}.{k.name}" for comp in find_components(ssd.system)
+            for k in comp.connectors if k.kind == "input" and (comp.name, k.name) not in ends]
 
 
 def test_ssp_structure(artifacts, tmp_path):
@@ -122,7 +132,8 @@ def test_ssp_structure(artifacts, tmp_path):
 
     ssd, comps, conns = _ssd(artifacts)
     assert set(comps) == {"controller", "plant"}, set(comps)
-    assert conns == CONTRACT
+    # the contract's four; a system-level theta_ref input feeding the controller is allowed
+    assert conns - {(None, "theta_ref", "controller", "theta_ref")} == CONTRACT, conns
     with zipfile.ZipFile(artifacts["ssp"]) as z:
         for name, model in (("controller", "TwoRotorController"), ("plant", "TwoRotorPlant")):
             src = comps[name].source
@@ -134,25 +145,31 @@ def test_ssp_structure(artifacts, tmp_path):
             assert md.guid == ref.guid, f"{src} is not the FMI 2 {model}.fmu"
 
 
-def _jacobi_replica(unpack, stop, h, theta0):
+def ssp_reference(t: float) -> float:
+    return 10.0 if t >= 1.0 - 1e-12 else 0.0
+
+
+def _jacobi_replica(unpack, stop, h, theta0, with_ref):
     """What fmpy.ssp.simulate_ssp does (fmpy 0.3.32, ssp/simulation.py), written out on the
     FMI 2 FMUs: every connector starts at 0.0; each round every component reads its input
     connectors (set from the previous round's outputs) and steps, then the connections copy
     outputs to inputs; communication points accumulate as time += step_size."""
     ctrl = unpack("fmi2", "TwoRotorController").started("controller")
     plant = unpack("fmi2", "TwoRotorPlant").started("plant", params={"theta0": theta0})
-    cv = {"u_R": 0.0, "u_L": 0.0, "y_a": 0.0, "y_g": 0.0}
+    cv = {"u_R": 0.0, "u_L": 0.0, "y_a": 0.0, "y_g": 0.0, "theta_ref": 0.0}
     rows = []
     time = 0.0
     try:
         while time < stop:
-            ctrl.set(y_a=cv["y_a"], y_g=cv["y_g"])
+            ref_now = ssp_reference(time) if with_ref else 0.0  # system input, set this round
+            ctrl.set(y_a=cv["y_a"], y_g=cv["y_g"], theta_ref=cv["theta_ref"])
             ctrl.step(time, h)
             c_out = dict(zip(("u", "u_R", "u_L", "theta_hat"), ctrl.get("u", "u_R", "u_L", "theta_hat")))
             plant.set(u_R=cv["u_R"], u_L=cv["u_L"])
             plant.step(time, h)
             p_out = dict(zip(("theta", "theta_dot", "y_a", "y_g"), plant.get("theta", "theta_dot", "y_a", "y_g")))
-            cv = {"u_R": c_out["u_R"], "u_L": c_out["u_L"], "y_a": p_out["y_a"], "y_g": p_out["y_g"]}
+            cv = {"u_R": c_out["u_R"], "u_L": c_out["u_L"], "y_a": p_out["y_a"], "y_g": p_out["y_g"],
+                  "theta_ref": ref_now}
             rows.append((time, {f"controller.{k}": v for k, v in c_out.items()}
                          | {f"plant.{k}": v for k, v in p_out.items()}))
             time += h
@@ -164,21 +181,32 @@ def _jacobi_replica(unpack, stop, h, theta0):
 
 @pytest.mark.parametrize("theta0", [0.0, 5.0])
 def test_ssp_simulates_the_connected_loop(artifacts, unpack, theta0):
-    """simulate_ssp cannot reproduce `tworotor simulate`, for three reasons that are fmpy's, not
-    the FMUs': (1) it is a Jacobi master, so the plant always gets the controller's previous
-    output (one extra sample of delay); (2) all connectors start at 0.0, so the plant's first
-    step runs at u_R = u_L = 0 and the controller's first sample sees y = 0; (3) theta_ref is
-    not connected in the SSP (the contract has four connections), so it stays at its start 0.
-    So we compare it, to 1e-12, with the same Jacobi scheme written out on the FMI 2 FMUs, with
-    theta0 = 5 deg set through an SSP parameter set so that the loop has something to do; a
-    mis-wired connection (e.g. u_R and u_L swapped) would diverge from it."""
+    """simulate_ssp cannot reproduce `tworotor simulate`, for reasons that are fmpy's, not the
+    FMUs': (1) it is a Jacobi master, so the plant always gets the controller's previous output
+    (one extra sample of delay); (2) all connectors start at 0.0, so the plant's first step runs
+    at u_R = u_L = 0 and the controller's first sample sees y = 0; (3) theta_ref is not among
+    the contract's four connections, so unless the SSD adds a system-level theta_ref input it
+    stays at its start value 0. So we compare it, to 1e-12, with the same Jacobi scheme written
+    out on the FMI 2 FMUs, with theta0 = 5 deg set through an SSP parameter set so that the loop
+    has something to do; a mis-wired connection (e.g. u_R and u_L swapped) would diverge."""
+    ssd, _, conns = _ssd(artifacts)
+    # fmpy 0.3.32's get_connections (ssp/ssd.py) looks up a connection for every input
+    # connector of every component and crashes (UnboundLocalError: start_p) on one that has
+    # none, so simulate_ssp cannot run such an SSP at all.
+    loose = _unconnected_inputs(ssd, conns)
+    assert not loose, (
+        f"the SSD declares input connector(s) {loose} with no connection; fmpy.ssp.simulate_ssp "
+        "fails on that (UnboundLocalError in fmpy/ssp/ssd.py get_connections). Drop the "
+        "connector, or connect it to a system-level input connector")
+    with_ref = (None, "theta_ref", "controller", "theta_ref") in conns
     stop, h = 30.0, TS
     params = None
     if theta0:
         params = SimpleNamespace(parameters=[SimpleNamespace(name="plant.theta0", value=theta0)])
     res = simulate_ssp(str(artifacts["ssp"]), start_time=0.0, stop_time=stop, step_size=h,
-                       parameter_set=params)
-    ref = _jacobi_replica(unpack, stop, h, theta0)
+                       parameter_set=params,
+                       input={"theta_ref": ssp_reference} if with_ref else {})
+    ref = _jacobi_replica(unpack, stop, h, theta0, with_ref)
     assert res.size == len(ref)
     assert np.array_equal(res["time"], [r[0] for r in ref])
     names = set(res.dtype.names) - {"time"}
@@ -192,7 +220,9 @@ def test_ssp_simulates_the_connected_loop(artifacts, unpack, theta0):
         compared += 1
     assert compared >= 4
     y_a = np.array([r[1]["plant.y_a"] for r in ref])
-    if theta0 == 0.0:
+    if with_ref:
+        assert abs(y_a[-200:].mean() - 10.0) < 3.0  # the reference step drove it to ~10 deg
+    elif theta0 == 0.0:
         assert np.all(y_a == 0.0)  # nothing drives the loop
     else:
         assert y_a.min() < 0.5 * theta0  # the controller pulled the bar back towards 0
