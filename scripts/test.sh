@@ -1,9 +1,28 @@
 #!/usr/bin/env bash
-# The whole test suite, as README.md gives it and .ci/run calls it: formatting, lints with
-# warnings as errors, and every Rust test (unit, integration, CLI, doc).
-# Everything it needs comes from crates.io through cargo.
+# The whole test suite, as README.md gives it and .ci/run calls it:
+#   formatting, clippy with warnings as errors, every Rust test (core, CLI, reproduce, the FMU
+#   C ABI for FMI 2 and FMI 3), then the FMUs packed by `cargo fmu` and tested from Python with
+#   fmpy, fmutool and pythonfmu in a pinned virtual environment (.venv, made here if missing).
+# Everything comes from crates.io and PyPI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
+for f in fmi2 fmi3; do
+  cargo clippy -p tworotor-fmu --features "$f" --all-targets --locked -- -D warnings
+done
+
 cargo test --workspace --locked
+for f in fmi2 fmi3; do
+  cargo test -p tworotor-fmu --features "$f" --locked
+done
+
+cargo build --release --locked -p tworotor
+cargo fmu
+
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+.venv/bin/pip install -q --disable-pip-version-check -r tests/fmu/requirements.txt
+.venv/bin/python -m pytest -q tests/fmu

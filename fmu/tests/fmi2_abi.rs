@@ -74,7 +74,10 @@ fn controller_first_sample_is_the_pi_d_law() {
     assert_eq!(unsafe { fmi2DoStep(c, 0.0, 0.0243, 1) }, OK);
     let u = get(c, 10);
     // theta_hat after one CF update from 0 with y_a = y_g = 0 is 0: u = kp e + ki Ts e.
-    assert!((u - (0.38 * 10.0 + 0.3 * 0.0243 * 10.0)).abs() < 1e-12, "{u}");
+    assert!(
+        (u - (0.38 * 10.0 + 0.3 * 0.0243 * 10.0)).abs() < 1e-12,
+        "{u}"
+    );
     assert_eq!(get(c, 11), 50.0 + u);
     // SAFETY: frees the instance once.
     unsafe { fmi2FreeInstance(c) };
@@ -85,7 +88,11 @@ fn illegal_calls_are_refused_and_change_nothing() {
     let c = instantiate(Kind::Controller);
     // SAFETY: live instance and deliberately bad arguments.
     unsafe {
-        assert_eq!(fmi2DoStep(c, 0.0, 0.0243, 1), ERR, "doStep before initialization");
+        assert_eq!(
+            fmi2DoStep(c, 0.0, 0.0243, 1),
+            ERR,
+            "doStep before initialization"
+        );
         let mut v = 0.0;
         let vr = 10u32;
         assert_eq!(fmi2GetReal(c, &vr, 1, &mut v), ERR, "get in Instantiated");
@@ -103,15 +110,31 @@ fn illegal_calls_are_refused_and_change_nothing() {
         let f = 7i32;
         let vr_filter = 100u32;
         assert_eq!(fmi2SetInteger(c, &vr_filter, 1, &f), ERR, "filter = 7");
-        assert_eq!(fmi2SetReal(c, &vr_filter, 1, &1.0), ERR, "Integer via SetReal");
+        assert_eq!(
+            fmi2SetReal(c, &vr_filter, 1, &1.0),
+            ERR,
+            "Integer via SetReal"
+        );
         assert_eq!(fmi2DoStep(c, 0.0, 0.0, 1), ERR, "zero step");
         assert_eq!(fmi2DoStep(c, 0.0, -1.0, 1), ERR, "negative step");
         assert_eq!(fmi2DoStep(c, 0.0, 0.0243, 1), OK);
-        assert_eq!(fmi2DoStep(c, 1.0, 0.0243, 1), ERR, "communication point jump");
-        assert_eq!(fmi2DoStep(c, 0.0243, 0.0243, 1), OK, "still usable after refusals");
+        assert_eq!(
+            fmi2DoStep(c, 1.0, 0.0243, 1),
+            ERR,
+            "communication point jump"
+        );
+        assert_eq!(
+            fmi2DoStep(c, 0.0243, 0.0243, 1),
+            OK,
+            "still usable after refusals"
+        );
         assert_eq!(fmi2DoStep(null_mut(), 0.0, 0.1, 1), ERR, "NULL instance");
         assert_eq!(fmi2Terminate(c), OK);
-        assert_eq!(fmi2DoStep(c, 0.0486, 0.0243, 1), ERR, "doStep after terminate");
+        assert_eq!(
+            fmi2DoStep(c, 0.0486, 0.0243, 1),
+            ERR,
+            "doStep after terminate"
+        );
         fmi2FreeInstance(c);
         fmi2FreeInstance(null_mut());
     }
@@ -132,7 +155,10 @@ fn tunable_filter_switch_is_accepted_between_steps() {
         assert_eq!(fmi2SetInteger(c, &vr, 1, &code), OK);
         assert_eq!(fmi2DoStep(c, 100.0 * 0.0243, 0.0243, 1), OK);
         let after = get(c, 13);
-        assert!((after - before).abs() < 0.1, "bumpless: {before} -> {after}");
+        assert!(
+            (after - before).abs() < 0.1,
+            "bumpless: {before} -> {after}"
+        );
         fmi2FreeInstance(c);
     }
 }
@@ -167,15 +193,27 @@ fn fmu_state_and_serialization_resume_bit_exact() {
         assert_eq!(fmi2SerializedFMUstateSize(c, s, &mut size), OK);
         let mut buf = vec![0 as fmi2Byte; size];
         assert_eq!(fmi2SerializeFMUstate(c, s, buf.as_mut_ptr(), size), OK);
-        assert_eq!(fmi2SerializeFMUstate(c, s, buf.as_mut_ptr(), size - 1), ERR, "short buffer");
+        assert_eq!(
+            fmi2SerializeFMUstate(c, s, buf.as_mut_ptr(), size - 1),
+            ERR,
+            "short buffer"
+        );
         let mut s2: fmi2FMUstate = null_mut();
         assert_eq!(fmi2DeSerializeFMUstate(c, buf.as_ptr(), size, &mut s2), OK);
         assert_eq!(fmi2SetFMUstate(c, s2), OK);
-        assert_eq!(run_plant(c, 50, 50), a, "deserialized state resumes bit-exact");
+        assert_eq!(
+            run_plant(c, 50, 50),
+            a,
+            "deserialized state resumes bit-exact"
+        );
         buf[10] ^= 0x5a;
         buf.truncate(size / 2);
         let mut s3: fmi2FMUstate = null_mut();
-        assert_eq!(fmi2DeSerializeFMUstate(c, buf.as_ptr(), buf.len(), &mut s3), ERR, "corrupt bytes");
+        assert_eq!(
+            fmi2DeSerializeFMUstate(c, buf.as_ptr(), buf.len(), &mut s3),
+            ERR,
+            "corrupt bytes"
+        );
         // A controller refuses a plant's state.
         let other = instantiate(Kind::Controller);
         assert_eq!(fmi2SetFMUstate(other, s), ERR);

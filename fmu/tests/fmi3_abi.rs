@@ -10,11 +10,20 @@ use tworotor_fmu::vars::{Fmi, Kind, token};
 
 static LOG: Mutex<Vec<(i32, String, String)>> = Mutex::new(Vec::new());
 
-unsafe extern "C" fn logger(_env: *mut c_void, status: i32, cat: *const c_char, msg: *const c_char) {
+unsafe extern "C" fn logger(
+    _env: *mut c_void,
+    status: i32,
+    cat: *const c_char,
+    msg: *const c_char,
+) {
     // SAFETY: the FMU passes NUL-terminated strings.
     let (c, m) = unsafe { (CStr::from_ptr(cat), CStr::from_ptr(msg)) };
     if let Ok(mut l) = LOG.lock() {
-        l.push((status, c.to_string_lossy().into(), m.to_string_lossy().into()));
+        l.push((
+            status,
+            c.to_string_lossy().into(),
+            m.to_string_lossy().into(),
+        ));
     }
 }
 
@@ -24,7 +33,18 @@ fn instantiate(kind: Kind, tok: &str, event_mode: bool) -> fmi3Instance {
     // SAFETY: valid strings; the logger is a real function.
     unsafe {
         fmi3InstantiateCoSimulation(
-            name.as_ptr(), tok.as_ptr(), null(), false, true, event_mode, false, null(), 0, null_mut(), Some(logger), None,
+            name.as_ptr(),
+            tok.as_ptr(),
+            null(),
+            false,
+            true,
+            event_mode,
+            false,
+            null(),
+            0,
+            null_mut(),
+            Some(logger),
+            None,
         )
     }
 }
@@ -43,18 +63,31 @@ fn step(c: fmi3Instance, t: f64, h: f64) -> i32 {
 #[test]
 fn fmi3_controller_runs_and_refusals_are_logged_with_their_reason() {
     assert!(instantiate(Kind::Controller, "{bad}", false).is_null());
-    assert!(instantiate(Kind::Controller, &token(Kind::Controller, Fmi::V3), true).is_null(), "event mode refused");
-    assert!(instantiate(Kind::Controller, &token(Kind::Controller, Fmi::V2), false).is_null(), "FMI 2 GUID refused");
+    assert!(
+        instantiate(Kind::Controller, &token(Kind::Controller, Fmi::V3), true).is_null(),
+        "event mode refused"
+    );
+    assert!(
+        instantiate(Kind::Controller, &token(Kind::Controller, Fmi::V2), false).is_null(),
+        "FMI 2 GUID refused"
+    );
     let c = instantiate(Kind::Controller, &token(Kind::Controller, Fmi::V3), false);
     assert!(!c.is_null());
     // SAFETY: live instance, one-element arrays.
     unsafe {
-        assert_eq!(fmi3EnterInitializationMode(c, false, 0.0, 0.0, false, 0.0), 0);
+        assert_eq!(
+            fmi3EnterInitializationMode(c, false, 0.0, 0.0, false, 0.0),
+            0
+        );
         assert_eq!(fmi3ExitInitializationMode(c), 0);
         let vr = 1u32;
         assert_eq!(fmi3SetFloat64(c, &vr, 1, &10.0, 1), 0);
         assert_eq!(fmi3SetFloat64(c, &vr, 1, &f64::NAN, 1), 3);
-        assert_eq!(fmi3SetFloat64(c, &vr, 1, &1.0, 2), 3, "nValues != nValueReferences");
+        assert_eq!(
+            fmi3SetFloat64(c, &vr, 1, &1.0, 2),
+            3,
+            "nValues != nValueReferences"
+        );
         assert_eq!(step(c, 0.0, 0.0243), 0);
         let mut u = 0.0;
         let vr_u = 10u32;
@@ -70,9 +103,21 @@ fn fmi3_controller_runs_and_refusals_are_logged_with_their_reason() {
         fmi3FreeInstance(c);
     }
     let log = LOG.lock().expect("log").clone();
-    assert!(log.iter().any(|(s, cat, m)| *s == 3 && cat == "logStatusError" && m.contains("theta_ref = NaN refused")), "{log:?}");
-    assert!(log.iter().any(|(_, _, m)| m.contains("does not follow on")), "{log:?}");
-    assert!(log.iter().any(|(_, _, m)| m.contains("instantiationToken {bad} does not match")), "{log:?}");
+    assert!(
+        log.iter().any(|(s, cat, m)| *s == 3
+            && cat == "logStatusError"
+            && m.contains("theta_ref = NaN refused")),
+        "{log:?}"
+    );
+    assert!(
+        log.iter().any(|(_, _, m)| m.contains("does not follow on")),
+        "{log:?}"
+    );
+    assert!(
+        log.iter()
+            .any(|(_, _, m)| m.contains("instantiationToken {bad} does not match")),
+        "{log:?}"
+    );
 }
 
 #[test]
@@ -80,10 +125,16 @@ fn fmi3_plant_holds_its_inputs_over_a_step() {
     let c = instantiate(Kind::Plant, &token(Kind::Plant, Fmi::V3), false);
     // SAFETY: live instance, one-element arrays.
     unsafe {
-        assert_eq!(fmi3EnterInitializationMode(c, false, 0.0, 0.0, true, 10.0), 0);
+        assert_eq!(
+            fmi3EnterInitializationMode(c, false, 0.0, 0.0, true, 10.0),
+            0
+        );
         assert_eq!(fmi3ExitInitializationMode(c), 0);
         let vrs = [1u32, 2];
-        assert_eq!(fmi3SetFloat64(c, vrs.as_ptr(), 2, [51.0, 49.0].as_ptr(), 2), 0);
+        assert_eq!(
+            fmi3SetFloat64(c, vrs.as_ptr(), 2, [51.0, 49.0].as_ptr(), 2),
+            0
+        );
         assert_eq!(step(c, 0.0, 2.0), 0);
         let mut th = 0.0;
         let vr = 10u32;

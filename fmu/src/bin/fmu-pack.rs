@@ -67,6 +67,9 @@ fn ssd() -> String {
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="TwoRotorLoop">
   <ssd:System name="TwoRotorLoop" description="TwoRotorController and TwoRotorPlant in a closed loop (the paper's Fig. 4)">
+    <ssd:Connectors>
+      <ssd:Connector name="theta_ref" kind="input"><ssc:Real/></ssd:Connector>
+    </ssd:Connectors>
     <ssd:Elements>
       <ssd:Component name="controller" type="application/x-fmu-sharedlibrary" source="resources/TwoRotorController.fmu">
         <ssd:Connectors>
@@ -101,6 +104,8 @@ fn ssd() -> String {
         s.push('\n');
     }
     s.push_str("        </ssd:Connectors>\n      </ssd:Component>\n    </ssd:Elements>\n    <ssd:Connections>\n");
+    // The system's own input drives the reference.
+    s.push_str("      <ssd:Connection startConnector=\"theta_ref\" endElement=\"controller\" endConnector=\"theta_ref\"/>\n");
     for (a, ac, b, bc) in [
         ("controller", "u_R", "plant", "u_R"),
         ("controller", "u_L", "plant", "u_L"),
