@@ -854,3 +854,16 @@ const _: fmi2GetRealStatusTYPE = fmi2GetRealStatus;
 const _: fmi2GetIntegerStatusTYPE = fmi2GetIntegerStatus;
 const _: fmi2GetBooleanStatusTYPE = fmi2GetBooleanStatus;
 const _: fmi2GetStringStatusTYPE = fmi2GetStringStatus;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_are_escaped_for_printf_and_fmi_references() {
+        assert_eq!(
+            escape("50% of #r1# \0x").to_str().ok(),
+            Some("50%% of ##r1## x")
+        );
+    }
+}

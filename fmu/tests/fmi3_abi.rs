@@ -8,23 +8,104 @@ use std::sync::Mutex;
 use tworotor_fmu::fmi3::*;
 use tworotor_fmu::vars::{Fmi, Kind, token};
 
-static LOG: Mutex<Vec<(i32, String, String)>> = Mutex::new(Vec::new());
+type Entry = (usize, i32, String, String);
+static LOG: Mutex<Vec<Entry>> = Mutex::new(Vec::new());
 
-unsafe extern "C" fn logger(
-    _env: *mut c_void,
-    status: i32,
-    cat: *const c_char,
-    msg: *const c_char,
-) {
+unsafe extern "C" fn logger(env: *mut c_void, status: i32, cat: *const c_char, msg: *const c_char) {
     // SAFETY: the FMU passes NUL-terminated strings.
     let (c, m) = unsafe { (CStr::from_ptr(cat), CStr::from_ptr(msg)) };
     if let Ok(mut l) = LOG.lock() {
         l.push((
+            env as usize,
             status,
             c.to_string_lossy().into(),
             m.to_string_lossy().into(),
         ));
     }
+}
+
+/// The messages logged for the environment tag `env`.
+fn log_of(env: usize) -> Vec<(i32, String, String)> {
+    let l = LOG.lock().expect("log");
+    l.iter()
+        .filter(|e| e.0 == env)
+        .map(|e| (e.1, e.2.clone(), e.3.clone()))
+        .collect()
+}
+
+fn instantiate_env(kind: Kind, logging_on: bool, env: usize) -> fmi3Instance {
+    let name = CString::new("logged").expect("cstr");
+    let tok = CString::new(token(kind, Fmi::V3)).expect("cstr");
+    // SAFETY: valid strings; env is an opaque tag the FMU hands back to the logger.
+    unsafe {
+        fmi3InstantiateCoSimulation(
+            name.as_ptr(),
+            tok.as_ptr(),
+            null(),
+            false,
+            logging_on,
+            false,
+            false,
+            null(),
+            0,
+            env as *mut c_void,
+            Some(logger),
+            None,
+        )
+    }
+}
+
+#[test]
+fn logging_on_gates_event_messages_and_errors_always_reach_the_host() {
+    for (on, env) in [(true, 101usize), (false, 102usize)] {
+        let c = instantiate_env(Kind::Plant, on, env);
+        // SAFETY: live instance.
+        unsafe {
+            assert_eq!(
+                fmi3EnterInitializationMode(c, false, 0.0, 0.0, false, 0.0),
+                0
+            );
+            assert_eq!(fmi3ExitInitializationMode(c), 0);
+            let vr = 1u32;
+            assert_eq!(fmi3SetFloat64(c, &vr, 1, &f64::INFINITY, 1), 3);
+            fmi3FreeInstance(c);
+        }
+        let log = log_of(env);
+        let events = log.iter().filter(|e| e.1 == "logEvents").count();
+        assert_eq!(events > 0, on, "loggingOn = {on}: {log:?}");
+        assert!(
+            log.iter()
+                .any(|e| e.0 == 3 && e.2.contains("u_R = inf refused")),
+            "{log:?}"
+        );
+    }
+    // An explicit category list with loggingOn = false silences even errors.
+    let c = instantiate_env(Kind::Plant, true, 103);
+    let cat = CString::new("logStatusError").expect("cstr");
+    let cats = [cat.as_ptr()];
+    let bad = CString::new("noSuchCategory").expect("cstr");
+    let unknown = [bad.as_ptr()];
+    // SAFETY: live instance; one category string each.
+    unsafe {
+        assert_eq!(
+            fmi3SetDebugLogging(c, true, 1, unknown.as_ptr()),
+            3,
+            "unknown category"
+        );
+        assert_eq!(fmi3SetDebugLogging(c, false, 1, cats.as_ptr()), 0);
+        assert_eq!(fmi3ExitInitializationMode(c), 3);
+        fmi3FreeInstance(c);
+    }
+    let log = log_of(103);
+    assert!(
+        log.iter()
+            .any(|e| e.2.contains("unknown log category 'noSuchCategory'")),
+        "{log:?}"
+    );
+    assert!(
+        log.iter().all(|e| !e.2.contains("exiting initialization")),
+        "{log:?}"
+    );
 }
 
 fn instantiate(kind: Kind, tok: &str, event_mode: bool) -> fmi3Instance {
@@ -102,7 +183,7 @@ fn fmi3_controller_runs_and_refusals_are_logged_with_their_reason() {
         assert_eq!(fmi3FreeFMUState(c, &mut s), 0);
         fmi3FreeInstance(c);
     }
-    let log = LOG.lock().expect("log").clone();
+    let log = log_of(0);
     assert!(
         log.iter().any(|(s, cat, m)| *s == 3
             && cat == "logStatusError"
