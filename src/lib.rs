@@ -10,3 +10,7 @@ pub mod core;
 pub mod io;
 #[cfg(feature = "cli")]
 pub mod report;
+#[cfg(feature = "cli")]
+pub mod rig;
+#[cfg(feature = "cli")]
+pub mod server;

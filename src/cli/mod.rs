@@ -58,6 +58,70 @@ enum Cmd {
     Simulate(SimulateArgs),
     /// Regenerate the paper's figures and tables with report.md into a directory.
     Reproduce(ReproduceArgs),
+    /// Run the gRPC control service on a rig (default: the built-in simulated rig).
+    Serve(ServeArgs),
+    /// Recorded logs.
+    #[command(subcommand)]
+    Log(LogCmd),
+}
+
+#[derive(Debug, Subcommand)]
+enum LogCmd {
+    /// Convert an MCAP recording to CSV (a file cut short by a crash is read up to its last
+    /// flushed chunk).
+    Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+struct ExportArgs {
+    /// The .mcap recording.
+    input: PathBuf,
+    /// Write CSV here.
+    #[arg(long = "csv")]
+    csv: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct ServeArgs {
+    /// Address to listen on (use port 0 for any free port; the bound address is printed).
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: std::net::SocketAddr,
+    /// Rig: sim (the built-in simulated rig).
+    #[arg(long, default_value = "sim")]
+    rig: String,
+    /// Control period (s), 0.001 to 1.
+    #[arg(long, default_value_t = TS_PAPER)]
+    ts: f64,
+    /// Run rig time this many times faster than wall-clock (simulated rig).
+    #[arg(long, default_value_t = 1.0)]
+    time_scale: f64,
+    /// Lease timeout (ms): without a heartbeat for this long the rig disarms.
+    #[arg(long, default_value_t = 300)]
+    lease_timeout_ms: u64,
+    /// Attitude envelope (deg).
+    #[arg(long, default_value_t = 30.0)]
+    envelope: f64,
+    /// File holding the bearer token every call except health must present.
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    /// TLS certificate (PEM).
+    #[arg(long, requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// TLS private key (PEM).
+    #[arg(long, requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// CA (PEM) that client certificates must chain to (mutual TLS).
+    #[arg(long, requires = "tls_cert")]
+    tls_client_ca: Option<PathBuf>,
+    /// Allow a non-loopback listen address without token and TLS.
+    #[arg(long)]
+    insecure: bool,
+    /// Record every loop sample to DIR (MCAP).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Noise seed of the simulated rig.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
 
 #[derive(Debug, Args)]
@@ -459,6 +523,83 @@ fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
+    use crate::server::{RigSpec, ServeOptions, TlsFiles};
+    let rig = match a.rig.as_str() {
+        "sim" => RigSpec::Sim,
+        other => {
+            return Err(CliError::Usage(format!(
+                "--rig {other}: only 'sim' is available in this build (fmu:PATH and serial:DEV are planned)"
+            )));
+        }
+    };
+    let token = match &a.token_file {
+        Some(p) => {
+            let t = std::fs::read_to_string(p)
+                .map_err(|e| CliError::Usage(format!("--token-file {}: {e}", p.display())))?;
+            let t = t.trim().to_string();
+            if t.is_empty() {
+                return Err(CliError::Usage(format!(
+                    "--token-file {}: the file is empty",
+                    p.display()
+                )));
+            }
+            Some(t)
+        }
+        None => None,
+    };
+    let opts = ServeOptions {
+        listen: a.listen,
+        rig,
+        ts: a.ts,
+        time_scale: a.time_scale,
+        lease_timeout: std::time::Duration::from_millis(a.lease_timeout_ms),
+        envelope_deg: a.envelope,
+        token,
+        tls: a
+            .tls_cert
+            .as_ref()
+            .zip(a.tls_key.as_ref())
+            .map(|(c, k)| TlsFiles {
+                cert: c.clone(),
+                key: k.clone(),
+                client_ca: a.tls_client_ca.clone(),
+            }),
+        insecure: a.insecure,
+        record: a.record.clone(),
+        seed: a.seed,
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::Usage(format!("cannot start the async runtime: {e}")))?;
+    rt.block_on(async move {
+        let running = crate::server::start(opts)
+            .await
+            .map_err(|e| CliError::Usage(e.to_string()))?;
+        say!(
+            "tworotor serve: listening on {} (rig {})",
+            running.addr,
+            a.rig
+        );
+        if let Some(p) = &running.recording {
+            say!("tworotor serve: recording to {}", p.display());
+        }
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .map_err(|e| CliError::Usage(format!("cannot watch SIGTERM: {e}")))?;
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {},
+            _ = term.recv() => {},
+        }
+        eprintln!("tworotor serve: stopping (motors safe, streams closed, recording flushed)");
+        running
+            .shutdown(std::time::Duration::from_secs(2))
+            .await
+            .map_err(CliError::Usage)?;
+        Ok(())
+    })
+}
+
 /// Runs the CLI on the process arguments and returns the exit code.
 pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
@@ -497,6 +638,20 @@ pub fn main() -> i32 {
             }
         })
         .map_err(CliError::from),
+        Cmd::Serve(a) => run_serve(a),
+        Cmd::Log(LogCmd::Export(a)) => crate::server::record::export_csv(&a.input, &a.csv)
+            .map(|(n, complete)| {
+                eprintln!(
+                    "wrote {n} samples to {}{}",
+                    a.csv.display(),
+                    if complete {
+                        ""
+                    } else {
+                        " (the recording was cut short; read up to its last flushed chunk)"
+                    }
+                );
+            })
+            .map_err(CliError::Usage),
     };
     match r {
         Ok(()) => 0,
