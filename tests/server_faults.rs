@@ -1,0 +1,259 @@
+//! Fault timing: a controlling client killed (SIGKILL) or frozen (SIGSTOP) while armed must see
+//! the motors safe within the lease timeout plus two loop periods; an e-stop within one period;
+//! SIGTERM stops `tworotor serve` gracefully with its recording finished; SIGKILL of the server
+//! leaves a recording readable up to its last flush.
+//!
+//! The controlling client is this test binary re-executed as a child process (`child_client`,
+//! ignored in normal runs), so that it can really be killed.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use tonic::Request;
+use tworotor::server::pb;
+use tworotor::server::{ServeOptions, start};
+
+const TS: f64 = 0.0243;
+const LEASE_MS: u64 = 300;
+
+fn with_lease<T>(msg: T, lease: &str) -> Request<T> {
+    let mut r = Request::new(msg);
+    r.metadata_mut().insert("tworotor-lease", lease.parse().expect("ascii"));
+    r
+}
+
+/// Run only as a child: holds the lease, arms, heartbeats every 50 ms, prints ARMED.
+#[test]
+#[ignore = "run as a child process by the fault tests"]
+fn child_client() {
+    let Ok(addr) = std::env::var("TWOROTOR_CHILD_ADDR") else { return };
+    let rt = tokio::runtime::Runtime::new().expect("runtime");
+    rt.block_on(async move {
+        let url = format!("http://{addr}");
+        let mut s = pb::session_client::SessionClient::connect(url).await.expect("connect");
+        let lease = s
+            .acquire_control(pb::AcquireControlRequest { client_name: "child".into(), takeover: false })
+            .await
+            .expect("lease")
+            .into_inner();
+        let id = lease.lease_id.clone();
+        let hid = id.clone();
+        let iv = tokio::time::interval(Duration::from_millis(50));
+        let beats = tokio_stream::StreamExt::map(tokio_stream::wrappers::IntervalStream::new(iv), move |_| pb::HeartbeatRequest { lease_id: hid.clone() });
+        let mut hs = s.clone();
+        tokio::spawn(async move {
+            let mut r = hs.heartbeat(beats).await.expect("heartbeat").into_inner();
+            while let Ok(Some(_)) = r.message().await {}
+        });
+        // Let the estimator settle, then arm.
+        loop {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            if s.arm(with_lease(pb::Empty {}, &id)).await.is_ok() {
+                break;
+            }
+        }
+        println!("ARMED");
+        loop {
+            tokio::time::sleep(Duration::from_secs(1)).await;
+        }
+    });
+}
+
+fn spawn_child(addr: &str) -> Child {
+    let exe = std::env::current_exe().expect("exe");
+    let mut c = Command::new(exe)
+        .args(["--ignored", "--exact", "child_client", "--nocapture", "--test-threads", "1"])
+        .env("TWOROTOR_CHILD_ADDR", addr)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn child");
+    let out = c.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(out).lines();
+    let t0 = Instant::now();
+    loop {
+        match lines.next() {
+            Some(Ok(l)) if l.contains("ARMED") => break,
+            Some(Ok(_)) => {}
+            _ => panic!("child ended before arming"),
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "child did not arm");
+    }
+    c
+}
+
+/// Waits for the first telemetry sample with motors safe and not armed; returns its wall time.
+async fn time_to_safe(stream: &mut tonic::Streaming<pb::TelemetrySample>) -> Instant {
+    loop {
+        let s = tokio::time::timeout(Duration::from_secs(5), stream.message())
+            .await
+            .expect("telemetry within 5 s")
+            .expect("stream")
+            .expect("sample");
+        if s.safety != pb::SafetyState::Armed as i32 && s.u_r == 0.0 && s.u_l == 0.0 {
+            return Instant::now();
+        }
+    }
+}
+
+async fn fault_case(stop_signal: &str) -> Duration {
+    let opts = ServeOptions {
+        listen: "127.0.0.1:0".parse().expect("addr"),
+        lease_timeout: Duration::from_millis(LEASE_MS),
+        ..Default::default()
+    };
+    let running = start(opts).await.expect("start");
+    let addr = running.addr.to_string();
+    let mut tel = pb::telemetry_client::TelemetryClient::connect(format!("http://{addr}")).await.expect("connect");
+    let mut stream = tel.subscribe(pb::SubscribeRequest { rate_hz: 0.0 }).await.expect("subscribe").into_inner();
+    let mut child = spawn_child(&addr);
+    // Drain telemetry up to now, and make sure the rig is armed.
+    let mut armed = false;
+    for _ in 0..200 {
+        let s = stream.message().await.expect("stream").expect("sample");
+        if s.safety == pb::SafetyState::Armed as i32 {
+            armed = true;
+            break;
+        }
+    }
+    assert!(armed, "the rig never showed ARMED");
+    let t_fault = Instant::now();
+    let pid = child.id().to_string();
+    let st = Command::new("kill").args([stop_signal, &pid]).status().expect("kill");
+    assert!(st.success());
+    let t_safe = time_to_safe(&mut stream).await;
+    let dt = t_safe - t_fault;
+    let mut s = pb::session_client::SessionClient::connect(format!("http://{addr}")).await.expect("connect");
+    let status = s.get_status(pb::Empty {}).await.expect("status").into_inner();
+    assert_eq!(status.safety, pb::SafetyState::Disarmed as i32);
+    assert!(status.latched_cause.contains("lease"), "cause: {}", status.latched_cause);
+    let _ = Command::new("kill").args(["-KILL", &pid]).status();
+    let _ = child.wait();
+    running.shutdown(Duration::from_secs(2)).await.expect("shutdown");
+    dt
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn killed_or_frozen_client_motors_safe_within_lease_plus_two_periods() {
+    let bound = Duration::from_millis(LEASE_MS) + Duration::from_secs_f64(2.0 * TS);
+    for sig in ["-KILL", "-STOP"] {
+        let dt = fault_case(sig).await;
+        eprintln!("{sig}: motors safe {:.1} ms after the fault (bound {:.1} ms)", dt.as_secs_f64() * 1e3, bound.as_secs_f64() * 1e3);
+        assert!(dt <= bound, "{sig}: {dt:?} > {bound:?}");
+        // And not trivially early: the lease had up to 300 ms left at the fault.
+        assert!(dt >= Duration::from_millis(LEASE_MS - 80), "{sig}: safe after only {dt:?}: the lease was not what stopped it");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn emergency_stop_makes_motors_safe_within_one_period() {
+    let running = start(ServeOptions { listen: "127.0.0.1:0".parse().expect("addr"), ..Default::default() }).await.expect("start");
+    let addr = running.addr.to_string();
+    let mut tel = pb::telemetry_client::TelemetryClient::connect(format!("http://{addr}")).await.expect("connect");
+    let mut stream = tel.subscribe(pb::SubscribeRequest { rate_hz: 0.0 }).await.expect("subscribe").into_inner();
+    let mut child = spawn_child(&addr);
+    for _ in 0..200 {
+        let s = stream.message().await.expect("stream").expect("sample");
+        if s.safety == pb::SafetyState::Armed as i32 {
+            break;
+        }
+    }
+    // Any client may stop the rig, without the lease.
+    let mut s = pb::session_client::SessionClient::connect(format!("http://{addr}")).await.expect("connect");
+    let t0 = Instant::now();
+    s.emergency_stop(pb::EmergencyStopRequest { reason: "fault test".into() }).await.expect("estop");
+    let t_safe = time_to_safe(&mut stream).await;
+    let dt = t_safe - t0;
+    eprintln!("e-stop: motors safe {:.1} ms after the call (period {:.1} ms)", dt.as_secs_f64() * 1e3, TS * 1e3);
+    // One period, plus the few milliseconds that telemetry delivery takes.
+    assert!(dt <= Duration::from_secs_f64(TS) + Duration::from_millis(15), "{dt:?}");
+    let st = s.get_status(pb::Empty {}).await.expect("status").into_inner();
+    assert_eq!(st.safety, pb::SafetyState::Estop as i32);
+    assert!(st.estop_latched && st.latched_cause.contains("fault test"));
+    let _ = child.kill();
+    let _ = child.wait();
+    running.shutdown(Duration::from_secs(2)).await.expect("shutdown");
+}
+
+fn serve_process(dir: &std::path::Path) -> (Child, String) {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--time-scale", "5", "--record"])
+        .arg(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn serve");
+    let out = c.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(out).lines();
+    let first = lines.next().expect("a line").expect("utf8");
+    let addr = first.split("listening on ").nth(1).and_then(|r| r.split_whitespace().next()).expect("address").to_string();
+    // Keep reading stdout in the background so the pipe never fills.
+    std::thread::spawn(move || for _ in lines {});
+    (c, addr)
+}
+
+fn recording_in(dir: &std::path::Path) -> std::path::PathBuf {
+    std::fs::read_dir(dir)
+        .expect("dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("an .mcap file")
+}
+
+fn assert_no_gaps(samples: &[pb::TelemetrySample]) {
+    assert!(samples.len() > 20, "only {} samples", samples.len());
+    for w in samples.windows(2) {
+        assert_eq!(w[1].seq, w[0].seq + 1, "gap in the recording");
+    }
+}
+
+#[test]
+fn sigterm_stops_gracefully_and_finishes_the_recording() {
+    let dir = std::env::temp_dir().join(format!("tworotor-term-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut c, _addr) = serve_process(&dir);
+    std::thread::sleep(Duration::from_millis(800));
+    let t0 = Instant::now();
+    assert!(Command::new("kill").args(["-TERM", &c.id().to_string()]).status().expect("kill").success());
+    let code = loop {
+        if let Some(s) = c.try_wait().expect("wait") {
+            break s;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(5), "serve did not stop within 5 s of SIGTERM");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(code.success(), "exit status {code:?}");
+    let (samples, complete) = tworotor::server::record::read(&recording_in(&dir)).expect("read");
+    assert!(complete, "a graceful stop finishes the MCAP file");
+    assert_no_gaps(&samples);
+    // The last recorded sample has the motors safe.
+    let last = samples.last().expect("last");
+    assert_eq!((last.u_r, last.u_l), (0.0, 0.0));
+}
+
+#[test]
+fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
+    let dir = std::env::temp_dir().join(format!("tworotor-kill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut c, _addr) = serve_process(&dir);
+    std::thread::sleep(Duration::from_millis(1500));
+    c.kill().expect("SIGKILL");
+    let _ = c.wait();
+    let (samples, complete) = tworotor::server::record::read(&recording_in(&dir)).expect("read a cut-short file");
+    assert!(!complete, "a killed server leaves no summary");
+    assert_no_gaps(&samples);
+    // 1.5 s at 5x: about 300 samples were produced; flushed at least every 200 ms, so at most
+    // ~45 samples (plus start-up) can be missing.
+    assert!(samples.len() > 150, "{} samples survived", samples.len());
+    let csv = dir.join("out.csv");
+    let out = Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args(["log", "export"])
+        .arg(recording_in(&dir))
+        .arg("--csv")
+        .arg(&csv)
+        .output()
+        .expect("export");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    assert_eq!(text.lines().count(), samples.len() + 1);
+}
