@@ -18,7 +18,8 @@ const LEASE_MS: u64 = 300;
 
 fn with_lease<T>(msg: T, lease: &str) -> Request<T> {
     let mut r = Request::new(msg);
-    r.metadata_mut().insert("tworotor-lease", lease.parse().expect("ascii"));
+    r.metadata_mut()
+        .insert("tworotor-lease", lease.parse().expect("ascii"));
     r
 }
 
@@ -26,20 +27,32 @@ fn with_lease<T>(msg: T, lease: &str) -> Request<T> {
 #[test]
 #[ignore = "run as a child process by the fault tests"]
 fn child_client() {
-    let Ok(addr) = std::env::var("TWOROTOR_CHILD_ADDR") else { return };
+    let Ok(addr) = std::env::var("TWOROTOR_CHILD_ADDR") else {
+        return;
+    };
     let rt = tokio::runtime::Runtime::new().expect("runtime");
     rt.block_on(async move {
         let url = format!("http://{addr}");
-        let mut s = pb::session_client::SessionClient::connect(url).await.expect("connect");
+        let mut s = pb::session_client::SessionClient::connect(url)
+            .await
+            .expect("connect");
         let lease = s
-            .acquire_control(pb::AcquireControlRequest { client_name: "child".into(), takeover: false })
+            .acquire_control(pb::AcquireControlRequest {
+                client_name: "child".into(),
+                takeover: false,
+            })
             .await
             .expect("lease")
             .into_inner();
         let id = lease.lease_id.clone();
         let hid = id.clone();
         let iv = tokio::time::interval(Duration::from_millis(50));
-        let beats = tokio_stream::StreamExt::map(tokio_stream::wrappers::IntervalStream::new(iv), move |_| pb::HeartbeatRequest { lease_id: hid.clone() });
+        let beats = tokio_stream::StreamExt::map(
+            tokio_stream::wrappers::IntervalStream::new(iv),
+            move |_| pb::HeartbeatRequest {
+                lease_id: hid.clone(),
+            },
+        );
         let mut hs = s.clone();
         tokio::spawn(async move {
             let mut r = hs.heartbeat(beats).await.expect("heartbeat").into_inner();
@@ -62,7 +75,14 @@ fn child_client() {
 fn spawn_child(addr: &str) -> Child {
     let exe = std::env::current_exe().expect("exe");
     let mut c = Command::new(exe)
-        .args(["--ignored", "--exact", "child_client", "--nocapture", "--test-threads", "1"])
+        .args([
+            "--ignored",
+            "--exact",
+            "child_client",
+            "--nocapture",
+            "--test-threads",
+            "1",
+        ])
         .env("TWOROTOR_CHILD_ADDR", addr)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -82,8 +102,20 @@ fn spawn_child(addr: &str) -> Child {
     c
 }
 
-/// Waits for the first telemetry sample with motors safe and not armed; returns its wall time.
-async fn time_to_safe(stream: &mut tonic::Streaming<pb::TelemetrySample>) -> Instant {
+fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .expect("clock")
+        .as_nanos() as u64
+}
+
+/// Waits for the first telemetry sample with motors safe and not armed; returns the time from
+/// `t_fault_ns` to the loop's production of that sample (telemetry delivery is not counted),
+/// and the sample.
+async fn time_to_safe(
+    stream: &mut tonic::Streaming<pb::TelemetrySample>,
+    t_fault_ns: u64,
+) -> (Duration, pb::TelemetrySample) {
     loop {
         let s = tokio::time::timeout(Duration::from_secs(5), stream.message())
             .await
@@ -91,7 +123,10 @@ async fn time_to_safe(stream: &mut tonic::Streaming<pb::TelemetrySample>) -> Ins
             .expect("stream")
             .expect("sample");
         if s.safety != pb::SafetyState::Armed as i32 && s.u_r == 0.0 && s.u_l == 0.0 {
-            return Instant::now();
+            return (
+                Duration::from_nanos(s.wall_time_unix_ns.saturating_sub(t_fault_ns)),
+                s,
+            );
         }
     }
 }
@@ -104,8 +139,14 @@ async fn fault_case(stop_signal: &str) -> Duration {
     };
     let running = start(opts).await.expect("start");
     let addr = running.addr.to_string();
-    let mut tel = pb::telemetry_client::TelemetryClient::connect(format!("http://{addr}")).await.expect("connect");
-    let mut stream = tel.subscribe(pb::SubscribeRequest { rate_hz: 0.0 }).await.expect("subscribe").into_inner();
+    let mut tel = pb::telemetry_client::TelemetryClient::connect(format!("http://{addr}"))
+        .await
+        .expect("connect");
+    let mut stream = tel
+        .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+        .await
+        .expect("subscribe")
+        .into_inner();
     let mut child = spawn_child(&addr);
     // Drain telemetry up to now, and make sure the rig is armed.
     let mut armed = false;
@@ -117,19 +158,34 @@ async fn fault_case(stop_signal: &str) -> Duration {
         }
     }
     assert!(armed, "the rig never showed ARMED");
-    let t_fault = Instant::now();
+    let t_fault = unix_ns();
     let pid = child.id().to_string();
-    let st = Command::new("kill").args([stop_signal, &pid]).status().expect("kill");
+    let st = Command::new("kill")
+        .args([stop_signal, &pid])
+        .status()
+        .expect("kill");
     assert!(st.success());
-    let t_safe = time_to_safe(&mut stream).await;
-    let dt = t_safe - t_fault;
-    let mut s = pb::session_client::SessionClient::connect(format!("http://{addr}")).await.expect("connect");
-    let status = s.get_status(pb::Empty {}).await.expect("status").into_inner();
+    let (dt, _) = time_to_safe(&mut stream, t_fault).await;
+    let mut s = pb::session_client::SessionClient::connect(format!("http://{addr}"))
+        .await
+        .expect("connect");
+    let status = s
+        .get_status(pb::Empty {})
+        .await
+        .expect("status")
+        .into_inner();
     assert_eq!(status.safety, pb::SafetyState::Disarmed as i32);
-    assert!(status.latched_cause.contains("lease"), "cause: {}", status.latched_cause);
+    assert!(
+        status.latched_cause.contains("lease"),
+        "cause: {}",
+        status.latched_cause
+    );
     let _ = Command::new("kill").args(["-KILL", &pid]).status();
     let _ = child.wait();
-    running.shutdown(Duration::from_secs(2)).await.expect("shutdown");
+    running
+        .shutdown(Duration::from_secs(2))
+        .await
+        .expect("shutdown");
     dt
 }
 
@@ -138,19 +194,37 @@ async fn killed_or_frozen_client_motors_safe_within_lease_plus_two_periods() {
     let bound = Duration::from_millis(LEASE_MS) + Duration::from_secs_f64(2.0 * TS);
     for sig in ["-KILL", "-STOP"] {
         let dt = fault_case(sig).await;
-        eprintln!("{sig}: motors safe {:.1} ms after the fault (bound {:.1} ms)", dt.as_secs_f64() * 1e3, bound.as_secs_f64() * 1e3);
+        eprintln!(
+            "{sig}: motors safe {:.1} ms after the fault (bound {:.1} ms)",
+            dt.as_secs_f64() * 1e3,
+            bound.as_secs_f64() * 1e3
+        );
         assert!(dt <= bound, "{sig}: {dt:?} > {bound:?}");
         // And not trivially early: the lease had up to 300 ms left at the fault.
-        assert!(dt >= Duration::from_millis(LEASE_MS - 80), "{sig}: safe after only {dt:?}: the lease was not what stopped it");
+        assert!(
+            dt >= Duration::from_millis(LEASE_MS - 80),
+            "{sig}: safe after only {dt:?}: the lease was not what stopped it"
+        );
     }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn emergency_stop_makes_motors_safe_within_one_period() {
-    let running = start(ServeOptions { listen: "127.0.0.1:0".parse().expect("addr"), ..Default::default() }).await.expect("start");
+    let running = start(ServeOptions {
+        listen: "127.0.0.1:0".parse().expect("addr"),
+        ..Default::default()
+    })
+    .await
+    .expect("start");
     let addr = running.addr.to_string();
-    let mut tel = pb::telemetry_client::TelemetryClient::connect(format!("http://{addr}")).await.expect("connect");
-    let mut stream = tel.subscribe(pb::SubscribeRequest { rate_hz: 0.0 }).await.expect("subscribe").into_inner();
+    let mut tel = pb::telemetry_client::TelemetryClient::connect(format!("http://{addr}"))
+        .await
+        .expect("connect");
+    let mut stream = tel
+        .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+        .await
+        .expect("subscribe")
+        .into_inner();
     let mut child = spawn_child(&addr);
     for _ in 0..200 {
         let s = stream.message().await.expect("stream").expect("sample");
@@ -159,25 +233,53 @@ async fn emergency_stop_makes_motors_safe_within_one_period() {
         }
     }
     // Any client may stop the rig, without the lease.
-    let mut s = pb::session_client::SessionClient::connect(format!("http://{addr}")).await.expect("connect");
-    let t0 = Instant::now();
-    s.emergency_stop(pb::EmergencyStopRequest { reason: "fault test".into() }).await.expect("estop");
-    let t_safe = time_to_safe(&mut stream).await;
-    let dt = t_safe - t0;
-    eprintln!("e-stop: motors safe {:.1} ms after the call (period {:.1} ms)", dt.as_secs_f64() * 1e3, TS * 1e3);
-    // One period, plus the few milliseconds that telemetry delivery takes.
-    assert!(dt <= Duration::from_secs_f64(TS) + Duration::from_millis(15), "{dt:?}");
-    let st = s.get_status(pb::Empty {}).await.expect("status").into_inner();
+    let mut s = pb::session_client::SessionClient::connect(format!("http://{addr}"))
+        .await
+        .expect("connect");
+    let t0 = unix_ns();
+    s.emergency_stop(pb::EmergencyStopRequest {
+        reason: "fault test".into(),
+    })
+    .await
+    .expect("estop");
+    let (dt, safe) = time_to_safe(&mut stream, t0).await;
+    assert_eq!(safe.safety, pb::SafetyState::Estop as i32);
+    eprintln!(
+        "e-stop: motors safe {:.1} ms after the call (period {:.1} ms)",
+        dt.as_secs_f64() * 1e3,
+        TS * 1e3
+    );
+    // The loop handles commands at the start of its next period and acts in that period.
+    // 10 ms of slack for the OS waking the loop thread on a shared machine.
+    assert!(
+        dt <= Duration::from_secs_f64(TS) + Duration::from_millis(10),
+        "{dt:?}"
+    );
+    let st = s
+        .get_status(pb::Empty {})
+        .await
+        .expect("status")
+        .into_inner();
     assert_eq!(st.safety, pb::SafetyState::Estop as i32);
     assert!(st.estop_latched && st.latched_cause.contains("fault test"));
     let _ = child.kill();
     let _ = child.wait();
-    running.shutdown(Duration::from_secs(2)).await.expect("shutdown");
+    running
+        .shutdown(Duration::from_secs(2))
+        .await
+        .expect("shutdown");
 }
 
 fn serve_process(dir: &std::path::Path) -> (Child, String) {
     let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--time-scale", "5", "--record"])
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--time-scale",
+            "5",
+            "--record",
+        ])
         .arg(dir)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -186,7 +288,12 @@ fn serve_process(dir: &std::path::Path) -> (Child, String) {
     let out = c.stdout.take().expect("stdout");
     let mut lines = BufReader::new(out).lines();
     let first = lines.next().expect("a line").expect("utf8");
-    let addr = first.split("listening on ").nth(1).and_then(|r| r.split_whitespace().next()).expect("address").to_string();
+    let addr = first
+        .split("listening on ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .expect("address")
+        .to_string();
     // Keep reading stdout in the background so the pipe never fills.
     std::thread::spawn(move || for _ in lines {});
     (c, addr)
@@ -214,12 +321,21 @@ fn sigterm_stops_gracefully_and_finishes_the_recording() {
     let (mut c, _addr) = serve_process(&dir);
     std::thread::sleep(Duration::from_millis(800));
     let t0 = Instant::now();
-    assert!(Command::new("kill").args(["-TERM", &c.id().to_string()]).status().expect("kill").success());
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &c.id().to_string()])
+            .status()
+            .expect("kill")
+            .success()
+    );
     let code = loop {
         if let Some(s) = c.try_wait().expect("wait") {
             break s;
         }
-        assert!(t0.elapsed() < Duration::from_secs(5), "serve did not stop within 5 s of SIGTERM");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "serve did not stop within 5 s of SIGTERM"
+        );
         std::thread::sleep(Duration::from_millis(20));
     };
     assert!(code.success(), "exit status {code:?}");
@@ -239,7 +355,8 @@ fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
     std::thread::sleep(Duration::from_millis(1500));
     c.kill().expect("SIGKILL");
     let _ = c.wait();
-    let (samples, complete) = tworotor::server::record::read(&recording_in(&dir)).expect("read a cut-short file");
+    let (samples, complete) =
+        tworotor::server::record::read(&recording_in(&dir)).expect("read a cut-short file");
     assert!(!complete, "a killed server leaves no summary");
     assert_no_gaps(&samples);
     // 1.5 s at 5x: about 300 samples were produced; flushed at least every 200 ms, so at most
@@ -253,7 +370,11 @@ fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
         .arg(&csv)
         .output()
         .expect("export");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&csv).expect("csv");
     assert_eq!(text.lines().count(), samples.len() + 1);
 }

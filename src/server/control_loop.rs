@@ -71,6 +71,8 @@ pub struct Sample {
     pub safety: Safety,
     pub work_us: f64,
     pub late_us: f64,
+    /// Wall-clock production time (ns since the Unix epoch).
+    pub wall_ns: u64,
 }
 
 /// Static loop settings.
@@ -125,7 +127,7 @@ pub struct ThrustPoint {
 pub enum Cmd {
     Arm(Reply<()>),
     Disarm(String, Reply<()>),
-    EStop(String),
+    EStop(String, Reply<()>),
     ClearEStop(Reply<()>),
     Setpoint {
         deg: f64,
@@ -178,6 +180,7 @@ pub struct StatusSnap {
     pub pwm_target: [f64; 2],
     pub u_nom: f64,
     pub pwm_range: (f64, f64),
+    pub realtime: bool,
 }
 
 /// State shared between the loop and the handlers.
@@ -283,6 +286,16 @@ struct Loop {
     overruns: u64,
     overrun_run: u32,
     last: Sample,
+    realtime: bool,
+}
+
+/// Asks for SCHED_FIFO on the loop thread so that the async workers cannot delay a period.
+/// Without the privilege the loop runs at normal priority (the status says which).
+fn set_realtime_priority() -> bool {
+    let param = libc::sched_param { sched_priority: 50 };
+    // SAFETY: sched_setscheduler(0, ...) changes the calling thread's policy; `param` is a valid,
+    // initialized sched_param that outlives the call.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
 }
 
 impl Loop {
@@ -368,13 +381,12 @@ impl Loop {
                 }
                 self.reply(r, Ok(()));
             }
-            Cmd::EStop(reason) => {
+            Cmd::EStop(reason, r) => {
                 self.end_runs("e-stop");
                 self.safety = Safety::EStop;
                 self.estop = true;
                 self.cause = format!("emergency stop: {reason}");
-                let last = self.last;
-                self.publish_status(&last);
+                self.reply(r, Ok(()));
             }
             Cmd::ClearEStop(r) => {
                 let res = if self.safety == Safety::EStop {
@@ -708,10 +720,12 @@ impl Loop {
             s.controller = Some(self.law.config().controller);
             s.pwm_cmd = self.pwm_cmd;
             s.pwm_target = self.pwm_target;
+            s.realtime = self.realtime;
         }
     }
 
     fn run(mut self, rx: mpsc::Receiver<Cmd>) {
+        self.realtime = set_realtime_priority();
         let period = Duration::from_secs_f64(self.cfg.ts / self.cfg.time_scale);
         let mut deadline = Instant::now();
         if let Ok(mut s) = self.shared.status.lock() {
@@ -728,7 +742,16 @@ impl Loop {
             let late = start.saturating_duration_since(deadline);
             // Commands first, so that an e-stop acts in this very period.
             let mut t_rig = self.seq as f64 * self.cfg.ts;
-            while let Ok(c) = rx.try_recv() {
+            loop {
+                let c = match rx.try_recv() {
+                    Ok(c) => c,
+                    Err(mpsc::TryRecvError::Empty) => break,
+                    Err(mpsc::TryRecvError::Disconnected) => {
+                        // Every handle to the loop is gone: stop with the motors safe.
+                        let (tx, _) = oneshot::channel();
+                        Cmd::Shutdown(tx)
+                    }
+                };
                 if !self.handle(c, t_rig) {
                     let last = Sample {
                         seq: self.seq,
@@ -800,6 +823,9 @@ impl Loop {
                 safety: self.safety,
                 work_us: work.as_secs_f64() * 1e6,
                 late_us: late.as_secs_f64() * 1e6,
+                wall_ns: std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_nanos() as u64),
             };
             if let Some(tr) = &self.thrust {
                 let _ = tr.out.send(ThrustPoint {
@@ -875,6 +901,7 @@ pub fn spawn(
         overruns: 0,
         overrun_run: 0,
         last: Sample::default(),
+        realtime: false,
     };
     let thread = std::thread::Builder::new()
         .name("tworotor-control".into())

@@ -285,6 +285,7 @@ impl Api {
             overruns: s.overruns,
             sequence_running: s.sequence_running,
             envelope_deg: self.inner.opts.envelope_deg,
+            realtime: s.realtime,
         }
     }
 
@@ -470,7 +471,8 @@ impl pb::session_server::Session for Api {
         } else {
             reason
         };
-        self.tell(Cmd::EStop(reason))?;
+        // Answered once the loop has latched the stop (within one period).
+        self.ask(|r| Cmd::EStop(reason, r)).await?;
         Ok(Response::new(self.status_pb()))
     }
 
@@ -501,7 +503,25 @@ impl pb::attitude_server::Attitude for Api {
             .into());
         }
         let ttl = (r.ttl_ms > 0).then(|| Duration::from_millis(r.ttl_ms as u64));
-        self.ask(|reply| Cmd::Setpoint { deg, ttl, reply }).await?;
+        // Checked against the loop's published state and queued without waiting for the next
+        // period, so a setpoint costs a round trip, not a loop period. The loop checks again
+        // when it applies it (a setpoint that loses a race with a disarm is dropped).
+        let st = self.inner.shared.status();
+        if st.safety != Safety::Armed {
+            return Err(ServerError::FailedPrecondition(format!(
+                "setpoint refused: the rig is {:?}, not Armed",
+                st.safety
+            ))
+            .into());
+        }
+        if st.sequence_running {
+            return Err(ServerError::FailedPrecondition(
+                "setpoint refused: a sequence is running (cancel it first)".into(),
+            )
+            .into());
+        }
+        let (reply, _) = oneshot::channel();
+        self.tell(Cmd::Setpoint { deg, ttl, reply })?;
         Ok(Response::new(pb::Empty {}))
     }
 
@@ -547,7 +567,8 @@ impl pb::attitude_server::Attitude for Api {
             ))
             .into());
         }
-        let loop_rate = 1.0 / self.inner.opts.ts;
+        // Messages per wall-clock second, as for telemetry.
+        let loop_rate = self.inner.opts.time_scale / self.inner.opts.ts;
         let every = if rate <= 0.0 || rate >= loop_rate {
             1
         } else {
@@ -637,8 +658,16 @@ fn filter_core(p: &pb::FilterConfig) -> Result<FilterConfig, ServerError> {
             bias_p0: d.bias_p0,
         },
     };
-    c.validate()
+    // Every field given must be valid, also those this kind does not use (they are stored and
+    // read back), so the parameters are checked against every kind.
+    for k in FilterKind::ALL {
+        FilterConfig {
+            kind: k,
+            params: c.params,
+        }
+        .validate()
         .map_err(|e| ServerError::InvalidArgument(e.to_string()))?;
+    }
     Ok(c)
 }
 
@@ -926,7 +955,10 @@ impl pb::telemetry_server::Telemetry for Api {
         // Each subscriber has its own task and bounded queue: when the client is slow, its
         // samples are dropped and counted here; the loop and other subscribers never wait.
         tokio::spawn(async move {
+            // Drops are counted from the gaps between the samples actually delivered: a sample
+            // lost to a full queue or to lagging behind the ring shows up as a gap.
             let mut dropped = 0u64;
+            let mut last_sent: Option<u64> = None;
             loop {
                 let s = tokio::select! {
                     s = sub.recv() => s,
@@ -937,15 +969,17 @@ impl pb::telemetry_server::Telemetry for Api {
                         if s.seq % every != 0 {
                             continue;
                         }
-                        match tx.try_send(Ok(record::to_pb(&s, dropped))) {
-                            Ok(()) => {}
-                            Err(mpsc::error::TrySendError::Full(_)) => dropped += 1,
+                        let lost = last_sent.map_or(0, |l| ((s.seq - l) / every).saturating_sub(1));
+                        match tx.try_send(Ok(record::to_pb(&s, dropped + lost))) {
+                            Ok(()) => {
+                                dropped += lost;
+                                last_sent = Some(s.seq);
+                            }
+                            Err(mpsc::error::TrySendError::Full(_)) => {}
                             Err(mpsc::error::TrySendError::Closed(_)) => break,
                         }
                     }
-                    Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
-                        dropped += n / every.max(1) + 1
-                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
                     Err(tokio::sync::broadcast::error::RecvError::Closed) => break,
                 }
             }

@@ -35,6 +35,7 @@ pub fn to_pb(s: &Sample, dropped: u64) -> pb::TelemetrySample {
         loop_late_us: s.late_us,
         dropped,
         bias_hat_dps: s.bias_hat,
+        wall_time_unix_ns: s.wall_ns,
     }
 }
 

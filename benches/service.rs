@@ -1,0 +1,213 @@
+//! Service benchmarks against a `tworotor serve` process on 127.0.0.1, all figures from one run:
+//! unary round trip of SetSetpoint against the empty health Check on the same server, loop
+//! lateness (p50/p99/max) idle and with 64 telemetry subscribers at loop rate, fan-out drops,
+//! and the server's RSS, at Ts = 24.3 ms and at 1 kHz. Run: `cargo bench --bench service`.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use tonic::Request;
+use tworotor::server::pb;
+
+fn serve(ts: f64) -> (Child, String) {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--ts", &ts.to_string()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn serve");
+    let mut lines = BufReader::new(c.stdout.take().expect("stdout")).lines();
+    let first = lines.next().expect("line").expect("utf8");
+    let addr = first
+        .split("listening on ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .expect("addr")
+        .to_string();
+    std::thread::spawn(move || for _ in lines {});
+    (c, addr)
+}
+
+fn rss_kib(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
+        })
+        .unwrap_or(0)
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn lease<T>(m: T, id: &str) -> Request<T> {
+    let mut r = Request::new(m);
+    r.metadata_mut()
+        .insert("tworotor-lease", id.parse().expect("ascii"));
+    r
+}
+
+async fn lateness(url: &str, secs: f64) -> Vec<f64> {
+    let mut t = pb::telemetry_client::TelemetryClient::connect(url.to_string())
+        .await
+        .expect("connect");
+    let mut s = t
+        .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+        .await
+        .expect("sub")
+        .into_inner();
+    let t0 = Instant::now();
+    let mut v = Vec::new();
+    while t0.elapsed().as_secs_f64() < secs {
+        if let Ok(Ok(Some(m))) = tokio::time::timeout(Duration::from_secs(2), s.message()).await {
+            v.push(m.loop_late_us);
+        }
+    }
+    v
+}
+
+async fn run(ts: f64) {
+    let (mut child, addr) = serve(ts);
+    let url = format!("http://{addr}");
+    let mut session = pb::session_client::SessionClient::connect(url.clone())
+        .await
+        .expect("connect");
+    let l = session
+        .acquire_control(pb::AcquireControlRequest {
+            client_name: "bench".into(),
+            takeover: false,
+        })
+        .await
+        .expect("lease")
+        .into_inner();
+    let id = l.lease_id.clone();
+    let hid = id.clone();
+    let mut hs = session.clone();
+    tokio::spawn(async move {
+        let iv = tokio::time::interval(Duration::from_millis(50));
+        let beats = tokio_stream::StreamExt::map(
+            tokio_stream::wrappers::IntervalStream::new(iv),
+            move |_| pb::HeartbeatRequest {
+                lease_id: hid.clone(),
+            },
+        );
+        let mut r = hs.heartbeat(beats).await.expect("hb").into_inner();
+        while let Ok(Some(_)) = r.message().await {}
+    });
+    while session.arm(lease(pb::Empty {}, &id)).await.is_err() {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    // Unary round trips, interleaved so both see the same machine state.
+    let mut att = pb::attitude_client::AttitudeClient::connect(url.clone())
+        .await
+        .expect("connect");
+    let channel = tonic::transport::Endpoint::from_shared(url.clone())
+        .expect("url")
+        .connect()
+        .await
+        .expect("channel");
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
+    let (mut rt_set, mut rt_empty) = (Vec::new(), Vec::new());
+    for k in 0..2000 {
+        let t = Instant::now();
+        att.set_setpoint(lease(
+            pb::SetpointRequest {
+                theta_ref_deg: (k % 10) as f64,
+                ttl_ms: 0,
+            },
+            &id,
+        ))
+        .await
+        .expect("setpoint");
+        rt_set.push(t.elapsed().as_secs_f64() * 1e6);
+        let t = Instant::now();
+        health
+            .check(tonic_health::pb::HealthCheckRequest {
+                service: String::new(),
+            })
+            .await
+            .expect("health");
+        rt_empty.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    let (s50, s99) = (pct(&mut rt_set, 0.5), pct(&mut rt_set, 0.99));
+    let (e50, e99) = (pct(&mut rt_empty, 0.5), pct(&mut rt_empty, 0.99));
+    println!(
+        "| Ts = {} ms | unary RTT p50 / p99 | SetSetpoint {s50:.0} / {s99:.0} us | empty health Check {e50:.0} / {e99:.0} us | ratio p50 {:.2} |",
+        ts * 1e3,
+        s50 / e50
+    );
+    let mut idle = lateness(&url, 5.0).await;
+    let n_idle = idle.len();
+    let rss_idle = rss_kib(child.id());
+    // 64 subscribers at loop rate, each drained by its own task.
+    let mut subs = Vec::new();
+    for _ in 0..64 {
+        let url = url.clone();
+        subs.push(tokio::spawn(async move {
+            let mut t = pb::telemetry_client::TelemetryClient::connect(url)
+                .await
+                .expect("connect");
+            let mut s = t
+                .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+                .await
+                .expect("sub")
+                .into_inner();
+            let t0 = Instant::now();
+            let (mut n, mut dropped) = (0u64, 0u64);
+            while t0.elapsed() < Duration::from_secs(6) {
+                match tokio::time::timeout(Duration::from_secs(2), s.message()).await {
+                    Ok(Ok(Some(m))) => {
+                        n += 1;
+                        dropped = m.dropped;
+                    }
+                    _ => break,
+                }
+            }
+            (n, dropped)
+        }));
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut load = lateness(&url, 5.0).await;
+    let rss_load = rss_kib(child.id());
+    let mut got = 0;
+    let mut drops = 0;
+    for s in subs {
+        let (n, d) = s.await.expect("sub task");
+        got += n;
+        drops += d;
+    }
+    println!(
+        "| Ts = {} ms | loop lateness p50 / p99 / max | idle {:.0} / {:.0} / {:.0} us ({n_idle} samples) | 64 subscribers {:.0} / {:.0} / {:.0} us | fan-out {got} samples delivered, {drops} dropped | RSS idle {} KiB, with 64 subscribers {} KiB |",
+        ts * 1e3,
+        pct(&mut idle, 0.5),
+        pct(&mut idle, 0.99),
+        pct(&mut idle, 1.0),
+        pct(&mut load, 0.5),
+        pct(&mut load, 0.99),
+        pct(&mut load, 1.0),
+        rss_idle,
+        rss_load,
+    );
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+fn main() {
+    // `cargo bench` passes --bench; `cargo test --benches` passes nothing useful: run briefly then.
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    rt.block_on(async {
+        run(0.0243).await;
+        run(0.001).await;
+    });
+}

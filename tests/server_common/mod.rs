@@ -1,0 +1,385 @@
+//! Shared helpers of the server integration tests: an in-process server on 127.0.0.1:0, clients,
+//! lease metadata, a heartbeat task that can be stopped, bounded stream reads.
+#![allow(dead_code)]
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, oneshot};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::{Channel, Endpoint};
+use tonic::{Code, Request, Status, Streaming};
+use tworotor::server::pb;
+use tworotor::server::{Running, ServeOptions, start};
+
+pub use pb::attitude_client::AttitudeClient;
+pub use pb::controller_client::ControllerClient;
+pub use pb::estimator_client::EstimatorClient;
+pub use pb::motors_client::MotorsClient;
+pub use pb::session_client::SessionClient;
+pub use pb::telemetry_client::TelemetryClient;
+
+/// The paper's control period (s), the server's default.
+pub const TS: f64 = tworotor::core::TS_PAPER;
+
+/// Default options for a test server: loopback, ephemeral port, faster than real time.
+pub fn opts(time_scale: f64) -> ServeOptions {
+    ServeOptions {
+        listen: "127.0.0.1:0".parse().expect("addr"),
+        time_scale,
+        ..Default::default()
+    }
+}
+
+/// Awaits `f` for at most `d`, panicking with `what` on timeout.
+pub async fn within<F: Future>(d: Duration, what: &str, f: F) -> F::Output {
+    match tokio::time::timeout(d, f).await {
+        Ok(v) => v,
+        Err(_) => panic!("timed out after {d:?}: {what}"),
+    }
+}
+
+/// A running in-process server and a channel to it.
+pub struct Srv {
+    pub running: Option<Running>,
+    pub url: String,
+    pub ch: Channel,
+    pub opts: ServeOptions,
+}
+
+impl Srv {
+    pub async fn start(opts: ServeOptions) -> Srv {
+        let running = within(Duration::from_secs(5), "start", start(opts.clone()))
+            .await
+            .expect("server starts");
+        let url = format!("http://{}", running.addr);
+        let ch = connect(&url).await;
+        Srv {
+            running: Some(running),
+            url,
+            ch,
+            opts,
+        }
+    }
+
+    /// A second, independent connection.
+    pub async fn new_channel(&self) -> Channel {
+        connect(&self.url).await
+    }
+
+    pub fn session(&self) -> SessionClient<Channel> {
+        SessionClient::new(self.ch.clone())
+    }
+    pub fn attitude(&self) -> AttitudeClient<Channel> {
+        AttitudeClient::new(self.ch.clone())
+    }
+    pub fn estimator(&self) -> EstimatorClient<Channel> {
+        EstimatorClient::new(self.ch.clone())
+    }
+    pub fn controller(&self) -> ControllerClient<Channel> {
+        ControllerClient::new(self.ch.clone())
+    }
+    pub fn motors(&self) -> MotorsClient<Channel> {
+        MotorsClient::new(self.ch.clone())
+    }
+    pub fn telemetry(&self) -> TelemetryClient<Channel> {
+        TelemetryClient::new(self.ch.clone())
+    }
+
+    /// Loop samples per wall-clock second.
+    pub fn wall_rate(&self) -> f64 {
+        self.opts.time_scale / self.opts.ts
+    }
+
+    /// Graceful shutdown (bounded).
+    pub async fn stop(mut self) {
+        if let Some(r) = self.running.take() {
+            within(
+                Duration::from_secs(6),
+                "shutdown",
+                r.shutdown(Duration::from_secs(3)),
+            )
+            .await
+            .expect("clean shutdown");
+        }
+    }
+}
+
+pub async fn connect(url: &str) -> Channel {
+    within(
+        Duration::from_secs(5),
+        "connect",
+        Endpoint::from_shared(url.to_string())
+            .expect("url")
+            .connect(),
+    )
+    .await
+    .expect("connect")
+}
+
+/// A request carrying the lease in the `tworotor-lease` metadata.
+pub fn meta<T>(msg: T, lease: &str) -> Request<T> {
+    let mut r = Request::new(msg);
+    r.metadata_mut()
+        .insert("tworotor-lease", lease.parse().expect("ascii lease"));
+    r
+}
+
+/// Adds `authorization: Bearer <token>`.
+pub fn bearer<T>(mut r: Request<T>, token: &str) -> Request<T> {
+    r.metadata_mut().insert(
+        "authorization",
+        format!("Bearer {token}").parse().expect("ascii token"),
+    );
+    r
+}
+
+/// A request with raw `authorization` metadata.
+pub fn with_auth<T>(msg: T, value: &str) -> Request<T> {
+    let mut r = Request::new(msg);
+    r.metadata_mut()
+        .insert("authorization", value.parse().expect("ascii"));
+    r
+}
+
+/// Asserts that `r` failed with `code` and that the message contains every one of `parts`.
+#[track_caller]
+pub fn expect_err<T: std::fmt::Debug>(r: Result<T, Status>, code: Code, parts: &[&str]) -> Status {
+    let st = match r {
+        Ok(v) => panic!("expected {code:?} ({parts:?}), got Ok({v:?})"),
+        Err(s) => s,
+    };
+    assert_eq!(
+        st.code(),
+        code,
+        "expected {code:?}, got {:?}: {}",
+        st.code(),
+        st.message()
+    );
+    for p in parts {
+        assert!(
+            st.message().contains(p),
+            "message of {code:?} should contain {p:?}: {:?}",
+            st.message()
+        );
+    }
+    st
+}
+
+/// The next message of a stream, within `d`; panics on error or end.
+pub async fn next<T>(s: &mut Streaming<T>, d: Duration) -> T {
+    within(d, "stream message", s.message())
+        .await
+        .expect("stream error")
+        .expect("stream ended")
+}
+
+/// How a heartbeat stream ended.
+#[derive(Debug)]
+pub struct HbEnd {
+    pub replies: Vec<pb::LeaseStatus>,
+    pub error: Option<Status>,
+}
+
+/// A background heartbeat stream; `stop` half-closes it and returns how it ended.
+pub struct Heartbeat {
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<tokio::task::JoinHandle<HbEnd>>,
+}
+
+impl Heartbeat {
+    pub fn spawn(ch: Channel, lease: String, period: Duration) -> Heartbeat {
+        let (stop_tx, mut stop_rx) = oneshot::channel::<()>();
+        let task = tokio::spawn(async move {
+            let (tx, rx) = mpsc::channel(8);
+            let msg = pb::HeartbeatRequest {
+                lease_id: lease.clone(),
+            };
+            let _ = tx.send(msg.clone()).await;
+            let mut client = SessionClient::new(ch);
+            let mut stream = match client.heartbeat(ReceiverStream::new(rx)).await {
+                Ok(r) => r.into_inner(),
+                Err(e) => {
+                    return HbEnd {
+                        replies: Vec::new(),
+                        error: Some(e),
+                    };
+                }
+            };
+            let mut iv = tokio::time::interval(period);
+            iv.tick().await;
+            let mut tx = Some(tx);
+            let mut replies = Vec::new();
+            loop {
+                tokio::select! {
+                    _ = &mut stop_rx, if tx.is_some() => { tx = None; }
+                    _ = iv.tick(), if tx.is_some() => {
+                        if let Some(t) = &tx {
+                            let _ = t.send(msg.clone()).await;
+                        }
+                    }
+                    m = stream.message() => match m {
+                        Ok(Some(r)) => replies.push(r),
+                        Ok(None) => return HbEnd { replies, error: None },
+                        Err(e) => return HbEnd { replies, error: Some(e) },
+                    },
+                }
+            }
+        });
+        Heartbeat {
+            stop: Some(stop_tx),
+            task: Some(task),
+        }
+    }
+
+    /// Stops sending and waits (bounded) for the server to end the stream.
+    pub async fn stop(mut self) -> HbEnd {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        self.join().await
+    }
+
+    /// Waits (bounded) for the stream to end by itself, still sending.
+    pub async fn join(mut self) -> HbEnd {
+        let t = self.task.take().expect("task");
+        within(Duration::from_secs(3), "heartbeat end", t)
+            .await
+            .expect("heartbeat task")
+    }
+}
+
+impl Drop for Heartbeat {
+    fn drop(&mut self) {
+        if let Some(t) = self.task.take() {
+            t.abort();
+        }
+    }
+}
+
+/// Acquires the lease as `name` and keeps it alive with heartbeats every 40 ms.
+pub async fn acquire(srv: &Srv, name: &str) -> (String, Heartbeat) {
+    let lease = srv
+        .session()
+        .acquire_control(pb::AcquireControlRequest {
+            client_name: name.into(),
+            takeover: false,
+        })
+        .await
+        .expect("acquire")
+        .into_inner();
+    assert_eq!(
+        lease.lease_timeout_ms as u128,
+        srv.opts.lease_timeout.as_millis()
+    );
+    let hb = Heartbeat::spawn(
+        srv.ch.clone(),
+        lease.lease_id.clone(),
+        Duration::from_millis(40),
+    );
+    (lease.lease_id, hb)
+}
+
+pub async fn status(srv: &Srv) -> pb::Status {
+    within(
+        Duration::from_secs(3),
+        "GetStatus",
+        srv.session().get_status(pb::Empty {}),
+    )
+    .await
+    .expect("status")
+    .into_inner()
+}
+
+/// Polls GetStatus every 5 ms until `pred` holds (or panics after `d`).
+pub async fn wait_status(
+    srv: &Srv,
+    d: Duration,
+    what: &str,
+    pred: impl Fn(&pb::Status) -> bool,
+) -> pb::Status {
+    let t0 = Instant::now();
+    loop {
+        let s = status(srv).await;
+        if pred(&s) {
+            return s;
+        }
+        if t0.elapsed() > d {
+            panic!("status never satisfied {what} within {d:?}: last {s:?}");
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// Arms once the estimator has settled; retries on FAILED_PRECONDITION "settled" for up to 3 s.
+pub async fn arm(srv: &Srv, lease: &str) -> pb::Status {
+    let t0 = Instant::now();
+    loop {
+        match srv.session().arm(meta(pb::Empty {}, lease)).await {
+            Ok(r) => {
+                let s = r.into_inner();
+                assert_eq!(s.safety, pb::SafetyState::Armed as i32, "{s:?}");
+                return s;
+            }
+            Err(e)
+                if e.code() == Code::FailedPrecondition
+                    && e.message().contains("settled")
+                    && t0.elapsed() < Duration::from_secs(3) =>
+            {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            Err(e) => panic!("arm failed: {e:?}"),
+        }
+    }
+}
+
+/// A telemetry subscription on its own connection.
+pub async fn subscribe(ch: Channel, rate_hz: f64) -> Streaming<pb::TelemetrySample> {
+    within(
+        Duration::from_secs(3),
+        "subscribe",
+        TelemetryClient::new(ch).subscribe(pb::SubscribeRequest { rate_hz }),
+    )
+    .await
+    .expect("subscribe")
+    .into_inner()
+}
+
+/// A scratch directory removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> TempDir {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let p = std::env::temp_dir().join(format!(
+            "tworotor-test-{tag}-{}-{nanos}",
+            std::process::id()
+        ));
+        std::fs::create_dir_all(&p).expect("mkdir temp");
+        TempDir(p)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Reads samples until `pred` holds (at most `max` samples); returns that sample.
+pub async fn wait_sample(
+    tel: &mut Streaming<pb::TelemetrySample>,
+    max: usize,
+    what: &str,
+    pred: impl Fn(&pb::TelemetrySample) -> bool,
+) -> pb::TelemetrySample {
+    for _ in 0..max {
+        let s = next(tel, Duration::from_secs(2)).await;
+        if pred(&s) {
+            return s;
+        }
+    }
+    panic!("no sample satisfied {what} within {max} samples");
+}
