@@ -6,9 +6,15 @@ use prost::Message;
 
 fn main() {
     println!("cargo:rerun-if-changed=proto");
+    println!("cargo:rerun-if-changed=src/fmi/shim.c");
     if std::env::var_os("CARGO_FEATURE_CLI").is_none() {
         return;
     }
+    // The FMI 2 logger shim (C-variadic; see src/fmi/shim.c).
+    cc::Build::new()
+        .file("src/fmi/shim.c")
+        .warnings(true)
+        .compile("tworotor_fmi_shim");
     let files = [
         "common",
         "session",

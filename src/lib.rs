@@ -7,6 +7,8 @@
 pub mod cli;
 pub mod core;
 #[cfg(feature = "cli")]
+pub mod fmi;
+#[cfg(feature = "cli")]
 pub mod io;
 #[cfg(feature = "cli")]
 pub mod report;

@@ -60,6 +60,9 @@ enum Cmd {
     Reproduce(ReproduceArgs),
     /// Run the gRPC control service on a rig (default: the built-in simulated rig).
     Serve(ServeArgs),
+    /// Co-simulate FMUs with the native master: --controller C.fmu --plant P.fmu, or SYSTEM.ssp.
+    #[command(allow_negative_numbers = true)]
+    Cosim(CosimArgs),
     /// Recorded logs.
     #[command(subcommand)]
     Log(LogCmd),
@@ -82,13 +85,51 @@ struct ExportArgs {
 }
 
 #[derive(Debug, Args)]
+struct CosimArgs {
+    /// An SSP (SystemStructure.ssd with the FMUs under resources/).
+    system: Option<PathBuf>,
+    /// The controller FMU (instance name "controller").
+    #[arg(long, conflicts_with = "system", requires = "plant")]
+    controller: Option<PathBuf>,
+    /// The plant FMU (instance name "plant").
+    #[arg(long, conflicts_with = "system", requires = "controller")]
+    plant: Option<PathBuf>,
+    /// Explicit connection FROM=TO (instance.variable), repeatable; default: outputs to inputs
+    /// of the same name.
+    #[arg(long = "connect", value_name = "FROM=TO")]
+    connect: Vec<String>,
+    /// Set a parameter before the run: instance.variable=value, repeatable.
+    #[arg(long = "set", value_name = "INST.VAR=VALUE")]
+    set: Vec<String>,
+    /// Reference: step:X, paper-steps, or a CSV with column t and input columns.
+    #[arg(long, default_value = "paper-steps")]
+    scenario: String,
+    /// Stop time (s).
+    #[arg(long)]
+    stop: f64,
+    /// Communication step (s).
+    #[arg(long, default_value_t = TS_PAPER)]
+    step: f64,
+    /// Output CSV: time and <instance>.<variable> for every output.
+    #[arg(long)]
+    out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
 struct ServeArgs {
     /// Address to listen on (use port 0 for any free port; the bound address is printed).
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: std::net::SocketAddr,
-    /// Rig: sim (the built-in simulated rig).
+    /// Rig: sim (the built-in simulated rig) or fmu:PATH (a plant FMU with inputs u_R, u_L and
+    /// outputs y_a, y_g, theta).
     #[arg(long, default_value = "sim")]
     rig: String,
+    /// Names of the plant FMU's variables, e.g. u_R=motorR,theta=angle (with --rig fmu:PATH).
+    #[arg(long)]
+    fmu_map: Option<String>,
     /// Control period (s), 0.001 to 1.
     #[arg(long, default_value_t = TS_PAPER)]
     ts: f64,
@@ -523,13 +564,143 @@ fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+fn cosim_inputs(s: &str) -> Result<crate::fmi::master::Inputs, crate::fmi::FmiError> {
+    use crate::fmi::{FmiError, master::Inputs};
+    if s == "paper-steps" || s.starts_with("step:") {
+        return Scenario::parse(s, 1)
+            .map(Inputs::Scenario)
+            .map_err(|e| FmiError::Other(e.to_string()));
+    }
+    let path = std::path::Path::new(s);
+    let text = std::fs::read_to_string(path).map_err(|e| FmiError::File {
+        path: path.into(),
+        msg: e.to_string(),
+    })?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines.next().ok_or_else(|| FmiError::File {
+        path: path.into(),
+        msg: "empty scenario CSV".into(),
+    })?;
+    let cols: Vec<String> = header.split(',').map(|c| c.trim().to_string()).collect();
+    if cols.first().map(String::as_str) != Some("t") || cols.len() < 2 {
+        return Err(FmiError::File {
+            path: path.into(),
+            msg: format!("header must be t,<input>,...; got {header}"),
+        });
+    }
+    let mut rows = Vec::new();
+    for (i, l) in lines {
+        let v: Result<Vec<f64>, String> = l
+            .split(',')
+            .map(|x| {
+                let x = x.trim();
+                match x.parse::<f64>() {
+                    Ok(v) if v.is_finite() => Ok(v),
+                    _ => Err(format!("line {}: '{x}' is not a finite number", i + 1)),
+                }
+            })
+            .collect();
+        let v = v.map_err(|msg| FmiError::File {
+            path: path.into(),
+            msg,
+        })?;
+        if v.len() != cols.len() {
+            return Err(FmiError::File {
+                path: path.into(),
+                msg: format!(
+                    "line {}: {} fields, the header has {}",
+                    i + 1,
+                    v.len(),
+                    cols.len()
+                ),
+            });
+        }
+        rows.push(v);
+    }
+    Ok(Inputs::Table {
+        names: cols[1..].to_vec(),
+        rows,
+    })
+}
+
+fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
+    use crate::fmi::{FmiError, Fmu, Instance, master};
+    if !(a.stop.is_finite() && a.stop > 0.0 && a.step.is_finite() && a.step > 0.0) {
+        return Err(FmiError::Other(format!(
+            "--stop {} and --step {} must be positive",
+            a.stop, a.step
+        )));
+    }
+    let inputs = cosim_inputs(&a.scenario)?;
+    let mut _fmus = Vec::new();
+    let mut m = if let Some(sys) = &a.system {
+        let s = master::load_ssp(sys)?;
+        _fmus = s.fmus;
+        s.master
+    } else {
+        let (c, p) = match (&a.controller, &a.plant) {
+            (Some(c), Some(p)) => (c, p),
+            _ => {
+                return Err(FmiError::Other(
+                    "give SYSTEM.ssp, or both --controller and --plant".into(),
+                ));
+            }
+        };
+        let (cf, pf) = (Fmu::load(c)?, Fmu::load(p)?);
+        let comps = vec![
+            Instance::new(&cf, "controller")?,
+            Instance::new(&pf, "plant")?,
+        ];
+        _fmus = vec![cf, pf];
+        let mut m = master::Master::new(comps);
+        if a.connect.is_empty() {
+            m.connect_by_name()?;
+        }
+        m
+    };
+    for c in &a.connect {
+        let (f, t) = c
+            .split_once('=')
+            .ok_or_else(|| FmiError::Other(format!("--connect {c}: expected FROM=TO")))?;
+        m.connect(f, t)?;
+    }
+    m.drive_unconnected(&inputs)?;
+    for s in &a.set {
+        let (lhs, v) = s.split_once('=').ok_or_else(|| {
+            FmiError::Other(format!("--set {s}: expected instance.variable=value"))
+        })?;
+        let (inst, var) = lhs.split_once('.').ok_or_else(|| {
+            FmiError::Other(format!("--set {s}: expected instance.variable=value"))
+        })?;
+        m.component_mut(inst)?.set_from_str(var, v)?;
+    }
+    let n = (a.stop / a.step).round() as u64;
+    let mut row = master::csv_writer(&a.out, &m.output_names())?;
+    let pb = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(n)
+    };
+    m.run(&inputs, 0.0, a.step, n, &mut row, |k| pb.set_position(k))?;
+    pb.finish_and_clear();
+    Ok(())
+}
+
 fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
     use crate::server::{RigSpec, ServeOptions, TlsFiles};
     let rig = match a.rig.as_str() {
         "sim" => RigSpec::Sim,
+        other if other.starts_with("fmu:") => {
+            let map = crate::rig::FmuMapping::parse(a.fmu_map.as_deref().unwrap_or(""))
+                .map_err(|e| CliError::Usage(format!("--fmu-map: {e}")))?;
+            RigSpec::Fmu(PathBuf::from(&other[4..]), map)
+        }
         other => {
             return Err(CliError::Usage(format!(
-                "--rig {other}: only 'sim' is available in this build (fmu:PATH and serial:DEV are planned)"
+                "--rig {other}: expected sim or fmu:PATH (serial:DEV is planned)"
             )));
         }
     };
@@ -639,6 +810,7 @@ pub fn main() -> i32 {
         })
         .map_err(CliError::from),
         Cmd::Serve(a) => run_serve(a),
+        Cmd::Cosim(a) => run_cosim(a).map_err(|e| CliError::Usage(e.to_string())),
         Cmd::Log(LogCmd::Export(a)) => crate::server::record::export_csv(&a.input, &a.csv)
             .map(|(n, complete)| {
                 eprintln!(

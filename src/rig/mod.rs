@@ -102,3 +102,148 @@ impl Rig for SimRig {
         self.params.u_nom
     }
 }
+
+/// A plant FMU as the rig (`tworotor serve --rig fmu:PATH`): each period sets the motor inputs,
+/// steps the FMU by Ts and reads its sensor outputs.
+#[derive(Debug)]
+pub struct FmuRig {
+    inst: crate::fmi::Instance,
+    path: std::path::PathBuf,
+    vr_in: [u32; 2],
+    vr_out: [u32; 3],
+    t: f64,
+    ts: f64,
+    u_nom: f64,
+    range: (f64, f64),
+}
+
+/// Names of the plant FMU's variables that the rig uses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FmuMapping {
+    pub u_r: String,
+    pub u_l: String,
+    pub y_a: String,
+    pub y_g: String,
+    pub theta: String,
+}
+
+impl Default for FmuMapping {
+    fn default() -> Self {
+        FmuMapping {
+            u_r: "u_R".into(),
+            u_l: "u_L".into(),
+            y_a: "y_a".into(),
+            y_g: "y_g".into(),
+            theta: "theta".into(),
+        }
+    }
+}
+
+impl FmuMapping {
+    /// Parses `u_R=motorR,theta=angle,...` over the defaults.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let mut m = FmuMapping::default();
+        for part in s.split(',').filter(|p| !p.trim().is_empty()) {
+            let (k, v) = part
+                .split_once('=')
+                .ok_or_else(|| format!("mapping '{part}': expected NAME=FMU_VARIABLE"))?;
+            let v = v.trim().to_string();
+            match k.trim() {
+                "u_R" => m.u_r = v,
+                "u_L" => m.u_l = v,
+                "y_a" => m.y_a = v,
+                "y_g" => m.y_g = v,
+                "theta" => m.theta = v,
+                other => {
+                    return Err(format!(
+                        "mapping '{other}': must be one of u_R, u_L, y_a, y_g, theta"
+                    ));
+                }
+            }
+        }
+        Ok(m)
+    }
+}
+
+impl FmuRig {
+    /// Loads and initializes a plant FMU for period `ts`.
+    pub fn new(
+        path: &std::path::Path,
+        map: &FmuMapping,
+        ts: f64,
+        u_nom: f64,
+        range: (f64, f64),
+    ) -> Result<Self, crate::fmi::FmiError> {
+        use crate::fmi::{Fmu, Instance, VarType};
+        let fmu = Fmu::load(path)?;
+        let mut inst = Instance::new(&fmu, "rig")?;
+        let vr_in = [
+            inst.var(&map.u_r, VarType::Real)?,
+            inst.var(&map.u_l, VarType::Real)?,
+        ];
+        let vr_out = [
+            inst.var(&map.y_a, VarType::Real)?,
+            inst.var(&map.y_g, VarType::Real)?,
+            inst.var(&map.theta, VarType::Real)?,
+        ];
+        inst.enter_initialization(0.0, None)?;
+        inst.set_reals(&vr_in, &[u_nom, u_nom])?;
+        inst.exit_initialization()?;
+        Ok(FmuRig {
+            inst,
+            path: path.to_path_buf(),
+            vr_in,
+            vr_out,
+            t: 0.0,
+            ts,
+            u_nom,
+            range,
+        })
+    }
+}
+
+impl Rig for FmuRig {
+    fn name(&self) -> String {
+        format!("fmu:{}", self.path.display())
+    }
+
+    fn read(&mut self) -> Result<RigReading, RigError> {
+        let mut v = [0.0; 3];
+        self.inst
+            .get_reals(&self.vr_out, &mut v)
+            .map_err(|e| RigError::LinkDown(e.to_string()))?;
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(RigError::LinkDown(format!(
+                "the plant FMU returned non-finite outputs {v:?}"
+            )));
+        }
+        Ok(RigReading {
+            t: self.t,
+            y_a: v[0],
+            y_g: v[1],
+            theta: v[2],
+        })
+    }
+
+    fn command(&mut self, u_r: f64, u_l: f64) -> Result<(), RigError> {
+        let link = |e: crate::fmi::FmiError| RigError::LinkDown(e.to_string());
+        self.inst
+            .set_reals(&self.vr_in, &[u_r, u_l])
+            .map_err(link)?;
+        self.inst.do_step(self.t, self.ts).map_err(link)?;
+        self.t += self.ts;
+        Ok(())
+    }
+
+    fn safe_pwm(&self) -> f64 {
+        self.range.0
+    }
+
+    fn pwm_range(&self) -> (f64, f64) {
+        self.range
+    }
+
+    fn u_nom(&self) -> f64 {
+        self.u_nom
+    }
+}

@@ -83,6 +83,8 @@ pub struct TlsFiles {
 pub enum RigSpec {
     /// The built-in simulated rig.
     Sim,
+    /// A plant FMU with inputs u_R, u_L and outputs y_a, y_g, theta (or a mapping).
+    Fmu(PathBuf, crate::rig::FmuMapping),
 }
 
 /// Everything `serve` needs.
@@ -1104,7 +1106,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
             opts.listen
         )));
     }
-    let rig: Box<dyn Rig> = match opts.rig {
+    let rig: Box<dyn Rig> = match &opts.rig {
         RigSpec::Sim => Box::new(
             SimRig::new(
                 RigParams::default(),
@@ -1114,6 +1116,13 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
             )
             .map_err(|e| bad(e.to_string()))?,
         ),
+        RigSpec::Fmu(path, map) => {
+            let p = RigParams::default();
+            Box::new(
+                crate::rig::FmuRig::new(path, map, opts.ts, p.u_nom, (p.pwm_min, p.pwm_max))
+                    .map_err(|e| bad(e.to_string()))?,
+            )
+        }
     };
     let (rec_tx, recording, recorder) = match &opts.record {
         Some(dir) => {
