@@ -13,13 +13,14 @@ for f in fmi2 fmi3; do
   cargo clippy -p tworotor-fmu --features "$f" --all-targets --locked -- -D warnings
 done
 
+# The FMUs first: the importer's and the FMU rig's tests load them.
+cargo build --release --locked -p tworotor
+cargo fmu
+
 cargo test --workspace --locked
 for f in fmi2 fmi3; do
   cargo test -p tworotor-fmu --features "$f" --locked
 done
-
-cargo build --release --locked -p tworotor
-cargo fmu
 
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv

@@ -773,6 +773,14 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
 
 /// Runs the CLI on the process arguments and returns the exit code.
 pub fn main() -> i32 {
+    // FMU log messages and warnings go to stderr through tracing (RUST_LOG to change the level).
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .try_init();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) if !e.use_stderr() => {
