@@ -471,7 +471,13 @@ pub unsafe extern "C" fn fmi2GetReal(
     n: usize,
     value: *mut fmi2Real,
 ) -> fmi2Status {
-    get_into(c, "fmi2GetReal", vr, n, value, Ty::Real, |x| x)
+    run(c, "fmi2GetReal", |i| {
+        // SAFETY: the host passes n value references and room for n values.
+        let vrs = unsafe { arr(vr, n, "vr") }?;
+        // SAFETY: as above.
+        let out = unsafe { arr_mut(value, n, "value") }?;
+        i.get(vrs, Ty::Real, out).map(|_| fmi2OK)
+    })
 }
 
 #[unsafe(no_mangle)]
@@ -525,7 +531,13 @@ pub unsafe extern "C" fn fmi2SetReal(
     n: usize,
     value: *const fmi2Real,
 ) -> fmi2Status {
-    set_from(c, "fmi2SetReal", vr, n, value, Ty::Real, |x| x)
+    run(c, "fmi2SetReal", |i| {
+        // SAFETY: the host passes n value references and n values.
+        let vrs = unsafe { arr(vr, n, "vr") }?;
+        // SAFETY: as above.
+        let vals = unsafe { arr(value, n, "value") }?;
+        i.set(vrs, Ty::Real, vals).map(|_| fmi2OK)
+    })
 }
 
 #[unsafe(no_mangle)]

@@ -296,10 +296,10 @@ impl Instance {
     /// Writes values of type `ty`; all or nothing.
     pub fn set(&mut self, vrs: &[u32], ty: Ty, vals: &[f64]) -> Result<(), Refused> {
         let phase = self.s.phase;
-        let mut next = self.s.vals.clone();
+        // First check everything (nothing is written if one value is refused) ...
         let mut tuned = false;
         for (&vr, &x) in vrs.iter().zip(vals) {
-            let (i, v) = self.var(vr, ty)?;
+            let (_, v) = self.var(vr, ty)?;
             let ok = match (v.causality, v.variability, phase) {
                 (
                     Causality::Input,
@@ -320,13 +320,29 @@ impl Instance {
                 ));
             }
             check_value(v, x)?;
-            next[i] = x;
         }
-        if tuned && let Some(m) = &mut self.s.model {
-            m.retune(&next)?;
-            self.log_event("tunable parameters applied");
+        // ... then write: in place for inputs, through a checked copy when a tunable parameter
+        // must be re-applied to the model.
+        let vars = self.s.kind.vars();
+        if tuned {
+            let mut next = self.s.vals.clone();
+            for (&vr, &x) in vrs.iter().zip(vals) {
+                if let Some(i) = index_of_vr(vars, vr) {
+                    next[i] = x;
+                }
+            }
+            if let Some(m) = &mut self.s.model {
+                m.retune(&next)?;
+                self.log_event("tunable parameters applied");
+            }
+            self.s.vals = next;
+        } else {
+            for (&vr, &x) in vrs.iter().zip(vals) {
+                if let Some(i) = index_of_vr(vars, vr) {
+                    self.s.vals[i] = x;
+                }
+            }
         }
-        self.s.vals = next;
         Ok(())
     }
 

@@ -18,6 +18,45 @@ pub fn index(vars: &[Var], name: &str) -> usize {
         .unwrap_or_else(|| unreachable!("no variable {name} in the table"))
 }
 
+/// Index of a named variable, evaluated at compile time for the hot paths.
+const fn pos(vars: &[Var], name: &str) -> usize {
+    let n = name.as_bytes();
+    let mut i = 0;
+    while i < vars.len() {
+        let v = vars[i].name.as_bytes();
+        if v.len() == n.len() {
+            let mut k = 0;
+            while k < n.len() && v[k] == n[k] {
+                k += 1;
+            }
+            if k == n.len() {
+                return i;
+            }
+        }
+        i += 1;
+    }
+    panic!("variable missing from the table")
+}
+
+const C_REF: usize = pos(crate::vars::CONTROLLER, "theta_ref");
+const C_YA: usize = pos(crate::vars::CONTROLLER, "y_a");
+const C_YG: usize = pos(crate::vars::CONTROLLER, "y_g");
+const C_OUT: [usize; 5] = [
+    pos(crate::vars::CONTROLLER, "u"),
+    pos(crate::vars::CONTROLLER, "u_R"),
+    pos(crate::vars::CONTROLLER, "u_L"),
+    pos(crate::vars::CONTROLLER, "theta_hat"),
+    pos(crate::vars::CONTROLLER, "bias_hat"),
+];
+const P_UR: usize = pos(crate::vars::PLANT, "u_R");
+const P_UL: usize = pos(crate::vars::PLANT, "u_L");
+const P_OUT: [usize; 4] = [
+    pos(crate::vars::PLANT, "theta"),
+    pos(crate::vars::PLANT, "theta_dot"),
+    pos(crate::vars::PLANT, "y_a"),
+    pos(crate::vars::PLANT, "y_g"),
+];
+
 /// Index of a value reference in a table.
 pub fn index_of_vr(vars: &[Var], vr: u32) -> Option<usize> {
     vars.iter().position(|v| v.vr == vr)
@@ -176,21 +215,16 @@ impl Model {
     pub fn write_outputs(&self, vals: &mut [f64]) {
         match self {
             Model::Controller(m) => {
-                let vars = Kind::Controller.vars();
-                for (name, v) in ["u", "u_R", "u_L", "theta_hat", "bias_hat"]
-                    .iter()
-                    .zip(m.out)
-                {
-                    vals[index(vars, name)] = v;
+                for (k, v) in C_OUT.iter().zip(m.out) {
+                    vals[*k] = v;
                 }
             }
             Model::Plant(m) => {
-                let vars = Kind::Plant.vars();
                 let s = m.plant.state();
-                vals[index(vars, "theta")] = s.theta;
-                vals[index(vars, "theta_dot")] = s.omega;
-                vals[index(vars, "y_a")] = m.readings.y_a;
-                vals[index(vars, "y_g")] = m.readings.y_g;
+                let o = [s.theta, s.omega, m.readings.y_a, m.readings.y_g];
+                for (k, v) in P_OUT.iter().zip(o) {
+                    vals[*k] = v;
+                }
             }
         }
     }
@@ -219,12 +253,7 @@ impl Model {
     pub fn do_step(&mut self, vals: &mut [f64], t: f64, h: f64) {
         match self {
             Model::Controller(m) => {
-                let vars = Kind::Controller.vars();
-                let (r, ya, yg) = (
-                    vals[index(vars, "theta_ref")],
-                    vals[index(vars, "y_a")],
-                    vals[index(vars, "y_g")],
-                );
+                let (r, ya, yg) = (vals[C_REF], vals[C_YA], vals[C_YG]);
                 let ts = m.law.config().ts;
                 let end = t + h;
                 let eps = 1e-9 * ts;
@@ -236,8 +265,7 @@ impl Model {
                 }
             }
             Model::Plant(m) => {
-                let vars = Kind::Plant.vars();
-                let (ur, ul) = (vals[index(vars, "u_R")], vals[index(vars, "u_L")]);
+                let (ur, ul) = (vals[P_UR], vals[P_UL]);
                 let n = (h / PLANT_MAX_SUBSTEP).ceil().max(1.0);
                 let hs = h / n;
                 if m.plant.ts() != hs {

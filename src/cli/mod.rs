@@ -678,15 +678,22 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
         m.component_mut(inst)?.set_from_str(var, v)?;
     }
     let n = (a.stop / a.step).round() as u64;
-    let mut row = master::csv_writer(&a.out, &m.output_names())?;
+    let mut csv = master::CsvOut::create(&a.out, &m.output_names())?;
     let pb = if a.quiet {
         indicatif::ProgressBar::hidden()
     } else {
         indicatif::ProgressBar::new(n)
     };
-    m.run(&inputs, 0.0, a.step, n, &mut row, |k| pb.set_position(k))?;
+    m.run(
+        &inputs,
+        0.0,
+        a.step,
+        n,
+        |t, v| csv.row(t, v),
+        |k| pb.set_position(k),
+    )?;
     pb.finish_and_clear();
-    Ok(())
+    csv.finish()
 }
 
 fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
@@ -818,7 +825,9 @@ pub fn main() -> i32 {
         })
         .map_err(CliError::from),
         Cmd::Serve(a) => run_serve(a),
-        Cmd::Cosim(a) => run_cosim(a).map_err(|e| CliError::Usage(e.to_string())),
+        Cmd::Cosim(a) => {
+            run_cosim(a).map_err(|e| CliError::Config(ConfigError::Invalid(e.to_string())))
+        }
         Cmd::Log(LogCmd::Export(a)) => crate::server::record::export_csv(&a.input, &a.csv)
             .map(|(n, complete)| {
                 eprintln!(

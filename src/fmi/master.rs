@@ -94,7 +94,9 @@ impl Master {
             .map(|v| v.causality.clone())
             .unwrap_or_default();
         if cz != "input" {
-            return Err(FmiError::Other(format!("{to} is a {cz}, not an input")));
+            return Err(FmiError::Other(format!(
+                "{to} is not an input (its causality is '{cz}')"
+            )));
         }
         self.links.push(Link {
             from: fi,
@@ -195,6 +197,9 @@ impl Master {
 
     /// Runs from `start` for `n` steps of `h`, calling `row(t, outputs)` at the start and after
     /// each communication point, and `progress(k)` every 1000 steps.
+    ///
+    /// Each component is called three times per step: one set of all its inputs, the step, one
+    /// get of all its outputs (which feed the later components and the row).
     pub fn run(
         &mut self,
         inputs: &Inputs,
@@ -207,50 +212,92 @@ impl Master {
         if !(h.is_finite() && h > 0.0) {
             return Err(FmiError::Other(format!("step = {h}: must be positive")));
         }
+        enum Src {
+            Out(usize),
+            Signal(usize),
+        }
+        let nc = self.comps.len();
+        // Outputs: one flat buffer, component i owning out_range[i].
+        let mut out_vrs: Vec<Vec<u32>> = vec![Vec::new(); nc];
+        let mut out_range = vec![0..0; nc];
+        let mut flat_pos = Vec::with_capacity(self.outputs.len());
+        {
+            let mut at = 0;
+            for (i, r) in out_range.iter_mut().enumerate() {
+                let start_at = at;
+                for (c, vr, _) in &self.outputs {
+                    if *c == i {
+                        out_vrs[i].push(*vr);
+                        at += 1;
+                    }
+                }
+                *r = start_at..at;
+            }
+            for (c, vr, _) in &self.outputs {
+                let k = out_vrs[*c].iter().position(|v| v == vr).unwrap_or(0);
+                flat_pos.push(out_range[*c].start + k);
+            }
+        }
+        let signals: Vec<String> = self.driven.iter().map(|d| d.2.clone()).collect();
+        let mut in_vrs: Vec<Vec<u32>> = vec![Vec::new(); nc];
+        let mut srcs: Vec<Vec<Src>> = (0..nc).map(|_| Vec::new()).collect();
+        for (k, d) in self.driven.iter().enumerate() {
+            in_vrs[d.0].push(d.1);
+            srcs[d.0].push(Src::Signal(k));
+        }
+        for l in &self.links {
+            let p = out_vrs[l.from].iter().position(|v| *v == l.from_vr).ok_or_else(|| {
+                FmiError::Other(format!(
+                    "a connection starts at a variable of '{}' that is not one of its Real outputs",
+                    self.comps[l.from].name()
+                ))
+            })?;
+            in_vrs[l.to].push(l.to_vr);
+            srcs[l.to].push(Src::Out(out_range[l.from].start + p));
+        }
+        let mut in_buf: Vec<Vec<f64>> = in_vrs.iter().map(|v| vec![0.0; v.len()]).collect();
         for c in &mut self.comps {
             c.enter_initialization(start, None)?;
         }
         for c in &mut self.comps {
             c.exit_initialization()?;
         }
-        let mut out = vec![0.0; self.outputs.len()];
+        let total = out_range.last().map_or(0, |r| r.end);
+        let mut flat = vec![0.0; total];
+        let mut rowbuf = vec![0.0; self.outputs.len()];
+        for i in 0..nc {
+            self.comps[i].get_reals(&out_vrs[i], &mut flat[out_range[i].clone()])?;
+        }
+        for (k, p) in flat_pos.iter().enumerate() {
+            rowbuf[k] = flat[*p];
+        }
+        row(start, &rowbuf)?;
         let mut cursor = 0usize;
-        let collect = |comps: &mut [Instance],
-                       outs: &[(usize, u32, String)],
-                       out: &mut [f64]|
-         -> Result<(), FmiError> {
-            for (k, (i, vr, _)) in outs.iter().enumerate() {
-                let mut v = [0.0];
-                comps[*i].get_reals(&[*vr], &mut v)?;
-                out[k] = v[0];
-            }
-            Ok(())
-        };
-        collect(&mut self.comps, &self.outputs, &mut out)?;
-        row(start, &out)?;
-        let mut buf = [0.0];
+        let mut sig = vec![0.0; signals.len()];
         for k in 0..n {
             let t = start + k as f64 * h;
-            for i in 0..self.comps.len() {
-                for d in 0..self.driven.len() {
-                    let (ci, vr) = (self.driven[d].0, self.driven[d].1);
-                    if ci == i
-                        && let Some(v) = Self::signal(inputs, &self.driven[d].2, t, &mut cursor)
-                    {
-                        self.comps[i].set_reals(&[vr], &[v])?;
-                    }
+            for (s, name) in signals.iter().enumerate() {
+                if let Some(v) = Self::signal(inputs, name, t, &mut cursor) {
+                    sig[s] = v;
                 }
-                for l in 0..self.links.len() {
-                    let link = self.links[l];
-                    if link.to == i {
-                        self.comps[link.from].get_reals(&[link.from_vr], &mut buf)?;
-                        self.comps[i].set_reals(&[link.to_vr], &buf)?;
+            }
+            for i in 0..nc {
+                if !in_vrs[i].is_empty() {
+                    for (b, src) in in_buf[i].iter_mut().zip(&srcs[i]) {
+                        *b = match src {
+                            Src::Out(p) => flat[*p],
+                            Src::Signal(s) => sig[*s],
+                        };
                     }
+                    self.comps[i].set_reals(&in_vrs[i], &in_buf[i])?;
                 }
                 self.comps[i].do_step(t, h)?;
+                self.comps[i].get_reals(&out_vrs[i], &mut flat[out_range[i].clone()])?;
             }
-            collect(&mut self.comps, &self.outputs, &mut out)?;
-            row(start + (k + 1) as f64 * h, &out)?;
+            for (j, p) in flat_pos.iter().enumerate() {
+                rowbuf[j] = flat[*p];
+            }
+            row(start + (k + 1) as f64 * h, &rowbuf)?;
             if k % 1000 == 0 {
                 progress(k);
             }
@@ -272,8 +319,15 @@ pub struct SspSystem {
 
 /// Loads an SSP (`SystemStructure.ssd` and the FMUs it names under `resources/`).
 pub fn load_ssp(path: &Path) -> Result<SspSystem, FmiError> {
-    use quick_xml::events::Event;
     let dir = super::unzip(path)?;
+    // Every FMU is unpacked again on its own, so the SSP's directory goes in every case.
+    let r = load_ssp_from(path, &dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    r
+}
+
+fn load_ssp_from(path: &Path, dir: &Path) -> Result<SspSystem, FmiError> {
+    use quick_xml::events::Event;
     let bad = |msg: String| FmiError::File {
         path: path.to_path_buf(),
         msg,
@@ -346,33 +400,62 @@ pub fn load_ssp(path: &Path) -> Result<SspSystem, FmiError> {
     })
 }
 
-/// Writes the CSV header and returns a row writer.
-pub fn csv_writer(
-    path: &Path,
-    names: &[String],
-) -> Result<impl FnMut(f64, &[f64]) -> Result<(), FmiError> + use<>, FmiError> {
-    let err = |e: std::io::Error| FmiError::File {
-        path: path.to_path_buf(),
-        msg: e.to_string(),
-    };
-    let f = std::fs::File::create(path).map_err(err)?;
-    let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
-    write!(w, "time").map_err(err)?;
-    for n in names {
-        write!(w, ",{n}").map_err(err)?;
-    }
-    writeln!(w).map_err(err)?;
-    let p = path.to_path_buf();
-    Ok(move |t: f64, vals: &[f64]| {
-        let e = |e: std::io::Error| FmiError::File {
-            path: p.clone(),
+/// A CSV of the run: `time` and one column per output, numbers in shortest round-trip form.
+#[derive(Debug)]
+pub struct CsvOut {
+    w: std::io::BufWriter<std::fs::File>,
+    path: std::path::PathBuf,
+    line: Vec<u8>,
+}
+
+impl CsvOut {
+    /// Creates the file and writes the header.
+    pub fn create(path: &Path, names: &[String]) -> Result<Self, FmiError> {
+        let f = std::fs::File::create(path).map_err(|e| FmiError::File {
+            path: path.to_path_buf(),
             msg: e.to_string(),
+        })?;
+        let mut me = CsvOut {
+            w: std::io::BufWriter::with_capacity(1 << 16, f),
+            path: path.to_path_buf(),
+            line: Vec::with_capacity(512),
         };
-        write!(w, "{t}").map_err(e)?;
-        for v in vals {
-            write!(w, ",{v}").map_err(e)?;
+        let mut h = String::from("time");
+        for n in names {
+            h.push(',');
+            h.push_str(n);
         }
-        writeln!(w).map_err(e)?;
-        Ok(())
-    })
+        h.push('\n');
+        me.w.write_all(h.as_bytes()).map_err(|e| me.err(e))?;
+        Ok(me)
+    }
+
+    fn err(&self, e: std::io::Error) -> FmiError {
+        FmiError::File {
+            path: self.path.clone(),
+            msg: e.to_string(),
+        }
+    }
+
+    /// Appends one row.
+    pub fn row(&mut self, t: f64, vals: &[f64]) -> Result<(), FmiError> {
+        let mut b = ryu::Buffer::new();
+        self.line.clear();
+        self.line.extend_from_slice(b.format(t).as_bytes());
+        for v in vals {
+            self.line.push(b',');
+            self.line.extend_from_slice(b.format(*v).as_bytes());
+        }
+        self.line.push(b'\n');
+        let line = std::mem::take(&mut self.line);
+        let r = self.w.write_all(&line).map_err(|e| self.err(e));
+        self.line = line;
+        r
+    }
+
+    /// Flushes the file; a failure here (a full disk) is an error, not silently dropped.
+    pub fn finish(mut self) -> Result<(), FmiError> {
+        self.w.flush().map_err(|e| self.err(e))?;
+        self.w.get_ref().sync_all().map_err(|e| self.err(e))
+    }
 }

@@ -509,8 +509,10 @@ pub fn unzip(path: &Path) -> Result<PathBuf, FmiError> {
         std::process::id(),
         UNIQUE.fetch_add(1, Ordering::Relaxed)
     ));
-    z.extract(&dir)
-        .map_err(|e| file_err(format!("cannot extract: {e}")))?;
+    if let Err(e) = z.extract(&dir) {
+        let _ = std::fs::remove_dir_all(&dir);
+        return Err(file_err(format!("cannot extract: {e}")));
+    }
     Ok(dir)
 }
 
@@ -1116,7 +1118,8 @@ impl Drop for Instance {
         unsafe {
             match self.fmu.api {
                 Api::V2(f) => {
-                    if self.phase == Phase::Step || self.phase == Phase::Initialization {
+                    // FMI 2 allows fmi2Terminate only from step mode (slaveInitialized).
+                    if self.phase == Phase::Step {
                         (f.terminate)(self.comp);
                     }
                     (f.free)(self.comp);

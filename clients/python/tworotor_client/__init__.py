@@ -1,0 +1,34 @@
+"""Python client for the tworotor gRPC control service (``tworotor serve``).
+
+    from tworotor_client import Rig
+    with Rig("127.0.0.1:50051") as rig:
+        rig.arm()
+        rig.setpoint(10)
+"""
+from .errors import (
+    FailedPrecondition,
+    InvalidArgument,
+    LeaseLost,
+    PermissionDenied,
+    RigError,
+    Unauthenticated,
+    Unavailable,
+)
+from .rig import Rig, SequenceRun, TelemetryRecorder, read_token_file
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Rig",
+    "SequenceRun",
+    "TelemetryRecorder",
+    "read_token_file",
+    "RigError",
+    "InvalidArgument",
+    "FailedPrecondition",
+    "PermissionDenied",
+    "Unauthenticated",
+    "Unavailable",
+    "LeaseLost",
+    "__version__",
+]

@@ -1,0 +1,57 @@
+from tworotor_client._pb.tworotor.v1 import common_pb2 as _common_pb2
+from google.protobuf.internal import containers as _containers
+from google.protobuf import descriptor as _descriptor
+from google.protobuf import message as _message
+from typing import ClassVar as _ClassVar, Iterable as _Iterable, Mapping as _Mapping, Optional as _Optional, Union as _Union
+
+DESCRIPTOR: _descriptor.FileDescriptor
+
+class Gains(_message.Message):
+    __slots__ = ("kd", "kp", "ki", "structure")
+    KD_FIELD_NUMBER: _ClassVar[int]
+    KP_FIELD_NUMBER: _ClassVar[int]
+    KI_FIELD_NUMBER: _ClassVar[int]
+    STRUCTURE_FIELD_NUMBER: _ClassVar[int]
+    kd: float
+    kp: float
+    ki: float
+    structure: _common_pb2.Structure
+    def __init__(self, kd: _Optional[float] = ..., kp: _Optional[float] = ..., ki: _Optional[float] = ..., structure: _Optional[_Union[_common_pb2.Structure, str]] = ...) -> None: ...
+
+class DesignRequest(_message.Message):
+    __slots__ = ("alpha1", "tau", "apply", "structure")
+    ALPHA1_FIELD_NUMBER: _ClassVar[int]
+    TAU_FIELD_NUMBER: _ClassVar[int]
+    APPLY_FIELD_NUMBER: _ClassVar[int]
+    STRUCTURE_FIELD_NUMBER: _ClassVar[int]
+    alpha1: float
+    tau: float
+    apply: bool
+    structure: _common_pb2.Structure
+    def __init__(self, alpha1: _Optional[float] = ..., tau: _Optional[float] = ..., apply: bool = ..., structure: _Optional[_Union[_common_pb2.Structure, str]] = ...) -> None: ...
+
+class DesignReply(_message.Message):
+    __slots__ = ("gains", "tau", "alphas", "stable", "overshoot_fig4_pct", "overshoot_ipd_pct", "settling_fig4_s", "settling_ipd_s", "poles_re", "poles_im", "applied")
+    GAINS_FIELD_NUMBER: _ClassVar[int]
+    TAU_FIELD_NUMBER: _ClassVar[int]
+    ALPHAS_FIELD_NUMBER: _ClassVar[int]
+    STABLE_FIELD_NUMBER: _ClassVar[int]
+    OVERSHOOT_FIG4_PCT_FIELD_NUMBER: _ClassVar[int]
+    OVERSHOOT_IPD_PCT_FIELD_NUMBER: _ClassVar[int]
+    SETTLING_FIG4_S_FIELD_NUMBER: _ClassVar[int]
+    SETTLING_IPD_S_FIELD_NUMBER: _ClassVar[int]
+    POLES_RE_FIELD_NUMBER: _ClassVar[int]
+    POLES_IM_FIELD_NUMBER: _ClassVar[int]
+    APPLIED_FIELD_NUMBER: _ClassVar[int]
+    gains: Gains
+    tau: float
+    alphas: _containers.RepeatedScalarFieldContainer[float]
+    stable: bool
+    overshoot_fig4_pct: float
+    overshoot_ipd_pct: float
+    settling_fig4_s: float
+    settling_ipd_s: float
+    poles_re: _containers.RepeatedScalarFieldContainer[float]
+    poles_im: _containers.RepeatedScalarFieldContainer[float]
+    applied: bool
+    def __init__(self, gains: _Optional[_Union[Gains, _Mapping]] = ..., tau: _Optional[float] = ..., alphas: _Optional[_Iterable[float]] = ..., stable: bool = ..., overshoot_fig4_pct: _Optional[float] = ..., overshoot_ipd_pct: _Optional[float] = ..., settling_fig4_s: _Optional[float] = ..., settling_ipd_s: _Optional[float] = ..., poles_re: _Optional[_Iterable[float]] = ..., poles_im: _Optional[_Iterable[float]] = ..., applied: bool = ...) -> None: ...

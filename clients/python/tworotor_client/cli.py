@@ -1,0 +1,602 @@
+"""``tworotor-client``: the command line of the tworotor control service client."""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import signal
+import sys
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+from .errors import InvalidArgument, RigError
+
+PROG = "tworotor-client"
+
+LEASE_NOTE = """\
+The control lease lives exactly as long as this process: when a command that holds it ends
+(normally, on an error, on Ctrl-C or SIGTERM) the client disarms and releases the lease, and if
+the process dies without doing so the server disarms by itself once no heartbeat has arrived
+within the lease timeout. So commands that move the rig run in the foreground for as long as the
+motion should last:
+
+  arm                 arms and keeps the rig armed at its current angle until Ctrl-C or --hold-s
+  setpoint DEG        arms (if needed), flies to DEG and holds it for --hold-s (default 5 s);
+                      --keep-armed holds it until Ctrl-C instead; then disarms
+  sequence paper|FILE arms, runs the sequence, writes the CSV (and plot), disarms
+  pwm ...             motor test mode: sets a motor's PWM and watches it for its TTL, then exits
+                      test mode (the server's TTL brings the motor back to safe PWM anyway)
+  disarm              takes the lease over from its holder if needed (it only makes the rig safer)
+
+estop, status, telemetry, watch, design (without --apply) and gains/filter without arguments
+need no lease. filter/gains changes persist on the server after the command ends.
+"""
+
+
+class CliError(Exception):
+    """A local error, printed as ``<CODE>: <details>`` like a server one."""
+
+    def __init__(self, code: str, details: str):
+        super().__init__(details)
+        self.code = code
+        self.details = details
+
+
+def _die(code: str, details: str) -> int:
+    print(f"{PROG}: error: {code}: {details}", file=sys.stderr)
+    return 1
+
+
+# ------------------------------------------------------------------------------------ output
+
+
+def _print_obj(d: Any, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(d, indent=None if isinstance(d, list) else 2, default=str))
+        return
+    if isinstance(d, dict):
+        w = max((len(k) for k in d), default=0)
+        for k, v in d.items():
+            if isinstance(v, float):
+                v = f"{v:.6g}"
+            elif isinstance(v, (list, dict)):
+                v = json.dumps(v, default=str)
+            print(f"{k:<{w}}  {v}")
+    else:
+        print(d)
+
+
+def _progress(msg: str) -> None:
+    if sys.stderr.isatty():
+        sys.stderr.write("\r\x1b[2K" + msg)
+    else:
+        sys.stderr.write(msg + "\n")
+    sys.stderr.flush()
+
+
+def _progress_end() -> None:
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+# ------------------------------------------------------------------------------------ rig
+
+
+def _rig(args: argparse.Namespace, control: bool, takeover: Optional[bool] = None):
+    from .rig import Rig, read_token_file
+
+    token = None
+    if args.token_file:
+        try:
+            token = read_token_file(args.token_file)
+        except OSError as e:
+            raise CliError("INVALID_ARGUMENT", f"--token-file {args.token_file}: {e.strerror or e}") from None
+    tls: Any = None
+    if args.tls_ca or args.tls_cert:
+        tls = {"ca": args.tls_ca, "cert": args.tls_cert, "key": args.tls_key}
+    elif args.tls:
+        tls = True
+    return Rig(
+        args.addr,
+        token=token,
+        tls=tls,
+        client_name=args.client_name,
+        control=control,
+        takeover=args.takeover if takeover is None else takeover,
+        timeout_s=args.timeout,
+        connect_timeout_s=args.timeout,
+    )
+
+
+def _sleep_holding(rig, seconds: Optional[float], show=None, every: float = 0.2) -> None:
+    """Sleeps (the heartbeat keeps the lease), showing a status line; None: until Ctrl-C."""
+    end = None if seconds is None else time.monotonic() + seconds
+    while end is None or time.monotonic() < end:
+        if rig.lease_lost:
+            from .errors import LeaseLost
+
+            raise LeaseLost(f"the control lease was lost: {rig.lease_lost}")
+        if show is not None:
+            show()
+        left = every if end is None else min(every, end - time.monotonic())
+        if left > 0:
+            time.sleep(left)
+
+
+def _status_line(rig) -> str:
+    s = rig.status()
+    return (
+        f"{s['safety']:<10} ref {s['theta_ref_deg']:+7.2f}  theta {s['theta_deg']:+7.2f}  "
+        f"theta_hat {s['theta_hat_deg']:+7.2f} deg"
+    )
+
+
+# ------------------------------------------------------------------------------------ commands
+
+
+def cmd_status(args) -> int:
+    with _rig(args, control=False) as rig:
+        _print_obj(rig.status(), args.json)
+    return 0
+
+
+def cmd_arm(args) -> int:
+    with _rig(args, control=True) as rig:
+        rig.arm(wait_settled_s=args.settle_timeout)
+        hold = args.hold_s
+        print(f"{PROG}: armed; holding the lease {'until Ctrl-C' if hold is None else f'for {hold:g} s'}", file=sys.stderr)
+        _sleep_holding(rig, hold, show=lambda: _progress(_status_line(rig)))
+        _progress_end()
+        rig.disarm()
+    print(f"{PROG}: disarmed, lease released", file=sys.stderr)
+    return 0
+
+
+def cmd_disarm(args) -> int:
+    # Disarming only makes the rig safer: take the lease over if someone else holds it.
+    with _rig(args, control=True, takeover=True) as rig:
+        _print_obj(rig.disarm(), args.json)
+    return 0
+
+
+def cmd_estop(args) -> int:
+    with _rig(args, control=False) as rig:
+        _print_obj(rig.estop(args.reason), args.json)
+    return 0
+
+
+def cmd_clear_estop(args) -> int:
+    with _rig(args, control=True) as rig:
+        _print_obj(rig.clear_estop(), args.json)
+    return 0
+
+
+def cmd_setpoint(args) -> int:
+    with _rig(args, control=True) as rig:
+        st = rig.status()
+        if st["safety"] != "ARMED":
+            rig.arm(wait_settled_s=args.settle_timeout)
+        rig.setpoint(args.deg, ttl_ms=args.ttl_ms)
+        hold = None if args.keep_armed else args.hold_s
+        print(
+            f"{PROG}: setpoint {args.deg:g} deg; holding {'until Ctrl-C' if hold is None else f'{hold:g} s'}",
+            file=sys.stderr,
+        )
+        _sleep_holding(rig, hold, show=lambda: _progress(_status_line(rig)))
+        _progress_end()
+        final = rig.status()
+        rig.disarm()
+    _print_obj(
+        {
+            "theta_ref_deg": final["theta_ref_deg"],
+            "theta_deg": final["theta_deg"],
+            "theta_hat_deg": final["theta_hat_deg"],
+            "error_deg": final["theta_ref_deg"] - final["theta_deg"],
+            "safety_after": "DISARMED",
+        },
+        args.json,
+    )
+    return 0
+
+
+def read_steps_csv(path: str) -> List[Tuple[float, float]]:
+    """Steps from a CSV with columns theta_ref_deg,hold_s (found by name)."""
+    try:
+        f = open(path, newline="", encoding="utf-8")
+    except OSError as e:
+        raise CliError("INVALID_ARGUMENT", f"{path}: {e.strerror or e}") from None
+    with f:
+        rd = csv.reader(f)
+        try:
+            header = [h.strip() for h in next(rd)]
+        except StopIteration:
+            raise CliError("INVALID_ARGUMENT", f"{path}: empty file") from None
+        try:
+            ci, hi = header.index("theta_ref_deg"), header.index("hold_s")
+        except ValueError:
+            raise CliError("INVALID_ARGUMENT", f"{path}: needs columns theta_ref_deg,hold_s (header: {','.join(header)})") from None
+        steps = []
+        for n, row in enumerate(rd, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            vals = []
+            for col, name in ((ci, "theta_ref_deg"), (hi, "hold_s")):
+                try:
+                    v = float(row[col])
+                except (IndexError, ValueError):
+                    raise CliError("INVALID_ARGUMENT", f"{path} line {n}: {name}: not a number") from None
+                if not math.isfinite(v):
+                    raise CliError("INVALID_ARGUMENT", f"{path} line {n}: {name} = {v}: must be finite")
+                vals.append(v)
+            steps.append((vals[0], vals[1]))
+    if not steps:
+        raise CliError("INVALID_ARGUMENT", f"{path}: no steps")
+    return steps
+
+
+PAPER_STEPS = [(0.0, 10.0), (-15.0, 10.0), (0.0, 10.0), (15.0, 10.0), (0.0, 10.0)]
+
+
+def cmd_sequence(args) -> int:
+    if args.which == "paper":
+        steps, n_steps, total = None, 5, 50.0
+    else:
+        steps = read_steps_csv(args.which)
+        n_steps, total = len(steps), sum(h for _, h in steps)
+    with _rig(args, control=True) as rig:
+        if rig.status()["safety"] != "ARMED":
+            rig.arm(wait_settled_s=args.settle_timeout)
+        last = [0.0]
+
+        def show(p: Dict[str, Any]) -> None:
+            now = time.monotonic()
+            if p["summary"] is not None:
+                s = p["summary"]
+                _progress(
+                    f"step {s['step'] + 1}/{n_steps} {s['from_deg']:+.1f} -> {s['to_deg']:+.1f} deg: "
+                    f"overshoot {s['overshoot_pct']:.1f} %, settling {s['settling_time_s']:.2f} s, "
+                    f"e_ss {s['steady_state_error_deg']:+.2f} deg"
+                )
+                _progress_end() if sys.stderr.isatty() else None
+            elif now - last[0] >= 0.2 and not p["done"]:
+                last[0] = now
+                _progress(
+                    f"step {p['step'] + 1}/{n_steps} t {p['t_s'] - t0[0]:6.2f}/{total:g} s  ref {p['theta_ref_deg']:+6.1f}  "
+                    f"theta {p['theta_deg']:+7.2f}  theta_hat {p['theta_hat_deg']:+7.2f} deg"
+                )
+
+        t0 = [rig.status()["time_s"]]
+        run = rig.sequence(steps, paper=args.which == "paper", on_progress=show)
+        _progress_end()
+        rig.disarm()
+    df = run.frame()
+    out = df[["t", "theta_ref", "theta", "theta_hat", "u_R", "u_L"] + [c for c in df.columns if c not in ("t", "theta_ref", "theta", "theta_hat", "u_R", "u_L")]]
+    out.to_csv(args.out, index=False)
+    print(f"{PROG}: wrote {args.out} ({len(out)} rows)", file=sys.stderr)
+    if args.plot:
+        from .plotting import plot_tracking
+
+        plot_tracking(out, args.plot, title="Step tracking (tworotor serve)")
+        print(f"{PROG}: wrote {args.plot}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(run.summaries, indent=2))
+    else:
+        for s in run.summaries:
+            print(
+                f"step {s['step']}: {s['from_deg']:+.1f} -> {s['to_deg']:+.1f} deg  overshoot {s['overshoot_pct']:.2f} %  "
+                f"settling {s['settling_time_s']:.3f} s  e_ss {s['steady_state_error_deg']:+.3f} deg  iae {s['iae']:.3f}"
+            )
+    return 0
+
+
+FILTER_FLAGS = (("a_c", "--a-c"), ("q", "--q"), ("r_a", "--r-a"), ("r_g", "--r-g"), ("q_bias", "--q-bias"))
+
+
+def cmd_filter(args) -> int:
+    params = {k: getattr(args, k) for k, _ in FILTER_FLAGS if getattr(args, k) is not None}
+    if args.kind is None:
+        if params:
+            raise CliError("INVALID_ARGUMENT", "filter parameters need a kind (cf, kf, ikf or bkf)")
+        with _rig(args, control=False) as rig:
+            _print_obj(rig.get_filter(), args.json)
+        return 0
+    with _rig(args, control=True) as rig:
+        _print_obj(rig.set_filter(args.kind, **params), args.json)
+    return 0
+
+
+def cmd_gains(args) -> int:
+    if all(getattr(args, k) is None for k in ("kp", "ki", "kd", "structure")):
+        with _rig(args, control=False) as rig:
+            _print_obj(rig.get_gains(), args.json)
+        return 0
+    with _rig(args, control=True) as rig:
+        _print_obj(rig.set_gains(kp=args.kp, ki=args.ki, kd=args.kd, structure=args.structure), args.json)
+    return 0
+
+
+def cmd_design(args) -> int:
+    with _rig(args, control=args.apply) as rig:
+        _print_obj(rig.design(args.alpha1, tau=args.tau, apply=args.apply, structure=args.structure), args.json)
+    return 0
+
+
+def cmd_pwm(args) -> int:
+    if args.test_mode is None and args.motor is None:
+        with _rig(args, control=False) as rig:
+            _print_obj(rig.motor_state(), args.json)
+        return 0
+    if args.motor is not None and args.value is None:
+        raise CliError("INVALID_ARGUMENT", "--motor needs --value PWM")
+    with _rig(args, control=True) as rig:
+        if args.test_mode == "enter" or (args.motor is not None and rig.status()["safety"] != "MOTOR_TEST"):
+            rig.enter_test_mode()
+        if args.motor is not None:
+            st = rig.set_pwm(args.motor, args.value, args.ttl_ms)
+
+            def show() -> None:
+                m = rig.motor_state()
+                parts = [f"{x['motor'].lower()} {x['pwm_command']:6.2f} (target {x['pwm_target']:6.2f})" for x in m["motors"]]
+                _progress(f"{m['safety']:<10} " + "  ".join(parts))
+
+            _sleep_holding(rig, args.ttl_ms / 1000.0, show=show, every=0.1)
+            _progress_end()
+            st = rig.motor_state()
+        else:
+            st = rig.motor_state()
+        if args.test_mode == "exit" or args.motor is not None:
+            if rig.status()["safety"] == "MOTOR_TEST":
+                st = rig.exit_test_mode()
+        elif args.test_mode == "enter":
+            # Only entering: hold test mode (safe PWM) until Ctrl-C or --hold-s.
+            _sleep_holding(rig, args.hold_s)
+            st = rig.exit_test_mode()
+        _print_obj(st, args.json)
+    return 0
+
+
+TELEMETRY_COLUMNS = [
+    "t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l",
+    "filter", "safety", "bias_hat_dps", "loop_work_us", "loop_late_us", "dropped", "wall_time_unix_ns",
+]
+
+
+def cmd_telemetry(args) -> int:
+    with _rig(args, control=False) as rig:
+        f = open(args.out, "w", newline="", encoding="utf-8") if args.out else sys.stdout
+        try:
+            w = csv.writer(f)
+            w.writerow(TELEMETRY_COLUMNS)
+            n = 0
+            for s in rig.telemetry(args.rate, seconds=args.seconds):
+                w.writerow([s[c] for c in TELEMETRY_COLUMNS])
+                n += 1
+                if args.out and n % 50 == 0:
+                    _progress(f"{n} samples, t {s['t_s']:.2f} s, dropped {s['dropped']}")
+            f.flush()
+        finally:
+            if args.out:
+                f.close()
+        if args.out:
+            _progress_end()
+            print(f"{PROG}: wrote {args.out} ({n} samples)", file=sys.stderr)
+    return 0
+
+
+def _bar(v: float, lo: float, hi: float, width: int = 30) -> str:
+    if not math.isfinite(v):
+        return " " * width
+    x = int(round((min(max(v, lo), hi) - lo) / (hi - lo) * (width - 1)))
+    return "".join("|" if i == x else ("." if i == width // 2 else " ") for i in range(width))
+
+
+def cmd_watch(args) -> int:
+    tty = sys.stdout.isatty()
+    with _rig(args, control=False) as rig:
+        st = rig.status()
+        env = st["envelope_deg"] or 30.0
+        lines_drawn = 0
+        last = 0.0
+        st_t = time.monotonic()
+        for s in rig.telemetry(args.rate, seconds=args.seconds):
+            now = time.monotonic()
+            if now - last < 1.0 / max(args.refresh, 0.1):
+                continue
+            last = now
+            if now - st_t > 1.0:
+                st = rig.status()
+                st_t = now
+            block = [
+                f"tworotor @ {args.addr}  t {s['t_s']:9.2f} s  {s['safety']:<10}  filter {s['filter']:<15} holder {st['lease_holder'] or '-'}",
+                f"  theta_ref {s['theta_ref_deg']:+7.2f} deg  [{_bar(s['theta_ref_deg'], -env, env)}]",
+                f"  theta     {s['theta_deg']:+7.2f} deg  [{_bar(s['theta_deg'], -env, env)}]",
+                f"  theta_hat {s['theta_hat_deg']:+7.2f} deg  [{_bar(s['theta_hat_deg'], -env, env)}]",
+                f"  u_R       {s['u_r']:7.2f} %    [{_bar(s['u_r'], 0, 100)}]",
+                f"  u_L       {s['u_l']:7.2f} %    [{_bar(s['u_l'], 0, 100)}]",
+                f"  gyro {s['y_g_dps']:+8.2f} deg/s  bias_hat {s['bias_hat_dps']:+6.2f}  dropped {s['dropped']}"
+                + (f"  cause: {st['latched_cause']}" if st["latched_cause"] else ""),
+            ]
+            if tty and lines_drawn:
+                sys.stdout.write(f"\x1b[{lines_drawn}F")
+            sys.stdout.write("".join(("\x1b[2K" if tty else "") + ln + "\n" for ln in block))
+            sys.stdout.flush()
+            lines_drawn = len(block)
+    return 0
+
+
+def cmd_sweep(args, extra: Sequence[str] = ()) -> int:
+    # Imported only here: the other commands work without the sweep module (and its dask).
+    try:
+        from . import sweep
+    except ImportError as e:
+        raise CliError("UNIMPLEMENTED", f"the sweep module is not available ({e})") from None
+    p = argparse.ArgumentParser(prog=f"{PROG} sweep", description="Parameter/gain study (tworotor_client.sweep).")
+    sweep.add_sweep_arguments(p)
+    p.parse_args(list(extra), namespace=args)
+    return int(sweep.sweep_main(args) or 0)
+
+
+# ------------------------------------------------------------------------------------ parser
+
+
+def _nonneg(s: str) -> float:
+    v = float(s)
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{s}: must be a finite number >= 0")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog=PROG,
+        description="Client for the tworotor gRPC control service (tworotor serve).",
+        epilog=LEASE_NOTE,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("--addr", default=os.environ.get("TWOROTOR_ADDR", "127.0.0.1:50051"), help="server HOST:PORT (default: $TWOROTOR_ADDR or 127.0.0.1:50051)")
+    ap.add_argument("--token-file", default=os.environ.get("TWOROTOR_TOKEN_FILE"), help="file with the bearer token")
+    ap.add_argument("--tls", action="store_true", help="use TLS with the system's roots")
+    ap.add_argument("--tls-ca", help="CA certificate (PEM) for the server's certificate (implies TLS)")
+    ap.add_argument("--tls-cert", help="client certificate (PEM) for mutual TLS")
+    ap.add_argument("--tls-key", help="client key (PEM) for mutual TLS")
+    ap.add_argument("--client-name", help="name shown as the lease holder")
+    ap.add_argument("--takeover", action="store_true", help="take the lease from its current holder")
+    ap.add_argument("--timeout", type=float, default=5.0, help="connect and call deadline (s, default 5)")
+    ap.add_argument("--json", action="store_true", help="print results as JSON")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    fmt = argparse.RawDescriptionHelpFormatter
+
+    p = sub.add_parser("status", help="rig, safety and loop status")
+    p.set_defaults(func=cmd_status)
+
+    p = sub.add_parser("arm", help="arm and hold the rig armed at its angle (until Ctrl-C or --hold-s)", description=LEASE_NOTE, formatter_class=fmt)
+    p.add_argument("--hold-s", type=_nonneg, default=None, help="stay armed this long, then disarm (default: until Ctrl-C)")
+    p.add_argument("--settle-timeout", type=_nonneg, default=10.0, help="wait this long for the estimator to settle first")
+    p.set_defaults(func=cmd_arm)
+
+    p = sub.add_parser("disarm", help="disarm (takes the lease over if another client holds it)")
+    p.set_defaults(func=cmd_disarm)
+
+    p = sub.add_parser("estop", help="latch the emergency stop (no lease needed)")
+    p.add_argument("reason", nargs="?", default="tworotor-client estop")
+    p.set_defaults(func=cmd_estop)
+
+    p = sub.add_parser("clear-estop", help="clear a latched emergency stop (rig disarmed)")
+    p.set_defaults(func=cmd_clear_estop)
+
+    p = sub.add_parser("setpoint", help="arm, fly to DEG, hold, disarm", description=LEASE_NOTE, formatter_class=fmt)
+    p.add_argument("deg", type=float, help="theta_ref (deg, inside the envelope)")
+    p.add_argument("--ttl-ms", type=int, default=0, help="the server returns the setpoint to 0 deg after this (0: none)")
+    p.add_argument("--hold-s", type=_nonneg, default=5.0, help="hold the setpoint this long, then disarm (default 5)")
+    p.add_argument("--keep-armed", action="store_true", help="hold until Ctrl-C/SIGTERM instead of --hold-s")
+    p.add_argument("--settle-timeout", type=_nonneg, default=10.0)
+    p.set_defaults(func=cmd_setpoint)
+
+    p = sub.add_parser(
+        "sequence",
+        help="run a step sequence (paper, or a CSV theta_ref_deg,hold_s) and record it",
+        description="Arms, runs the sequence, writes one CSV row per loop sample (t, theta_ref, theta, "
+        "theta_hat, u_R, u_L, step, tracking_error, u, y_a, y_g, bias_hat; t in rig seconds), disarms.\n\n" + LEASE_NOTE,
+        formatter_class=fmt,
+    )
+    p.add_argument("which", metavar="paper|FILE", help="'paper' (0,-15,0,15,0 deg, 10 s each) or a CSV with theta_ref_deg,hold_s")
+    p.add_argument("--out", required=True, help="CSV to write")
+    p.add_argument("--plot", help="also write a figure like the paper's Fig. 13 (PNG/SVG/PDF)")
+    p.add_argument("--settle-timeout", type=_nonneg, default=10.0)
+    p.set_defaults(func=cmd_sequence)
+
+    p = sub.add_parser("filter", help="show the estimator, or switch it (cf|kf|ikf|bkf)")
+    p.add_argument("kind", nargs="?", choices=["cf", "kf", "ikf", "bkf"])
+    for k, flag in FILTER_FLAGS:
+        p.add_argument(flag, dest=k, type=float)
+    p.set_defaults(func=cmd_filter)
+
+    p = sub.add_parser("gains", help="show the gains, or set them (those not given keep their values)")
+    p.add_argument("--kp", type=float)
+    p.add_argument("--ki", type=float)
+    p.add_argument("--kd", type=float)
+    p.add_argument("--structure", choices=["pi-d", "i-pd"])
+    p.set_defaults(func=cmd_gains)
+
+    p = sub.add_parser("design", help="CRA design (optionally applied)")
+    p.add_argument("--alpha1", type=float, required=True)
+    p.add_argument("--tau", type=float, help="impose tau (s) instead of alpha_3")
+    p.add_argument("--structure", choices=["pi-d", "i-pd"])
+    p.add_argument("--apply", action="store_true", help="apply the gains (needs the lease)")
+    p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser(
+        "pwm",
+        help="motor test mode and direct PWM (without options: motor state)",
+        description="--motor/--value enter test mode if needed, set the PWM target, watch the motor for "
+        "--ttl-ms, then exit test mode. --test-mode enter alone holds test mode for --hold-s (or until "
+        "Ctrl-C); --test-mode exit leaves it (with --takeover from another holder).\n\n" + LEASE_NOTE,
+        formatter_class=fmt,
+    )
+    p.add_argument("--test-mode", choices=["enter", "exit"])
+    p.add_argument("--motor", choices=["right", "left"])
+    p.add_argument("--value", type=float, help="PWM target (percent)")
+    p.add_argument("--ttl-ms", type=int, default=1000, help="1..10000: back to safe PWM after this (default 1000)")
+    p.add_argument("--hold-s", type=_nonneg, default=None)
+    p.set_defaults(func=cmd_pwm)
+
+    p = sub.add_parser("telemetry", help="stream telemetry as CSV (stdout or --out)")
+    p.add_argument("--rate", type=_nonneg, default=0.0, help="samples per second (0: every loop sample)")
+    p.add_argument("--out", help="CSV file (default: stdout)")
+    p.add_argument("--seconds", type=_nonneg, help="stop after this long (default: until Ctrl-C)")
+    p.set_defaults(func=cmd_telemetry)
+
+    p = sub.add_parser("watch", help="live view of angle, estimate and motor outputs")
+    p.add_argument("--seconds", type=_nonneg, help="stop after this long (default: until Ctrl-C)")
+    p.add_argument("--rate", type=_nonneg, default=50.0, help="telemetry rate (Hz)")
+    p.add_argument("--refresh", type=_nonneg, default=10.0, help="screen refreshes per second")
+    p.set_defaults(func=cmd_watch)
+
+    # Its options belong to tworotor_client.sweep and are parsed there ("sweep --help").
+    p = sub.add_parser("sweep", help="gain/parameter study (tworotor_client.sweep; see sweep --help)", add_help=False)
+    p.set_defaults(func=cmd_sweep)
+    return ap
+
+
+def _on_sigterm(signum, frame):  # pragma: no cover - exercised through subprocess tests
+    raise KeyboardInterrupt
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    ap = build_parser()
+    args, extra = ap.parse_known_args(argv)
+    if extra and args.func is not cmd_sweep:
+        ap.error(f"unrecognized arguments: {' '.join(extra)}")
+    if threading_is_main():
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        if args.func is cmd_sweep:
+            return cmd_sweep(args, extra)
+        return int(args.func(args) or 0)
+    except RigError as e:
+        _progress_end()
+        return _die(e.code.name, e.details)
+    except CliError as e:
+        return _die(e.code, e.details)
+    except KeyboardInterrupt:
+        _progress_end()
+        print(f"{PROG}: interrupted; disarmed and released", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except OSError as e:
+        return _die("INTERNAL", str(e))
+
+
+def threading_is_main() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

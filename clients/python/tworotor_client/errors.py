@@ -1,0 +1,92 @@
+"""Typed errors: every failed call raises a :class:`RigError` carrying the gRPC status."""
+from __future__ import annotations
+
+from typing import Optional
+
+import grpc
+
+
+class RigError(Exception):
+    """A call to the rig failed. ``code`` is the :class:`grpc.StatusCode`, ``details`` the
+    server's message (which names the field and its limit for bad input)."""
+
+    default_code = grpc.StatusCode.UNKNOWN
+
+    def __init__(self, details: str = "", code: Optional[grpc.StatusCode] = None):
+        self.code = code if code is not None else self.default_code
+        self.details = details
+        super().__init__(f"{self.code.name}: {details}")
+
+    @property
+    def code_name(self) -> str:
+        return self.code.name
+
+
+class InvalidArgument(RigError):
+    """INVALID_ARGUMENT: a field is out of its range (e.g. a setpoint outside the envelope)."""
+
+    default_code = grpc.StatusCode.INVALID_ARGUMENT
+
+
+class FailedPrecondition(RigError):
+    """FAILED_PRECONDITION: the rig is not in a state that allows the call (not armed, e-stop
+    latched, lease held by another client, ...)."""
+
+    default_code = grpc.StatusCode.FAILED_PRECONDITION
+
+
+class PermissionDenied(RigError):
+    """PERMISSION_DENIED: the call needs the control lease and this client does not hold it."""
+
+    default_code = grpc.StatusCode.PERMISSION_DENIED
+
+
+class Unauthenticated(RigError):
+    """UNAUTHENTICATED: missing or wrong bearer token."""
+
+    default_code = grpc.StatusCode.UNAUTHENTICATED
+
+
+class Unavailable(RigError):
+    """UNAVAILABLE: the server (or its control loop) cannot be reached."""
+
+    default_code = grpc.StatusCode.UNAVAILABLE
+
+
+class LeaseLost(RigError):
+    """ABORTED: the control lease expired, was taken over or released. Acquire it again."""
+
+    default_code = grpc.StatusCode.ABORTED
+
+
+_BY_CODE = {
+    grpc.StatusCode.INVALID_ARGUMENT: InvalidArgument,
+    grpc.StatusCode.FAILED_PRECONDITION: FailedPrecondition,
+    grpc.StatusCode.PERMISSION_DENIED: PermissionDenied,
+    grpc.StatusCode.UNAUTHENTICATED: Unauthenticated,
+    grpc.StatusCode.UNAVAILABLE: Unavailable,
+    grpc.StatusCode.ABORTED: LeaseLost,
+}
+
+
+def from_rpc_error(e: grpc.RpcError) -> RigError:
+    """The typed error for a :class:`grpc.RpcError`."""
+    try:
+        code = e.code()
+        details = e.details() or ""
+    except Exception:  # not a call object
+        code, details = grpc.StatusCode.UNKNOWN, str(e)
+    cls = _BY_CODE.get(code, RigError)
+    return cls(details, code)
+
+
+__all__ = [
+    "RigError",
+    "InvalidArgument",
+    "FailedPrecondition",
+    "PermissionDenied",
+    "Unauthenticated",
+    "Unavailable",
+    "LeaseLost",
+    "from_rpc_error",
+]
