@@ -391,8 +391,6 @@ fn load_ssp_from(path: &Path, dir: &Path) -> Result<SspSystem, FmiError> {
             master.connect(&format!("{se}.{sc}"), &format!("{ee}.{ec}"))?;
         }
     }
-    // Every FMU was unpacked again on its own; the SSP's directory is no longer needed.
-    let _ = std::fs::remove_dir_all(&dir);
     Ok(SspSystem {
         master,
         inputs,
