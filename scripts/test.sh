@@ -2,7 +2,9 @@
 # The whole test suite, as README.md gives it and .ci/run calls it:
 #   formatting, clippy with warnings as errors, every Rust test (core, CLI, reproduce, the FMU
 #   C ABI for FMI 2 and FMI 3), then the FMUs packed by `cargo fmu` and tested from Python with
-#   fmpy, fmutool and pythonfmu in a pinned virtual environment (.venv, made here if missing).
+#   fmpy, fmutool and pythonfmu, and the Python client (tworotor-client, against a real
+#   `tworotor serve`, and its Dask sweeps) in one virtual environment (.venv, made here if
+#   missing).
 # Everything comes from crates.io and PyPI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,4 +28,7 @@ if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 .venv/bin/pip install -q --disable-pip-version-check -r tests/fmu/requirements.txt
+.venv/bin/pip install -q --disable-pip-version-check "./clients/python[dev]"
+# Two suites with their own conftest modules: two pytest runs.
 .venv/bin/python -m pytest -q tests/fmu
+.venv/bin/python -m pytest -q clients/python/tests

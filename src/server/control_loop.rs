@@ -259,6 +259,13 @@ struct ThrustRun {
     out: tokio::sync::mpsc::UnboundedSender<ThrustPoint>,
 }
 
+/// How far beyond the envelope an armed bar may swing (overshoot) before the loop disarms.
+pub const ENVELOPE_MARGIN_DEG: f64 = 15.0;
+
+/// Steps smaller than this (deg) get no overshoot summary: a percentage of almost nothing
+/// means nothing.
+const MIN_STEP_DEG: f64 = 0.5;
+
 /// Settling time of the hold phase before a thrust test's step (rig seconds).
 const THRUST_PRE_S: f64 = 1.0;
 
@@ -362,6 +369,11 @@ impl Loop {
                         Err(LoopError::Precondition(format!(
                             "arm refused: theta_hat = {th:.2} deg is outside the envelope of +-{} deg",
                             self.cfg.envelope_deg
+                        )))
+                    } else if self.last.theta.is_finite() && self.last.theta.abs() > self.cfg.envelope_deg {
+                        Err(LoopError::Precondition(format!(
+                            "arm refused: the encoder angle {:.2} deg is outside the envelope of +-{} deg",
+                            self.last.theta, self.cfg.envelope_deg
                         )))
                     } else {
                         self.law.controller_mut().reset();
@@ -627,6 +639,7 @@ impl Loop {
             let m = s
                 .buf_t
                 .first()
+                .filter(|_| (to - s.from).abs() >= MIN_STEP_DEG)
                 .and_then(|&t0| step_metrics(&s.buf_t, &s.buf_y, t0, f64::INFINITY, s.from, to));
             let _ = s.progress.send(Progress {
                 step: s.idx as u32,
@@ -783,6 +796,15 @@ impl Loop {
                     (f64::NAN, f64::NAN, f64::NAN)
                 }
             };
+            // The envelope holds while flying too: leaving it by more than the margin disarms.
+            if self.safety == Safety::Armed {
+                let lim = self.cfg.envelope_deg + ENVELOPE_MARGIN_DEG;
+                if theta.is_finite() && theta.abs() > lim {
+                    self.fail_safe(format!(
+                        "the bar left the envelope: theta = {theta:.1} deg, limit +-{lim} deg (envelope + {ENVELOPE_MARGIN_DEG} deg)"
+                    ));
+                }
+            }
             let r = self.reference(t_rig);
             let o = self.law.step(r, y_a, y_g);
             if y_a.is_finite() {

@@ -1019,6 +1019,23 @@ fn auth(token: Option<Arc<String>>) -> impl Fn(Request<()>) -> Result<Request<()
     }
 }
 
+/// The server's simulated rig: the paper's plant with light viscous friction (0.3 /s), so that a
+/// disarmed bar comes to rest as a real one does instead of coasting for ever.
+pub const SIM_RIG: RigParams = RigParams {
+    a: 0.3129,
+    b: 10.0,
+    l: 0.25,
+    j: 0.0219,
+    u_nom: 50.0,
+    pwm_min: 0.0,
+    pwm_max: 100.0,
+    saturation: false,
+    dead_band: 0.0,
+    viscous: 0.3,
+    coulomb: 0.0,
+    pendulum: 0.0,
+};
+
 /// A running server.
 #[derive(Debug)]
 pub struct Running {
@@ -1109,7 +1126,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     let rig: Box<dyn Rig> = match &opts.rig {
         RigSpec::Sim => Box::new(
             SimRig::new(
-                RigParams::default(),
+                SIM_RIG,
                 SensorParams::default(),
                 opts.ts,
                 opts.seed,

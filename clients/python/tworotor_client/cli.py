@@ -347,7 +347,9 @@ def cmd_pwm(args) -> int:
             st = rig.motor_state()
         else:
             st = rig.motor_state()
-        if args.test_mode == "exit" or args.motor is not None:
+        if args.test_mode == "exit":
+            st = rig.exit_test_mode()  # explicit: the server says if the rig is not in test mode
+        elif args.motor is not None:
             if rig.status()["safety"] == "MOTOR_TEST":
                 st = rig.exit_test_mode()
         elif args.test_mode == "enter":

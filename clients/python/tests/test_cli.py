@@ -1,0 +1,249 @@
+"""The tworotor-client command line (in-process through main(), and as a real process)."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import types
+
+import pandas as pd
+import pytest
+
+from tworotor_client import Rig
+from tworotor_client import cli
+
+from conftest import TOKEN
+
+
+@pytest.fixture(autouse=True)
+def _keep_sigterm():
+    old = signal.getsignal(signal.SIGTERM)
+    yield
+    signal.signal(signal.SIGTERM, old)
+
+
+def run(capsys, addr, *args):
+    rc = cli.main(["--addr", addr, *args])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def error_line(err):
+    lines = [ln for ln in err.splitlines() if ln.startswith("tworotor-client: error:")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_status(capsys, server):
+    rc, out, _ = run(capsys, server.addr, "status")
+    assert rc == 0 and "safety" in out and "envelope_deg" in out
+    rc, out, _ = run(capsys, server.addr, "--json", "status")
+    assert rc == 0 and json.loads(out)["rig"] == "sim"
+
+
+def test_errors_are_one_line(capsys, server, fresh_server, tmp_path):
+    rc, _, err = run(capsys, fresh_server.addr, "setpoint", "100", "--hold-s", "0")
+    assert rc == 1
+    line = error_line(err)
+    assert line.startswith("tworotor-client: error: INVALID_ARGUMENT: ") and "envelope" in line
+    with Rig(server.addr, client_name="someone else"):
+        rc, _, err = run(capsys, server.addr, "filter", "kf")
+        assert rc == 1 and error_line(err).startswith("tworotor-client: error: FAILED_PRECONDITION: ")
+    rc, _, err = run(capsys, server.addr, "--token-file", str(tmp_path / "missing"), "status")
+    assert rc == 1 and "--token-file" in error_line(err)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("theta_ref_deg,hold_s\n5,abc\n")
+    rc, _, err = run(capsys, server.addr, "sequence", str(bad), "--out", str(tmp_path / "x.csv"))
+    assert rc == 1 and "line 2" in error_line(err) and "INVALID_ARGUMENT" in err
+
+
+def test_auth(capsys, auth_server, tmp_path):
+    wrong = tmp_path / "wrong.txt"
+    wrong.write_text("nope\n")
+    rc, _, err = run(capsys, auth_server.addr, "--token-file", str(wrong), "status")
+    assert rc == 1 and error_line(err).startswith("tworotor-client: error: UNAUTHENTICATED: ")
+    rc, out, _ = run(capsys, auth_server.addr, "--token-file", auth_server.token_file, "--json", "status")
+    assert rc == 0 and json.loads(out)["rig"] == "sim"
+
+
+def test_arm_disarm_estop(capsys, fresh_server):
+    a = fresh_server.addr
+    rc, _, err = run(capsys, a, "arm", "--hold-s", "0.3")
+    assert rc == 0 and "armed" in err and "disarmed" in err
+    with Rig(a, control=False) as obs:
+        st = obs.status()
+        assert st["safety"] == "DISARMED" and st["lease_holder"] == ""
+    rc, out, _ = run(capsys, a, "--json", "estop", "cli test")
+    assert rc == 0 and json.loads(out)["safety"] == "ESTOP"
+    rc, _, err = run(capsys, a, "arm", "--hold-s", "0")
+    assert rc == 1 and "FAILED_PRECONDITION" in error_line(err)
+    rc, out, _ = run(capsys, a, "--json", "clear-estop")
+    assert rc == 0 and json.loads(out)["safety"] == "DISARMED"
+    # disarm takes the lease over from another holder
+    with Rig(a, client_name="other") as other:
+        other.arm()
+        rc, out, _ = run(capsys, a, "--json", "disarm")
+        assert rc == 0 and json.loads(out)["safety"] == "DISARMED"
+        end = time.monotonic() + 2
+        while other.lease_lost is None and time.monotonic() < end:
+            time.sleep(0.02)
+        assert other.lease_lost is not None  # its heartbeat was refused after the takeover
+
+
+def test_setpoint(capsys, fresh_server):
+    rc, out, err = run(capsys, fresh_server.addr, "--json", "setpoint", "6", "--hold-s", "0.6")
+    assert rc == 0, err
+    r = json.loads(out)
+    assert r["theta_ref_deg"] == 6.0 and abs(r["error_deg"]) < 3.0 and r["safety_after"] == "DISARMED"
+    assert "setpoint 6 deg" in err
+    with Rig(fresh_server.addr, control=False) as obs:
+        assert obs.status()["safety"] == "DISARMED"
+
+
+def test_sequence_file_csv_and_plot(capsys, fresh_server, tmp_path):
+    steps = tmp_path / "steps.csv"
+    steps.write_text("theta_ref_deg,hold_s\n0,0.5\n10,4\n")
+    out, png = tmp_path / "run.csv", tmp_path / "run.png"
+    rc, stdout, err = run(capsys, fresh_server.addr, "sequence", str(steps), "--out", str(out), "--plot", str(png))
+    assert rc == 0, err
+    assert "step 2/2" in err  # progress on stderr
+    assert "overshoot" in stdout
+    df = pd.read_csv(out)
+    assert list(df.columns[:6]) == ["t", "theta_ref", "theta", "theta_hat", "u_R", "u_L"]
+    last = df.iloc[-1]
+    assert last["theta_ref"] == 10.0 and abs(last["theta"] - 10.0) < 5.0
+    assert df["u_R"].notna().mean() > 0.8
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    with Rig(fresh_server.addr, control=False) as obs:
+        assert obs.status()["safety"] == "DISARMED"
+
+
+def test_sequence_paper(capsys, fresh_server, tmp_path):
+    s = fresh_server.make(time_scale=50.0)  # 50 s of rig time in about 1 s
+    out = tmp_path / "paper.csv"
+    rc, stdout, err = run(capsys, s.addr, "--json", "sequence", "paper", "--out", str(out))
+    assert rc == 0, err
+    summaries = json.loads(stdout)
+    assert [x["to_deg"] for x in summaries] == [0.0, -15.0, 0.0, 15.0, 0.0]
+    df = pd.read_csv(out)
+    assert df["t"].iloc[-1] - df["t"].iloc[0] == pytest.approx(50.0, abs=0.2)
+    assert sorted(set(df["theta_ref"])) == [-15.0, 0.0, 15.0]
+
+
+def test_filter_gains_design(capsys, fresh_server):
+    a = fresh_server.addr
+    rc, out, _ = run(capsys, a, "--json", "filter")
+    assert rc == 0 and json.loads(out)["kind"] == "COMPLEMENTARY"
+    rc, out, _ = run(capsys, a, "--json", "filter", "kf", "--q", "2000", "--r-a", "3", "--r-g", "1.1")
+    f = json.loads(out)
+    assert rc == 0 and f["kind"] == "KALMAN" and f["q"] == 2000 and f["r_a"] == 3 and f["r_g"] == 1.1
+    rc, out, _ = run(capsys, a, "--json", "filter", "bkf", "--q-bias", "0.05")
+    assert rc == 0 and json.loads(out)["q_bias"] == 0.05
+    rc, out, _ = run(capsys, a, "--json", "filter", "cf", "--a-c", "4.0")
+    assert rc == 0 and json.loads(out)["a_c"] == 4.0
+    rc, out, _ = run(capsys, a, "filter", "ikf")
+    assert rc == 0 and "INDIRECT_KALMAN" in out
+    rc, _, err = run(capsys, a, "filter", "--q", "3")
+    assert rc == 1 and "kind" in error_line(err)
+    rc, out, _ = run(capsys, a, "--json", "gains")
+    g0 = json.loads(out)
+    assert rc == 0 and g0["structure"] == "PI_D"
+    rc, out, _ = run(capsys, a, "--json", "gains", "--kp", "0.6", "--structure", "i-pd")
+    g = json.loads(out)
+    assert rc == 0 and g["kp"] == 0.6 and g["ki"] == g0["ki"] and g["structure"] == "I_PD"
+    rc, out, _ = run(capsys, a, "--json", "design", "--alpha1", "2.6")
+    d = json.loads(out)
+    assert rc == 0 and d["stable"] and not d["applied"]
+    rc, out, _ = run(capsys, a, "--json", "design", "--alpha1", "2.6", "--tau", "1.1", "--apply")
+    d = json.loads(out)
+    assert rc == 0 and d["applied"] and d["tau"] == pytest.approx(1.1)
+    rc, out, _ = run(capsys, a, "--json", "gains")
+    assert json.loads(out)["kp"] == pytest.approx(d["gains"]["kp"])
+
+
+def test_pwm(capsys, fresh_server):
+    a = fresh_server.addr
+    rc, out, _ = run(capsys, a, "--json", "pwm")
+    assert rc == 0 and json.loads(out)["safety"] == "DISARMED"
+    rc, out, err = run(capsys, a, "--json", "pwm", "--motor", "right", "--value", "55", "--ttl-ms", "300")
+    assert rc == 0, err
+    assert json.loads(out)["safety"] == "DISARMED"  # test mode left at the end
+    assert "MOTOR_TEST" in err and "right" in err  # the watch line
+    rc, out, _ = run(capsys, a, "--json", "pwm", "--test-mode", "enter", "--hold-s", "0.1")
+    assert rc == 0 and json.loads(out)["safety"] == "DISARMED"
+    rc, _, err = run(capsys, a, "pwm", "--motor", "left", "--value", "500", "--ttl-ms", "100")
+    assert rc == 1 and "INVALID_ARGUMENT" in error_line(err)
+    rc, _, err = run(capsys, a, "pwm", "--test-mode", "exit")
+    assert rc == 1 and "FAILED_PRECONDITION" in error_line(err)
+
+
+def test_telemetry_and_watch(capsys, server, tmp_path):
+    out = tmp_path / "tel.csv"
+    rc, _, err = run(capsys, server.addr, "telemetry", "--rate", "100", "--seconds", "0.4", "--out", str(out))
+    assert rc == 0 and "wrote" in err
+    df = pd.read_csv(out)
+    assert len(df) > 10 and {"t_s", "theta_deg", "theta_hat_deg", "u_r", "u_l"} <= set(df.columns)
+    rc, stdout, _ = run(capsys, server.addr, "telemetry", "--rate", "50", "--seconds", "0.3")
+    lines = stdout.splitlines()
+    assert rc == 0 and lines[0].startswith("t_s,seq,") and len(lines) > 5
+    rc, stdout, _ = run(capsys, server.addr, "watch", "--seconds", "0.5", "--refresh", "10")
+    assert rc == 0 and "theta_hat" in stdout and "u_R" in stdout and stdout.count("theta_ref") >= 2
+
+
+def test_study_command_is_delegated(capsys, server, monkeypatch):
+    seen = {}
+    fake = types.ModuleType("tworotor_client.sweep")
+
+    def add_sweep_arguments(p):
+        p.add_argument("--grid", default="x")
+
+    def sweep_main(args):
+        seen["args"] = args
+        return 3
+
+    fake.add_sweep_arguments = add_sweep_arguments
+    fake.sweep_main = sweep_main
+    monkeypatch.setitem(sys.modules, "tworotor_client.sweep", fake)
+    import tworotor_client
+
+    monkeypatch.setattr(tworotor_client, "sweep", fake, raising=False)
+    rc = cli.main(["--addr", server.addr, "sweep", "--grid", "kp=1:2:3"])
+    assert rc == 3 and seen["args"].grid == "kp=1:2:3" and seen["args"].addr == server.addr
+
+
+def test_help_documents_the_lease():
+    p = cli.build_parser()
+    text = p.format_help()
+    assert "lease" in text and "--keep-armed" in text
+    for c in ("status", "arm", "disarm", "estop", "setpoint", "sequence", "filter", "gains", "design", "pwm", "telemetry", "watch", "sweep"):
+        assert c in text
+
+
+def _exe():
+    exe = shutil.which("tworotor-client", path=os.path.dirname(sys.executable))
+    return [exe] if exe else [sys.executable, "-m", "tworotor_client.cli"]
+
+
+def test_console_script_and_sigterm(fresh_server):
+    a = fresh_server.addr
+    r = subprocess.run(_exe() + ["--addr", a, "--json", "status"], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0 and json.loads(r.stdout)["rig"] == "sim"
+    p = subprocess.Popen(_exe() + ["--addr", a, "setpoint", "5", "--keep-armed"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        with Rig(a, control=False) as obs:
+            end = time.monotonic() + 10
+            while obs.status()["safety"] != "ARMED" and time.monotonic() < end:
+                time.sleep(0.05)
+            assert obs.status()["safety"] == "ARMED"
+            p.send_signal(signal.SIGTERM)
+            _, err = p.communicate(timeout=10)
+            assert p.returncode == 130, err
+            st = obs.status()
+            assert st["safety"] == "DISARMED" and st["lease_holder"] == "" and st["latched_cause"] == ""
+    finally:
+        if p.poll() is None:
+            p.kill()
