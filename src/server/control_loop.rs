@@ -370,7 +370,9 @@ impl Loop {
                             "arm refused: theta_hat = {th:.2} deg is outside the envelope of +-{} deg",
                             self.cfg.envelope_deg
                         )))
-                    } else if self.last.theta.is_finite() && self.last.theta.abs() > self.cfg.envelope_deg {
+                    } else if self.last.theta.is_finite()
+                        && self.last.theta.abs() > self.cfg.envelope_deg
+                    {
                         Err(LoopError::Precondition(format!(
                             "arm refused: the encoder angle {:.2} deg is outside the envelope of +-{} deg",
                             self.last.theta, self.cfg.envelope_deg

@@ -1125,13 +1125,8 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     }
     let rig: Box<dyn Rig> = match &opts.rig {
         RigSpec::Sim => Box::new(
-            SimRig::new(
-                SIM_RIG,
-                SensorParams::default(),
-                opts.ts,
-                opts.seed,
-            )
-            .map_err(|e| bad(e.to_string()))?,
+            SimRig::new(SIM_RIG, SensorParams::default(), opts.ts, opts.seed)
+                .map_err(|e| bad(e.to_string()))?,
         ),
         RigSpec::Fmu(path, map) => {
             let p = RigParams::default();
