@@ -13,9 +13,10 @@
     clippy::too_many_arguments
 )]
 
-use crate::instance::{Instance, LogFn, Refused, Severity, Snapshot};
+use crate::cabi::{self, arr, arr_mut, string};
+use crate::instance::{Instance, LogFn, Refused, Severity};
 use crate::vars::{Fmi, Kind, Ty, token};
-use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CString, c_char, c_int, c_uint, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 pub type fmi2Component = *mut c_void;
@@ -181,10 +182,6 @@ pub type fmi2GetBooleanStatusTYPE =
 pub type fmi2GetStringStatusTYPE =
     unsafe extern "C" fn(fmi2Component, fmi2StatusKind, *mut fmi2String) -> fmi2Status;
 
-/// Largest array a call may pass: far above any real use, it keeps a wrong length from
-/// turning into a huge allocation.
-const MAX_N: usize = 1 << 20;
-
 /// Runs `f` on the instance behind `c`, catching panics; maps the outcome to a status.
 fn run(
     c: fmi2Component,
@@ -210,53 +207,6 @@ fn run(
             fmi2Fatal
         }
     }
-}
-
-/// Borrows a C array of `n` elements.
-///
-/// # Safety
-/// `p` must point to `n` valid elements when it is not null.
-unsafe fn arr<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T], Refused> {
-    if n == 0 {
-        return Ok(&[]);
-    }
-    if p.is_null() {
-        return Err(format!("{what} is NULL with {n} elements"));
-    }
-    if n > MAX_N {
-        return Err(format!("{what}: {n} elements is more than {MAX_N}"));
-    }
-    // SAFETY: non-null, and the caller promises n elements.
-    Ok(unsafe { std::slice::from_raw_parts(p, n) })
-}
-
-/// Borrows a mutable C array of `n` elements.
-///
-/// # Safety
-/// `p` must point to `n` writable elements when it is not null.
-unsafe fn arr_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Result<&'a mut [T], Refused> {
-    if n == 0 {
-        return Ok(&mut []);
-    }
-    if p.is_null() {
-        return Err(format!("{what} is NULL with {n} elements"));
-    }
-    if n > MAX_N {
-        return Err(format!("{what}: {n} elements is more than {MAX_N}"));
-    }
-    // SAFETY: non-null, and the caller promises n writable elements.
-    Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
-}
-
-/// # Safety
-/// `s` must be null or a NUL-terminated string.
-unsafe fn string(s: fmi2String) -> Option<String> {
-    // SAFETY: checked for null; the caller promises NUL termination.
-    (!s.is_null()).then(|| unsafe { CStr::from_ptr(s) }.to_string_lossy().into_owned())
-}
-
-fn snap_kind_mismatch(s: &Snapshot, i: &Instance) -> bool {
-    s.kind() != i.kind()
 }
 
 /// FMI 2 messages are printf formats with `#<type><vr>#` references: escape `%` and `#`.
@@ -310,13 +260,8 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
     categories: *const fmi2String,
 ) -> fmi2Status {
     run(c, "fmi2SetDebugLogging", |i| {
-        // SAFETY: the host passes n category strings.
-        let cats = unsafe { arr(categories, n, "categories") }?;
-        // SAFETY: each entry is a NUL-terminated string or null.
-        let names: Vec<String> = cats
-            .iter()
-            .map(|&s| unsafe { string(s) }.unwrap_or_default())
-            .collect();
+        // SAFETY: the host passes n category strings, each NUL-terminated or NULL.
+        let names = unsafe { cabi::strings(categories, n) }?;
         let refs: Vec<&str> = names.iter().map(String::as_str).collect();
         i.set_debug_logging(loggingOn != 0, &refs).map(|_| fmi2OK)
     })
@@ -584,29 +529,17 @@ pub unsafe extern "C" fn fmi2SetString(
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
+    // SAFETY: the host passes a pointer to a state slot from this library (or NULL, refused).
     run(c, "fmi2GetFMUstate", |i| {
-        if state.is_null() {
-            return Err("FMUstate is NULL".into());
-        }
-        let snap = i.snapshot();
-        // SAFETY: state is a valid pointer to a (possibly null) FMU state from this library.
-        let slot = unsafe { &mut *state };
-        if slot.is_null() {
-            *slot = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
-        } else {
-            // SAFETY: a non-null state is one this library allocated as a Snapshot.
-            unsafe { *(*slot as *mut Snapshot) = snap };
-        }
-        Ok(fmi2OK)
+        unsafe { cabi::get_state(i, state) }.map(|_| fmi2OK)
     })
 }
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
+    // SAFETY: the host passes a live state from this library (or NULL, refused).
     run(c, "fmi2SetFMUstate", |i| {
-        // SAFETY: a non-null state is a Snapshot this library allocated and has not freed.
-        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUstate is NULL")?;
-        i.restore(s).map(|_| fmi2OK)
+        unsafe { cabi::set_state(i, state) }.map(|_| fmi2OK)
     })
 }
 
@@ -615,18 +548,9 @@ pub unsafe extern "C" fn fmi2FreeFMUstate(
     c: fmi2Component,
     state: *mut fmi2FMUstate,
 ) -> fmi2Status {
+    // SAFETY: the host passes a pointer to a state slot from this library (or NULL, refused).
     run(c, "fmi2FreeFMUstate", |_| {
-        if state.is_null() {
-            return Err("FMUstate is NULL".into());
-        }
-        // SAFETY: state points to a state pointer from this library (or null).
-        let slot = unsafe { &mut *state };
-        if !slot.is_null() {
-            // SAFETY: allocated by Box::into_raw in fmi2GetFMUstate/fmi2DeSerializeFMUstate.
-            drop(unsafe { Box::from_raw(*slot as *mut Snapshot) });
-            *slot = std::ptr::null_mut();
-        }
-        Ok(fmi2OK)
+        unsafe { cabi::free_state(state) }.map(|_| fmi2OK)
     })
 }
 
@@ -636,13 +560,9 @@ pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
     state: fmi2FMUstate,
     size: *mut usize,
 ) -> fmi2Status {
+    // SAFETY: a live state from this library and a writable size (NULLs refused).
     run(c, "fmi2SerializedFMUstateSize", |_| {
-        // SAFETY: a non-null state is a Snapshot from this library.
-        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUstate is NULL")?;
-        // SAFETY: size is a valid out-pointer or null.
-        let out = unsafe { size.as_mut() }.ok_or("size is NULL")?;
-        *out = s.to_bytes().len();
-        Ok(fmi2OK)
+        unsafe { cabi::state_size(state, size) }.map(|_| fmi2OK)
     })
 }
 
@@ -653,20 +573,9 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
     bytes: *mut fmi2Byte,
     size: usize,
 ) -> fmi2Status {
+    // SAFETY: a live state and a host buffer of `size` bytes (NULLs refused).
     run(c, "fmi2SerializeFMUstate", |_| {
-        // SAFETY: a non-null state is a Snapshot from this library.
-        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUstate is NULL")?;
-        let b = s.to_bytes();
-        if size < b.len() {
-            return Err(format!(
-                "buffer of {size} bytes is smaller than the state ({} bytes)",
-                b.len()
-            ));
-        }
-        // SAFETY: the host passes a buffer of `size` bytes.
-        let out = unsafe { arr_mut(bytes as *mut u8, b.len(), "serializedState") }?;
-        out.copy_from_slice(&b);
-        Ok(fmi2OK)
+        unsafe { cabi::serialize(state, bytes.cast(), size) }.map(|_| fmi2OK)
     })
 }
 
@@ -677,24 +586,9 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
     size: usize,
     state: *mut fmi2FMUstate,
 ) -> fmi2Status {
+    // SAFETY: `size` bytes from the host and a state slot (NULLs refused).
     run(c, "fmi2DeSerializeFMUstate", |i| {
-        // SAFETY: the host passes `size` bytes.
-        let b = unsafe { arr(bytes as *const u8, size, "serializedState") }?;
-        let snap = Snapshot::from_bytes(b)?;
-        if snap_kind_mismatch(&snap, i) {
-            return Err("the serialized state belongs to another model".into());
-        }
-        if state.is_null() {
-            return Err("FMUstate is NULL".into());
-        }
-        // SAFETY: state points to a state pointer slot.
-        let slot = unsafe { &mut *state };
-        if !slot.is_null() {
-            // SAFETY: a non-null slot holds a Snapshot from this library; replace it.
-            drop(unsafe { Box::from_raw(*slot as *mut Snapshot) });
-        }
-        *slot = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
-        Ok(fmi2OK)
+        unsafe { cabi::deserialize(i, bytes.cast(), size, state) }.map(|_| fmi2OK)
     })
 }
 

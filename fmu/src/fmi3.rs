@@ -12,9 +12,10 @@
     clippy::too_many_arguments
 )]
 
-use crate::instance::{Instance, LogFn, Refused, Severity, Snapshot};
+use crate::cabi::{self, arr, arr_mut, string};
+use crate::instance::{Instance, LogFn, Refused, Severity};
 use crate::vars::{Fmi, Kind, Ty, token};
-use std::ffi::{CStr, CString, c_char, c_int, c_void};
+use std::ffi::{CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 pub type fmi3Instance = *mut c_void;
@@ -64,8 +65,6 @@ pub type fmi3IntermediateUpdateCallback = Option<
 pub type fmi3LockPreemptionCallback = Option<unsafe extern "C" fn()>;
 pub type fmi3UnlockPreemptionCallback = Option<unsafe extern "C" fn()>;
 
-const MAX_N: usize = 1 << 20;
-
 fn run(
     c: fmi3Instance,
     func: &str,
@@ -96,45 +95,6 @@ fn unsupported(c: fmi3Instance, func: &str, what: &str) -> fmi3Status {
     run(c, func, |_| {
         Err(format!("{what} is not supported by this FMU"))
     })
-}
-
-/// # Safety
-/// `p` must point to `n` valid elements when it is not null.
-unsafe fn arr<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T], Refused> {
-    if n == 0 {
-        return Ok(&[]);
-    }
-    if p.is_null() {
-        return Err(format!("{what} is NULL with {n} elements"));
-    }
-    if n > MAX_N {
-        return Err(format!("{what}: {n} elements is more than {MAX_N}"));
-    }
-    // SAFETY: non-null, and the caller promises n elements.
-    Ok(unsafe { std::slice::from_raw_parts(p, n) })
-}
-
-/// # Safety
-/// `p` must point to `n` writable elements when it is not null.
-unsafe fn arr_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Result<&'a mut [T], Refused> {
-    if n == 0 {
-        return Ok(&mut []);
-    }
-    if p.is_null() {
-        return Err(format!("{what} is NULL with {n} elements"));
-    }
-    if n > MAX_N {
-        return Err(format!("{what}: {n} elements is more than {MAX_N}"));
-    }
-    // SAFETY: non-null, and the caller promises n writable elements.
-    Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
-}
-
-/// # Safety
-/// `s` must be null or NUL-terminated.
-unsafe fn string(s: fmi3String) -> Option<String> {
-    // SAFETY: checked for null; the caller promises NUL termination.
-    (!s.is_null()).then(|| unsafe { CStr::from_ptr(s) }.to_string_lossy().into_owned())
 }
 
 fn logger(log: fmi3LogMessageCallback, env: fmi3InstanceEnvironment) -> LogFn {
@@ -173,13 +133,8 @@ pub unsafe extern "C" fn fmi3SetDebugLogging(
     categories: *const fmi3String,
 ) -> fmi3Status {
     run(c, "fmi3SetDebugLogging", |i| {
-        // SAFETY: the host passes n category strings.
-        let cats = unsafe { arr(categories, n, "categories") }?;
-        // SAFETY: each is NUL-terminated or null.
-        let names: Vec<String> = cats
-            .iter()
-            .map(|&s| unsafe { string(s) }.unwrap_or_default())
-            .collect();
+        // SAFETY: the host passes n category strings, each NUL-terminated or NULL.
+        let names = unsafe { cabi::strings(categories, n) }?;
         let refs: Vec<&str> = names.iter().map(String::as_str).collect();
         i.set_debug_logging(loggingOn, &refs).map(|_| fmi3OK)
     })
@@ -593,46 +548,25 @@ pub unsafe extern "C" fn fmi3GetVariableDependencies(
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3GetFMUState(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
+    // SAFETY: the host passes a pointer to a state slot from this library (or NULL, refused).
     run(c, "fmi3GetFMUState", |i| {
-        if state.is_null() {
-            return Err("FMUState is NULL".into());
-        }
-        let snap = i.snapshot();
-        // SAFETY: state points to a (possibly null) state pointer from this library.
-        let slot = unsafe { &mut *state };
-        if slot.is_null() {
-            *slot = Box::into_raw(Box::new(snap)) as fmi3FMUState;
-        } else {
-            // SAFETY: a non-null state is a Snapshot allocated by this library.
-            unsafe { *(*slot as *mut Snapshot) = snap };
-        }
-        Ok(fmi3OK)
+        unsafe { cabi::get_state(i, state) }.map(|_| fmi3OK)
     })
 }
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3SetFMUState(c: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
+    // SAFETY: the host passes a live state from this library (or NULL, refused).
     run(c, "fmi3SetFMUState", |i| {
-        // SAFETY: a non-null state is a Snapshot from this library, not yet freed.
-        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUState is NULL")?;
-        i.restore(s).map(|_| fmi3OK)
+        unsafe { cabi::set_state(i, state) }.map(|_| fmi3OK)
     })
 }
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3FreeFMUState(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
+    // SAFETY: the host passes a pointer to a state slot from this library (or NULL, refused).
     run(c, "fmi3FreeFMUState", |_| {
-        if state.is_null() {
-            return Err("FMUState is NULL".into());
-        }
-        // SAFETY: state points to a state pointer from this library (or null).
-        let slot = unsafe { &mut *state };
-        if !slot.is_null() {
-            // SAFETY: allocated by Box::into_raw in this file.
-            drop(unsafe { Box::from_raw(*slot as *mut Snapshot) });
-            *slot = std::ptr::null_mut();
-        }
-        Ok(fmi3OK)
+        unsafe { cabi::free_state(state) }.map(|_| fmi3OK)
     })
 }
 
@@ -642,13 +576,9 @@ pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
     state: fmi3FMUState,
     size: *mut usize,
 ) -> fmi3Status {
+    // SAFETY: a live state from this library and a writable size (NULLs refused).
     run(c, "fmi3SerializedFMUStateSize", |_| {
-        // SAFETY: a non-null state is a Snapshot from this library.
-        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUState is NULL")?;
-        // SAFETY: valid out-pointer or null.
-        let out = unsafe { size.as_mut() }.ok_or("size is NULL")?;
-        *out = s.to_bytes().len();
-        Ok(fmi3OK)
+        unsafe { cabi::state_size(state, size) }.map(|_| fmi3OK)
     })
 }
 
@@ -659,20 +589,9 @@ pub unsafe extern "C" fn fmi3SerializeFMUState(
     bytes: *mut fmi3Byte,
     size: usize,
 ) -> fmi3Status {
+    // SAFETY: a live state and a host buffer of `size` bytes (NULLs refused).
     run(c, "fmi3SerializeFMUState", |_| {
-        // SAFETY: a non-null state is a Snapshot from this library.
-        let s = unsafe { (state as *const Snapshot).as_ref() }.ok_or("FMUState is NULL")?;
-        let b = s.to_bytes();
-        if size < b.len() {
-            return Err(format!(
-                "buffer of {size} bytes is smaller than the state ({} bytes)",
-                b.len()
-            ));
-        }
-        // SAFETY: the host passes a buffer of `size` bytes.
-        let out = unsafe { arr_mut(bytes, b.len(), "serializedState") }?;
-        out.copy_from_slice(&b);
-        Ok(fmi3OK)
+        unsafe { cabi::serialize(state, bytes.cast(), size) }.map(|_| fmi3OK)
     })
 }
 
@@ -683,24 +602,9 @@ pub unsafe extern "C" fn fmi3DeserializeFMUState(
     size: usize,
     state: *mut fmi3FMUState,
 ) -> fmi3Status {
+    // SAFETY: `size` bytes from the host and a state slot (NULLs refused).
     run(c, "fmi3DeserializeFMUState", |i| {
-        // SAFETY: the host passes `size` bytes.
-        let b = unsafe { arr(bytes, size, "serializedState") }?;
-        let snap = Snapshot::from_bytes(b)?;
-        if snap.kind() != i.kind() {
-            return Err("the serialized state belongs to another model".into());
-        }
-        if state.is_null() {
-            return Err("FMUState is NULL".into());
-        }
-        // SAFETY: state points to a state pointer slot.
-        let slot = unsafe { &mut *state };
-        if !slot.is_null() {
-            // SAFETY: a non-null slot holds a Snapshot from this library.
-            drop(unsafe { Box::from_raw(*slot as *mut Snapshot) });
-        }
-        *slot = Box::into_raw(Box::new(snap)) as fmi3FMUState;
-        Ok(fmi3OK)
+        unsafe { cabi::deserialize(i, bytes.cast(), size, state) }.map(|_| fmi3OK)
     })
 }
 

@@ -10,6 +10,8 @@ compile_error!(
     "enable one of the features fmi2 and fmi3 per build: each binary exports one standard"
 );
 
+#[cfg(any(feature = "fmi2", feature = "fmi3"))]
+pub(crate) mod cabi;
 #[cfg(feature = "fmi2")]
 pub mod fmi2;
 #[cfg(feature = "fmi3")]
