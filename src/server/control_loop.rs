@@ -638,11 +638,27 @@ impl Loop {
         if idx != s.idx {
             // The step s.idx ended: summarize it.
             let (to, _) = s.steps[s.idx];
-            let m = s
-                .buf_t
-                .first()
-                .filter(|_| (to - s.from).abs() >= MIN_STEP_DEG)
-                .and_then(|&t0| step_metrics(&s.buf_t, &s.buf_y, t0, f64::INFINITY, s.from, to));
+            let m = s.buf_t.first().and_then(|&t0| {
+                if (to - s.from).abs() >= MIN_STEP_DEG {
+                    step_metrics(&s.buf_t, &s.buf_y, t0, f64::INFINITY, s.from, to)
+                } else {
+                    // A step of almost nothing: no overshoot percentage or settling time, but
+                    // the error figures still hold.
+                    let last = *s.buf_y.last().unwrap_or(&to);
+                    let dt = self.cfg.ts;
+                    Some(StepMetrics {
+                        t_step: t0,
+                        from: s.from,
+                        to,
+                        overshoot_pct: f64::NAN,
+                        peak: f64::NAN,
+                        rise_time: None,
+                        settling_time: None,
+                        steady_state_error: to - last,
+                        iae: s.buf_y.iter().map(|y| (to - y).abs() * dt).sum(),
+                    })
+                }
+            });
             let _ = s.progress.send(Progress {
                 step: s.idx as u32,
                 sample: *sample,

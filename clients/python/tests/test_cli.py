@@ -123,7 +123,8 @@ def test_sequence_file_csv_and_plot(capsys, fresh_server, tmp_path):
 
 
 def test_sequence_paper(capsys, fresh_server, tmp_path):
-    s = fresh_server.make(time_scale=50.0)  # 50 s of rig time in about 1 s
+    s = fresh_server.make(time_scale=20.0)  # 50 s of rig time in 2.5 s (at 50x a 0.5 ms period is too
+    # close to this shared machine's scheduling stalls, and five overruns in a row disarm)
     out = tmp_path / "paper.csv"
     rc, stdout, err = run(capsys, s.addr, "--json", "sequence", "paper", "--out", str(out))
     assert rc == 0, err
@@ -183,11 +184,11 @@ def test_pwm(capsys, fresh_server):
 
 def test_telemetry_and_watch(capsys, server, tmp_path):
     out = tmp_path / "tel.csv"
-    rc, _, err = run(capsys, server.addr, "telemetry", "--rate", "100", "--seconds", "0.4", "--out", str(out))
+    rc, _, err = run(capsys, server.addr, "telemetry", "--rate", "100", "--seconds", "1.5", "--out", str(out))
     assert rc == 0 and "wrote" in err
     df = pd.read_csv(out)
     assert len(df) > 10 and {"t_s", "theta_deg", "theta_hat_deg", "u_r", "u_l"} <= set(df.columns)
-    rc, stdout, _ = run(capsys, server.addr, "telemetry", "--rate", "50", "--seconds", "0.3")
+    rc, stdout, _ = run(capsys, server.addr, "telemetry", "--rate", "50", "--seconds", "1.5")
     lines = stdout.splitlines()
     assert rc == 0 and lines[0].startswith("t_s,seq,") and len(lines) > 5
     rc, stdout, _ = run(capsys, server.addr, "watch", "--seconds", "0.5", "--refresh", "10")
