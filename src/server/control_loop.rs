@@ -126,7 +126,7 @@ pub struct ThrustPoint {
 #[derive(Debug)]
 pub enum Cmd {
     Arm(Reply<()>),
-    Disarm(String, Reply<()>),
+    Disarm(Reply<()>),
     EStop(String, Reply<()>),
     ClearEStop(Reply<()>),
     Setpoint {
@@ -259,6 +259,19 @@ struct ThrustRun {
     out: tokio::sync::mpsc::UnboundedSender<ThrustPoint>,
 }
 
+/// Index of the step that rig time `rel` (since the sequence started) falls in;
+/// `steps.len()` once the last hold has passed.
+fn step_index(steps: &[(f64, f64)], rel: f64) -> usize {
+    let mut end = 0.0;
+    for (i, (_, hold)) in steps.iter().enumerate() {
+        end += hold;
+        if rel < end - 1e-9 {
+            return i;
+        }
+    }
+    steps.len()
+}
+
 /// How far beyond the envelope an armed bar may swing (overshoot) before the loop disarms.
 pub const ENVELOPE_MARGIN_DEG: f64 = 15.0;
 
@@ -314,11 +327,12 @@ impl Loop {
         if matches!(self.safety, Safety::Armed | Safety::MotorTest) {
             self.safety = Safety::Disarmed;
             self.cause = cause;
-            self.end_runs("disarmed");
+            self.end_runs();
         }
     }
 
-    fn end_runs(&mut self, _why: &str) {
+    /// Ends a running sequence, telling its stream it is done.
+    fn end_sequence(&mut self) {
         if let Some(s) = self.seq_run.take() {
             let _ = s.progress.send(Progress {
                 step: s.idx as u32,
@@ -327,6 +341,11 @@ impl Loop {
                 done: true,
             });
         }
+    }
+
+    /// Ends a running sequence or thrust test (their streams get a final `done`).
+    fn end_runs(&mut self) {
+        self.end_sequence();
         if let Some(t) = self.thrust.take() {
             let _ = t.out.send(ThrustPoint {
                 t: 0.0,
@@ -388,15 +407,15 @@ impl Loop {
                 };
                 self.reply(r, res);
             }
-            Cmd::Disarm(why, r) => {
+            Cmd::Disarm(r) => {
                 if matches!(self.safety, Safety::Armed | Safety::MotorTest) {
                     self.safety = Safety::Disarmed;
-                    self.end_runs(&why);
+                    self.end_runs();
                 }
                 self.reply(r, Ok(()));
             }
             Cmd::EStop(reason, r) => {
-                self.end_runs("e-stop");
+                self.end_runs();
                 self.safety = Safety::EStop;
                 self.estop = true;
                 self.cause = format!("emergency stop: {reason}");
@@ -463,16 +482,7 @@ impl Loop {
                 };
                 self.reply(reply, res);
             }
-            Cmd::CancelSequence => {
-                if let Some(s) = self.seq_run.take() {
-                    let _ = s.progress.send(Progress {
-                        step: s.idx as u32,
-                        sample: Sample::default(),
-                        summary: None,
-                        done: true,
-                    });
-                }
-            }
+            Cmd::CancelSequence => self.end_sequence(),
             Cmd::SetFilter(f, r) => {
                 let res = self
                     .law
@@ -519,7 +529,7 @@ impl Loop {
             }
             Cmd::ExitTest(r) => {
                 let res = if self.safety == Safety::MotorTest {
-                    self.end_runs("exit test");
+                    self.end_runs();
                     self.safety = Safety::Disarmed;
                     Ok(())
                 } else {
@@ -584,7 +594,7 @@ impl Loop {
                 self.reply(reply, res);
             }
             Cmd::Shutdown(r) => {
-                self.end_runs("shutdown");
+                self.end_runs();
                 if self.safety != Safety::EStop {
                     self.safety = Safety::Disarmed;
                 }
@@ -605,36 +615,17 @@ impl Loop {
             self.theta_ref = 0.0;
             self.ref_expires = None;
         }
-        if let Some(s) = &mut self.seq_run {
-            let rel = t - s.t0;
-            let mut start = 0.0;
-            let mut idx = s.steps.len();
-            for (i, (v, hold)) in s.steps.iter().enumerate() {
-                if rel < start + hold - 1e-9 {
-                    idx = i;
-                    self.theta_ref = *v;
-                    break;
-                }
-                start += hold;
-                let _ = v;
-            }
-            let _ = idx;
+        if let Some(s) = &self.seq_run
+            && let Some(&(v, _)) = s.steps.get(step_index(&s.steps, t - s.t0))
+        {
+            self.theta_ref = v;
         }
         self.theta_ref
     }
 
     fn sequence_bookkeeping(&mut self, sample: &Sample) {
         let Some(s) = &mut self.seq_run else { return };
-        let rel = sample.t - s.t0;
-        let mut start = 0.0;
-        let mut idx = s.steps.len();
-        for (i, (_, hold)) in s.steps.iter().enumerate() {
-            if rel < start + hold - 1e-9 {
-                idx = i;
-                break;
-            }
-            start += hold;
-        }
+        let idx = step_index(&s.steps, sample.t - s.t0);
         if idx != s.idx {
             // The step s.idx ended: summarize it.
             let (to, _) = s.steps[s.idx];

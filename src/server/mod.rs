@@ -369,8 +369,7 @@ impl pb::session_server::Session for Api {
                 .into());
             }
         }
-        self.ask(|r| Cmd::Disarm("lease released".into(), r))
-            .await?;
+        self.ask(Cmd::Disarm).await?;
         let mut l = self
             .inner
             .lease
@@ -458,8 +457,7 @@ impl pb::session_server::Session for Api {
 
     async fn disarm(&self, req: Request<pb::Empty>) -> Result<Response<pb::Status>, Status> {
         self.holder(&req)?;
-        self.ask(|r| Cmd::Disarm("disarm requested".into(), r))
-            .await?;
+        self.ask(Cmd::Disarm).await?;
         Ok(Response::new(self.status_pb()))
     }
 
