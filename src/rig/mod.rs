@@ -35,6 +35,12 @@ pub trait Rig: Send {
     fn read(&mut self) -> Result<RigReading, RigError>;
     /// Holds this PWM pair over the next period.
     fn command(&mut self, u_r: f64, u_l: f64) -> Result<(), RigError>;
+    /// Makes the motors safe now, between periods (e-stop, disarm). The loop's next `command`
+    /// holds the safe PWM anyway, so a rig whose time only moves at `command` (the simulated and
+    /// FMU rigs) needs nothing here; a hardware link sends its stop at once.
+    fn halt(&mut self) -> Result<(), RigError> {
+        Ok(())
+    }
     /// The PWM of a motor in its safe state (off).
     fn safe_pwm(&self) -> f64;
     /// The PWM range a motor accepts.

@@ -746,6 +746,38 @@ impl Loop {
         }
     }
 
+    /// The command the loop acts on when every handle to it is gone: stop with the motors safe.
+    fn orphaned() -> Cmd {
+        let (tx, _) = oneshot::channel();
+        Cmd::Shutdown(tx)
+    }
+
+    /// Handles one command; when it took the rig out of a driving state, halts the motors now.
+    /// Returns false when the loop must end (after publishing its last status).
+    fn serve(&mut self, c: Cmd, t: f64) -> bool {
+        let driving = matches!(self.safety, Safety::Armed | Safety::MotorTest);
+        if !self.handle(c, t) {
+            let last = Sample {
+                seq: self.seq,
+                t,
+                safety: self.safety,
+                ..Default::default()
+            };
+            self.publish_status(&last);
+            return false;
+        }
+        if driving && !matches!(self.safety, Safety::Armed | Safety::MotorTest) {
+            if let Err(e) = self.rig.halt() {
+                self.healthy = false;
+                self.cause = format!("{}; halting the motors failed: {e}", self.cause);
+            }
+            self.pwm_cmd = [self.rig.safe_pwm(); 2];
+            let last = self.last;
+            self.publish_status(&last);
+        }
+        true
+    }
+
     fn run(mut self, rx: mpsc::Receiver<Cmd>) {
         self.realtime = set_realtime_priority();
         let period = Duration::from_secs_f64(self.cfg.ts / self.cfg.time_scale);
@@ -756,32 +788,33 @@ impl Loop {
             s.pwm_range = self.rig.pwm_range();
         }
         loop {
-            let now = Instant::now();
-            if deadline > now {
-                std::thread::sleep(deadline - now);
+            // Between periods, serve commands as they arrive: an e-stop or a disarm makes the
+            // motors safe at once (`Rig::halt`), not at the next period.
+            loop {
+                let now = Instant::now();
+                if now >= deadline {
+                    break;
+                }
+                let c = match rx.recv_timeout(deadline - now) {
+                    Ok(c) => c,
+                    Err(mpsc::RecvTimeoutError::Timeout) => break,
+                    Err(mpsc::RecvTimeoutError::Disconnected) => Self::orphaned(),
+                };
+                if !self.serve(c, self.seq as f64 * self.cfg.ts) {
+                    return;
+                }
             }
             let start = Instant::now();
             let late = start.saturating_duration_since(deadline);
-            // Commands first, so that an e-stop acts in this very period.
+            // Commands that came in while the loop was working, before this period's step.
             let mut t_rig = self.seq as f64 * self.cfg.ts;
             loop {
                 let c = match rx.try_recv() {
                     Ok(c) => c,
                     Err(mpsc::TryRecvError::Empty) => break,
-                    Err(mpsc::TryRecvError::Disconnected) => {
-                        // Every handle to the loop is gone: stop with the motors safe.
-                        let (tx, _) = oneshot::channel();
-                        Cmd::Shutdown(tx)
-                    }
+                    Err(mpsc::TryRecvError::Disconnected) => Self::orphaned(),
                 };
-                if !self.handle(c, t_rig) {
-                    let last = Sample {
-                        seq: self.seq,
-                        t: t_rig,
-                        safety: self.safety,
-                        ..Default::default()
-                    };
-                    self.publish_status(&last);
+                if !self.serve(c, t_rig) {
                     return;
                 }
             }
