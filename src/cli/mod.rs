@@ -1,4 +1,5 @@
-//! The `tworotor` command line: `design`, `estimate`, `dataset` and `simulate`.
+//! The `tworotor` command line: `design`, `estimate`, `dataset`, `simulate`, `identify` and the
+//! service, report and co-simulation commands.
 //!
 //! Every error is one line on stderr naming the problem, and a non-zero exit (1 for a failed
 //! job, 2 for bad usage).
@@ -7,6 +8,7 @@ use crate::core::control::LawConfig;
 use crate::core::controller::{ControllerConfig, Gains, Limits, Structure};
 use crate::core::cra::{self, Mode};
 use crate::core::estimator::{FilterConfig, FilterKind, FilterParams, run_log};
+use crate::core::ident::{self, IdentConfig, Method};
 use crate::core::metrics::{performance_index, rms};
 use crate::core::plant::RigParams;
 use crate::core::scenario::{HandMotion, Scenario};
@@ -29,6 +31,10 @@ pub enum CliError {
     Report(#[from] crate::report::ReportError),
     #[error("{0}")]
     Usage(String),
+    /// A record that cannot be identified (the message names the file and, where there is
+    /// one, the line).
+    #[error("{0}")]
+    Identify(String),
 }
 
 #[derive(Debug, Parser)]
@@ -56,6 +62,10 @@ enum Cmd {
     /// Simulate the closed loop (plant, sensors, estimator, controller at Ts).
     #[command(allow_negative_numbers = true)]
     Simulate(SimulateArgs),
+    /// Fit the motor model's a and b to a thrust test (CSV t_s,pwm_r,pwm_l,theta_deg,y_g_dps
+    /// [,thrust_r,thrust_l]), with J and l known.
+    #[command(allow_negative_numbers = true)]
+    Identify(IdentifyArgs),
     /// Regenerate the paper's figures and tables with report.md into a directory.
     Reproduce(ReproduceArgs),
     /// Run the gRPC control service on a rig (default: the built-in simulated rig).
@@ -66,6 +76,11 @@ enum Cmd {
     /// Recorded logs.
     #[command(subcommand)]
     Log(LogCmd),
+    /// Emulate the rig's MCU firmware on a pseudo-terminal (docs/hardware-protocol.md), with
+    /// the core's plant behind it and fault injection.
+    FirmwareEmulator(hw::EmulatorArgs),
+    /// Standstill calibration of the hardware rig over its serial link.
+    Calibrate(hw::CalibrateArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -123,13 +138,22 @@ struct ServeArgs {
     /// Address to listen on (use port 0 for any free port; the bound address is printed).
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: std::net::SocketAddr,
-    /// Rig: sim (the built-in simulated rig) or fmu:PATH (a plant FMU with inputs u_R, u_L and
-    /// outputs y_a, y_g, theta).
+    /// Rig: sim (the built-in simulated rig), fmu:PATH (a plant FMU with inputs u_R, u_L and
+    /// outputs y_a, y_g, theta) or serial:DEV (the hardware, docs/hardware-protocol.md).
     #[arg(long, default_value = "sim")]
     rig: String,
     /// Names of the plant FMU's variables, e.g. u_R=motorR,theta=angle (with --rig fmu:PATH).
     #[arg(long)]
     fmu_map: Option<String>,
+    /// Calibration file of the hardware rig (TOML, with --rig serial:DEV); Calibrate writes it.
+    #[arg(long)]
+    calibration: Option<PathBuf>,
+    /// Watchdog deadline each PWM frame carries (ms, with --rig serial:DEV).
+    #[arg(long, default_value_t = 100)]
+    watchdog_ms: u16,
+    /// How long the loop waits for the MCU's answer to a PWM frame (ms, with --rig serial:DEV).
+    #[arg(long, default_value_t = 50)]
+    reply_timeout_ms: u64,
     /// Control period (s), 0.001 to 1.
     #[arg(long, default_value_t = TS_PAPER)]
     ts: f64,
@@ -306,6 +330,23 @@ struct DatasetArgs {
 }
 
 #[derive(Debug, Args)]
+struct IdentifyArgs {
+    /// Thrust-test CSV: t_s,pwm_r,pwm_l,theta_deg,y_g_dps, optionally thrust_r,thrust_l (a load
+    /// cell; then the fit uses the thrust instead of the angle).
+    #[arg(long)]
+    input: PathBuf,
+    /// Bar moment of inertia J (kg m^2); default Table 2's.
+    #[arg(long = "j")]
+    j: Option<f64>,
+    /// Rotor-to-pivot distance l (m); default Table 2's.
+    #[arg(long = "l")]
+    l: Option<f64>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
 struct SimulateArgs {
     /// Scenario: paper-steps, step:X or handshake.
     #[arg(long, default_value = "paper-steps")]
@@ -364,6 +405,9 @@ macro_rules! say {
         let _ = writeln!(std::io::stdout().lock(), $($arg)*);
     }};
 }
+
+// After `say!`, which it uses.
+mod hw;
 
 fn print_json(v: &serde_json::Value) {
     say!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
@@ -564,6 +608,70 @@ fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+fn run_identify(a: &IdentifyArgs) -> Result<(), CliError> {
+    let d = IdentConfig::default();
+    let cfg = IdentConfig {
+        j: a.j.unwrap_or(d.j),
+        l: a.l.unwrap_or(d.l),
+    };
+    let log = crate::io::thrust::read_thrust_test(&a.input)?;
+    let f = ident::identify(&log.record, &cfg).map_err(|e| {
+        let at = e
+            .row()
+            .and_then(|r| log.lines.get(r))
+            .map_or(String::new(), |l| format!(":{l}"));
+        CliError::Identify(format!("{}{at}: {e}", a.input.display()))
+    })?;
+    if a.json {
+        print_json(&json!({
+            "input": a.input.display().to_string(),
+            "method": f.method, "a": f.a, "b": f.b, "se_a": f.se_a, "se_b": f.se_b,
+            "time_constant_s": f.time_constant, "pole_rad_s": f.pole,
+            "residual": { "rms": f.rms, "max": f.max_abs, "unit": f.residual_unit },
+            "r2": f.r2, "n": f.n, "residuals": f.residuals, "ts": f.ts, "j": f.j, "l": f.l,
+            "initial": f.initial.map(|v| json!({
+                "theta_deg": v[0], "omega_dps": v[1], "thrust_difference": v[2],
+            })),
+            "gyro": f.gyro.map(|g| json!({ "bias_dps": g.bias, "rms_dps": g.rms })),
+        }));
+        return Ok(());
+    }
+    let how = match f.method {
+        Method::Angle => "fit to the encoder angle",
+        Method::Thrust => "fit to the measured thrust",
+    };
+    say!(
+        "{}: {} samples at Ts = {:.6} s, {how} (J = {}, l = {})",
+        a.input.display(),
+        f.n,
+        f.ts,
+        f.j,
+        f.l
+    );
+    say!("a              {:.6} +- {:.2e}", f.a, f.se_a);
+    say!("b              {:.6} +- {:.2e}", f.b, f.se_b);
+    say!(
+        "J/a            {:.6} s (motor pole a/J = {:.4} rad/s)",
+        f.time_constant,
+        f.pole
+    );
+    say!(
+        "residual       rms {:.4e}, max {:.4e} {}",
+        f.rms,
+        f.max_abs,
+        f.residual_unit
+    );
+    say!("R^2            {:.8}", f.r2);
+    if let Some(g) = f.gyro {
+        say!(
+            "gyro check     bias {:+.4} deg/s, rms about the fitted rate {:.4} deg/s",
+            g.bias,
+            g.rms
+        );
+    }
+    Ok(())
+}
+
 fn cosim_inputs(s: &str) -> Result<crate::fmi::master::Inputs, crate::fmi::FmiError> {
     use crate::fmi::{FmiError, master::Inputs};
     if s == "paper-steps" || s.starts_with("step:") {
@@ -705,9 +813,26 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
                 .map_err(|e| CliError::Usage(format!("--fmu-map: {e}")))?;
             RigSpec::Fmu(PathBuf::from(&other[4..]), map)
         }
+        other if other.starts_with("serial:") => {
+            if a.watchdog_ms == 0 || !(1..=10_000).contains(&a.reply_timeout_ms) {
+                return Err(CliError::Usage(format!(
+                    "--watchdog-ms {} / --reply-timeout-ms {}: need a watchdog > 0 and a reply timeout in [1, 10000] ms",
+                    a.watchdog_ms, a.reply_timeout_ms
+                )));
+            }
+            RigSpec::Serial {
+                device: PathBuf::from(&other[7..]),
+                calibration: a.calibration.clone(),
+                link: crate::rig::serial::LinkConfig {
+                    watchdog_ms: a.watchdog_ms,
+                    reply_timeout: std::time::Duration::from_millis(a.reply_timeout_ms),
+                    ..Default::default()
+                },
+            }
+        }
         other => {
             return Err(CliError::Usage(format!(
-                "--rig {other}: expected sim or fmu:PATH (serial:DEV is planned)"
+                "--rig {other}: expected sim, fmu:PATH or serial:DEV"
             )));
         }
     };
@@ -808,6 +933,7 @@ pub fn main() -> i32 {
         Cmd::Estimate(a) => run_estimate(a),
         Cmd::Dataset(a) => run_dataset(a),
         Cmd::Simulate(a) => run_simulate(a),
+        Cmd::Identify(a) => run_identify(a),
         Cmd::Reproduce(a) => crate::report::run(&crate::report::Options {
             out: a.out.clone(),
             seed: a.seed,
@@ -825,6 +951,8 @@ pub fn main() -> i32 {
         })
         .map_err(CliError::from),
         Cmd::Serve(a) => run_serve(a),
+        Cmd::FirmwareEmulator(a) => hw::run_emulator(a),
+        Cmd::Calibrate(a) => hw::run_calibrate(a),
         Cmd::Cosim(a) => {
             run_cosim(a).map_err(|e| CliError::Config(ConfigError::Invalid(e.to_string())))
         }

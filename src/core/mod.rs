@@ -8,6 +8,7 @@ pub mod control;
 pub mod controller;
 pub mod cra;
 pub mod estimator;
+pub mod ident;
 pub mod linalg;
 pub mod metrics;
 pub mod plant;

@@ -1,7 +1,15 @@
 //! The rig interface that the server's control loop drives, and the built-in simulated rig.
 //!
 //! A rig is read once per period (sensors at t_k) and then commanded (the PWM pair held until the
-//! next period). Later rigs (a plant FMU, the serial hardware link) implement the same trait.
+//! next period). Three rigs implement it: the built-in simulation, a plant FMU, and the hardware
+//! over its serial link (`serial`, with its wire protocol in `wire`, calibration in `calib`, and
+//! the firmware emulator in `emulator` on a pseudo-terminal from `pty`).
+
+pub mod calib;
+pub mod emulator;
+pub mod pty;
+pub mod serial;
+pub mod wire;
 
 use crate::core::plant::RigParams;
 use crate::core::sensors::SensorParams;
@@ -40,6 +48,30 @@ pub trait Rig: Send {
     /// FMU rigs) needs nothing here; a hardware link sends its stop at once.
     fn halt(&mut self) -> Result<(), RigError> {
         Ok(())
+    }
+    /// Tells the rig that the loop is about to drive the motors (arming, motor test). A hardware
+    /// link arms its MCU here; the next `command` carries the first PWM.
+    fn arm(&mut self) -> Result<(), RigError> {
+        Ok(())
+    }
+    /// Link measurements, for a rig behind a link.
+    fn link(&self) -> Option<serial::LinkStats> {
+        None
+    }
+    /// The last raw sensor frame, for a rig that has raw readings.
+    fn raw(&self) -> Option<wire::SensorFrame> {
+        None
+    }
+    /// The calibration in use, for a rig that has one.
+    fn calibration(&self) -> Option<calib::Calibration> {
+        None
+    }
+    /// Replaces the calibration.
+    fn set_calibration(&mut self, _c: calib::Calibration) -> Result<(), RigError> {
+        Err(RigError::LinkDown(format!(
+            "the {} rig has no calibration",
+            self.name()
+        )))
     }
     /// The PWM of a motor in its safe state (off).
     fn safe_pwm(&self) -> f64;

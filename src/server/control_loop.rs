@@ -73,6 +73,10 @@ pub struct Sample {
     pub late_us: f64,
     /// Wall-clock production time (ns since the Unix epoch).
     pub wall_ns: u64,
+    /// The rig's readings were trusted this period.
+    pub healthy: bool,
+    /// Round trip of the rig link's last command (us); 0 without a link.
+    pub link_rtt_us: f64,
 }
 
 /// Static loop settings.
@@ -159,7 +163,25 @@ pub enum Cmd {
         out: tokio::sync::mpsc::UnboundedSender<ThrustPoint>,
         reply: Reply<()>,
     },
+    /// Standstill calibration over this many periods.
+    Calibrate(u32, Reply<Calibrated>),
     Shutdown(Reply<()>),
+}
+
+/// The outcome of a standstill calibration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Calibrated {
+    pub frames: u32,
+    pub old: crate::rig::calib::Calibration,
+    pub new: crate::rig::calib::Calibration,
+}
+
+/// A calibration in progress: frames so far and how many are wanted.
+#[derive(Debug)]
+struct CalRun {
+    want: u32,
+    frames: Vec<crate::rig::wire::SensorFrame>,
+    reply: Reply<Calibrated>,
 }
 
 /// The loop's state as others may read it (updated every period without blocking).
@@ -181,6 +203,7 @@ pub struct StatusSnap {
     pub u_nom: f64,
     pub pwm_range: (f64, f64),
     pub realtime: bool,
+    pub link: Option<crate::rig::serial::LinkStats>,
 }
 
 /// State shared between the loop and the handlers.
@@ -301,6 +324,9 @@ struct Loop {
     pwm_target: [f64; 2],
     pwm_expires: [Option<Instant>; 2],
     healthy: bool,
+    /// Whether the rig was last told to arm (`Rig::arm`) rather than halt.
+    rig_armed: bool,
+    calibrating: Option<CalRun>,
     settle_err: f64,
     samples_since_filter: u64,
     overruns: u64,
@@ -360,7 +386,11 @@ impl Loop {
     fn handle(&mut self, c: Cmd, t: f64) -> bool {
         match c {
             Cmd::Arm(r) => {
-                let res = if self.estop {
+                let res = if self.calibrating.is_some() {
+                    Err(LoopError::Precondition(
+                        "arm refused: a calibration is running".into(),
+                    ))
+                } else if self.estop {
                     Err(LoopError::Precondition(
                         "arm refused: the emergency stop is latched (clear it first)".into(),
                     ))
@@ -503,7 +533,11 @@ impl Loop {
                 self.reply(r, res);
             }
             Cmd::EnterTest(r) => {
-                let res = if self.estop {
+                let res = if self.calibrating.is_some() {
+                    Err(LoopError::Precondition(
+                        "motor test refused: a calibration is running".into(),
+                    ))
+                } else if self.estop {
                     Err(LoopError::Precondition(
                         "motor test refused: the emergency stop is latched".into(),
                     ))
@@ -592,6 +626,39 @@ impl Loop {
                     Ok(())
                 };
                 self.reply(reply, res);
+            }
+            Cmd::Calibrate(n, r) => {
+                let res = if !matches!(self.safety, Safety::Disarmed | Safety::EStop) {
+                    Err(LoopError::Precondition(format!(
+                        "calibration refused: the rig is {:?}; it needs the motors off (Disarmed)",
+                        self.safety
+                    )))
+                } else if self.calibrating.is_some() {
+                    Err(LoopError::Precondition(
+                        "calibration refused: another one is running".into(),
+                    ))
+                } else if self.rig.calibration().is_none() {
+                    Err(LoopError::Precondition(format!(
+                        "calibration refused: the {} rig has no raw sensor readings to calibrate",
+                        self.rig.name()
+                    )))
+                } else if !self.healthy {
+                    Err(LoopError::Unavailable(
+                        "calibration refused: the rig link is down".into(),
+                    ))
+                } else {
+                    Ok(())
+                };
+                match res {
+                    Ok(()) => {
+                        self.calibrating = Some(CalRun {
+                            want: n.max(10),
+                            frames: Vec::with_capacity(n as usize),
+                            reply: r,
+                        });
+                    }
+                    Err(e) => self.reply(r, Err(e)),
+                }
             }
             Cmd::Shutdown(r) => {
                 self.end_runs();
@@ -743,6 +810,7 @@ impl Loop {
             s.pwm_cmd = self.pwm_cmd;
             s.pwm_target = self.pwm_target;
             s.realtime = self.realtime;
+            s.link = self.rig.link();
         }
     }
 
@@ -767,15 +835,83 @@ impl Loop {
             return false;
         }
         if driving && !matches!(self.safety, Safety::Armed | Safety::MotorTest) {
-            if let Err(e) = self.rig.halt() {
-                self.healthy = false;
-                self.cause = format!("{}; halting the motors failed: {e}", self.cause);
-            }
+            self.sync_rig_arming();
             self.pwm_cmd = [self.rig.safe_pwm(); 2];
             let last = self.last;
             self.publish_status(&last);
         }
         true
+    }
+
+    /// Collects this period's raw frame for a running calibration, and finishes it.
+    fn calibration_step(&mut self, read_ok: bool) {
+        let Some(c) = self.calibrating.as_mut() else {
+            return;
+        };
+        if !read_ok {
+            let c = self.calibrating.take();
+            if let Some(c) = c {
+                self.reply(
+                    c.reply,
+                    Err(LoopError::Unavailable(format!(
+                        "calibration aborted: the rig link failed after {} frames",
+                        c.frames.len()
+                    ))),
+                );
+            }
+            return;
+        }
+        if let Some(f) = self.rig.raw() {
+            c.frames.push(f);
+        }
+        if c.frames.len() < c.want as usize {
+            return;
+        }
+        let Some(c) = self.calibrating.take() else {
+            return;
+        };
+        let res = match self.rig.calibration() {
+            None => Err(LoopError::Precondition(
+                "the rig lost its calibration".into(),
+            )),
+            Some(old) => match old.standstill(&c.frames) {
+                Err(e) => Err(LoopError::Precondition(format!("calibration failed: {e}"))),
+                Ok(new) => self
+                    .rig
+                    .set_calibration(new)
+                    .map(|()| Calibrated {
+                        frames: c.frames.len() as u32,
+                        old,
+                        new,
+                    })
+                    .map_err(|e| LoopError::Unavailable(e.to_string())),
+            },
+        };
+        self.reply(c.reply, res);
+    }
+
+    /// Arms the rig when the loop is about to drive the motors, halts it when it stops.
+    fn sync_rig_arming(&mut self) {
+        let driving = matches!(self.safety, Safety::Armed | Safety::MotorTest);
+        if driving == self.rig_armed {
+            return;
+        }
+        self.rig_armed = driving;
+        let r = if driving {
+            self.rig.arm()
+        } else {
+            self.rig.halt()
+        };
+        if let Err(e) = r {
+            self.healthy = false;
+            if driving {
+                self.fail_safe(e.to_string());
+                self.rig_armed = false;
+                let _ = self.rig.halt();
+            } else {
+                self.cause = format!("{}; halting the motors failed: {e}", self.cause);
+            }
+        }
     }
 
     fn run(mut self, rx: mpsc::Receiver<Cmd>) {
@@ -826,6 +962,7 @@ impl Loop {
                 );
             }
             let reading = self.rig.read();
+            let read_ok = reading.is_ok();
             let (y_a, y_g, theta) = match reading {
                 Ok(r) => {
                     self.healthy = true;
@@ -838,6 +975,7 @@ impl Loop {
                     (f64::NAN, f64::NAN, f64::NAN)
                 }
             };
+            self.calibration_step(read_ok);
             // The envelope holds while flying too: leaving it by more than the margin disarms.
             if self.safety == Safety::Armed {
                 let lim = self.cfg.envelope_deg + ENVELOPE_MARGIN_DEG;
@@ -854,6 +992,7 @@ impl Loop {
                 self.settle_err += (e - self.settle_err) * (self.cfg.ts / 0.5).min(1.0);
                 self.samples_since_filter += 1;
             }
+            self.sync_rig_arming();
             let safe = self.rig.safe_pwm();
             let (u, pwm) = match self.safety {
                 Safety::Armed => (o.out.u, [o.out.u_r, o.out.u_l]),
@@ -890,6 +1029,8 @@ impl Loop {
                 wall_ns: std::time::SystemTime::now()
                     .duration_since(std::time::UNIX_EPOCH)
                     .map_or(0, |d| d.as_nanos() as u64),
+                healthy: self.healthy,
+                link_rtt_us: self.rig.link().map_or(0.0, |l| l.rtt_last_us),
             };
             if let Some(tr) = &self.thrust {
                 let _ = tr.out.send(ThrustPoint {
@@ -960,6 +1101,8 @@ pub fn spawn(
         pwm_target: [safe; 2],
         pwm_expires: [None; 2],
         healthy: true,
+        rig_armed: false,
+        calibrating: None,
         settle_err: 0.0,
         samples_since_filter: 0,
         overruns: 0,

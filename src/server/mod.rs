@@ -85,6 +85,13 @@ pub enum RigSpec {
     Sim,
     /// A plant FMU with inputs u_R, u_L and outputs y_a, y_g, theta (or a mapping).
     Fmu(PathBuf, crate::rig::FmuMapping),
+    /// The hardware over its serial link (docs/hardware-protocol.md), with a calibration file
+    /// (None: the nominal calibration, and `Calibrate` cannot write back).
+    Serial {
+        device: PathBuf,
+        calibration: Option<PathBuf>,
+        link: crate::rig::serial::LinkConfig,
+    },
 }
 
 /// Everything `serve` needs.
@@ -200,17 +207,26 @@ impl Api {
         &self,
         make: impl FnOnce(oneshot::Sender<Result<T, LoopError>>) -> Cmd,
     ) -> Result<T, ServerError> {
+        self.ask_within(Duration::from_secs(2), make).await
+    }
+
+    async fn ask_within<T>(
+        &self,
+        within: Duration,
+        make: impl FnOnce(oneshot::Sender<Result<T, LoopError>>) -> Cmd,
+    ) -> Result<T, ServerError> {
         let (tx, rx) = oneshot::channel();
         self.inner.cmd.try_send(make(tx)).map_err(|_| {
             ServerError::Unavailable(
                 "the control loop is not accepting commands (busy or stopped)".into(),
             )
         })?;
-        match tokio::time::timeout(Duration::from_secs(2), rx).await {
+        match tokio::time::timeout(within, rx).await {
             Ok(Ok(r)) => r.map_err(ServerError::from),
-            _ => Err(ServerError::Unavailable(
-                "the control loop did not answer within 2 s".into(),
-            )),
+            _ => Err(ServerError::Unavailable(format!(
+                "the control loop did not answer within {:.1} s",
+                within.as_secs_f64()
+            ))),
         }
     }
 
@@ -288,6 +304,21 @@ impl Api {
             sequence_running: s.sequence_running,
             envelope_deg: self.inner.opts.envelope_deg,
             realtime: s.realtime,
+            link: s.link.map(|l| pb::LinkStatus {
+                connected: l.connected,
+                down_cause: l.down_cause,
+                reconnects: l.reconnects,
+                frames_tx: l.frames_tx,
+                frames_rx: l.frames_rx,
+                frames_lost: l.frames_lost,
+                corrupt_frames: l.corrupt,
+                timeouts: l.timeouts,
+                rtt_last_us: l.rtt_last_us,
+                rtt_p50_us: l.rtt_p50_us,
+                rtt_max_us: l.rtt_max_us,
+                mcu_state: l.mcu_state.map(|m| format!("{m:?}")).unwrap_or_default(),
+                firmware: l.firmware,
+            }),
         }
     }
 
@@ -483,6 +514,61 @@ impl pb::session_server::Session for Api {
         self.holder(&req)?;
         self.ask(Cmd::ClearEStop).await?;
         Ok(Response::new(self.status_pb()))
+    }
+
+    async fn calibrate(
+        &self,
+        req: Request<pb::CalibrateRequest>,
+    ) -> Result<Response<pb::CalibrateReply>, Status> {
+        self.holder(&req)?;
+        let r = req.into_inner();
+        let d = if r.duration_s == 0.0 {
+            2.0
+        } else {
+            r.duration_s
+        };
+        if !(0.25..=60.0).contains(&d) {
+            return Err(ServerError::InvalidArgument(format!(
+                "duration_s = {}: must be 0 (2 s) or in [0.25, 60]",
+                r.duration_s
+            ))
+            .into());
+        }
+        let file = match &self.inner.opts.rig {
+            RigSpec::Serial { calibration, .. } => calibration.clone(),
+            _ => None,
+        };
+        if r.write && file.is_none() {
+            return Err(ServerError::FailedPrecondition(
+                "write refused: the server has no calibration file (serve --calibration FILE)"
+                    .into(),
+            )
+            .into());
+        }
+        let frames = (d / self.inner.opts.ts).ceil() as u32;
+        let wall = Duration::from_secs_f64(d / self.inner.opts.time_scale) + Duration::from_secs(3);
+        let c = self
+            .ask_within(wall, |reply| Cmd::Calibrate(frames, reply))
+            .await?;
+        let mut written_to = String::new();
+        if r.write
+            && let Some(path) = file
+        {
+            c.new
+                .save(&path)
+                .map_err(|e| ServerError::Unavailable(e.to_string()))?;
+            written_to = path.display().to_string();
+        }
+        Ok(Response::new(pb::CalibrateReply {
+            frames: c.frames,
+            gyro_offset: c.new.gyro.offset,
+            accel_offset_x: c.new.accelerometer.offset_x,
+            accel_offset_z: c.new.accelerometer.offset_z,
+            old_gyro_offset: c.old.gyro.offset,
+            old_accel_offset_x: c.old.accelerometer.offset_x,
+            old_accel_offset_z: c.old.accelerometer.offset_z,
+            written_to,
+        }))
     }
 }
 
@@ -1130,6 +1216,33 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
             let p = RigParams::default();
             Box::new(
                 crate::rig::FmuRig::new(path, map, opts.ts, p.u_nom, (p.pwm_min, p.pwm_max))
+                    .map_err(|e| bad(e.to_string()))?,
+            )
+        }
+        RigSpec::Serial {
+            device,
+            calibration,
+            link,
+        } => {
+            let cal = match calibration {
+                Some(p) => {
+                    crate::rig::calib::Calibration::load(p).map_err(|e| bad(e.to_string()))?
+                }
+                None => {
+                    tracing::warn!(
+                        "serial rig without --calibration: using the nominal calibration"
+                    );
+                    crate::rig::calib::Calibration::default()
+                }
+            };
+            let link = crate::rig::serial::LinkConfig {
+                ts: opts.ts,
+                ..*link
+            };
+            // The link keeps retrying in the background: the server starts even if the rig is
+            // not connected yet (status says why), and arming waits for a healthy link.
+            Box::new(
+                crate::rig::serial::SerialRig::open(device, cal, link, Duration::from_secs(2))
                     .map_err(|e| bad(e.to_string()))?,
             )
         }

@@ -36,6 +36,8 @@ pub fn to_pb(s: &Sample, dropped: u64) -> pb::TelemetrySample {
         dropped,
         bias_hat_dps: s.bias_hat,
         wall_time_unix_ns: s.wall_ns,
+        rig_healthy: s.healthy,
+        link_rtt_us: s.link_rtt_us,
     }
 }
 

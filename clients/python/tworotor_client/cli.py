@@ -28,6 +28,8 @@ motion should last:
   sequence paper|FILE arms, runs the sequence, writes the CSV (and plot), disarms
   pwm ...             motor test mode: sets a motor's PWM and watches it for its TTL, then exits
                       test mode (the server's TTL brings the motor back to safe PWM anyway)
+  thrust-test ...     motor test mode: 1 s at --base on both motors, then --step on one for
+                      --duration, recorded to a CSV for `tworotor identify`; exits test mode
   disarm              takes the lease over from its holder if needed (it only makes the rig safer)
 
 estop, status, telemetry, watch, design (without --apply) and gains/filter without arguments
@@ -360,6 +362,71 @@ def cmd_pwm(args) -> int:
     return 0
 
 
+# The thrust-test record `tworotor identify --input` reads (ThrustSample's fields, in order).
+THRUST_COLUMNS = ["t_s", "pwm_r", "pwm_l", "theta_deg", "y_g_dps"]
+
+# The server's hold phase at base PWM before the step (THRUST_PRE_S in its control loop).
+THRUST_HOLD_S = 1.0
+
+
+def write_thrust_csv(f, samples: Sequence[Dict[str, Any]]) -> int:
+    """Writes thrust-test samples (dicts with the THRUST_COLUMNS keys) to the text file ``f``
+    as CSV: the header line, then one row per sample, numbers as their shortest round-trip
+    repr. Returns the number of rows."""
+    w = csv.writer(f, lineterminator="\n")
+    w.writerow(THRUST_COLUMNS)
+    for s in samples:
+        w.writerow([repr(float(s[c])) for c in THRUST_COLUMNS])
+    return len(samples)
+
+
+def cmd_thrust_test(args) -> int:
+    # Open the output first: a path that cannot be written fails before any motor moves.
+    try:
+        f = open(args.out, "w", newline="", encoding="utf-8")
+    except OSError as e:
+        raise CliError("INVALID_ARGUMENT", f"--out {args.out}: {e.strerror or e}") from None
+    ok = False
+    try:
+        with f, _rig(args, control=True) as rig:
+            if rig.status()["safety"] != "MOTOR_TEST":
+                rig.enter_test_mode()
+            total = THRUST_HOLD_S + args.duration
+            samples: List[Dict[str, Any]] = []
+            for s in rig.iter_thrust_test(args.motor, args.base, args.step, args.duration):
+                samples.append(s)
+                if len(samples) % 10 == 1:
+                    _progress(
+                        f"thrust test {args.motor}: t {s['t_s'] - samples[0]['t_s']:5.2f}/{total:g} s  "
+                        f"pwm_r {s['pwm_r']:6.2f}  pwm_l {s['pwm_l']:6.2f}  theta {s['theta_deg']:+7.2f} deg"
+                    )
+            _progress_end()
+            if rig.status()["safety"] == "MOTOR_TEST":
+                rig.exit_test_mode()
+            n = write_thrust_csv(f, samples)
+        ok = True
+    finally:
+        if not ok:
+            try:
+                os.remove(args.out)  # no half-written record for identify to trip over
+            except OSError:
+                pass
+    print(f"{PROG}: wrote {args.out} ({n} rows); fit it with: tworotor identify --input {args.out}", file=sys.stderr)
+    _print_obj(
+        {
+            "out": args.out,
+            "rows": n,
+            "motor": args.motor,
+            "base_pwm": args.base,
+            "step_pwm": args.step,
+            "duration_s": args.duration,
+            "max_abs_theta_deg": max((abs(s["theta_deg"]) for s in samples), default=0.0),
+        },
+        args.json,
+    )
+    return 0
+
+
 TELEMETRY_COLUMNS = [
     "t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l",
     "filter", "safety", "bias_hat_dps", "loop_work_us", "loop_late_us", "dropped", "wall_time_unix_ns",
@@ -545,6 +612,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ttl-ms", type=int, default=1000, help="1..10000: back to safe PWM after this (default 1000)")
     p.add_argument("--hold-s", type=_nonneg, default=None)
     p.set_defaults(func=cmd_pwm)
+
+    p = sub.add_parser(
+        "thrust-test",
+        help="record a thrust test (hold at --base, step one motor) as CSV for `tworotor identify`",
+        description="Enters motor test mode if needed, holds both motors at --base for 1 s, steps --motor by "
+        "--step for --duration (the bar swings freely: choose a step that keeps it in range), exits test "
+        "mode and writes one row per loop sample with the header " + ",".join(THRUST_COLUMNS) + " (t in rig "
+        "seconds). Fit it with `tworotor identify --input FILE.csv`.\n\n" + LEASE_NOTE,
+        formatter_class=fmt,
+    )
+    p.add_argument("--motor", choices=["right", "left"], required=True, help="the motor that steps")
+    p.add_argument("--base", type=float, required=True, help="PWM of both motors during the hold (percent)")
+    p.add_argument("--step", type=float, required=True, help="PWM added to --motor after the hold (percent, may be negative)")
+    p.add_argument("--duration", type=_nonneg, required=True, help="seconds of the step (server limit 60)")
+    p.add_argument("--out", required=True, help="CSV to write")
+    p.set_defaults(func=cmd_thrust_test)
 
     p = sub.add_parser("telemetry", help="stream telemetry as CSV (stdout or --out)")
     p.add_argument("--rate", type=_nonneg, default=0.0, help="samples per second (0: every loop sample)")

@@ -1,0 +1,176 @@
+//! The hardware subcommands: `firmware-emulator` and `calibrate`.
+
+use super::CliError;
+use crate::rig::calib::Calibration;
+use crate::rig::emulator::{Emulator, EmulatorConfig, Fault};
+use crate::rig::serial::{LinkConfig, SerialRig};
+use crate::rig::{Rig, RigError};
+use clap::Args;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Args)]
+pub struct EmulatorArgs {
+    /// Create this symlink to the emulator's pseudo-terminal (the device the host opens).
+    #[arg(long)]
+    pub link: PathBuf,
+    /// Plant period per PWM frame (s).
+    #[arg(long, default_value_t = crate::core::TS_PAPER)]
+    pub ts: f64,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The emulated hardware's true constants (TOML calibration format); default: nominal.
+    #[arg(long)]
+    pub hardware: Option<PathBuf>,
+    /// Fault command file: append lines such as `corrupt 3`, `drop 2`, `delay 40`,
+    /// `silence 500`, `disconnect 300`, `stuck gyro`, `unstick`.
+    #[arg(long)]
+    pub control: Option<PathBuf>,
+    /// Scheduled fault COMMAND@SECONDS (repeatable), e.g. --inject 'silence 500@3.0'.
+    #[arg(long = "inject", value_name = "COMMAND@SECONDS")]
+    pub inject: Vec<String>,
+    /// Stop after this many seconds (default: run until SIGINT or SIGTERM).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// Runs the emulator, printing its events as JSON lines on stdout.
+pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
+    let usage = CliError::Usage;
+    let hardware = match &a.hardware {
+        Some(p) => Calibration::load(p).map_err(|e| usage(e.to_string()))?,
+        None => Calibration::default(),
+    };
+    let schedule = a
+        .inject
+        .iter()
+        .map(|s| Fault::parse_scheduled(s))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| usage(format!("--inject: {e}")))?;
+    if let Some(d) = a.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(usage(format!(
+            "--duration {d}: must be a positive number of seconds"
+        )));
+    }
+    let emu = Emulator::start(EmulatorConfig {
+        link: a.link.clone(),
+        ts: a.ts,
+        seed: a.seed,
+        hardware,
+        schedule,
+        control: a.control.clone(),
+        ..Default::default()
+    })
+    .map_err(usage)?;
+    let stop = stop_flag();
+    let t_end = a
+        .duration
+        .map(|d| Instant::now() + Duration::from_secs_f64(d));
+    let mut shown = 0;
+    loop {
+        let ev = emu.events();
+        for e in &ev[shown..] {
+            say!(
+                "{}",
+                serde_json::json!({"t_ms": e.t.as_secs_f64() * 1e3, "event": e.what})
+            );
+        }
+        shown = ev.len();
+        if stop.load(std::sync::atomic::Ordering::SeqCst)
+            || t_end.is_some_and(|t| Instant::now() >= t)
+        {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    emu.stop();
+    say!("{}", serde_json::json!({"event": "stopped"}));
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// The serial device of the rig (or an emulator's link).
+    #[arg(long)]
+    pub device: PathBuf,
+    /// Calibration file to start from and (with --write) to update.
+    #[arg(long)]
+    pub calibration: PathBuf,
+    /// Averaging time at standstill (s).
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+    /// Write the new offsets back to the calibration file.
+    #[arg(long)]
+    pub write: bool,
+    /// Create the calibration file from the nominal one if it does not exist.
+    #[arg(long)]
+    pub init: bool,
+}
+
+/// Standstill calibration straight over the link (no server): motors off, raw frames averaged.
+pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
+    let usage = CliError::Usage;
+    if !(a.seconds.is_finite() && (0.25..=60.0).contains(&a.seconds)) {
+        return Err(usage(format!(
+            "--seconds {}: must be in [0.25, 60]",
+            a.seconds
+        )));
+    }
+    let old = if a.init && !a.calibration.exists() {
+        Calibration::default()
+    } else {
+        Calibration::load(&a.calibration).map_err(|e| usage(e.to_string()))?
+    };
+    let cfg = LinkConfig::default();
+    let link_err = |e: RigError| usage(e.to_string());
+    let mut rig = SerialRig::open(&a.device, old, cfg, Duration::from_secs(3)).map_err(link_err)?;
+    let n = (a.seconds / cfg.ts).ceil() as usize;
+    let mut frames = Vec::with_capacity(n);
+    let period = Duration::from_secs_f64(cfg.ts);
+    let mut next = Instant::now();
+    while frames.len() < n {
+        rig.read().map_err(link_err)?;
+        if let Some(f) = rig.raw() {
+            frames.push(f);
+        }
+        rig.command(rig.safe_pwm(), rig.safe_pwm())
+            .map_err(link_err)?;
+        next += period;
+        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+    }
+    let new = old.standstill(&frames).map_err(|e| usage(e.to_string()))?;
+    say!(
+        "calibrated from {} frames: gyro offset {:.2} -> {:.2} counts, accelerometer offset x {:.2} -> {:.2}, z {:.2} -> {:.2}",
+        frames.len(),
+        old.gyro.offset,
+        new.gyro.offset,
+        old.accelerometer.offset_x,
+        new.accelerometer.offset_x,
+        old.accelerometer.offset_z,
+        new.accelerometer.offset_z
+    );
+    if a.write {
+        new.save(&a.calibration).map_err(|e| usage(e.to_string()))?;
+        say!("wrote {}", a.calibration.display());
+    }
+    Ok(())
+}
+
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// A flag that SIGINT and SIGTERM set, so the emulator stops cleanly (link removed).
+fn stop_flag() -> &'static std::sync::atomic::AtomicBool {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+    &STOP
+}

@@ -1,0 +1,654 @@
+//! The firmware emulator (`tworotor firmware-emulator --link PATH`): a pseudo-terminal that
+//! behaves as the documented MCU firmware (docs/hardware-protocol.md), with the core's plant and
+//! sensor models behind it and its own watchdog, plus fault injection.
+//!
+//! The emulated plant advances one Ts per PWM frame it answers, so a run is reproducible for a
+//! seed whatever the host's timing; the watchdog runs on the wall clock, as on the MCU.
+
+use super::calib::Calibration;
+use super::pty::Pty;
+use super::wire::{self, Deframer, Frame, HostMsg, McuMsg, MotorState, SensorFrame, fault};
+use crate::core::plant::RigParams;
+use crate::core::sensors::SensorParams;
+use crate::core::sim;
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// The emulator's configuration.
+#[derive(Debug, Clone)]
+pub struct EmulatorConfig {
+    /// Where the symlink to the pty slave goes (the "device" the host opens).
+    pub link: PathBuf,
+    /// Plant period per PWM frame (s).
+    pub ts: f64,
+    pub rig: RigParams,
+    pub sensors: SensorParams,
+    pub seed: u64,
+    /// The emulated hardware's true constants (the raw readings are made with these).
+    pub hardware: Calibration,
+    /// Faults applied at emulator times (s since start).
+    pub schedule: Vec<(f64, Fault)>,
+    /// A file of fault commands, one per line, read as lines are appended (see [`Fault::parse`]).
+    pub control: Option<PathBuf>,
+}
+
+impl Default for EmulatorConfig {
+    fn default() -> Self {
+        EmulatorConfig {
+            link: PathBuf::from("tworotor-rig"),
+            ts: crate::core::TS_PAPER,
+            rig: RigParams::default(),
+            sensors: SensorParams::default(),
+            seed: 1,
+            hardware: Calibration::default(),
+            schedule: Vec::new(),
+            control: None,
+        }
+    }
+}
+
+/// The sensor a `Stuck` fault freezes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensorKind {
+    Gyro,
+    Accel,
+}
+
+/// An injected fault.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Fault {
+    /// The next n frames to the host get a corrupted byte (their CRC fails).
+    Corrupt(u32),
+    /// The next n sensor frames are not sent (the sequence numbers still advance: a gap).
+    Drop(u32),
+    /// Every frame to the host is held this long before it is sent (0 clears).
+    Delay(Duration),
+    /// The transmitter sends nothing for this long (the MCU keeps running, watchdog included).
+    Silence(Duration),
+    /// The device disappears (pty closed, link removed) and comes back after this long.
+    Disconnect(Duration),
+    /// A sensor repeats its last raw reading until `Unstick`.
+    Stuck(SensorKind),
+    Unstick,
+}
+
+impl Fault {
+    /// Parses one command: `corrupt N`, `drop N`, `delay MS`, `silence MS`, `disconnect MS`,
+    /// `stuck gyro|accel`, `unstick`.
+    pub fn parse(s: &str) -> Result<Fault, String> {
+        let mut w = s.split_whitespace();
+        let cmd = w.next().unwrap_or("");
+        let arg = w.next();
+        let num = |what: &str| -> Result<u64, String> {
+            arg.ok_or_else(|| format!("fault '{s}': {cmd} needs {what}"))?
+                .parse::<u64>()
+                .map_err(|_| format!("fault '{s}': {what} must be a non-negative integer"))
+        };
+        let f = match cmd {
+            "corrupt" => Fault::Corrupt(num("a frame count")?.min(u64::from(u32::MAX)) as u32),
+            "drop" => Fault::Drop(num("a frame count")?.min(u64::from(u32::MAX)) as u32),
+            "delay" => Fault::Delay(Duration::from_millis(num("milliseconds")?)),
+            "silence" => Fault::Silence(Duration::from_millis(num("milliseconds")?)),
+            "disconnect" => Fault::Disconnect(Duration::from_millis(num("milliseconds")?)),
+            "stuck" => match arg {
+                Some("gyro") => Fault::Stuck(SensorKind::Gyro),
+                Some("accel") => Fault::Stuck(SensorKind::Accel),
+                _ => return Err(format!("fault '{s}': stuck needs gyro or accel")),
+            },
+            "unstick" => Fault::Unstick,
+            _ => {
+                return Err(format!(
+                    "fault '{s}': unknown (corrupt N, drop N, delay MS, silence MS, disconnect MS, stuck gyro|accel, unstick)"
+                ));
+            }
+        };
+        if w.next().is_some() {
+            return Err(format!("fault '{s}': too many words"));
+        }
+        Ok(f)
+    }
+
+    /// Parses `COMMAND@SECONDS` (a scheduled fault).
+    pub fn parse_scheduled(s: &str) -> Result<(f64, Fault), String> {
+        let (c, t) = s
+            .rsplit_once('@')
+            .ok_or_else(|| format!("fault '{s}': expected COMMAND@SECONDS"))?;
+        let t: f64 = t
+            .trim()
+            .parse()
+            .map_err(|_| format!("fault '{s}': time must be a number of seconds"))?;
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(format!("fault '{s}': time must be >= 0"));
+        }
+        Ok((t, Fault::parse(c)?))
+    }
+}
+
+/// Something the emulator did, with its time since start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    pub t: Duration,
+    pub what: String,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    events: Mutex<Vec<Event>>,
+    inject: Mutex<VecDeque<Fault>>,
+    /// Motor duties being output, and the state.
+    outputs: Mutex<([u16; 2], Option<MotorState>)>,
+    link: Mutex<PathBuf>,
+}
+
+/// A running emulator; stops (and removes its link) on drop.
+#[derive(Debug)]
+pub struct Emulator {
+    shared: Arc<Shared>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    start: Instant,
+}
+
+impl Emulator {
+    /// Creates the pty, links `cfg.link` to it and starts answering.
+    pub fn start(cfg: EmulatorConfig) -> Result<Emulator, String> {
+        let rig = sim::SimRig::new(cfg.rig, cfg.sensors, cfg.ts, cfg.seed)
+            .map_err(|e| format!("firmware emulator: {e}"))?;
+        cfg.hardware
+            .validate()
+            .map_err(|e| format!("firmware emulator: {e}"))?;
+        let pty = Pty::open().map_err(|e| format!("firmware emulator: {e}"))?;
+        relink(&cfg.link, &pty)?;
+        let shared = Arc::new(Shared::default());
+        *shared.link.lock().map_err(|_| "poisoned")? = pty.slave_path.clone();
+        let stop = Arc::new(AtomicBool::new(false));
+        let start = Instant::now();
+        let mut m = Mcu::new(cfg, rig, pty, shared.clone(), start);
+        m.event(format!("linked {} to {}", m.cfg.link.display(), m.slave()));
+        let st = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("firmware-emulator".into())
+            .spawn(move || m.run(&st))
+            .map_err(|e| format!("firmware emulator: {e}"))?;
+        Ok(Emulator {
+            shared,
+            stop,
+            thread: Some(thread),
+            start,
+        })
+    }
+
+    /// Queues a fault to apply now.
+    pub fn inject(&self, f: Fault) {
+        if let Ok(mut q) = self.shared.inject.lock() {
+            q.push_back(f);
+        }
+    }
+
+    /// Events so far.
+    pub fn events(&self) -> Vec<Event> {
+        self.shared
+            .events
+            .lock()
+            .map(|e| e.clone())
+            .unwrap_or_default()
+    }
+
+    /// Waits up to `timeout` for an event containing `what`; its time since start.
+    pub fn wait_event(&self, what: &str, timeout: Duration) -> Option<Duration> {
+        let t_end = Instant::now() + timeout;
+        loop {
+            if let Some(e) = self.events().iter().find(|e| e.what.contains(what)) {
+                return Some(e.t);
+            }
+            if Instant::now() > t_end {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Motor duties being output and the motor state (None before the first Hello).
+    pub fn outputs(&self) -> ([u16; 2], Option<MotorState>) {
+        self.shared
+            .outputs
+            .lock()
+            .map(|o| *o)
+            .unwrap_or(([0; 2], None))
+    }
+
+    /// Time since the emulator started.
+    pub fn elapsed(&self) -> Duration {
+        self.start.elapsed()
+    }
+
+    /// Stops the emulator thread and removes the link.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+fn relink(link: &std::path::Path, pty: &Pty) -> Result<(), String> {
+    if let Ok(m) = std::fs::symlink_metadata(link) {
+        if !m.file_type().is_symlink() {
+            return Err(format!(
+                "firmware emulator: {} exists and is not a symlink; refusing to replace it",
+                link.display()
+            ));
+        }
+        let _ = std::fs::remove_file(link);
+    }
+    std::os::unix::fs::symlink(&pty.slave_path, link)
+        .map_err(|e| format!("firmware emulator: cannot link {}: {e}", link.display()))
+}
+
+/// The emulated MCU.
+struct Mcu {
+    cfg: EmulatorConfig,
+    rig: sim::SimRig,
+    pty: Option<Pty>,
+    shared: Arc<Shared>,
+    start: Instant,
+    deframer: Deframer,
+    tx_seq: u16,
+    rx_expected: Option<u16>,
+    state: MotorState,
+    motors: [u16; 2],
+    watchdog_at: Option<Instant>,
+    watchdog_latched: bool,
+    rx_faults: u16,
+    // Injected faults.
+    corrupt: u32,
+    drop: u32,
+    delay: Duration,
+    silent_until: Option<Instant>,
+    gone_until: Option<Instant>,
+    stuck: Option<SensorKind>,
+    last_raw: Option<(i16, i16, i16)>,
+    outbox: VecDeque<(Instant, Vec<u8>)>,
+    control_off: u64,
+    control_checked: Instant,
+    schedule: Vec<(f64, Fault)>,
+    hello_seen: bool,
+}
+
+impl Mcu {
+    fn new(
+        cfg: EmulatorConfig,
+        rig: sim::SimRig,
+        pty: Pty,
+        shared: Arc<Shared>,
+        start: Instant,
+    ) -> Mcu {
+        let mut schedule = cfg.schedule.clone();
+        schedule.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Mcu {
+            cfg,
+            rig,
+            pty: Some(pty),
+            shared,
+            start,
+            deframer: Deframer::new(),
+            tx_seq: 0,
+            rx_expected: None,
+            state: MotorState::Disarmed,
+            motors: [0; 2],
+            watchdog_at: None,
+            watchdog_latched: false,
+            rx_faults: 0,
+            corrupt: 0,
+            drop: 0,
+            delay: Duration::ZERO,
+            silent_until: None,
+            gone_until: None,
+            stuck: None,
+            last_raw: None,
+            outbox: VecDeque::new(),
+            control_off: 0,
+            control_checked: start,
+            schedule,
+            hello_seen: false,
+        }
+    }
+
+    fn slave(&self) -> String {
+        self.pty
+            .as_ref()
+            .map(|p| p.slave_path.display().to_string())
+            .unwrap_or_default()
+    }
+
+    fn event(&self, what: String) {
+        if let Ok(mut e) = self.shared.events.lock() {
+            e.push(Event {
+                t: self.start.elapsed(),
+                what,
+            });
+        }
+    }
+
+    fn publish(&self) {
+        if let Ok(mut o) = self.shared.outputs.lock() {
+            *o = (self.motors, self.hello_seen.then_some(self.state));
+        }
+    }
+
+    fn run(&mut self, stop: &AtomicBool) {
+        let mut buf = [0u8; 512];
+        while !stop.load(Ordering::SeqCst) {
+            let now = Instant::now();
+            self.take_faults(now);
+            self.check_watchdog(now);
+            if let Some(until) = self.gone_until {
+                if now < until {
+                    std::thread::sleep((until - now).min(Duration::from_millis(5)));
+                    continue;
+                }
+                self.gone_until = None;
+                match Pty::open().and_then(|p| {
+                    relink(&self.cfg.link, &p).map_err(std::io::Error::other)?;
+                    Ok(p)
+                }) {
+                    Ok(p) => {
+                        if let Ok(mut l) = self.shared.link.lock() {
+                            l.clone_from(&p.slave_path);
+                        }
+                        self.pty = Some(p);
+                        self.event(format!(
+                            "reconnected: {} is {}",
+                            self.cfg.link.display(),
+                            self.slave()
+                        ));
+                    }
+                    Err(e) => {
+                        self.event(format!("reconnect failed: {e}"));
+                        self.gone_until = Some(now + Duration::from_millis(100));
+                    }
+                }
+                continue;
+            }
+            self.flush_outbox(now);
+            let n = match self.pty.as_ref().map(|p| p.read(&mut buf, 1)) {
+                Some(Ok(n)) => n,
+                Some(Err(e)) => {
+                    self.event(format!("pty read failed: {e}"));
+                    std::thread::sleep(Duration::from_millis(5));
+                    0
+                }
+                None => 0,
+            };
+            if n > 0 {
+                let mut frames = Vec::new();
+                self.deframer.push::<HostMsg>(&buf[..n], |r| frames.push(r));
+                for f in frames {
+                    self.on_frame(f);
+                }
+            }
+        }
+        if let Some(p) = &self.pty {
+            let _ = p;
+        }
+        if std::fs::read_link(&self.cfg.link).is_ok() {
+            let _ = std::fs::remove_file(&self.cfg.link);
+        }
+        self.event("stopped".into());
+    }
+
+    fn take_faults(&mut self, now: Instant) {
+        let mut new = Vec::new();
+        if let Ok(mut q) = self.shared.inject.lock() {
+            new.extend(q.drain(..));
+        }
+        let t = self.start.elapsed().as_secs_f64();
+        while let Some(&(at, f)) = self.schedule.first() {
+            if at > t {
+                break;
+            }
+            new.push(f);
+            self.schedule.remove(0);
+        }
+        if now.duration_since(self.control_checked) >= Duration::from_millis(20) {
+            self.control_checked = now;
+            new.extend(self.read_control());
+        }
+        for f in new {
+            self.apply_fault(f, now);
+        }
+    }
+
+    /// New complete lines of the control file since the last look.
+    fn read_control(&mut self) -> Vec<Fault> {
+        use std::io::{Read, Seek, SeekFrom};
+        let Some(path) = self.cfg.control.clone() else {
+            return Vec::new();
+        };
+        let Ok(mut f) = std::fs::File::open(&path) else {
+            return Vec::new();
+        };
+        let mut text = String::new();
+        if f.seek(SeekFrom::Start(self.control_off)).is_err()
+            || f.read_to_string(&mut text).is_err()
+        {
+            return Vec::new();
+        }
+        let Some(end) = text.rfind('\n') else {
+            return Vec::new();
+        };
+        self.control_off += end as u64 + 1;
+        let mut out = Vec::new();
+        for line in text[..end].lines() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            match Fault::parse(line) {
+                Ok(f) => out.push(f),
+                Err(e) => self.event(format!("control file: {e}")),
+            }
+        }
+        out
+    }
+
+    fn apply_fault(&mut self, f: Fault, now: Instant) {
+        self.event(format!("fault injected: {f:?}"));
+        match f {
+            Fault::Corrupt(n) => self.corrupt += n,
+            Fault::Drop(n) => self.drop += n,
+            Fault::Delay(d) => self.delay = d,
+            Fault::Silence(d) => self.silent_until = Some(now + d),
+            Fault::Disconnect(d) => {
+                self.pty = None;
+                self.outbox.clear();
+                self.deframer = Deframer::new();
+                if std::fs::read_link(&self.cfg.link).is_ok() {
+                    let _ = std::fs::remove_file(&self.cfg.link);
+                }
+                self.gone_until = Some(now + d);
+                self.event("disconnected".into());
+            }
+            Fault::Stuck(s) => self.stuck = Some(s),
+            Fault::Unstick => self.stuck = None,
+        }
+    }
+
+    fn check_watchdog(&mut self, now: Instant) {
+        if self.state == MotorState::Armed
+            && let Some(at) = self.watchdog_at
+            && now >= at
+        {
+            self.motors = [0; 2];
+            self.state = MotorState::WatchdogTripped;
+            self.watchdog_latched = true;
+            self.watchdog_at = None;
+            self.publish();
+            self.event("watchdog: motors safe".into());
+        }
+    }
+
+    fn on_frame(&mut self, f: Result<Frame<HostMsg>, wire::FrameError>) {
+        let f = match f {
+            Ok(f) => f,
+            Err(e) => {
+                self.rx_faults |= fault::RX_CORRUPT;
+                self.event(format!("host frame refused: {e}"));
+                return;
+            }
+        };
+        if let HostMsg::Hello { version } = f.msg {
+            self.hello_seen = true;
+            self.tx_seq = 0;
+            self.rx_expected = Some(f.seq.wrapping_add(1));
+            self.rx_faults = 0;
+            self.disarm();
+            self.event(format!("hello (host protocol v{version})"));
+            self.send(&McuMsg::Hello {
+                version: wire::PROTOCOL_VERSION,
+                firmware: "tworotor-emulator 1".into(),
+            });
+            self.send_sensor(f.seq);
+            return;
+        }
+        if !self.hello_seen {
+            return; // the documented firmware ignores everything before a Hello
+        }
+        if let Some(e) = self.rx_expected
+            && f.seq != e
+        {
+            self.rx_faults |= fault::RX_SEQ_GAP;
+        }
+        self.rx_expected = Some(f.seq.wrapping_add(1));
+        match f.msg {
+            HostMsg::Hello { .. } => {}
+            HostMsg::Arm => {
+                self.state = MotorState::Armed;
+                self.watchdog_latched = false;
+                // Armed with outputs safe; the first PWM frame starts the watchdog.
+                self.watchdog_at = Some(Instant::now() + Duration::from_millis(500));
+                self.publish();
+                self.event("armed".into());
+            }
+            HostMsg::Disarm => {
+                if self.state != MotorState::Disarmed {
+                    self.event("disarmed".into());
+                }
+                self.disarm();
+            }
+            HostMsg::Pwm {
+                right,
+                left,
+                watchdog_ms,
+            } => {
+                if self.state == MotorState::Armed {
+                    self.motors = [right, left];
+                    self.watchdog_at =
+                        Some(Instant::now() + Duration::from_millis(u64::from(watchdog_ms)));
+                } else if right != 0 || left != 0 {
+                    self.rx_faults |= fault::NOT_ARMED;
+                }
+                self.publish();
+                let m = &self.cfg.hardware.motors;
+                let (lo, hi) = (m.pwm_min, m.pwm_max);
+                self.rig.apply(
+                    wire::pwm_of_duty(self.motors[0], lo, hi),
+                    wire::pwm_of_duty(self.motors[1], lo, hi),
+                );
+                self.send_sensor(f.seq);
+            }
+        }
+    }
+
+    fn disarm(&mut self) {
+        self.motors = [0; 2];
+        self.state = MotorState::Disarmed;
+        self.watchdog_at = None;
+        self.publish();
+    }
+
+    fn send_sensor(&mut self, ack: u16) {
+        let r = self.rig.read();
+        let (mut x, mut z, mut g, enc, range) = self.cfg.hardware.raw_of(r.y_a, r.y_g, r.theta_enc);
+        if let (Some(s), Some((lx, lz, lg))) = (self.stuck, self.last_raw) {
+            match s {
+                SensorKind::Gyro => g = lg,
+                SensorKind::Accel => (x, z) = (lx, lz),
+            }
+        }
+        self.last_raw = Some((x, z, g));
+        let mut faults = range | self.rx_faults;
+        if self.watchdog_latched {
+            faults |= fault::WATCHDOG;
+        }
+        self.rx_faults = 0;
+        let s = SensorFrame {
+            ack,
+            mcu_time_us: self.start.elapsed().as_micros() as u32,
+            accel_x: x,
+            accel_z: z,
+            gyro: g,
+            encoder: enc,
+            motor_r: self.motors[0],
+            motor_l: self.motors[1],
+            state: self.state,
+            faults,
+        };
+        if self.drop > 0 {
+            self.drop -= 1;
+            self.tx_seq = self.tx_seq.wrapping_add(1);
+            return;
+        }
+        self.send(&McuMsg::Sensor(s));
+    }
+
+    fn send(&mut self, m: &McuMsg) {
+        let mut bytes = wire::encode(self.tx_seq, m);
+        self.tx_seq = self.tx_seq.wrapping_add(1);
+        if self.corrupt > 0 {
+            self.corrupt -= 1;
+            let i = bytes.len() / 2;
+            bytes[i] ^= 0x10;
+            if bytes[i] == 0 {
+                bytes[i] = 0x10;
+            }
+        }
+        let now = Instant::now();
+        if self.silent_until.is_some_and(|u| now < u) {
+            return;
+        }
+        self.outbox.push_back((now + self.delay, bytes));
+        self.flush_outbox(now);
+    }
+
+    fn flush_outbox(&mut self, now: Instant) {
+        while let Some((due, _)) = self.outbox.front() {
+            if *due > now {
+                break;
+            }
+            let Some((_, bytes)) = self.outbox.pop_front() else {
+                break;
+            };
+            if let Some(p) = &self.pty {
+                match p.write_frame(&bytes) {
+                    Ok(true) => {}
+                    Ok(false) => {} // nobody is reading: the frame is lost, as on a real UART
+                    Err(e) => self.event(format!("pty write failed: {e}")),
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,317 @@
+//! The serial rig against the firmware emulator over a pty, in process: the same closed loop as
+//! the simulated rig up to the raw readings' quantization, each injected fault reported with its
+//! cause and the motors made safe, and reconnection.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tworotor::core::TS_PAPER;
+use tworotor::core::control::{ControlLaw, LawConfig};
+use tworotor::core::plant::RigParams;
+use tworotor::core::scenario::Scenario;
+use tworotor::core::sensors::SensorParams;
+use tworotor::rig::calib::Calibration;
+use tworotor::rig::emulator::{Emulator, EmulatorConfig, Fault, SensorKind};
+use tworotor::rig::serial::{LinkConfig, SerialRig};
+use tworotor::rig::wire::{self, MotorState};
+use tworotor::rig::{Rig, RigError, SimRig};
+
+fn link_path(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("tworotor-serial-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_file(&d);
+    d
+}
+
+fn emulator(name: &str, seed: u64) -> (Emulator, PathBuf) {
+    let link = link_path(name);
+    let e = Emulator::start(EmulatorConfig {
+        link: link.clone(),
+        seed,
+        ..Default::default()
+    })
+    .expect("emulator");
+    (e, link)
+}
+
+fn open(link: &PathBuf, cfg: LinkConfig) -> SerialRig {
+    let rig =
+        SerialRig::open(link, Calibration::default(), cfg, Duration::from_secs(3)).expect("open");
+    assert!(rig.stats().connected, "no handshake: {:?}", rig.stats());
+    rig
+}
+
+/// Drives a rig through the paper's step sequence like the server's loop does (read, control,
+/// command), returning the encoder angle per period. `quantize` applies the wire's quantization
+/// to a rig that has none (the independent prediction of the serial run).
+fn drive(rig: &mut dyn Rig, n: usize, quantize: bool) -> Vec<f64> {
+    let cal = Calibration::default();
+    let scen = Scenario::paper_steps(5.0);
+    let mut law = ControlLaw::new(LawConfig::default()).expect("law");
+    rig.arm().expect("arm");
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let r = rig.read().expect("read");
+        let (y_a, y_g) = if quantize {
+            let (x, z, g, _, _) = cal.raw_of(r.y_a, r.y_g, r.theta);
+            (cal.inclination(x, z), cal.rate(g))
+        } else {
+            (r.y_a, r.y_g)
+        };
+        let o = law.step(scen.reference(k as f64 * TS_PAPER), y_a, y_g);
+        let (lo, hi) = rig.pwm_range();
+        let (u_r, u_l) = if quantize {
+            (
+                wire::pwm_of_duty(wire::duty(o.out.u_r, lo, hi), lo, hi),
+                wire::pwm_of_duty(wire::duty(o.out.u_l, lo, hi), lo, hi),
+            )
+        } else {
+            (o.out.u_r, o.out.u_l)
+        };
+        rig.command(u_r, u_l).expect("command");
+        out.push(r.theta);
+    }
+    out
+}
+
+#[test]
+fn paper_steps_over_the_link_match_the_simulated_rig() {
+    let _g = one_at_a_time();
+    let n = 700; // 17 s: the first steps of the paper's sequence
+    let (emu, link) = emulator("match", 11);
+    let mut serial = open(&link, test_link());
+    let over_link = drive(&mut serial, n, false);
+    let stats = serial.stats();
+    drop(serial);
+    emu.stop();
+    let mut sim =
+        SimRig::new(RigParams::default(), SensorParams::default(), TS_PAPER, 11).expect("sim");
+    let predicted = drive(&mut sim, n, true);
+    let mut sim =
+        SimRig::new(RigParams::default(), SensorParams::default(), TS_PAPER, 11).expect("sim");
+    let plain = drive(&mut sim, n, false);
+    // The serial run is the simulated rig plus the wire's quantization, exactly.
+    for k in 0..n {
+        assert!(
+            (over_link[k] - predicted[k]).abs() < 1e-9,
+            "period {k}: link {} vs quantized sim {}",
+            over_link[k],
+            predicted[k]
+        );
+    }
+    // And the quantization changes the response little: accelerometer counts of 1/1000 g
+    // (0.057 deg), gyro counts of 0.05 deg/s and PWM duties of 1/65535 against sensor noise of
+    // 1.85 deg and 1.1 deg/s rms.
+    let max_dev = over_link
+        .iter()
+        .zip(&plain)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    let peak = plain.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    assert!(peak > 10.0, "the sequence moved the bar ({peak} deg)");
+    assert!(max_dev < 1.0, "quantization moved theta by {max_dev} deg");
+    assert!(
+        max_dev > 0.0,
+        "the quantization had no effect at all: the test is not seeing it"
+    );
+    assert_eq!(stats.frames_lost, 0);
+    assert_eq!(stats.corrupt, 0);
+    assert!(
+        stats.rtt_p50_us > 0.0 && stats.rtt_p50_us < 20_000.0,
+        "{stats:?}"
+    );
+    eprintln!(
+        "serial vs sim over {n} periods: max |dtheta| {max_dev:.3} deg (peak {peak:.1} deg); rtt p50 {:.0} us",
+        stats.rtt_p50_us
+    );
+}
+
+/// Drives the armed rig at a short period until `read` or `command` fails (or `within`
+/// passes); returns the error and when it came.
+fn run_until_fault(rig: &mut SerialRig, within: Duration) -> Option<(RigError, Instant)> {
+    let t_end = Instant::now() + within;
+    while Instant::now() < t_end {
+        let r = rig.read().and_then(|_| rig.command(30.0, 30.0));
+        if let Err(e) = r {
+            return Some((e, Instant::now()));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+/// Link settings for the tests: the defaults' structure with more room (200 ms reply timeout,
+/// 400 ms watchdog), so that a loaded machine does not fake a fault.
+fn test_link() -> LinkConfig {
+    LinkConfig {
+        reply_timeout: Duration::from_millis(REPLY_MS),
+        watchdog_ms: WATCHDOG_MS,
+        ..Default::default()
+    }
+}
+const REPLY_MS: u64 = 200;
+const WATCHDOG_MS: u16 = 400;
+
+/// One test at a time: they time faults, and each runs an emulator thread.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn armed_rig(name: &str) -> (Emulator, SerialRig) {
+    let (emu, link) = emulator(name, 3);
+    let mut rig = open(&link, test_link());
+    rig.arm().expect("arm");
+    assert!(run_until_fault(&mut rig, Duration::from_millis(200)).is_none());
+    let (m, st) = emu.outputs();
+    assert_eq!(st, Some(MotorState::Armed));
+    assert!(m[0] > 0, "motors driven before the fault: {m:?}");
+    (emu, rig)
+}
+
+/// After a fault the host halts (as the loop does); the emulator's motors must then be safe.
+fn assert_safe_after(emu: &Emulator, rig: &mut SerialRig, within: Duration) -> Duration {
+    let t0 = Instant::now();
+    let _ = rig.halt();
+    loop {
+        let (m, _) = emu.outputs();
+        if m == [0, 0] {
+            return t0.elapsed();
+        }
+        assert!(
+            t0.elapsed() < within,
+            "motors still at {m:?} after {within:?}"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[test]
+fn each_injected_fault_is_reported_and_the_motors_go_safe() {
+    let _g = one_at_a_time();
+    let cases: [(Fault, &str); 5] = [
+        (Fault::Corrupt(1), "corrupt frame"),
+        (Fault::Drop(1), "timeout"),
+        (
+            Fault::Delay(Duration::from_millis(REPLY_MS + 150)),
+            "timeout",
+        ),
+        (
+            Fault::Silence(Duration::from_millis(2 * REPLY_MS + 200)),
+            "timeout",
+        ),
+        (Fault::Stuck(SensorKind::Gyro), "gyro stuck"),
+    ];
+    for (f, cause) in cases {
+        let (emu, mut rig) = armed_rig(&format!("{f:?}").replace([' ', '(', ')'], ""));
+        let t_inject = Instant::now();
+        emu.inject(f);
+        let (e, t_fault) = run_until_fault(&mut rig, Duration::from_secs(3))
+            .unwrap_or_else(|| panic!("{f:?}: no fault reported"));
+        let detect = t_fault - t_inject;
+        assert!(
+            e.to_string().contains(cause),
+            "{f:?}: cause '{e}' lacks '{cause}'"
+        );
+        // Documented: a corrupt frame is reported at once, a missing answer after the reply
+        // timeout, a stuck sensor after 25 identical frames; the slack covers the 5 ms test
+        // period and scheduling.
+        let bound = match f {
+            Fault::Stuck(_) => Duration::from_millis(25 * 6 + 300),
+            _ => Duration::from_millis(REPLY_MS + 300),
+        };
+        assert!(detect < bound, "{f:?}: detected after {detect:?}");
+        let safe = if matches!(f, Fault::Silence(_) | Fault::Delay(_)) {
+            // The MCU still hears the host: the Disarm reaches it.
+            assert_safe_after(&emu, &mut rig, Duration::from_millis(500))
+        } else {
+            assert_safe_after(&emu, &mut rig, Duration::from_millis(200))
+        };
+        eprintln!("{f:?}: '{e}' after {detect:?}; motors safe {safe:?} after the halt");
+        emu.stop();
+    }
+}
+
+#[test]
+fn emulator_watchdog_cuts_the_motors_when_the_host_goes_silent() {
+    let _g = one_at_a_time();
+    let (emu, mut rig) = armed_rig("watchdog");
+    // The host stops sending without a word (as a killed process would).
+    let t0 = emu.elapsed();
+    let trip = emu
+        .wait_event("watchdog: motors safe", Duration::from_secs(2))
+        .expect("watchdog event");
+    let dt = trip.saturating_sub(t0);
+    // The watchdog runs from the last PWM frame, which went out up to 5 ms before t0.
+    let w = Duration::from_millis(u64::from(WATCHDOG_MS));
+    assert!(
+        dt <= w + Duration::from_millis(100),
+        "watchdog after {dt:?}"
+    );
+    assert!(
+        dt + Duration::from_millis(10) >= w,
+        "watchdog too early: {dt:?}"
+    );
+    assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::WatchdogTripped)));
+    // The host sees it on its next exchange, and only an explicit arm drives again.
+    let e = run_until_fault(&mut rig, Duration::from_secs(1)).expect("fault");
+    assert!(e.0.to_string().contains("watchdog"), "{}", e.0);
+    assert!(run_until_fault(&mut rig, Duration::from_millis(100)).is_none());
+    assert_eq!(emu.outputs().1, Some(MotorState::WatchdogTripped));
+    rig.arm().expect("arm");
+    assert!(run_until_fault(&mut rig, Duration::from_millis(100)).is_none());
+    assert_eq!(emu.outputs().1, Some(MotorState::Armed));
+    drop(rig);
+    emu.stop();
+}
+
+#[test]
+fn disconnect_is_a_fault_and_the_link_comes_back_disarmed() {
+    let _g = one_at_a_time();
+    let (emu, mut rig) = armed_rig("disconnect");
+    emu.inject(Fault::Disconnect(Duration::from_millis(700)));
+    let (e, _) = run_until_fault(&mut rig, Duration::from_secs(2)).expect("fault");
+    assert!(
+        e.to_string().contains("disconnected") || e.to_string().contains("timeout"),
+        "{e}"
+    );
+    // The device is gone: the MCU cannot hear the host, so its watchdog cuts the motors.
+    emu.wait_event("watchdog: motors safe", Duration::from_secs(2))
+        .unwrap_or_else(|| panic!("no watchdog trip: {:?}", emu.events()));
+    // Back after 700 ms: the link reconnects by itself.
+    let t_end = Instant::now() + Duration::from_secs(5);
+    loop {
+        if rig.read().is_ok() {
+            break;
+        }
+        assert!(Instant::now() < t_end, "no reconnection: {:?}", rig.stats());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let st = rig.stats();
+    assert!(st.connected && st.reconnects == 1, "{st:?}");
+    // Reconnected disarmed: PWM is refused until an explicit arm.
+    rig.command(30.0, 30.0).expect("command");
+    rig.read().expect("read");
+    assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::Disarmed)));
+    rig.arm().expect("arm");
+    rig.command(30.0, 30.0).expect("command");
+    rig.read().expect("read");
+    assert_eq!(emu.outputs().1, Some(MotorState::Armed));
+    assert!(emu.outputs().0[0] > 0);
+    drop(rig);
+    emu.stop();
+}
+
+#[test]
+fn a_missing_device_is_reported_by_name() {
+    let p = link_path("absent");
+    let mut rig = SerialRig::open(
+        &p,
+        Calibration::default(),
+        LinkConfig::default(),
+        Duration::from_millis(200),
+    )
+    .expect("open starts the link");
+    let e = rig.read().expect_err("down");
+    assert!(e.to_string().contains(&p.display().to_string()), "{e}");
+    assert!(!rig.stats().connected);
+}
