@@ -66,6 +66,11 @@ pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
     })
     .map_err(usage)?;
     let stop = stop_flag();
+    // Events carry the wall clock too, so another process can time them against its own.
+    let wall0 = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64() * 1e3)
+        - emu.elapsed().as_secs_f64() * 1e3;
     let t_end = a
         .duration
         .map(|d| Instant::now() + Duration::from_secs_f64(d));
@@ -75,7 +80,11 @@ pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
         for e in &ev[shown..] {
             say!(
                 "{}",
-                serde_json::json!({"t_ms": e.t.as_secs_f64() * 1e3, "event": e.what})
+                serde_json::json!({
+                    "t_ms": e.t.as_secs_f64() * 1e3,
+                    "unix_ms": wall0 + e.t.as_secs_f64() * 1e3,
+                    "event": e.what
+                })
             );
         }
         shown = ev.len();

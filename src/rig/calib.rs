@@ -336,7 +336,7 @@ mod tests {
         let mut frames = Vec::new();
         for k in 0..200 {
             // Deterministic dither of +-2 counts stands in for noise.
-            let d = f64::from((k * 7 % 5) as i32 - 2);
+            let d = f64::from(k * 7 % 5 - 2);
             let (x, z, g, n, _) = truth.raw_of(5.0 + d * 0.05, d * 0.05, 5.0);
             frames.push(SensorFrame {
                 ack: 0,
