@@ -1,12 +1,18 @@
 //! `tworotor identify` on thrust tests recorded from the core's simulated rig with the default
-//! sensor noise (encoder 4096 counts, gyro R_g = 1.22): a and b within 2 % of the truth for
+//! sensors (encoder 4096 counts, gyro R_g = 1.22 (deg/s)^2): a and b within 2 % of the truth for
 //! several seeds, motors and rigs; malformed and unexcited records refused with one line.
+//!
+//! The encoder has no random noise, only quantization, so each seed also sets the bar's resting
+//! angle (within +-1 deg): that moves the quantization pattern, which is what limits the fit.
+//! The steps swing the bar about 50 deg in 1 to 1.2 s, the design that gives the fit the most
+//! information for a bounded angle (about 1 % standard deviation on a and b; see core::ident).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::{Command, Output};
 use tworotor::core::TS_PAPER;
 use tworotor::core::plant::RigParams;
+use tworotor::core::rng::Rng;
 use tworotor::core::sensors::SensorParams;
 use tworotor::core::sim::SimRig;
 
@@ -32,7 +38,8 @@ fn stderr(out: &Output) -> String {
 
 /// One thrust test as the server's loop runs it: at each period read the sensors, then hold
 /// the PWM pair (base on both, plus `step` on `motor` once the hold is over) until the next.
-/// Rows carry rig time, which does not start at zero. Returns the CSV and the largest |theta|.
+/// Rows carry rig time, which does not start at zero. The bar rests at a seed-dependent angle.
+/// Returns the CSV and the largest |theta|.
 fn thrust_test(
     rig: RigParams,
     seed: u64,
@@ -42,6 +49,7 @@ fn thrust_test(
     duration: f64,
 ) -> (String, f64) {
     let mut sim = SimRig::new(rig, SensorParams::default(), TS_PAPER, seed).expect("rig");
+    sim.plant.reset(Rng::new(seed).range(-1.0, 1.0), 0.0);
     let n = ((HOLD + duration) / TS_PAPER).round() as usize;
     let mut csv = String::from("t_s,pwm_r,pwm_l,theta_deg,y_g_dps\n");
     let mut max_theta = 0.0f64;
@@ -93,6 +101,17 @@ fn scaled() -> RigParams {
     }
 }
 
+/// Rig, seed, motor (0 right, 1 left), base PWM, step PWM, step duration (s), extra arguments.
+type Case = (
+    RigParams,
+    u64,
+    usize,
+    f64,
+    f64,
+    f64,
+    &'static [&'static str],
+);
+
 #[test]
 fn identify_recovers_a_and_b_from_noisy_thrust_tests() {
     let other_bar = RigParams {
@@ -100,19 +119,18 @@ fn identify_recovers_a_and_b_from_noisy_thrust_tests() {
         l: 0.2,
         ..scaled()
     };
-    // (rig, seed, motor 0 = right / 1 = left, base, step, duration, extra CLI arguments)
-    let cases: [(RigParams, u64, usize, f64, f64, f64, &[&str]); 5] = [
-        (scaled(), 1, 0, 50.0, 4.0, 2.0, &[]),
-        (scaled(), 2, 1, 50.0, 4.0, 2.0, &[]),
-        (scaled(), 3, 0, 55.0, -3.0, 2.5, &[]),
-        (RigParams::default(), 4, 1, 50.0, 3.0, 1.8, &[]),
+    let cases: [Case; 5] = [
+        (scaled(), 1, 0, 50.0, 24.0, 1.0, &[]),
+        (scaled(), 2, 1, 50.0, 18.0, 1.2, &[]),
+        (scaled(), 3, 0, 60.0, -24.0, 1.0, &[]),
+        (RigParams::default(), 4, 1, 50.0, 14.0, 1.0, &[]),
         (
             other_bar,
             5,
             0,
-            45.0,
-            5.0,
-            2.0,
+            40.0,
+            20.0,
+            1.2,
             &["--j", "0.03", "--l", "0.2"],
         ),
     ];
@@ -153,7 +171,7 @@ fn identify_recovers_a_and_b_from_noisy_thrust_tests() {
 
 #[test]
 fn identify_prints_a_fit_table() {
-    let (csv, _) = thrust_test(scaled(), 9, 0, 50.0, 4.0, 2.0);
+    let (csv, _) = thrust_test(scaled(), 9, 0, 50.0, 24.0, 1.0);
     let path = tmp("table.csv");
     std::fs::write(&path, csv).expect("write");
     let out = tworotor(&["identify", "--input", &path.to_string_lossy()]);
@@ -191,7 +209,7 @@ fn refused(csv: &str, name: &str) -> String {
 
 #[test]
 fn identify_refuses_malformed_and_unexcited_records() {
-    let (csv, _) = thrust_test(scaled(), 1, 0, 50.0, 4.0, 2.0);
+    let (csv, _) = thrust_test(scaled(), 1, 0, 50.0, 24.0, 1.0);
     let lines: Vec<&str> = csv.lines().collect();
     let with_line = |n: usize, f: &dyn Fn(&str) -> String| {
         let mut l: Vec<String> = lines.iter().map(|s| s.to_string()).collect();
@@ -233,7 +251,7 @@ fn identify_refuses_malformed_and_unexcited_records() {
         "{e}"
     );
     // No step: refused as unexcited.
-    let (flat, _) = thrust_test(scaled(), 1, 0, 50.0, 0.0, 2.0);
+    let (flat, _) = thrust_test(scaled(), 1, 0, 50.0, 0.0, 1.0);
     let e = refused(&flat, "flat.csv");
     assert!(
         e.contains("unexcited") && e.contains("pwm_r - pwm_l is constant"),
@@ -246,6 +264,9 @@ fn identify_refuses_malformed_and_unexcited_records() {
     let path = tmp("good.csv");
     std::fs::write(&path, &csv).expect("write");
     let out = tworotor(&["identify", "--input", &path.to_string_lossy(), "--j", "-1"]);
-    assert_ne!(out.status.code(), Some(0));
-    assert!(stderr(&out).contains("J = -1"), "{}", stderr(&out));
+    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(
+        stderr(&out).trim_end(),
+        "tworotor: error: --j = -1 is out of range: must be > 0"
+    );
 }

@@ -32,7 +32,7 @@ fn emulator(name: &str, seed: u64) -> (Emulator, PathBuf) {
     (e, link)
 }
 
-fn open(link: &PathBuf, cfg: LinkConfig) -> SerialRig {
+fn open(link: &std::path::Path, cfg: LinkConfig) -> SerialRig {
     let rig =
         SerialRig::open(link, Calibration::default(), cfg, Duration::from_secs(3)).expect("open");
     assert!(rig.stats().connected, "no handshake: {:?}", rig.stats());
@@ -314,4 +314,119 @@ fn a_missing_device_is_reported_by_name() {
     let e = rig.read().expect_err("down");
     assert!(e.to_string().contains(&p.display().to_string()), "{e}");
     assert!(!rig.stats().connected);
+}
+
+#[test]
+fn identify_recovers_the_motor_model_from_a_thrust_test_over_the_link() {
+    use tworotor::core::ident::{IdentConfig, Record, identify};
+    let _g = one_at_a_time();
+    // An emulated rig whose motors differ from Table 2.
+    let d = RigParams::default();
+    let truth = RigParams {
+        a: d.a * 1.3,
+        b: d.b * 0.8,
+        ..d
+    };
+    let link = link_path("thrust");
+    let emu = Emulator::start(EmulatorConfig {
+        link: link.clone(),
+        rig: truth,
+        seed: 7,
+        ..Default::default()
+    })
+    .expect("emulator");
+    let mut rig = open(&link, test_link());
+    rig.arm().expect("arm");
+    // The server's thrust test: 1 s hold at the base PWM on both motors, then a step on one.
+    let (base, step, hold, dur) = (50.0, 24.0, 1.0, 1.0);
+    let n = ((hold + dur) / TS_PAPER).round() as usize;
+    let mut rec = Record {
+        t: Vec::new(),
+        pwm_r: Vec::new(),
+        pwm_l: Vec::new(),
+        theta: Vec::new(),
+        gyro: Some(Vec::new()),
+        thrust_r: None,
+        thrust_l: None,
+    };
+    for k in 0..n {
+        let r = rig.read().expect("read");
+        let t = k as f64 * TS_PAPER;
+        let pwm_r = if t >= hold - 1e-9 { base + step } else { base };
+        // What the MCU applies: the wire's duty, back in PWM.
+        let q = |p: f64| wire::pwm_of_duty(wire::duty(p, 0.0, 100.0), 0.0, 100.0);
+        rec.t.push(t);
+        rec.pwm_r.push(q(pwm_r));
+        rec.pwm_l.push(q(base));
+        rec.theta.push(r.theta);
+        if let Some(g) = rec.gyro.as_mut() {
+            g.push(r.y_g);
+        }
+        rig.command(pwm_r, base).expect("command");
+    }
+    drop(rig);
+    emu.stop();
+    let fit = identify(&rec, &IdentConfig::default()).expect("fit");
+    let ea = (fit.a - truth.a) / truth.a;
+    let eb = (fit.b - truth.b) / truth.b;
+    eprintln!(
+        "identify over the link: a {:.4} (truth {:.4}, {:+.2} %), b {:.4} (truth {:.4}, {:+.2} %)",
+        fit.a,
+        truth.a,
+        ea * 100.0,
+        fit.b,
+        truth.b,
+        eb * 100.0
+    );
+    assert!(ea.abs() < 0.02 && eb.abs() < 0.02, "{fit:?}");
+}
+
+#[test]
+fn an_mcu_reset_behind_an_open_port_is_recovered_by_a_new_handshake() {
+    let _g = one_at_a_time();
+    let (emu, mut rig) = armed_rig("reset");
+    emu.inject(Fault::Reset);
+    let (e, _) = run_until_fault(&mut rig, Duration::from_secs(2)).expect("fault");
+    assert!(e.to_string().contains("timeout"), "{e}");
+    // After REHELLO_AFTER timeouts in a row the host says Hello again, and the link is back,
+    // disarmed.
+    let t_end = Instant::now() + Duration::from_secs(5);
+    loop {
+        if rig.read().is_ok() && rig.stats().reconnects == 1 {
+            break;
+        }
+        assert!(
+            Instant::now() < t_end,
+            "no new handshake: {:?}",
+            rig.stats()
+        );
+        let _ = rig.command(30.0, 30.0);
+    }
+    assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::Disarmed)));
+    assert!(
+        emu.events()
+            .iter()
+            .filter(|e| e.what.starts_with("hello"))
+            .count()
+            == 2,
+        "{:?}",
+        emu.events()
+    );
+    drop(rig);
+    emu.stop();
+}
+
+#[test]
+fn inconsistent_link_timing_is_refused() {
+    let p = link_path("timing");
+    for (w, r) in [(40u16, 20u64), (100, 100), (100, 150)] {
+        let cfg = LinkConfig {
+            watchdog_ms: w,
+            reply_timeout: Duration::from_millis(r),
+            ..Default::default()
+        };
+        let e =
+            SerialRig::open(&p, Calibration::default(), cfg, Duration::ZERO).expect_err("refused");
+        assert!(e.to_string().contains("watchdog"), "{e}");
+    }
 }

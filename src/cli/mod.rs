@@ -614,6 +614,9 @@ fn run_identify(a: &IdentifyArgs) -> Result<(), CliError> {
         j: a.j.unwrap_or(d.j),
         l: a.l.unwrap_or(d.l),
     };
+    // Named as the options before the file is read, so the message does not blame the file.
+    crate::core::positive("--j", cfg.j)?;
+    crate::core::positive("--l", cfg.l)?;
     let log = crate::io::thrust::read_thrust_test(&a.input)?;
     let f = ident::identify(&log.record, &cfg).map_err(|e| {
         let at = e

@@ -30,7 +30,14 @@
 //!
 //! Standard errors: s^2 (J^T J)^-1 with s^2 = RSS/(n - parameters), J the Jacobian of the model
 //! in all parameters at the optimum (the pole column by central differences), mapped to a and b
-//! by the delta method. They assume white residuals, which encoder quantization only roughly is.
+//! by the delta method. They assume white residuals, which encoder quantization only roughly is:
+//! a still bar reads the same count for the whole hold, one error shared by many rows, so on a
+//! quantized record the true spread is up to about 1.5 times the standard error.
+//!
+//! Precision from the angle: the lag shows as a delay tau = J/a of the bar's parabola, so the
+//! information grows with the angle reached and falls with the length of the step. With a
+//! 4096-count encoder a step of about 1 s that swings the bar 50 deg gives a and b to about
+//! 1 % (standard deviation); longer, gentler steps to the same angle do worse.
 
 use super::plant::RigParams;
 use super::{ConfigError, linalg, positive, sample_period};
@@ -257,7 +264,7 @@ fn validate(rec: &Record) -> Result<f64, IdentError> {
             return Err(IdentError::Time {
                 row: k,
                 msg: format!(
-                    "step {dt} s differs from the median step {median} s by more than {} % \
+                    "step {dt:.6} s differs from the median step {median:.6} s by more than {} % \
                      (the fit needs uniform sampling; is a row missing?)",
                     TS_TOLERANCE * 100.0
                 ),
@@ -311,7 +318,7 @@ fn least_squares(a: &DMatrix<f64>, y: &DVector<f64>) -> Option<(DVector<f64>, DM
     let svd = s.svd(true, true);
     let sv = &svd.singular_values;
     let (hi, lo) = (sv.max(), sv.min());
-    if !(lo > 1e-12 * hi) {
+    if lo.is_nan() || lo <= 1e-12 * hi {
         return None;
     }
     let x = svd.solve(y, 0.0).ok()?;
@@ -709,7 +716,6 @@ mod tests {
             let r = angle_only(record(p, base, step, 1.0, 124, t0));
             let f = identify(&r, &IdentConfig::default()).expect("fit");
             assert_eq!(f.method, Method::Angle);
-            eprintln!("angle rel err a {:e} b {:e}", rel(f.a, p.a), rel(f.b, p.b));
             assert!(rel(f.a, p.a) < 1e-6, "a = {} want {}", f.a, p.a);
             assert!(rel(f.b, p.b) < 1e-6, "b = {} want {}", f.b, p.b);
             assert!(rel(f.time_constant, p.j / p.a) < 1e-6);

@@ -251,8 +251,8 @@ impl Calibration {
     }
 
     /// New offsets from sensor frames taken at standstill, keeping the scales. Needs at least 10
-    /// frames; refuses a bar that moved (encoder spread over 2 counts) or a gyro whose spread says
-    /// it was not at rest.
+    /// frames; refuses a bar that moved (encoder spread over 2 counts). The encoder is taken as
+    /// the truth, so its zero (where it was at MCU reset) must be the level bar.
     pub fn standstill(&self, frames: &[SensorFrame]) -> Result<Calibration, CalibrationError> {
         if frames.len() < 10 {
             return Err(CalibrationError::Invalid(format!(

@@ -17,6 +17,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// The watchdog after an `Arm`, until the first PWM frame sets its own (docs/hardware-protocol.md).
+pub const ARM_WATCHDOG: Duration = Duration::from_millis(500);
+
 /// The emulator's configuration.
 #[derive(Debug, Clone)]
 pub struct EmulatorConfig {
@@ -73,11 +76,14 @@ pub enum Fault {
     /// A sensor repeats its last raw reading until `Unstick`.
     Stuck(SensorKind),
     Unstick,
+    /// The MCU resets behind a port that stays open: it disarms and ignores everything until
+    /// the next Hello.
+    Reset,
 }
 
 impl Fault {
     /// Parses one command: `corrupt N`, `drop N`, `delay MS`, `silence MS`, `disconnect MS`,
-    /// `stuck gyro|accel`, `unstick`.
+    /// `stuck gyro|accel`, `unstick`, `reset`.
     pub fn parse(s: &str) -> Result<Fault, String> {
         let mut w = s.split_whitespace();
         let cmd = w.next().unwrap_or("");
@@ -99,9 +105,10 @@ impl Fault {
                 _ => return Err(format!("fault '{s}': stuck needs gyro or accel")),
             },
             "unstick" => Fault::Unstick,
+            "reset" => Fault::Reset,
             _ => {
                 return Err(format!(
-                    "fault '{s}': unknown (corrupt N, drop N, delay MS, silence MS, disconnect MS, stuck gyro|accel, unstick)"
+                    "fault '{s}': unknown (corrupt N, drop N, delay MS, silence MS, disconnect MS, stuck gyro|accel, unstick, reset)"
                 ));
             }
         };
@@ -484,6 +491,14 @@ impl Mcu {
             }
             Fault::Stuck(s) => self.stuck = Some(s),
             Fault::Unstick => self.stuck = None,
+            Fault::Reset => {
+                self.disarm();
+                self.hello_seen = false;
+                self.watchdog_latched = false;
+                self.tx_seq = 0;
+                self.rx_expected = None;
+                self.event("reset".into());
+            }
         }
     }
 
@@ -515,6 +530,7 @@ impl Mcu {
             self.tx_seq = 0;
             self.rx_expected = Some(f.seq.wrapping_add(1));
             self.rx_faults = 0;
+            self.watchdog_latched = false;
             self.disarm();
             self.event(format!("hello (host protocol v{version})"));
             self.send(&McuMsg::Hello {
@@ -538,8 +554,9 @@ impl Mcu {
             HostMsg::Arm => {
                 self.state = MotorState::Armed;
                 self.watchdog_latched = false;
-                // Armed with outputs safe; the first PWM frame starts the watchdog.
-                self.watchdog_at = Some(Instant::now() + Duration::from_millis(500));
+                // Armed with outputs safe; the watchdog runs from the Arm until the first PWM
+                // frame brings its own deadline.
+                self.watchdog_at = Some(Instant::now() + ARM_WATCHDOG);
                 self.publish();
                 self.event("armed".into());
             }
@@ -621,10 +638,12 @@ impl Mcu {
         if self.corrupt > 0 {
             self.corrupt -= 1;
             let i = bytes.len() / 2;
-            bytes[i] ^= 0x10;
-            if bytes[i] == 0 {
-                bytes[i] = 0x10;
-            }
+            // Always a different, non-zero byte (a zero would split the frame instead).
+            bytes[i] = if bytes[i] == 0x10 {
+                0x20
+            } else {
+                bytes[i] ^ 0x10
+            };
         }
         let now = Instant::now();
         if self.silent_until.is_some_and(|u| now < u) {

@@ -20,6 +20,8 @@ use std::time::{Duration, Instant};
 
 /// How often the reader retries a device that is gone.
 pub const RECONNECT_EVERY: Duration = Duration::from_millis(100);
+/// Answers missing for this many PWM frames in a row make the host handshake again.
+pub const REHELLO_AFTER: u32 = 3;
 /// How long the MCU has to answer a Hello.
 pub const HELLO_TIMEOUT: Duration = Duration::from_millis(500);
 
@@ -119,6 +121,7 @@ pub struct SerialRig {
     arm_seq: Option<u16>,
     k: u64,
     stuck: [(i32, u32); 2],
+    timeouts_in_row: u32,
 }
 
 impl SerialRig {
@@ -136,6 +139,16 @@ impl SerialRig {
             return Err(RigError::LinkDown(format!(
                 "serial link: bad settings (ts = {}, watchdog {} ms)",
                 cfg.ts, cfg.watchdog_ms
+            )));
+        }
+        // The MCU must hear a PWM frame well within its watchdog, also when an answer is late.
+        let w = f64::from(cfg.watchdog_ms) * 1e-3;
+        if w <= 2.0 * cfg.ts || cfg.reply_timeout.as_secs_f64() >= w {
+            return Err(RigError::LinkDown(format!(
+                "serial link: the watchdog ({} ms) must exceed two periods ({:.1} ms) and the reply timeout ({} ms)",
+                cfg.watchdog_ms,
+                2e3 * cfg.ts,
+                cfg.reply_timeout.as_millis()
             )));
         }
         let shared = Arc::new(Shared::default());
@@ -157,6 +170,7 @@ impl SerialRig {
             arm_seq: None,
             k: 0,
             stuck: [(i32::MIN, 0); 2],
+            timeouts_in_row: 0,
         };
         let t_end = Instant::now() + wait;
         let mut g = rig.shared.lock();
@@ -246,6 +260,7 @@ impl SerialRig {
                 self.epoch = g.epoch;
                 self.armed = false;
                 self.arm_seq = None;
+                self.stuck = [(i32::MIN, 0); 2];
                 g.pending = None;
             }
             let deadline = match g.pending {
@@ -265,10 +280,21 @@ impl SerialRig {
             if now >= deadline {
                 g.stats.timeouts += 1;
                 g.pending = None;
-                return Err(self.fault(format!(
+                self.timeouts_in_row += 1;
+                let mut what = format!(
                     "timeout: no sensor frame within {} ms of the PWM command",
                     self.cfg.reply_timeout.as_millis()
-                )));
+                );
+                if self.timeouts_in_row >= REHELLO_AFTER {
+                    // An MCU that reset behind a port that stayed open waits for a Hello.
+                    self.timeouts_in_row = 0;
+                    mark_down(
+                        &mut g,
+                        &format!("{what} ({REHELLO_AFTER} in a row): handshaking again"),
+                    );
+                    what.push_str("; handshaking again");
+                }
+                return Err(self.fault(what));
             }
             g = self
                 .shared
@@ -277,6 +303,7 @@ impl SerialRig {
                 .map(|(g, _)| g)
                 .unwrap_or_else(|p| p.into_inner().0);
         }
+        self.timeouts_in_row = 0;
         g.latest.ok_or_else(|| self.fault("no sensor frame".into()))
     }
 
@@ -311,7 +338,12 @@ impl SerialRig {
                 }
             }
         }
-        // A live sensor never repeats its raw value for long: its ADC noise moves the last bit.
+        // A live sensor never repeats its raw value for long while the rig flies: its ADC noise
+        // and the motion move the last bit. (Not checked disarmed: a quiet sensor at rest may
+        // repeat, and calibration must not fail on that.)
+        if !self.armed {
+            self.stuck = [(i32::MIN, 0); 2];
+        }
         for (i, (v, name)) in [
             (i32::from(s.gyro), "gyro"),
             (
@@ -323,7 +355,7 @@ impl SerialRig {
         .enumerate()
         {
             let (last, n) = &mut self.stuck[i];
-            if *last == v {
+            if self.armed && *last == v {
                 *n += 1;
                 if *n + 1 >= self.cfg.stuck_frames {
                     bad.push(format!(
@@ -585,6 +617,9 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
                     sh.changed.notify_all();
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+                    if sh.lock().port.is_none() {
+                        break; // the loop thread asked for a new handshake
+                    }
                     // Still there? A vanished device shows up as a failing read soon after.
                     if std::fs::metadata(path).is_err() {
                         mark_down(

@@ -327,6 +327,8 @@ struct Loop {
     /// Whether the rig was last told to arm (`Rig::arm`) rather than halt.
     rig_armed: bool,
     calibrating: Option<CalRun>,
+    /// The rig's last fault, for refusals while it is unhealthy.
+    rig_fault: String,
     settle_err: f64,
     samples_since_filter: u64,
     overruns: u64,
@@ -400,9 +402,10 @@ impl Loop {
                         self.safety
                     )))
                 } else if !self.healthy {
-                    Err(LoopError::Unavailable(
-                        "arm refused: the rig link is down".into(),
-                    ))
+                    Err(LoopError::Unavailable(format!(
+                        "arm refused: the rig link is down ({})",
+                        self.rig_fault
+                    )))
                 } else if !self.settled() {
                     Err(LoopError::Precondition(format!(
                         "arm refused: the estimator has not settled (mean |theta_hat - y_a| = {:.2} deg, limit 3 deg, after at least 1 s)",
@@ -547,9 +550,10 @@ impl Loop {
                         self.safety
                     )))
                 } else if !self.healthy {
-                    Err(LoopError::Unavailable(
-                        "motor test refused: the rig link is down".into(),
-                    ))
+                    Err(LoopError::Unavailable(format!(
+                        "motor test refused: the rig link is down ({})",
+                        self.rig_fault
+                    )))
                 } else {
                     let s = self.rig.safe_pwm();
                     self.pwm_target = [s; 2];
@@ -643,9 +647,10 @@ impl Loop {
                         self.rig.name()
                     )))
                 } else if !self.healthy {
-                    Err(LoopError::Unavailable(
-                        "calibration refused: the rig link is down".into(),
-                    ))
+                    Err(LoopError::Unavailable(format!(
+                        "calibration refused: the rig link is down ({})",
+                        self.rig_fault
+                    )))
                 } else {
                     Ok(())
                 };
@@ -971,6 +976,7 @@ impl Loop {
                 }
                 Err(e) => {
                     self.healthy = false;
+                    self.rig_fault = e.to_string();
                     self.fail_safe(e.to_string());
                     (f64::NAN, f64::NAN, f64::NAN)
                 }
@@ -1103,6 +1109,7 @@ pub fn spawn(
         healthy: true,
         rig_armed: false,
         calibrating: None,
+        rig_fault: String::new(),
         settle_err: 0.0,
         samples_since_filter: 0,
         overruns: 0,
