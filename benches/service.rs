@@ -73,7 +73,7 @@ async fn lateness(url: &str, secs: f64) -> Vec<f64> {
     v
 }
 
-async fn run(ts: f64) {
+async fn run(ts: f64) -> (String, String) {
     let (mut child, addr) = serve(ts);
     let url = format!("http://{addr}");
     let mut session = pb::session_client::SessionClient::connect(url.clone())
@@ -138,11 +138,12 @@ async fn run(ts: f64) {
     }
     let (s50, s99) = (pct(&mut rt_set, 0.5), pct(&mut rt_set, 0.99));
     let (e50, e99) = (pct(&mut rt_empty, 0.5), pct(&mut rt_empty, 0.99));
-    println!(
-        "| Ts = {} ms | unary RTT p50 / p99 | SetSetpoint {s50:.0} / {s99:.0} us | empty health Check {e50:.0} / {e99:.0} us | ratio p50 {:.2} |",
+    let rtt_row = format!(
+        "| {} ms | {s50:.0} / {s99:.0} us | {e50:.0} / {e99:.0} us | {:.2} |",
         ts * 1e3,
         s50 / e50
     );
+    println!("{rtt_row}");
     let mut idle = lateness(&url, 5.0).await;
     let n_idle = idle.len();
     let rss_idle = rss_kib(child.id());
@@ -183,8 +184,8 @@ async fn run(ts: f64) {
         got += n;
         drops += d;
     }
-    println!(
-        "| Ts = {} ms | loop lateness p50 / p99 / max | idle {:.0} / {:.0} / {:.0} us ({n_idle} samples) | 64 subscribers {:.0} / {:.0} / {:.0} us | fan-out {got} samples delivered, {drops} dropped | RSS idle {} KiB, with 64 subscribers {} KiB |",
+    let loop_row = format!(
+        "| {} ms | {:.0} / {:.0} / {:.0} us ({n_idle} samples) | {:.0} / {:.0} / {:.0} us | {got} delivered, {drops} dropped | {:.1} / {:.1} MiB |",
         ts * 1e3,
         pct(&mut idle, 0.5),
         pct(&mut idle, 0.99),
@@ -192,11 +193,13 @@ async fn run(ts: f64) {
         pct(&mut load, 0.5),
         pct(&mut load, 0.99),
         pct(&mut load, 1.0),
-        rss_idle,
-        rss_load,
+        rss_idle as f64 / 1024.0,
+        rss_load as f64 / 1024.0,
     );
+    println!("{loop_row}");
     let _ = child.kill();
     let _ = child.wait();
+    (rtt_row, loop_row)
 }
 
 fn main() {
@@ -207,7 +210,17 @@ fn main() {
         .build()
         .expect("runtime");
     rt.block_on(async {
-        run(0.0243).await;
-        run(0.001).await;
+        let a = run(0.0243).await;
+        let b = run(0.001).await;
+        // `scripts/bench` sets BENCH_MD: the two tables of BENCHMARKS.md's service section.
+        if let Ok(path) = std::env::var("BENCH_MD") {
+            let md = format!(
+                "Command: `cargo bench --bench service` (a `tworotor serve` process on 127.0.0.1, the bench as its client; 2,000 interleaved round trips; 5 s windows of loop samples; 64 subscribers at loop rate for 6 s).\n\n\
+                 | Ts | unary RTT p50 / p99: SetSetpoint | empty RPC (health Check) | ratio p50 |\n|---|---|---|---|\n{}\n{}\n\n\
+                 | Ts | loop lateness p50 / p99 / max, idle | with 64 subscribers at loop rate | fan-out | server RSS idle / 64 subscribers |\n|---|---|---|---|---|\n{}\n{}\n",
+                a.0, b.0, a.1, b.1
+            );
+            std::fs::write(&path, md).expect("write BENCH_MD");
+        }
     });
 }

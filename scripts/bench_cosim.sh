@@ -111,7 +111,7 @@ EOF
 
 # --- summary -------------------------------------------------------------------------------
 "$PY" - "$N" "$NATIVE_MED" "$PY_N" "$py_wall" "$py_loop" "$scaled" "${native[*]}" <<'EOF'
-import sys
+import os, sys
 n, nat, pn, pw, pl, scaled, runs = sys.argv[1:8]
 n, nat, pn, pw, pl = int(n), float(nat), int(pn), float(pw), float(pl)
 nat_us = nat / n * 1e6
@@ -123,4 +123,14 @@ print(f"fmpy master          : {pw:.3f} s for {pn} steps -> {pw_us:.2f} us/step 
       f"{pl_us:.2f} us/step in the loop{scaled}")
 print(f"ratio fmpy / native  : {pw_us / nat_us:.1f}x (whole process per step), "
       f"{pl_us / nat_us:.1f}x (fmpy loop only vs native whole process)")
+md = os.environ.get("BENCH_MD")
+if md:
+    with open(md, "w") as f:
+        f.write(f"Command: `bash scripts/bench_cosim.sh` (one hour of rig time: {n:,} steps of 24.3 ms, FMI 2 "
+                "controller and plant, paper-steps; both masters write the same CSV, checked to agree "
+                f"to 1e-9).\n\n| master | wall time | per step |\n|---|---|---|\n"
+                f"| `tworotor cosim` (native, median of whole-process runs [{runs}] s) | {nat:.3f} s | {nat_us:.2f} us |\n"
+                f"| fmpy (the same Gauss-Seidel loop in Python, FMU2Slave, {pn:,} steps{scaled}) | {pw:.3f} s (loop {pl:.3f} s) | "
+                f"{pw_us:.1f} us whole process, {pl_us:.1f} us in the loop |\n"
+                f"| ratio | | **{pw_us / nat_us:.1f}x** whole process; {pl_us / nat_us:.1f}x against fmpy's loop alone |\n")
 EOF

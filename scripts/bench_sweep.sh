@@ -70,6 +70,14 @@ def main():
     print(f"{'runner':<22} {'workers':>7} {'wall s':>8} {'points/s':>9} {'points/s excl. startup':>23}")
     for name, w, t, r, rw in rows:
         print(f"{name:<22} {w:>7} {t:>8.2f} {r:>9.1f} {rw:>23.1f}")
+    md = os.environ.get("BENCH_MD")
+    if md:
+        with open(md, "w") as f:
+            f.write(f"Command: `bash scripts/bench_sweep.sh` ({n} points (kp x a_c) of step:15, stop 10 s, "
+                    f"412 closed-loop steps each, the FMI 2 FMUs under fmpy; median of {runs} runs; "
+                    f"{os.cpu_count()} CPUs).\n\n| runner | workers | wall | points/s | points/s excl. startup |\n|---|---|---|---|---|\n")
+            for name, w, t, r, rw in rows:
+                f.write(f"| {name} | {w} | {t:.2f} s | {r:.1f} | {rw:.1f} |\n")
 
 
 if __name__ == "__main__":

@@ -383,6 +383,10 @@ fn sigterm_stops_gracefully_and_finishes_the_recording() {
     let (samples, complete) = tworotor::server::record::read(&recording_in(&dir)).expect("read");
     assert!(complete, "a graceful stop finishes the MCAP file");
     assert_no_gaps(&samples);
+    eprintln!(
+        "SIGTERM: graceful stop, recording complete with {} samples, no gaps",
+        samples.len()
+    );
     // The last recorded sample has the motors safe.
     let last = samples.last().expect("last");
     assert_eq!((last.u_r, last.u_l), (0.0, 0.0));
@@ -403,6 +407,10 @@ fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
     // 1.5 s at 5x: about 300 samples were produced; flushed at least every 200 ms, so at most
     // ~45 samples (plus start-up) can be missing.
     assert!(samples.len() > 150, "{} samples survived", samples.len());
+    eprintln!(
+        "server SIGKILL mid-recording: {} samples intact up to the last flush, no gaps",
+        samples.len()
+    );
     let csv = dir.join("out.csv");
     let out = Command::new(env!("CARGO_BIN_EXE_tworotor"))
         .args(["log", "export"])

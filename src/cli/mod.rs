@@ -760,7 +760,15 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
                 ));
             }
         };
-        let (cf, pf) = (Fmu::load(c)?, Fmu::load(p)?);
+        // Unpacking is most of the start-up: both FMUs at once.
+        let (cf, pf) = std::thread::scope(|s| {
+            let h = s.spawn(|| Fmu::load(c));
+            let pf = Fmu::load(p);
+            (h.join(), pf)
+        });
+        let cf =
+            cf.map_err(|_| FmiError::Other("loading the controller FMU panicked".into()))??;
+        let pf = pf?;
         let comps = vec![
             Instance::new(&cf, "controller")?,
             Instance::new(&pf, "plant")?,
