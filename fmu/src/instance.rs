@@ -4,7 +4,7 @@
 //! Architecture Invariant: a refused call (bad state, bad value, unknown reference) changes
 //! nothing in the instance and is logged with a message that names the problem.
 
-use crate::model::{Model, index_of_vr, start_values};
+use crate::model::{Model, start_values};
 use crate::vars::{Causality, Kind, LOG_CATEGORIES, Ty, Var, Variability};
 
 /// Where the instance is in the standard's state machine.
@@ -69,7 +69,38 @@ impl Snapshot {
         let body = b
             .strip_prefix(MAGIC.as_slice())
             .ok_or("serialized state does not start with this FMU's tag")?;
-        postcard::from_bytes(body).map_err(|e| format!("serialized state is corrupt: {e}"))
+        let mut s: Snapshot =
+            postcard::from_bytes(body).map_err(|e| format!("serialized state is corrupt: {e}"))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks a state from outside (deserialized): consistent with its model's variable table,
+    /// finite, and with a model `Model::build` would accept.
+    fn validate(&mut self) -> Result<(), Refused> {
+        let vars = self.kind.vars();
+        if self.vals.len() != vars.len() {
+            return Err(format!(
+                "serialized state refused: {} values for {} variables",
+                self.vals.len(),
+                vars.len()
+            ));
+        }
+        if let Some((v, x)) = vars.iter().zip(&self.vals).find(|(_, x)| !x.is_finite()) {
+            return Err(format!("serialized state refused: {} = {x}", v.name));
+        }
+        if !self.time.is_finite()
+            || !self.start.is_finite()
+            || self.stop.is_some_and(|s| !s.is_finite() || s < self.start)
+        {
+            return Err("serialized state refused: bad start, stop or current time".into());
+        }
+        match (&mut self.model, self.kind) {
+            (None, _) => Ok(()),
+            (Some(m @ Model::Controller(_)), Kind::Controller)
+            | (Some(m @ Model::Plant(_)), Kind::Plant) => m.validate_restored(),
+            _ => Err("serialized state refused: its model is of the other FMU".into()),
+        }
     }
 }
 
@@ -259,7 +290,10 @@ impl Instance {
 
     fn var(&self, vr: u32, ty: Ty) -> Result<(usize, &'static Var), Refused> {
         let vars = self.s.kind.vars();
-        let i = index_of_vr(vars, vr)
+        let i = self
+            .s
+            .kind
+            .index_of(vr)
             .ok_or_else(|| format!("unknown value reference {vr} for {}", self.s.kind.id()))?;
         let v = &vars[i];
         if v.ty != ty {
@@ -296,10 +330,16 @@ impl Instance {
     /// Writes values of type `ty`; all or nothing.
     pub fn set(&mut self, vrs: &[u32], ty: Ty, vals: &[f64]) -> Result<(), Refused> {
         let phase = self.s.phase;
-        // First check everything (nothing is written if one value is refused) ...
+        // First check everything (nothing is written if one value is refused), keeping the
+        // indices (on the stack for the usual few values) ...
         let mut tuned = false;
-        for (&vr, &x) in vrs.iter().zip(vals) {
-            let (_, v) = self.var(vr, ty)?;
+        let mut small = [0usize; 16];
+        let mut large = Vec::new();
+        if vrs.len() > small.len() {
+            large.reserve(vrs.len());
+        }
+        for (k, (&vr, &x)) in vrs.iter().zip(vals).enumerate() {
+            let (i, v) = self.var(vr, ty)?;
             let ok = match (v.causality, v.variability, phase) {
                 (
                     Causality::Input,
@@ -320,16 +360,24 @@ impl Instance {
                 ));
             }
             check_value(v, x)?;
+            if k < small.len() && vrs.len() <= small.len() {
+                small[k] = i;
+            } else {
+                large.push(i);
+            }
         }
+        let n = vrs.len().min(vals.len());
+        let idx: &[usize] = if vrs.len() <= small.len() {
+            &small[..n]
+        } else {
+            &large
+        };
         // ... then write: in place for inputs, through a checked copy when a tunable parameter
         // must be re-applied to the model.
-        let vars = self.s.kind.vars();
         if tuned {
             let mut next = self.s.vals.clone();
-            for (&vr, &x) in vrs.iter().zip(vals) {
-                if let Some(i) = index_of_vr(vars, vr) {
-                    next[i] = x;
-                }
+            for (&i, &x) in idx.iter().zip(vals) {
+                next[i] = x;
             }
             if let Some(m) = &mut self.s.model {
                 m.retune(&next)?;
@@ -337,10 +385,8 @@ impl Instance {
             }
             self.s.vals = next;
         } else {
-            for (&vr, &x) in vrs.iter().zip(vals) {
-                if let Some(i) = index_of_vr(vars, vr) {
-                    self.s.vals[i] = x;
-                }
+            for (&i, &x) in idx.iter().zip(vals) {
+                self.s.vals[i] = x;
             }
         }
         Ok(())
@@ -369,6 +415,13 @@ impl Instance {
         let Some(m) = &mut self.s.model else {
             return Err("no model: exit initialization mode first".into());
         };
+        let n = m.samples_in(h);
+        if n > Model::MAX_SAMPLES_PER_STEP {
+            return Err(format!(
+                "communicationStepSize = {h} covers {n:.3e} controller samples; at most {:.0e} per doStep",
+                Model::MAX_SAMPLES_PER_STEP
+            ));
+        }
         m.do_step(&mut self.s.vals, t, h);
         self.s.time = t + h;
         Ok(())

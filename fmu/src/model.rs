@@ -57,11 +57,6 @@ const P_OUT: [usize; 4] = [
     pos(crate::vars::PLANT, "y_g"),
 ];
 
-/// Index of a value reference in a table.
-pub fn index_of_vr(vars: &[Var], vr: u32) -> Option<usize> {
-    vars.iter().position(|v| v.vr == vr)
-}
-
 /// Start values of a table (NaN where there is none; outputs are computed).
 pub fn start_values(kind: Kind) -> Vec<f64> {
     kind.vars().iter().map(|v| v.start.unwrap_or(0.0)).collect()
@@ -208,6 +203,55 @@ impl Model {
                     readings,
                 }))
             }
+        }
+    }
+
+    /// Checks a model read from a serialized FMU state, which may come from anywhere: its
+    /// configuration must be one `build` accepts, and every number it steps from must be finite.
+    /// The plant's discretization is rebuilt from its parameters (never trusted from the bytes).
+    pub fn validate_restored(&mut self) -> Result<(), String> {
+        let bad = |what: &str| Err(format!("serialized state refused: {what}"));
+        match self {
+            Model::Controller(m) => {
+                let cfg = *m.law.config();
+                ControlLaw::new(cfg).map_err(|e| format!("serialized state refused: {e}"))?;
+                let e = m.law.filter().estimate();
+                if !m.t_start.is_finite()
+                    || m.out.iter().any(|v| !v.is_finite())
+                    || ![e.theta, e.rate, e.bias].iter().all(|v| v.is_finite())
+                {
+                    return bad("a non-finite controller state");
+                }
+            }
+            Model::Plant(m) => {
+                let mut p = Plant::new(m.rig, m.plant.ts())
+                    .map_err(|e| format!("serialized state refused: {e}"))?;
+                let (x, u) = (m.plant.raw_state(), m.plant.last_pwm());
+                if x.iter().chain(&u).any(|v| !v.is_finite()) {
+                    return bad("a non-finite plant state");
+                }
+                Sensors::new(*m.sensors.params(), 0)
+                    .map_err(|e| format!("serialized state refused: {e}"))?;
+                let r = &m.readings;
+                if ![r.y_a, r.y_g, r.theta_enc].iter().all(|v| v.is_finite()) {
+                    return bad("non-finite sensor readings");
+                }
+                p.set_raw_state(x, u);
+                m.plant = p;
+            }
+        }
+        Ok(())
+    }
+
+    /// Controller sample instants (plant sub-steps) one doStep may cover: a larger step is
+    /// refused, so that no host can make a single call run for minutes.
+    pub const MAX_SAMPLES_PER_STEP: f64 = 1e7;
+
+    /// The number of controller samples (plant sub-steps) a step of `h` covers.
+    pub fn samples_in(&self, h: f64) -> f64 {
+        match self {
+            Model::Controller(m) => h / m.law.config().ts,
+            Model::Plant(_) => h / PLANT_MAX_SUBSTEP,
         }
     }
 

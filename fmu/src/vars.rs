@@ -34,6 +34,19 @@ impl Kind {
         }
     }
 
+    /// The table index of a value reference, in constant time (the lookup is on every get and
+    /// set of every step).
+    pub fn index_of(self, vr: u32) -> Option<usize> {
+        let t = match self {
+            Kind::Controller => &CONTROLLER_BY_VR,
+            Kind::Plant => &PLANT_BY_VR,
+        };
+        match t.get(vr as usize) {
+            Some(&i) if i != NO_VAR => Some(usize::from(i)),
+            _ => None,
+        }
+    }
+
     fn description(self) -> &'static str {
         match self {
             Kind::Controller => {
@@ -156,6 +169,30 @@ use Variability::*;
 pub const VR_TIME: u32 = 0;
 
 /// TwoRotorController's variables.
+/// Value references are below this (checked when the tables are built, at compile time).
+const VR_SLOTS: usize = 256;
+const NO_VAR: u8 = u8::MAX;
+
+/// vr -> index in `vars`, built at compile time; fails the build on a duplicate or too large vr.
+const fn by_vr(vars: &[Var]) -> [u8; VR_SLOTS] {
+    let mut t = [NO_VAR; VR_SLOTS];
+    let mut i = 0;
+    while i < vars.len() {
+        let vr = vars[i].vr as usize;
+        assert!(
+            vr < VR_SLOTS && i < NO_VAR as usize,
+            "value reference out of table range"
+        );
+        assert!(t[vr] == NO_VAR, "duplicate value reference");
+        t[vr] = i as u8;
+        i += 1;
+    }
+    t
+}
+
+static CONTROLLER_BY_VR: [u8; VR_SLOTS] = by_vr(CONTROLLER);
+static PLANT_BY_VR: [u8; VR_SLOTS] = by_vr(PLANT);
+
 pub const CONTROLLER: &[Var] = &[
     v(
         0,

@@ -255,3 +255,56 @@ fn instances_are_independent_and_usable_from_other_threads() {
         fmi2FreeInstance(b as *mut c_void);
     }
 }
+
+#[test]
+fn a_serialized_state_with_a_bad_period_or_nan_is_refused_and_huge_steps_too() {
+    let c = instantiate(Kind::Controller);
+    // SAFETY: live instance, valid out-pointers and buffers of the stated sizes.
+    unsafe {
+        init(c);
+        assert_eq!(fmi2DoStep(c, 0.0, 0.0243, 1), OK);
+        let mut s: fmi2FMUstate = null_mut();
+        assert_eq!(fmi2GetFMUstate(c, &mut s), OK);
+        let mut size = 0usize;
+        assert_eq!(fmi2SerializedFMUstateSize(c, s, &mut size), OK);
+        let mut buf = vec![0 as fmi2Byte; size];
+        assert_eq!(fmi2SerializeFMUstate(c, s, buf.as_mut_ptr(), size), OK);
+        let bytes: Vec<u8> = buf.iter().map(|b| *b as u8).collect();
+        // postcard writes an f64 as its 8 little-endian bytes: find the period Ts = 0.0243.
+        let ts = 0.0243f64.to_le_bytes();
+        let at: Vec<usize> = (0..bytes.len() - 8)
+            .filter(|&i| bytes[i..i + 8] == ts)
+            .collect();
+        assert!(!at.is_empty(), "Ts is in the state");
+        for bad in [-0.0243f64, 0.0, f64::NAN, f64::INFINITY] {
+            let mut b = buf.clone();
+            for &i in &at {
+                for (k, x) in bad.to_le_bytes().iter().enumerate() {
+                    b[i + k] = *x as fmi2Byte;
+                }
+            }
+            let mut s2: fmi2FMUstate = null_mut();
+            assert_eq!(
+                fmi2DeSerializeFMUstate(c, b.as_ptr(), b.len(), &mut s2),
+                ERR,
+                "a state with Ts = {bad} must be refused (it would make doStep loop forever)"
+            );
+            assert!(s2.is_null());
+        }
+        // The intact bytes still restore.
+        let mut s3: fmi2FMUstate = null_mut();
+        assert_eq!(fmi2DeSerializeFMUstate(c, buf.as_ptr(), size, &mut s3), OK);
+        assert_eq!(fmi2FreeFMUstate(c, &mut s3), OK);
+        assert_eq!(fmi2FreeFMUstate(c, &mut s), OK);
+        // A step that covers more than 10^7 controller samples is refused, at once.
+        let t0 = std::time::Instant::now();
+        assert_eq!(fmi2DoStep(c, 0.0243, 1e9, 1), ERR);
+        assert!(t0.elapsed() < std::time::Duration::from_secs(1));
+        assert_eq!(
+            fmi2DoStep(c, 0.0243, 0.0243, 1),
+            OK,
+            "and the instance goes on"
+        );
+        fmi2FreeInstance(c);
+    }
+}
