@@ -404,7 +404,7 @@ const CSV_CHUNK_ROWS: usize = 2048;
 /// A CSV of the run: `time` and one column per output, numbers in shortest round-trip form.
 ///
 /// The stepping thread only copies each row's numbers into a chunk; a second thread formats the
-/// chunks (ryu) and writes them, so formatting overlaps the stepping. A write error stops the
+/// chunks (zmij: shortest round trip, like ryu but faster) and writes them, so formatting overlaps the stepping. A write error stops the
 /// writer and is returned by the next `row` or by `finish`; nothing is dropped silently.
 #[derive(Debug)]
 pub struct CsvOut {
@@ -444,7 +444,7 @@ impl CsvOut {
                     msg: e.to_string(),
                 };
                 let mut text: Vec<u8> = Vec::with_capacity(CSV_CHUNK_ROWS * width * 20);
-                let mut b = ryu::Buffer::new();
+                let mut b = zmij::Buffer::new();
                 for chunk in rx {
                     text.clear();
                     for row in chunk.chunks_exact(width) {
