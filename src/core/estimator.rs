@@ -26,7 +26,7 @@
 //! correction in the Kalman filter, which predicts the rate itself). Both are reported in
 //! [`Estimate::rejected`].
 
-use super::{ConfigError, check, non_negative, sample_period};
+use super::{ConfigError, check, sample_period};
 
 /// Which estimator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -151,22 +151,31 @@ impl FilterConfig {
     /// Checks the parameters this kind uses.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let p = &self.params;
-        let var = |name, v| check(name, v, |v| v > 0.0 && v <= 1e9, "must be in (0, 1e9]");
+        // Lower bounds keep the Kalman arithmetic away from subnormal numbers, which the fuzzer
+        // showed can make a gain infinite; no sensor has a variance below 1e-9 deg^2.
+        let var = |name, v| {
+            check(
+                name,
+                v,
+                |v| (1e-9..=1e9).contains(&v),
+                "must be in [1e-9, 1e9]",
+            )
+        };
         match self.kind {
             FilterKind::Cf => {
                 check(
                     "a_c",
                     p.a_c,
-                    |v| v > 0.0 && v <= 1e4,
-                    "must be in (0, 1e4] rad/s",
+                    |v| (1e-6..=1e4).contains(&v),
+                    "must be in [1e-6, 1e4] rad/s",
                 )?;
             }
             FilterKind::Kf => {
                 check(
                     "kf_q",
                     p.q,
-                    |v| v > 0.0 && v <= 1e12,
-                    "must be in (0, 1e12]",
+                    |v| (1e-9..=1e12).contains(&v),
+                    "must be in [1e-9, 1e12]",
                 )?;
                 var("r_a", p.r_a)?;
                 var("r_g", p.r_g)?;
@@ -186,7 +195,12 @@ impl FilterConfig {
                         "must be in [0, 1e6]",
                     )?;
                 }
-                non_negative("bias_p0", p.bias_p0)?;
+                check(
+                    "bias_p0",
+                    p.bias_p0,
+                    |v| (0.0..=1e9).contains(&v),
+                    "must be in [0, 1e9]",
+                )?;
             }
         }
         Ok(())
@@ -602,6 +616,33 @@ pub fn run_log(filter: &mut Filter, y_a: &[f64], y_g: &[f64]) -> Vec<Estimate> {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn subnormal_variances_are_refused_and_the_smallest_allowed_stay_finite() {
+        // The fuzzer found that a variance of 1e-310 made a Kalman gain infinite.
+        for kind in [FilterKind::Kf, FilterKind::Ikf, FilterKind::Bkf] {
+            let mut c = FilterConfig::default_for(kind);
+            c.params.r_a = 1e-310;
+            let e = c.validate().expect_err("subnormal r_a");
+            assert!(e.to_string().contains("r_a"), "{e}");
+            // At the bounds, over a rough run with large inputs, every estimate is finite.
+            let mut c = FilterConfig::default_for(kind);
+            c.params.r_a = 1e-9;
+            c.params.r_g = 1e-9;
+            c.params.q = 1e-9;
+            c.params.bias_p0 = 1e9;
+            let mut f = c.build(1e-4).expect("build at the bounds");
+            for k in 0..2000 {
+                let x = if k % 2 == 0 { 1e6 } else { -1e6 };
+                let e = f.update(x, -x);
+                assert!(
+                    e.theta.is_finite() && e.rate.is_finite() && e.bias.is_finite(),
+                    "{kind:?} step {k}: {e:?}"
+                );
+            }
+        }
+    }
+
     use super::*;
 
     fn build(kind: FilterKind) -> Filter {
