@@ -4,7 +4,7 @@
 #   C ABI for FMI 2 and FMI 3), then the FMUs packed by `cargo fmu` and tested from Python with
 #   fmpy, fmutool and pythonfmu, and the Python client (tworotor-client, against a real
 #   `tworotor serve`, and its Dask sweeps) in one virtual environment (.venv, made here if
-#   missing).
+#   missing), and a short libFuzzer run of every fuzz target when nightly is there.
 # Everything comes from crates.io and PyPI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,3 +32,9 @@ fi
 # Two suites with their own conftest modules: two pytest runs.
 .venv/bin/python -m pytest -q tests/fmu
 .venv/bin/python -m pytest -q clients/python/tests
+
+# Fuzzing: the bounded stable runs of every target are part of `cargo test` above
+# (tests/fuzz_smoke.rs, fmu/tests/fuzz_calls.rs, replaying fuzz/regressions/); with a nightly
+# toolchain, 5 s of libFuzzer per target too (cargo-fuzz from crates.io; skipped, with a message,
+# without nightly).
+bash scripts/fuzz.sh 5

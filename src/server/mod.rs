@@ -186,6 +186,8 @@ struct Inner {
     lease: Mutex<LeaseState>,
     opts: ServeOptions,
     shutdown: watch::Receiver<bool>,
+    /// One CRA design at a time (each can take a fifth of a second of CPU), off the async workers.
+    design: tokio::sync::Semaphore,
 }
 
 /// The service: one struct behind all six gRPC services.
@@ -830,8 +832,16 @@ impl pb::controller_server::Controller for Api {
             Some(t) => Mode::Tau(finite("tau", t)?),
             None => Mode::Ratios,
         };
-        let d = cra::design(&RigParams::default(), alpha1, mode)
-            .map_err(|e| ServerError::InvalidArgument(e.to_string()))?;
+        // The design samples a predicted step response: CPU work that must not hold up the
+        // async workers (an EmergencyStop must get through), and one at a time.
+        let _permit = self.inner.design.try_acquire().map_err(|_| {
+            ServerError::Unavailable("another gain design is running; try again".into())
+        })?;
+        let d =
+            tokio::task::spawn_blocking(move || cra::design(&RigParams::default(), alpha1, mode))
+                .await
+                .map_err(|_| ServerError::Unavailable("the gain design failed".into()))?
+                .map_err(|e| ServerError::InvalidArgument(e.to_string()))?;
         let a = &d.analysis;
         let structure = if r.structure == 0 {
             Structure::PiD
@@ -1279,6 +1289,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
             }),
             opts: opts.clone(),
             shutdown: stop_rx.clone(),
+            design: tokio::sync::Semaphore::new(1),
         }),
     };
     let listener = tokio::net::TcpListener::bind(opts.listen)
