@@ -38,6 +38,9 @@ echo "host: $(nproc) cores, $(uname -sr); tworotor $("$CLI" --version 2>/dev/nul
 # --- native --------------------------------------------------------------------------------
 native=()
 for i in $(seq 1 "$RUNS"); do
+    # A fresh file each run (outside the timing), as the fmpy run gets: truncating the last
+    # run's 15 MB costs the file system more than writing it.
+    rm -f "$WORK/native.csv"
     t0="$(now)"
     "$CLI" cosim --controller "$CTRL" --plant "$PLANT" --scenario paper-steps \
         --stop "$STOP" --out "$WORK/native.csv" --quiet

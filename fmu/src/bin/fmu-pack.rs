@@ -51,8 +51,14 @@ fn zip(path: &Path, files: &[(String, Vec<u8>)]) -> Result<(), String> {
     let opt = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated)
         .unix_permissions(0o644);
+    // The binary is stored, not deflated: unpacking it is then a copy, which is most of a
+    // master's start-up (the FMU grows from about 320 KB to 800 KB).
+    let stored = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Stored)
+        .unix_permissions(0o755);
     for (name, data) in files {
-        z.start_file(name.as_str(), opt).map_err(|e| err(&e))?;
+        let o = if name.starts_with("binaries/") { stored } else { opt };
+        z.start_file(name.as_str(), o).map_err(|e| err(&e))?;
         z.write_all(data).map_err(|e| err(&e))?;
     }
     z.finish().map_err(|e| err(&e))?;
