@@ -57,7 +57,11 @@ fn zip(path: &Path, files: &[(String, Vec<u8>)]) -> Result<(), String> {
         .compression_method(zip::CompressionMethod::Stored)
         .unix_permissions(0o755);
     for (name, data) in files {
-        let o = if name.starts_with("binaries/") { stored } else { opt };
+        let o = if name.starts_with("binaries/") {
+            stored
+        } else {
+            opt
+        };
         z.start_file(name.as_str(), o).map_err(|e| err(&e))?;
         z.write_all(data).map_err(|e| err(&e))?;
     }
