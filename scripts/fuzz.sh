@@ -51,6 +51,7 @@ if ! cargo +nightly fuzz build; then
 fi
 
 failed=()
+rows=()
 for t in "${targets[@]}"; do
   mkdir -p "fuzz/corpus/$t" "fuzz/regressions/$t" "fuzz/artifacts/$t"
   log=$(mktemp)
@@ -65,6 +66,9 @@ for t in "${targets[@]}"; do
   grep -E '^stat::(number_of_executed_units|average_exec_per_sec|peak_rss_mb)' "$log" |
     tr -s ' \n' ' '
   echo
+  stat() { grep -E "^stat::$1:" "$log" | awk '{print $2}' | tail -n 1; }
+  cov=$(grep -E '^#[0-9]+' "$log" | tail -n 1 | sed -n 's/.*cov: \([0-9]*\).*/\1/p')
+  rows+=("| \`$t\` | $secs s | $(stat number_of_executed_units) | $(stat average_exec_per_sec) | ${cov:-?} | $(stat peak_rss_mb) MB | $(find "fuzz/regressions/$t" -type f | wc -l) |")
   artifacts=$(find "fuzz/artifacts/$t" -type f -newer "$stamp")
   if [ "$rc" -ne 0 ] || [ -n "$artifacts" ]; then
     failed+=("$t")
@@ -90,6 +94,18 @@ for t in "${targets[@]}"; do
   rm -f "$log" "$stamp"
 done
 
+# scripts/bench/run sets FUZZ_MD: the table of BENCHMARKS.md's fuzzing section.
+if [ -n "${FUZZ_MD:-}" ]; then
+  {
+    echo "Command: \`scripts/fuzz.sh $secs\` (cargo-fuzz $(cargo +nightly fuzz --version 2>/dev/null | awk '{print $2}'), $(cargo +nightly --version | cut -d' ' -f1-2), AddressSanitizer; corpora kept in fuzz/corpus/). The test command runs the same targets for 5 s each, and their bounded stable runs in \`cargo test\`."
+    echo
+    echo "| target | time | executions | exec/s | coverage (edges) | peak RSS | regression inputs kept |"
+    echo "|---|---|---|---|---|---|---|"
+    printf '%s\n' "${rows[@]}"
+    echo
+    if [ ${#failed[@]} -gt 0 ]; then echo "Failed: ${failed[*]}."; else echo "No crash, hang or leak in this run."; fi
+  } > "$FUZZ_MD"
+fi
 if [ ${#failed[@]} -gt 0 ]; then
   echo "fuzz: FAILED: ${failed[*]}" >&2
   exit 1
