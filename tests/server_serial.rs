@@ -238,7 +238,10 @@ async fn serve_on_the_emulator_calibrate_fly_fault_reconnect() {
 
     // Healthy again after the bad frame (and the sequence gap it leaves); re-arming is
     // explicit and works.
-    wait_status(&srv, Duration::from_secs(3), "healthy again", |s| s.rig_healthy).await;
+    wait_status(&srv, Duration::from_secs(3), "healthy again", |s| {
+        s.rig_healthy
+    })
+    .await;
     arm(&srv, &lease).await;
     // Disconnect: the link goes down, arming answers UNAVAILABLE, and it comes back by itself.
     emu.inject("disconnect 1500");
