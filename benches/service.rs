@@ -139,7 +139,7 @@ async fn run(ts: f64) -> (String, String) {
     let (s50, s99) = (pct(&mut rt_set, 0.5), pct(&mut rt_set, 0.99));
     let (e50, e99) = (pct(&mut rt_empty, 0.5), pct(&mut rt_empty, 0.99));
     let rtt_row = format!(
-        "| {} ms | {s50:.0} / {s99:.0} us | {e50:.0} / {e99:.0} us | {:.2} |",
+        "| {:.1} ms | {s50:.0} / {s99:.0} us | {e50:.0} / {e99:.0} us | {:.2} |",
         ts * 1e3,
         s50 / e50
     );
@@ -185,7 +185,7 @@ async fn run(ts: f64) -> (String, String) {
         drops += d;
     }
     let loop_row = format!(
-        "| {} ms | {:.0} / {:.0} / {:.0} us ({n_idle} samples) | {:.0} / {:.0} / {:.0} us | {got} delivered, {drops} dropped | {:.1} / {:.1} MiB |",
+        "| {:.1} ms | {:.0} / {:.0} / {:.0} us ({n_idle} samples) | {:.0} / {:.0} / {:.0} us | {got} delivered, {drops} dropped | {:.1} / {:.1} MiB |",
         ts * 1e3,
         pct(&mut idle, 0.5),
         pct(&mut idle, 0.99),
