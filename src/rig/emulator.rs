@@ -408,9 +408,6 @@ impl Mcu {
                 }
             }
         }
-        if let Some(p) = &self.pty {
-            let _ = p;
-        }
         if std::fs::read_link(&self.cfg.link).is_ok() {
             let _ = std::fs::remove_file(&self.cfg.link);
         }

@@ -103,6 +103,12 @@ impl Shared {
     fn lock(&self) -> MutexGuard<'_, LinkState> {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
+
+    /// Marks the link down with its cause and wakes a `read` waiting on it.
+    fn down(&self, cause: &str) {
+        mark_down(&mut self.lock(), cause);
+        self.changed.notify_all();
+    }
 }
 
 /// The serial hardware rig.
@@ -493,8 +499,7 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
         let mut port = match open_port(path, baud) {
             Ok(p) => p,
             Err(e) => {
-                mark_down(&mut sh.lock(), &e);
-                sh.changed.notify_all();
+                sh.down(&e);
                 std::thread::sleep(RECONNECT_EVERY);
                 continue;
             }
@@ -502,10 +507,7 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
         let writer = match port.try_clone() {
             Ok(w) => w,
             Err(e) => {
-                mark_down(
-                    &mut sh.lock(),
-                    &format!("cannot clone the port handle: {e}"),
-                );
+                sh.down(&format!("cannot clone the port handle: {e}"));
                 std::thread::sleep(RECONNECT_EVERY);
                 continue;
             }
@@ -557,21 +559,16 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
         let firmware = match answer {
             Some(Ok((_, fw))) => fw,
             Some(Err(e)) => {
-                mark_down(&mut sh.lock(), &e);
-                sh.changed.notify_all();
+                sh.down(&e);
                 std::thread::sleep(RECONNECT_EVERY * 5);
                 continue;
             }
             None => {
-                mark_down(
-                    &mut sh.lock(),
-                    &format!(
-                        "no Hello from the MCU on {} within {} ms",
-                        path.display(),
-                        HELLO_TIMEOUT.as_millis()
-                    ),
-                );
-                sh.changed.notify_all();
+                sh.down(&format!(
+                    "no Hello from the MCU on {} within {} ms",
+                    path.display(),
+                    HELLO_TIMEOUT.as_millis()
+                ));
                 std::thread::sleep(RECONNECT_EVERY);
                 continue;
             }
@@ -602,8 +599,7 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
             match port.read(&mut buf) {
                 Ok(0) => {
                     // EOF on a tty: the other end hung up.
-                    mark_down(&mut sh.lock(), "disconnected (end of file)");
-                    sh.changed.notify_all();
+                    sh.down("disconnected (end of file)");
                     break;
                 }
                 Ok(n) => {
@@ -622,17 +618,12 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
                     }
                     // Still there? A vanished device shows up as a failing read soon after.
                     if std::fs::metadata(path).is_err() {
-                        mark_down(
-                            &mut sh.lock(),
-                            &format!("disconnected ({} is gone)", path.display()),
-                        );
-                        sh.changed.notify_all();
+                        sh.down(&format!("disconnected ({} is gone)", path.display()));
                         break;
                     }
                 }
                 Err(e) => {
-                    mark_down(&mut sh.lock(), &format!("disconnected ({e})"));
-                    sh.changed.notify_all();
+                    sh.down(&format!("disconnected ({e})"));
                     break;
                 }
             }
