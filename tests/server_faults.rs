@@ -6,6 +6,8 @@
 //! The controlling client is this test binary re-executed as a child process (`child_client`,
 //! ignored in normal runs), so that it can really be killed.
 
+mod server_common;
+
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -312,32 +314,12 @@ async fn emergency_stop_makes_motors_safe_within_one_period() {
 }
 
 fn serve_process(dir: &std::path::Path) -> (Child, String) {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
-        .args([
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--time-scale",
-            "5",
-            "--record",
-        ])
-        .arg(dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn serve");
-    let out = c.stdout.take().expect("stdout");
-    let mut lines = BufReader::new(out).lines();
-    let first = lines.next().expect("a line").expect("utf8");
-    let addr = first
-        .split("listening on ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .expect("address")
-        .to_string();
-    // Keep reading stdout in the background so the pipe never fills.
-    std::thread::spawn(move || for _ in lines {});
-    (c, addr)
+    server_common::serve_process(&[
+        std::ffi::OsStr::new("--time-scale"),
+        std::ffi::OsStr::new("5"),
+        std::ffi::OsStr::new("--record"),
+        dir.as_os_str(),
+    ])
 }
 
 fn recording_in(dir: &std::path::Path) -> std::path::PathBuf {

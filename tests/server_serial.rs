@@ -281,29 +281,12 @@ async fn killing_the_server_trips_the_emulator_watchdog() {
     let dir = TempDir::new("serial-kill");
     let (emu, link) = Emu::spawn(&dir.0, None);
     // The default link: 100 ms watchdog per PWM frame.
-    let mut server = Command::new(env!("CARGO_BIN_EXE_tworotor"))
-        .args([
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--lease-timeout-ms",
-            "1000",
-        ])
-        .arg("--rig")
-        .arg(format!("serial:{}", link.display()))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn serve");
-    let mut lines = BufReader::new(server.stdout.take().expect("stdout")).lines();
-    let first = lines.next().expect("a line").expect("utf8");
-    let addr = first
-        .split("listening on ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .expect("address")
-        .to_string();
-    std::thread::spawn(move || for _ in lines {});
+    let (mut server, addr) = serve_process(&[
+        "--lease-timeout-ms".to_string(),
+        "1000".into(),
+        "--rig".into(),
+        format!("serial:{}", link.display()),
+    ]);
     let ch = connect(&format!("http://{addr}")).await;
     let mut session = pb::session_client::SessionClient::new(ch.clone());
     let lease = session

@@ -383,3 +383,27 @@ pub async fn wait_sample(
     }
     panic!("no sample satisfied {what} within {max} samples");
 }
+
+/// Starts `tworotor serve --listen 127.0.0.1:0 ARGS...` as a process; returns it and the address
+/// it printed. Its stdout is drained in the background so the pipe never fills.
+pub fn serve_process<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (std::process::Child, String) {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args(["serve", "--listen", "127.0.0.1:0"])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn serve");
+    let mut lines = BufReader::new(c.stdout.take().expect("stdout")).lines();
+    let first = lines.next().expect("a line").expect("utf8");
+    let addr = first
+        .split("listening on ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .expect("address")
+        .to_string();
+    std::thread::spawn(move || for _ in lines {});
+    (c, addr)
+}
