@@ -329,6 +329,8 @@ struct Loop {
     calibrating: Option<CalRun>,
     /// The rig's last fault, for refusals while it is unhealthy.
     rig_fault: String,
+    /// The rig link's measurements as of this period.
+    link: Option<crate::rig::serial::LinkStats>,
     settle_err: f64,
     samples_since_filter: u64,
     overruns: u64,
@@ -815,7 +817,7 @@ impl Loop {
             s.pwm_cmd = self.pwm_cmd;
             s.pwm_target = self.pwm_target;
             s.realtime = self.realtime;
-            s.link = self.rig.link();
+            s.link.clone_from(&self.link);
         }
     }
 
@@ -1015,6 +1017,8 @@ impl Loop {
                 self.healthy = false;
                 self.fail_safe(e.to_string());
             }
+            // The link's measurements, read once per period (sample and status share them).
+            self.link = self.rig.link();
             let work = start.elapsed();
             let sample = Sample {
                 t: t_rig,
@@ -1036,7 +1040,7 @@ impl Loop {
                     .duration_since(std::time::UNIX_EPOCH)
                     .map_or(0, |d| d.as_nanos() as u64),
                 healthy: self.healthy,
-                link_rtt_us: self.rig.link().map_or(0.0, |l| l.rtt_last_us),
+                link_rtt_us: self.link.as_ref().map_or(0.0, |l| l.rtt_last_us),
             };
             if let Some(tr) = &self.thrust {
                 let _ = tr.out.send(ThrustPoint {
@@ -1110,6 +1114,7 @@ pub fn spawn(
         rig_armed: false,
         calibrating: None,
         rig_fault: String::new(),
+        link: None,
         settle_err: 0.0,
         samples_since_filter: 0,
         overruns: 0,
