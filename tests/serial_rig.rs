@@ -235,13 +235,16 @@ fn each_injected_fault_is_reported_and_the_motors_go_safe() {
 fn emulator_watchdog_cuts_the_motors_when_the_host_goes_silent() {
     let _g = one_at_a_time();
     let (emu, mut rig) = armed_rig("watchdog");
-    // The host stops sending without a word (as a killed process would).
+    // One last PWM frame, timed here (armed_rig's loop may have slept longer than its 5 ms on
+    // a loaded machine); then the host stops sending without a word, as a killed process would.
+    rig.read().expect("read");
+    rig.command(30.0, 30.0).expect("command");
     let t0 = emu.elapsed();
     let trip = emu
         .wait_event("watchdog: motors safe", Duration::from_secs(2))
         .expect("watchdog event");
     let dt = trip.saturating_sub(t0);
-    // The watchdog runs from the last PWM frame, which went out up to 5 ms before t0.
+    // The watchdog runs from the last PWM frame, which went out just before t0.
     let w = Duration::from_millis(u64::from(WATCHDOG_MS));
     assert!(
         dt <= w + Duration::from_millis(100),
