@@ -7,11 +7,11 @@
 _need_apt_install() {
   if [ -z "${_NEED_APT_UPDATED:-}" ]; then
     echo "need: apt-get update" >&2
-    DEBIAN_FRONTEND=noninteractive apt-get update -qq >&2
+    DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=900 update -qq >&2
     export _NEED_APT_UPDATED=1
   fi
   echo "need: apt-get install $*" >&2
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$@" >&2
+  DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=900 install -y -qq --no-install-recommends "$@" >&2
 }
 
 need_apt() {
