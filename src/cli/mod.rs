@@ -413,7 +413,8 @@ fn print_json(v: &serde_json::Value) {
     say!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
 }
 
-fn design_json(d: &cra::Analysis) -> serde_json::Value {
+/// The `design --json` object of an analysis (also the Python module's `design`/`analyze` dicts).
+pub fn design_json(d: &cra::Analysis) -> serde_json::Value {
     json!({
         "b2": d.gains.kd, "b1": d.gains.kp, "b0": d.gains.ki,
         "tau": d.tau, "alphas": d.alphas, "poles": d.poles, "stable": d.stable,

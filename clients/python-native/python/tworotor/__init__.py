@@ -1,0 +1,158 @@
+"""tworotor: the project's Rust core and native FMI master, natively from Python.
+
+The names follow the ``tworotor`` command line: ``estimate`` (``tworotor estimate``),
+``design``/``analyze`` (``tworotor design [--analyze]``), ``simulate`` (``tworotor simulate``),
+``cosim`` (``tworotor cosim``). Every function runs the same Rust code as the CLI, with the GIL
+released; a value the core refuses is a ``ValueError`` whose message names the parameter and
+its limit (the CLI's message), an FMU that cannot be loaded or stepped is ``FmiError``.
+"""
+
+from __future__ import annotations
+
+import atexit
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from . import _native
+from ._native import FmiError, TS_PAPER
+
+__all__ = ["estimate", "design", "analyze", "simulate", "cosim", "variables", "FmiError", "TS_PAPER"]
+
+#: The run columns of ``simulate`` (the CLI's ``--out`` CSV).
+RUN_COLUMNS = ("t", "theta_ref", "theta", "theta_hat", "y_a", "y_g", "u", "u_R", "u_L")
+
+atexit.register(_native.clear_cache)
+
+
+def _samples(name: str, x: Any) -> np.ndarray:
+    """``x`` as a 1-D float64 array: the caller's own memory when it already is one."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 1:
+        raise ValueError(f"{name}: expected a 1-D array of samples, got shape {a.shape}")
+    return a
+
+
+def estimate(y_a, y_g, filter: str = "cf", ts: float = TS_PAPER, **params: float) -> np.ndarray:
+    """theta_hat (deg) of an estimator over accelerometer angles ``y_a`` (deg) and gyro rates
+    ``y_g`` (deg/s) sampled every ``ts`` s, started from the first sample (as ``tworotor
+    estimate``).
+
+    ``filter``: ``cf`` (complementary), ``kf`` (Kalman), ``ikf`` (indirect Kalman), ``bkf``
+    (bias Kalman). ``params``: ``a_c`` (rad/s), ``q`` ((deg/s^2)^2 s), ``r_a`` (deg^2), ``r_g``
+    ((deg/s)^2), ``q_bias`` ((deg/s)^2/s); unset ones take the CLI's defaults. Inputs may be
+    any float array-like; float64 arrays (strided or not) are read in place.
+    """
+    return _native.estimate(_samples("y_a", y_a), _samples("y_g", y_g), filter, ts, **params)
+
+
+def design(alpha1: float = 2.6, tau: float | None = None) -> dict:
+    """CRA gains for ``alpha1`` (eq. 17's ratios; with ``tau``, tau, alpha_1 and alpha_2
+    imposed), with their analysis: the dict of ``tworotor design --json``."""
+    return _native.design(alpha1, tau)
+
+
+def analyze(b2: float, b1: float, b0: float) -> dict:
+    """The closed loop of gains b2, b1, b0 (kd, kp, ki): the dict of ``tworotor design
+    --analyze b2,b1,b0 --json``."""
+    return _native.analyze(b2, b1, b0)
+
+
+def simulate(scenario: str = "step:15", **settings: Any):
+    """The closed loop of ``tworotor simulate`` as a pandas DataFrame with the CLI's run columns
+    (``t, theta_ref, theta, theta_hat, y_a, y_g, u, u_R, u_L``); ``df.attrs`` holds the CLI's
+    ``--json`` summary (``steps``, ``estimation``, ``max_abs_u``, ``n``, ``ts``).
+
+    ``settings`` are the CLI's options in Python spelling: ``filter``, ``a_c``, ``q``, ``r_a``,
+    ``r_g``, ``q_bias``, ``gains`` ("b2,b1,b0" or three numbers), ``structure`` (``pi-d`` or
+    ``i-pd``), ``nonlinear``, ``gyro_bias``, ``gyro_bias_rw``, ``lever_arm``, ``noise`` (the
+    CLI's ``--no-noise`` is ``noise=False``), ``ts``, ``duration``, ``seed``.
+    """
+    import pandas as pd
+
+    cols, summary = _native.simulate(scenario, **settings)
+    df = pd.DataFrame({k: cols[k] for k in RUN_COLUMNS}, copy=False)
+    df.attrs.update(summary)
+    return df
+
+
+def _reference(scenario: Any):
+    """A scenario name, or a table with column ``t`` (DataFrame, mapping of columns, or the
+    path of a CSV) as (input names, rows)."""
+    if isinstance(scenario, str) and (scenario == "paper-steps" or scenario.startswith("step:")):
+        return scenario
+    import pandas as pd
+
+    if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__"):
+        table = pd.read_csv(scenario)
+    else:
+        table = pd.DataFrame(scenario)
+    if len(table.columns) < 2 or table.columns[0] != "t":
+        raise ValueError(
+            f"scenario table: header must be t,<input>,...; got {','.join(map(str, table.columns))}"
+        )
+    rows = table.to_numpy(dtype=np.float64)
+    return ([str(c) for c in table.columns[1:]], rows.tolist())
+
+
+def _text(v: Any) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    return str(v)
+
+
+def cosim(
+    controller=None,
+    plant=None,
+    *,
+    ssp=None,
+    scenario: Any = "paper-steps",
+    stop: float,
+    step: float = TS_PAPER,
+    connect: Sequence[str] | Mapping[str, str] = (),
+    set: Mapping[str, Any] | None = None,
+    frame: bool = True,
+):
+    """A co-simulation by the native master, as ``tworotor cosim``: ``controller=``/``plant=``
+    FMUs (instances ``controller`` and ``plant``, outputs connected to the inputs of the same
+    name unless ``connect`` is given), or ``ssp=`` a system. ``scenario``: ``step:X``,
+    ``paper-steps``, or a table with column ``t`` (DataFrame, dict of columns, CSV path).
+    ``connect``: ``"from=to"`` strings or a mapping; ``set``: ``{"plant.noise": True, ...}``.
+
+    Returns a DataFrame with ``time`` and ``<instance>.<variable>`` for every output, one row at
+    t = 0 and one after each communication point (``frame=False``: the column names and the 2-D
+    array). Loaded FMUs are cached per process (keyed by path, time and size).
+    """
+    if isinstance(connect, Mapping):
+        pairs = [(str(f), str(t)) for f, t in connect.items()]
+    else:
+        pairs = []
+        for c in connect:
+            f, sep, t = str(c).partition("=")
+            if not sep:
+                raise ValueError(f"connect {c!r}: expected FROM=TO")
+            pairs.append((f.strip(), t.strip()))
+    sets = [(str(k), _text(v)) for k, v in (set or {}).items()]
+    names, data = _native.cosim(
+        None if controller is None else str(controller),
+        None if plant is None else str(plant),
+        ssp=None if ssp is None else str(ssp),
+        scenario=_reference(scenario),
+        stop=stop,
+        step=step,
+        connect=pairs,
+        set=sets,
+    )
+    if not frame:
+        return names, data
+    import pandas as pd
+
+    return pd.DataFrame(data, columns=names, copy=False)
+
+
+def variables(path) -> list[dict]:
+    """The variables of an FMU: dicts of name, type, causality, variability, start."""
+    keys = ("name", "type", "causality", "variability", "start")
+    return [dict(zip(keys, v)) for v in _native.variables(str(path))]

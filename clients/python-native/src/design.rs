@@ -1,0 +1,36 @@
+//! `design` and `analyze`: CRA gains and the analysis of a gain set, as the dicts of
+//! `tworotor design --json`.
+
+use crate::convert::{config_err, json_to_py};
+use pyo3::prelude::*;
+use tworotor::core::controller::Gains;
+use tworotor::core::cra::{self, Mode};
+use tworotor::core::plant::RigParams;
+
+/// The CRA design for `alpha1` (eq. 17's ratios, or `tau` imposed with alpha_1 and alpha_2).
+#[pyfunction]
+#[pyo3(signature = (alpha1 = 2.6, tau = None))]
+pub fn design(py: Python<'_>, alpha1: f64, tau: Option<f64>) -> PyResult<Bound<'_, PyAny>> {
+    let mode = tau.map_or(Mode::Ratios, Mode::Tau);
+    let d = py
+        .detach(|| cra::design(&RigParams::default(), alpha1, mode))
+        .map_err(config_err)?;
+    let mut v = tworotor::cli::design_json(&d.analysis);
+    if let Some(o) = v.as_object_mut() {
+        o.insert("alpha1".into(), d.alpha1.into());
+        o.insert(
+            "mode".into(),
+            serde_json::to_value(d.mode).unwrap_or_default(),
+        );
+        o.insert("targets".into(), d.targets.clone().into());
+    }
+    json_to_py(py, &v)
+}
+
+/// The closed loop of the gains b2, b1, b0 (kd, kp, ki).
+#[pyfunction]
+pub fn analyze(py: Python<'_>, b2: f64, b1: f64, b0: f64) -> PyResult<Bound<'_, PyAny>> {
+    let g = Gains::from_b(b2, b1, b0).map_err(config_err)?;
+    let a = py.detach(|| cra::analyze(&RigParams::default(), &g));
+    json_to_py(py, &tworotor::cli::design_json(&a))
+}
