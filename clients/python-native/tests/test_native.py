@@ -1,0 +1,283 @@
+"""Tests of the `tworotor` extension module: the estimators, designs, simulations and
+co-simulations it returns against the `tworotor` CLI's files and against formulas written
+here, its errors, and that the GIL is released while the core runs.
+
+Needs the module installed (pip install ./clients/python-native), the release binary
+(target/release/tworotor or TWOROTOR_BIN) and the FMUs of `cargo fmu` (target/fmu); the test
+command builds all three before it runs these, so nothing here is skipped there.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import tworotor
+
+REPO = Path(__file__).resolve().parents[3]
+BIN = Path(os.environ.get("TWOROTOR_BIN", REPO / "target" / "release" / "tworotor"))
+FMU = Path(os.environ.get("TWOROTOR_FMU_ROOT", REPO / "target" / "fmu"))
+CONTROLLER = FMU / "fmi2" / "TwoRotorController.fmu"
+PLANT = FMU / "fmi2" / "TwoRotorPlant.fmu"
+SSP = FMU / "TwoRotorLoop.ssp"
+
+
+def cli(*args: str) -> str:
+    return subprocess.run([str(BIN), *map(str, args)], check=True, capture_output=True,
+                          text=True).stdout
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory):
+    """A hand-shake log written by the CLI, read back with pandas."""
+    p = tmp_path_factory.mktemp("log") / "hs.csv"
+    cli("dataset", "--scenario", "handshake", "--seed", "3", "--duration", "20",
+        "--gyro-bias", "1.6", "--out", p)
+    return p, pd.read_csv(p)
+
+
+# ------------------------------------------------------------------------------------------
+# estimate
+
+
+@pytest.mark.parametrize("filt,opts", [
+    ("cf", {"a_c": 4.0}), ("kf", {"q": 2e4, "r_a": 0.5}), ("ikf", {}), ("bkf", {"q_bias": 0.02}),
+])
+def test_estimate_equals_the_cli_for_every_filter(log, tmp_path, filt, opts):
+    path, df = log
+    out = tmp_path / "est.csv"
+    flags = [f"--{k.replace('_', '-')}={v}" for k, v in opts.items()]
+    cli("estimate", "--input", path, "--filter", filt, "--ts", "0.0243", "--output", out, *flags)
+    ref = pd.read_csv(out)["theta_hat"].to_numpy()
+    got = tworotor.estimate(df["y_a"], df["y_g"], filt, 0.0243, **opts)
+    assert isinstance(got, np.ndarray) and got.dtype == np.float64 and got.shape == ref.shape
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+
+
+def test_complementary_filter_against_its_formula():
+    rng = np.random.default_rng(5)
+    n, ts, a_c = 2000, 0.0243, 5.3
+    y_a, y_g = rng.normal(0, 3, n), rng.normal(0, 10, n)
+    phi = math.exp(-a_c * ts)
+    th, want = y_a[0], np.empty(n)
+    for k in range(n):  # theta_k = phi (theta_{k-1} + Ts y_g) + (1 - phi) y_a, from theta = y_a[0]
+        th = phi * (th + ts * y_g[k]) + (1 - phi) * y_a[k]
+        want[k] = th
+    np.testing.assert_allclose(tworotor.estimate(y_a, y_g, a_c=a_c), want, rtol=0, atol=1e-9)
+
+
+def test_estimate_takes_any_float_array_like():
+    rng = np.random.default_rng(1)
+    y = rng.normal(0, 5, (400, 2))
+    ref = tworotor.estimate(np.ascontiguousarray(y[:, 0]), np.ascontiguousarray(y[:, 1]))
+    # Strided float64 views (read in place), lists, float32 and int arrays.
+    np.testing.assert_array_equal(tworotor.estimate(y[:, 0], y[:, 1]), ref)
+    np.testing.assert_array_equal(tworotor.estimate(list(y[:, 0]), list(y[:, 1])), ref)
+    f32 = tworotor.estimate(y[:, 0].astype(np.float32), y[:, 1].astype(np.float32))
+    np.testing.assert_allclose(f32, ref, atol=1e-4)
+    ints = tworotor.estimate(np.arange(10), np.zeros(10, dtype=np.int64))
+    assert ints[0] == 0.0 and 0 < ints[-1] < 9
+    assert tworotor.estimate([], []).shape == (0,)
+
+
+def test_non_finite_samples_are_held_not_propagated():
+    y_a = np.array([0.0, 1.0, np.nan, 1.0, np.inf, 1.0])
+    out = tworotor.estimate(y_a, np.zeros(6), "kf")
+    assert np.all(np.isfinite(out))
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"a_c": -1.0}, r"a_c = -1 is out of range: must be in \[1e-6, 1e4\] rad/s"),
+    ({"a_c": float("nan")}, "a_c must be a finite number"),
+    ({"filter": "ekf"}, "ekf"),
+    ({"ts": 0.0}, "Ts"),
+    ({"filter": "kf", "q": -5.0}, "q = -5 is out of range"),
+])
+def test_estimate_errors_name_the_parameter_and_limit(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        tworotor.estimate(np.zeros(5), np.zeros(5), **kwargs)
+
+
+def test_estimate_shape_and_name_errors():
+    with pytest.raises(ValueError, match="y_a has 5 samples and y_g has 4"):
+        tworotor.estimate(np.zeros(5), np.zeros(4))
+    with pytest.raises(ValueError, match="1-D"):
+        tworotor.estimate(np.zeros((2, 2)), np.zeros((2, 2)))
+    with pytest.raises(TypeError, match="no_such"):
+        tworotor.estimate(np.zeros(5), np.zeros(5), no_such=1.0)
+    with pytest.raises(ValueError):
+        tworotor.estimate(["a"], [1.0])
+
+
+def test_gil_is_released_while_the_core_runs():
+    """A Python thread counts while the main thread estimates 4e6 samples: with the GIL held
+    for the whole call it could not run at all during it."""
+    y = np.zeros(4_000_000)
+    count, stop = [0], threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            count[0] += 1
+
+    t = threading.Thread(target=spin)
+    t.start()
+    try:
+        time.sleep(0.05)
+        c0 = count[0]
+        t0 = time.perf_counter()
+        tworotor.estimate(y, y, "kf")
+        dt = time.perf_counter() - t0
+        c1 = count[0]
+    finally:
+        stop.set()
+        t.join()
+    # Python's switch interval is 5 ms: a call that held the GIL would allow at most a couple
+    # of increments; released, the counter runs at full speed beside it.
+    assert dt > 0.02, dt
+    assert c1 - c0 > 10_000, (c1 - c0, dt)
+
+
+# ------------------------------------------------------------------------------------------
+# design and analyze
+
+
+def test_design_equals_the_cli_and_meets_its_ratios():
+    d = tworotor.design(alpha1=2.6)
+    assert d == json.loads(cli("design", "--alpha1", "2.6", "--json"))
+    # Independently: the characteristic ratios of the closed-loop polynomial
+    # a_i^2 / (a_{i-1} a_{i+1}) are eq. (17)'s targets, and tau = a_1 / a_0.
+    a = d["poly"]
+    alphas = [a[i] ** 2 / (a[i - 1] * a[i + 1]) for i in (1, 2, 3)]
+    np.testing.assert_allclose(alphas, [2.6, 0.8536 * 2.6, 2.6], rtol=1e-3)
+    assert abs(d["tau"] - a[1] / a[0]) < 1e-12
+    t = tworotor.design(2.6, tau=1.2)
+    assert abs(t["tau"] - 1.2) < 1e-9 and t["mode"] == {"tau": 1.2}
+
+
+def test_analyze_poles_are_the_roots_of_the_polynomial():
+    a = tworotor.analyze(0.86, 0.38, 0.3)
+    assert a == json.loads(cli("design", "--analyze", "0.86,0.38,0.3", "--json"))
+    roots = np.roots(a["poly"][::-1])
+    got = [complex(re, im) for re, im in a["poles"]]
+    np.testing.assert_allclose(sorted(roots, key=lambda z: (z.real, z.imag)),
+                               sorted(got, key=lambda z: (z.real, z.imag)), atol=1e-9)
+    # The slow pair of the paper's hardware gains (ARCHITECTURE.md).
+    assert any(abs(p - complex(-0.215, 0.560)) < 2e-3 for p in got)
+    assert a["stable"] is True
+
+
+def test_design_errors():
+    with pytest.raises(ValueError, match="alpha"):
+        tworotor.design(alpha1=-1.0)
+    with pytest.raises(ValueError, match="ki must be a finite number"):
+        tworotor.analyze(0.86, 0.38, float("nan"))
+
+
+# ------------------------------------------------------------------------------------------
+# simulate
+
+
+@pytest.mark.parametrize("flags,kw", [
+    (["--scenario", "step:15", "--no-noise"], {"scenario": "step:15", "noise": False}),
+    (["--scenario", "paper-steps", "--filter", "bkf", "--gyro-bias", "1.5", "--structure", "i-pd",
+      "--gains", "0.9,0.4,0.25", "--nonlinear", "--seed", "4", "--duration", "25"],
+     {"scenario": "paper-steps", "filter": "bkf", "gyro_bias": 1.5, "structure": "i-pd",
+      "gains": (0.9, 0.4, 0.25), "nonlinear": True, "seed": 4, "duration": 25.0}),
+])
+def test_simulate_equals_the_cli_run(tmp_path, flags, kw):
+    out = tmp_path / "run.csv"
+    summary = json.loads(cli("simulate", *flags, "--out", out, "--json"))
+    ref = pd.read_csv(out)
+    df = tworotor.simulate(**kw)
+    assert list(df.columns) == list(ref.columns) == list(tworotor.RUN_COLUMNS)
+    assert len(df) == len(ref) > 400
+    np.testing.assert_allclose(df.to_numpy(), ref.to_numpy(), rtol=0, atol=1e-9)
+    assert df.attrs["steps"] == summary["steps"]
+    assert df.attrs["estimation"]["P"] == pytest.approx(summary["estimation"]["P"], rel=1e-12)
+
+
+@pytest.mark.parametrize("kwargs,err,match", [
+    ({"scenario": "ramp:3"}, ValueError, "unknown scenario 'ramp:3'"),
+    ({"ts": 5.0}, ValueError, "Ts"),
+    ({"gains": (1.0, 2.0)}, ValueError, "three numbers"),
+    ({"gains": "1,x,2"}, ValueError, "'x' is not a number"),
+    ({"structure": "p-id"}, ValueError, "unknown structure 'p-id'"),
+    ({"a_c": 0.0}, ValueError, "a_c = 0 is out of range"),
+    ({"seed": -1}, OverflowError, None),
+    ({"bogus": 1}, TypeError, "bogus"),
+])
+def test_simulate_errors(kwargs, err, match):
+    with pytest.raises(err, match=match):
+        tworotor.simulate(**kwargs)
+
+
+# ------------------------------------------------------------------------------------------
+# cosim
+
+
+def test_cosim_equals_tworotor_cosim(tmp_path):
+    out = tmp_path / "run.csv"
+    cli("cosim", "--controller", CONTROLLER, "--plant", PLANT, "--scenario", "step:15",
+        "--stop", "5", "--set", "plant.viscous=0.3", "--set", "controller.filter=1",
+        "--out", out, "--quiet")
+    ref = pd.read_csv(out)
+    df = tworotor.cosim(CONTROLLER, PLANT, scenario="step:15", stop=5.0,
+                        set={"plant.viscous": 0.3, "controller.filter": 1})
+    assert list(df.columns) == list(ref.columns)
+    assert len(df) == len(ref) == round(5 / 0.0243) + 1
+    np.testing.assert_allclose(df.to_numpy(), ref.to_numpy(), rtol=0, atol=1e-9)
+    assert df["plant.theta"].iloc[-1] > 10.0  # it followed the step
+
+
+def test_cosim_ssp_and_table_scenario(tmp_path):
+    out = tmp_path / "ssp.csv"
+    cli("cosim", SSP, "--scenario", "paper-steps", "--stop", "12", "--out", out, "--quiet")
+    ref = pd.read_csv(out)
+    df = tworotor.cosim(ssp=SSP, scenario="paper-steps", stop=12.0)
+    np.testing.assert_allclose(df.to_numpy(), ref.to_numpy(), rtol=0, atol=1e-9)
+    # A table holding theta_ref at -15 from t = 10 s is paper-steps' first 20 s.
+    table = {"t": [0.0, 10.0], "theta_ref": [0.0, -15.0]}
+    tab = tworotor.cosim(CONTROLLER, PLANT, scenario=table, stop=12.0)
+    np.testing.assert_allclose(tab.to_numpy(), ref.to_numpy(), rtol=0, atol=1e-9)
+    csv = tmp_path / "ref.csv"
+    pd.DataFrame(table).to_csv(csv, index=False)
+    names, arr = tworotor.cosim(CONTROLLER, PLANT, scenario=csv, stop=12.0, frame=False)
+    assert names == list(ref.columns) and np.array_equal(arr, tab.to_numpy())
+
+
+def test_cosim_errors_name_the_problem(tmp_path):
+    with pytest.raises(tworotor.FmiError, match="nope.fmu"):
+        tworotor.cosim(tmp_path / "nope.fmu", PLANT, stop=1.0)
+    with pytest.raises(tworotor.FmiError, match="no_such"):
+        tworotor.cosim(CONTROLLER, PLANT, stop=1.0, set={"plant.no_such": 1.0})
+    # The FMU refuses the value (its log names it); the call that failed is named here.
+    with pytest.raises(tworotor.FmiError, match="fmi2SetReal of instance 'controller'"):
+        tworotor.cosim(CONTROLLER, PLANT, stop=1.0, set={"controller.kp": float("nan")})
+    with pytest.raises(tworotor.FmiError, match="give ssp="):
+        tworotor.cosim(CONTROLLER, stop=1.0)
+    with pytest.raises(ValueError, match="positive"):
+        tworotor.cosim(CONTROLLER, PLANT, stop=-1.0)
+    with pytest.raises(ValueError, match="expected FROM=TO"):
+        tworotor.cosim(CONTROLLER, PLANT, stop=1.0, connect=["plant.y_a"])
+    bad = tmp_path / "bad.fmu"
+    bad.write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(tworotor.FmiError, match="bad.fmu"):
+        tworotor.cosim(bad, PLANT, stop=1.0)
+    # Still usable after every failure.
+    assert len(tworotor.cosim(CONTROLLER, PLANT, scenario="step:5", stop=0.5)) == 22
+
+
+def test_variables_lists_the_fmu_table():
+    v = {x["name"]: x for x in tworotor.variables(CONTROLLER)}
+    assert v["kp"]["causality"] == "parameter" and v["kp"]["type"] == "Real"
+    assert v["filter"]["type"] == "Integer" and v["theta_ref"]["causality"] == "input"
+    assert float(v["Ts"]["start"]) == 0.0243
