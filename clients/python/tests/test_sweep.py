@@ -1,9 +1,11 @@
-"""Tests of tworotor_client.sweep: Dask sweeps against in-process runs, cross-checks against the
-Rust core (`tworotor simulate`) and the native co-simulation master (`tworotor cosim`), and the
-CLI path.
+"""Tests of tworotor_client.sweep: Dask sweeps (batched tasks, on a LocalCluster and on a real
+`dask scheduler` with `dask worker` processes) against in-process runs, the native engine
+against the fmpy engine, a killed sweep resumed, cross-checks against the Rust core (`tworotor
+simulate`) and the native co-simulation master (`tworotor cosim`), and the CLI path.
 
-Needs the FMI 2.0 FMUs (target/fmu/fmi2, or TWOROTOR_FMU_DIR) and, for the cross-checks, the
-release binary (target/release/tworotor, or TWOROTOR_BIN); whatever is missing is skipped.
+Needs the FMI 2.0 FMUs (target/fmu/fmi2, or TWOROTOR_FMU_DIR), the tworotor module
+(clients/python-native) and, for the cross-checks, the release binary (target/release/tworotor,
+or TWOROTOR_BIN); the test command builds all of them first.
 """
 
 from __future__ import annotations
@@ -12,8 +14,10 @@ import argparse
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -45,15 +49,41 @@ GRID = {
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    """An 'existing' Dask cluster of 2 worker processes, reached through its address."""
-    from dask.distributed import LocalCluster
-
-    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+def cluster(tmp_path_factory):
+    """A real cluster on loopback: a `dask scheduler` process and two `dask worker` processes
+    (one single-threaded worker each), as a user would start them; stopped after the module."""
+    d = tmp_path_factory.mktemp("cluster")
+    info = d / "scheduler.json"
+    dask = str(Path(sys.executable).with_name("dask"))
+    common = {"cwd": str(d), "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(info)], **common)]
     try:
-        yield c
+        for _ in range(2):
+            procs.append(subprocess.Popen(
+                [dask, "worker", "--scheduler-file", str(info), "--nworkers", "1",
+                 "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
+                 "--death-timeout", "60"], **common))
+        deadline = time.monotonic() + 90
+        while not info.is_file():
+            assert time.monotonic() < deadline, "dask scheduler did not start in 90 s"
+            assert procs[0].poll() is None, "dask scheduler exited"
+            time.sleep(0.1)
+        address = json.loads(info.read_text())["address"]
+        from dask.distributed import Client
+
+        with Client(address, timeout=60) as c:
+            c.wait_for_workers(2, timeout=90)
+        yield address
     finally:
-        c.close()
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
 
 
 def _same_metrics(a, b):
@@ -63,8 +93,9 @@ def _same_metrics(a, b):
         assert (math.isnan(x) and math.isnan(y)) or x == y, (k, x, y)
 
 
-def _expected(grid, scenario="step:15", stop=None):
-    rows = [sweep.run_point(str(FMU_DIR), p, scenario, stop) for p in sweep.grid_points(grid)]
+def _expected(grid, scenario="step:15", stop=None, engine="native"):
+    rows = [sweep.run_point(str(FMU_DIR), p, scenario, stop, engine=engine)
+            for p in sweep.grid_points(grid)]
     return pd.DataFrame(rows, columns=list(grid) + list(sweep.METRICS))
 
 
@@ -90,7 +121,7 @@ def test_sweep_on_an_existing_scheduler(cluster):
     grid = {"kd": [0.6, 0.86, 1.2], "plant.viscous": [0.0, 0.5]}
     df = sweep.run_sweep(
         str(FMU_DIR), grid, "paper-steps", metrics=["overshoot", "P"],
-        scheduler=cluster.scheduler_address, progress=True, stop=20.0,
+        scheduler=cluster, progress=True, stop=20.0, batch=2,
     )
     assert list(df.columns) == ["kd", "plant.viscous", "overshoot", "P"]
     exp = _expected(grid, "paper-steps", 20.0)[["kd", "plant.viscous", "overshoot", "P"]]
@@ -98,8 +129,107 @@ def test_sweep_on_an_existing_scheduler(cluster):
     # The client made by run_sweep is closed; the cluster it did not make still runs.
     from dask.distributed import Client
 
-    with Client(cluster.scheduler_address) as c:
+    with Client(cluster) as c:
         assert len(c.scheduler_info()["workers"]) == 2
+
+
+def test_native_and_fmpy_engines_agree_on_the_same_grid(cluster):
+    grid = {"kp": [0.2, 0.5, 0.8], "a_c": [2.0, 6.0], "plant.viscous": [0.0, 0.4],
+            "filter": [0, 3]}  # 24 points, every filter kind's code path in two of them
+    native = sweep.run_sweep(str(FMU_DIR), grid, "paper-steps", scheduler=cluster,
+                             progress=False, stop=25.0, engine="native")
+    fmpy = sweep.run_sweep(str(FMU_DIR), grid, "paper-steps", scheduler=cluster,
+                           progress=False, stop=25.0, engine="fmpy")
+    assert list(native.columns) == list(fmpy.columns) and len(native) == 24
+    pd.testing.assert_frame_equal(native[list(grid)], fmpy[list(grid)], check_exact=True)
+    for m in sweep.METRICS:
+        a, b = native[m].to_numpy(), fmpy[m].to_numpy()
+        assert np.array_equal(np.isnan(a), np.isnan(b)), m
+        np.testing.assert_allclose(a[~np.isnan(a)], b[~np.isnan(b)], rtol=0, atol=1e-9)
+    assert native["overshoot"].nunique() > 12  # the grid does change the loop
+
+
+def test_trajectories_of_the_two_engines_agree():
+    params = {"kp": 0.5, "plant.viscous": 0.3, "noise": True, "seed": 3, "filter": 1}
+    a = sweep.simulate(str(FMU_DIR), params, "paper-steps", 20.0, engine="native")
+    b = sweep.simulate(str(FMU_DIR), params, "paper-steps", 20.0, engine="fmpy")
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-9, err_msg=k)
+    with pytest.raises(ValueError, match="unknown engine 'ode'"):
+        sweep.simulate(str(FMU_DIR), {}, engine="ode")
+
+
+def test_batch_size_targets_task_seconds_and_balance():
+    # 3 ms points (fmpy): 0.3 s tasks of 100 points; 0.5 ms points (native): 600.
+    assert sweep.batch_size(0.003, 10_000, 2) == 100
+    assert sweep.batch_size(0.0005, 10_000, 2) == 600
+    # Never fewer than 4 tasks per worker, never an empty task.
+    assert sweep.batch_size(0.0005, 1000, 2) == 125
+    assert sweep.batch_size(0.0005, 3, 8) == 1
+    assert sweep.batch_size(10.0, 50, 2) == 1
+
+
+def _sweep_cmd(out, *extra):
+    return [sys.executable, "-m", "tworotor_client.sweep", "--fmu-dir", str(FMU_DIR),
+            "--param", "kp=0.2:0.8:25", "--param", "a_c=2:8:16", "--stop", "5",
+            "--out", str(out), "--no-progress", *extra]
+
+
+def test_killed_sweep_keeps_its_rows_and_resume_runs_only_the_rest(tmp_path):
+    """400 points in tasks of 5 on 1 worker (fmpy engine: about 15 ms a task): killed with
+    SIGKILL (the whole process group, cluster included) once rows are on disk, then resumed."""
+    out = tmp_path / "sweep.csv"
+    p = subprocess.Popen(_sweep_cmd(out, "--engine", "fmpy", "--workers", "1", "--batch", "5"),
+                         cwd=tmp_path, start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    try:
+        while True:
+            assert time.monotonic() < deadline, "no rows in 120 s"
+            assert p.poll() is None, p.stderr.read().decode()
+            if out.is_file() and out.read_text().count("\n") >= 11:  # header + 2 tasks
+                break
+            time.sleep(0.01)
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:  # it failed by itself: the assertion above says why
+            pass
+        p.wait(timeout=30)
+    kept = out.read_text().splitlines()
+    assert 11 <= len(kept) < 401, len(kept)
+    done = len(kept) - 1
+    # A kill mid-write leaves a torn last line: resume must drop it, not trust it.
+    with open(out, "a") as f:
+        f.write("0.35,4.4,12.")
+    r = subprocess.run(_sweep_cmd(out, "--engine", "native", "--workers", "1", "--resume"),
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"{done} of 400 points done, {400 - done} to run" in r.stderr, r.stderr
+    df = pd.read_csv(out)
+    grid = {"kp": [float(f"{v:.12g}") for v in np.linspace(0.2, 0.8, 25)],
+            "a_c": [float(f"{v:.12g}") for v in np.linspace(2, 8, 16)]}
+    exp = _expected(grid, "step:15", 5.0)
+    assert len(df) == 400
+    # Grid order, every point once; the fmpy rows before the kill and the native rows after
+    # it agree with one uninterrupted native sweep (the engines agree to 1e-9).
+    pd.testing.assert_frame_equal(df[["kp", "a_c"]], exp[["kp", "a_c"]], check_exact=True)
+    pd.testing.assert_frame_equal(df, exp, check_exact=False, rtol=0, atol=1e-9)
+    # Resuming a finished sweep runs nothing.
+    r = subprocess.run(_sweep_cmd(out, "--workers", "1", "--resume"), cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "400 of 400 points done, 0 to run" in r.stderr, r.stderr
+    assert pd.read_csv(out).equals(df)
+
+
+def test_resume_refuses_a_file_of_another_sweep(tmp_path):
+    out = tmp_path / "other.csv"
+    out.write_text("kd,overshoot\n0.5,3.0\n")
+    with pytest.raises(ValueError, match="has columns kd,overshoot"):
+        sweep.run_sweep(str(FMU_DIR), {"kp": [0.3]}, out=str(out), resume=True, workers=1,
+                        progress=False)
+    assert out.read_text() == "kd,overshoot\n0.5,3.0\n"  # untouched
 
 
 # ------------------------------------------------------------------------------------------
@@ -223,7 +353,7 @@ def test_cli_writes_csv_and_heatmap(tmp_path, cluster):
     args = _parser().parse_args([
         "--fmu-dir", str(FMU_DIR), "--param", "kp=0.2:0.8:3", "--param", "kd=0.6:1.2:2",
         "--scenario", "step:15", "--metric", "settling", "--stop", "10",
-        "--scheduler", cluster.scheduler_address, "--out", str(out), "--plot", str(png),
+        "--scheduler", cluster, "--out", str(out), "--plot", str(png),
         "--no-progress",
     ])
     assert sweep.sweep_main(args) == 0

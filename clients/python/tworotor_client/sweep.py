@@ -319,23 +319,57 @@ def _set(slave, items: Sequence[tuple[str, _Var, Any]]) -> None:
 # Simulation
 
 
+ENGINES: tuple[str, ...] = ("native", "fmpy")
+
+
+def _check_engine(engine: str) -> str:
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine '{engine}': expected native or fmpy")
+    return engine
+
+
+_NATIVE: dict[str, _Model] = {}
+
+
+def _describe_native(path: str) -> _Model:
+    """The variables and start values of the FMU at ``path`` as the native module reads them
+    (the module loads and caches the FMU itself)."""
+    key = os.path.realpath(path)
+    m = _NATIVE.get(key)
+    if m is None:
+        import tworotor
+
+        if not os.path.isfile(key):
+            raise FileNotFoundError(f"no FMU at {path}")
+        variables, start = {}, {}
+        for v in tworotor.variables(key):
+            variables[v["name"]] = _Var(0, v["type"], v["causality"], v["variability"])
+            if v["start"] is not None:
+                start[v["name"]] = v["start"]
+        m = _NATIVE[key] = _Model(key, "", "", "", "2.0", variables, start)
+    return m
+
+
 def simulate(
     fmu_dir: str,
     params: Mapping[str, Any] | None = None,
     scenario: str = "step:15",
     stop: float | None = None,
+    engine: str = "native",
 ) -> dict[str, np.ndarray]:
     """One closed-loop run; returns arrays of the samples t_k (k = 0 .. n-1, n = round(stop/Ts)):
 
     ``t``, ``theta_ref``, ``theta`` (plant, at t_k), ``theta_hat``, ``u``, ``u_R``, ``u_L``
     (controller, computed at t_k), plus ``t_end`` and ``theta_end`` (the plant at t_n).
-    """
-    from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
+    ``engine``: ``native`` (the Rust master of the ``tworotor`` module) or ``fmpy`` (fmpy's
+    ``FMU2Slave`` driven from Python); both follow the coupling above and agree to 1e-9.
+    """
     params = dict(params or {})
     sc = parse_scenario(scenario)
     cpath, ppath = _fmu_paths(fmu_dir)
-    models = {"controller": _load(cpath), "plant": _load(ppath)}
+    describe = _describe_native if _check_engine(engine) == "native" else _load
+    models = {"controller": describe(cpath), "plant": describe(ppath)}
     todo = _resolve(models, params)
     ts = float(models["controller"].start.get("Ts", DEFAULT_TS))
     for var, _, value in todo["controller"]:
@@ -349,6 +383,47 @@ def simulate(
     n = int(round(stop / ts))
     if n < 1:
         raise ValueError(f"stop = {stop} s is shorter than one step of {ts} s")
+    if engine == "native":
+        return _run_native(cpath, ppath, todo, sc, ts, n)
+    return _run_fmpy(models, todo, sc, ts, n)
+
+
+def _text(value: Any) -> str:
+    """A converted parameter value as the native master's ``set`` reads it."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
+def _run_native(cpath: str, ppath: str, todo, sc: Scenario, ts: float, n: int):
+    import tworotor
+
+    sets = {f"{inst}.{var}": _text(value) for inst, items in todo.items()
+            for var, _, value in items}
+    names, data = tworotor.cosim(cpath, ppath, scenario=sc.name, stop=n * ts, step=ts,
+                                 set=sets, frame=False)
+    col = {name: i for i, name in enumerate(names)}
+    # Row k is the state after k communication steps: the plant at t_k, and the controller's
+    # outputs computed at t_{k-1}.
+    t = data[:n, 0]
+    levels_t = np.array([t0 for t0, _ in sc.levels])
+    levels_v = np.array([v for _, v in sc.levels])
+    ref = levels_v[np.searchsorted(levels_t - 1e-12, t, side="right") - 1]
+    return {
+        "t": np.ascontiguousarray(t),
+        "theta_ref": ref,
+        "theta": data[:n, col["plant.theta"]].copy(),
+        "theta_hat": data[1:, col["controller.theta_hat"]].copy(),
+        "u": data[1:, col["controller.u"]].copy(),
+        "u_R": data[1:, col["controller.u_R"]].copy(),
+        "u_L": data[1:, col["controller.u_L"]].copy(),
+        "t_end": np.float64(data[n, 0]),
+        "theta_end": np.float64(data[n, col["plant.theta"]]),
+    }
+
+
+def _run_fmpy(models, todo, sc: Scenario, ts: float, n: int):
+    from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
     cm, pm = models["controller"], models["plant"]
     c, p = _slave(cm), _slave(pm)
@@ -458,11 +533,11 @@ def step_metrics(
         settling = float(t[idx[out[-1] + 1]] - t_step)
     else:
         settling = nan
-    iae = 0.0
-    for j, i in enumerate(idx):
-        dt = t[i + 1] - t[i] if (i + 1 < t.size and j + 1 < idx.size) else 0.0
-        iae += abs(to - y[i]) * dt
-    return {"overshoot": overshoot, "settling": settling, "iae": float(iae)}
+    # Rectangle rule over the window: each sample but the window's last weighs the step to
+    # the next sample.
+    head = idx[:-1]
+    iae = float(np.sum(np.abs(to - y[head]) * (t[head + 1] - t[head]))) if head.size else 0.0
+    return {"overshoot": overshoot, "settling": settling, "iae": iae}
 
 
 def _metrics(run: Mapping[str, np.ndarray], sc: Scenario) -> dict[str, float]:
@@ -498,12 +573,13 @@ def run_point(
     scenario: str = "step:15",
     stop: float | None = None,
     metrics: Iterable[str] | str | None = None,
+    engine: str = "native",
 ) -> dict[str, Any]:
     """Runs one closed-loop simulation; returns ``params`` plus the requested metrics (all of
     ``METRICS`` by default). ``stop`` defaults to the scenario's length (10 s for step:X,
     50 s for paper-steps)."""
     ms = _check_metrics(metrics)
-    run = simulate(fmu_dir, params, scenario, stop)
+    run = simulate(fmu_dir, params, scenario, stop, engine)
     m = _metrics(run, parse_scenario(scenario))
     row: dict[str, Any] = dict(params)
     for k in ms:
@@ -527,8 +603,152 @@ def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(names, combo)) for combo in itertools.product(*values)]
 
 
-def _point_task(fmu_dir, params, scenario, stop, metrics):
-    return run_point(fmu_dir, params, scenario, stop, metrics)
+def _batch_task(fmu_dir, engine, batch, scenario, stop, metrics):
+    """One Dask task: the points ``batch`` (pairs of grid index and parameters), in order."""
+    return [(i, run_point(fmu_dir, p, scenario, stop, metrics, engine)) for i, p in batch]
+
+
+#: Work per Dask task (s): large against Dask's per-task cost (a few ms), small enough that a
+#: killed sweep loses little and the last tasks balance over the workers.
+TASK_SECONDS = 0.3
+
+
+def batch_size(point_seconds: float, todo: int, workers: int) -> int:
+    """Points per task: about ``TASK_SECONDS`` of work, but at least 4 tasks per worker."""
+    by_time = max(1, int(round(TASK_SECONDS / max(point_seconds, 1e-9))))
+    by_balance = max(1, math.ceil(todo / (4 * max(workers, 1))))
+    return min(by_time, by_balance)
+
+
+def _key(values: Iterable[Any]) -> tuple:
+    """A grid point as a hashable key that a CSV round trip keeps (0 == 0.0 == False)."""
+    out = []
+    for v in values:
+        try:
+            out.append(float(v))
+        except (TypeError, ValueError):
+            out.append(str(v))
+    return tuple(out)
+
+
+def _cell(v: Any) -> str:
+    """A value as pandas' ``to_csv`` writes it: floats in full precision, NaN empty."""
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        return "" if math.isnan(f) else repr(f)
+    return str(v)
+
+
+class _Results:
+    """The rows of a sweep, appended to the output CSV as they arrive (flushed per batch), so
+    that a killed sweep keeps every finished point; ``finish`` rewrites it in grid order."""
+
+    def __init__(self, path: str | None, params: list[str], metrics: list[str],
+                 points: list[dict], resume: bool):
+        self.path, self.columns, self.n_params = path, params + metrics, len(params)
+        self.rows: dict[int, dict[str, Any]] = {}
+        self._file = None
+        if path is None:
+            return
+        if resume and os.path.exists(path):
+            self._read(path, points)
+        import csv
+
+        # Start the file afresh with the rows kept (a line torn by a kill is dropped).
+        tmp = f"{path}.tmp"
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow(self.columns)
+            for i in sorted(self.rows):
+                w.writerow([_cell(self.rows[i][c]) for c in self.columns])
+        os.replace(tmp, path)
+        self._file = open(path, "a", newline="")
+        self._csv = csv.writer(self._file, lineterminator="\n")
+
+    def _read(self, path: str, points: list[dict]) -> None:
+        import csv
+
+        names = self.columns[: self.n_params]
+        index = {_key(p[n] for n in names): i for i, p in enumerate(points)}
+        with open(path, newline="") as f:
+            lines = f.read().split("\n")
+        complete = lines[:-1] if lines and lines[-1] != "" else lines  # last line torn?
+        r = list(csv.reader(complete))
+        if not r:
+            return
+        if r[0] != self.columns:
+            raise ValueError(
+                f"--resume: {path} has columns {','.join(r[0])}; this sweep writes "
+                f"{','.join(self.columns)}"
+            )
+        for fields in r[1:]:
+            if len(fields) != len(self.columns):
+                continue
+            try:
+                vals = [float(x) if x != "" else float("nan") for x in fields]
+            except ValueError:
+                continue
+            i = index.get(_key(vals[: len(names)]))
+            if i is not None:
+                row = dict(points[i])
+                row.update(zip(self.columns[len(names):], vals[len(names):]))
+                self.rows[i] = row
+
+    def add(self, items: list[tuple[int, dict[str, Any]]]) -> None:
+        for i, row in items:
+            self.rows[i] = row
+        if self._file is not None:
+            for _, row in items:
+                self._csv.writerow([_cell(row[c]) for c in self.columns])
+            self._file.flush()
+
+    def finish(self):
+        import pandas as pd
+
+        if self._file is not None:
+            self._file.close()
+        df = pd.DataFrame([self.rows[i] for i in sorted(self.rows)], columns=self.columns)
+        if self.path is not None:
+            tmp = f"{self.path}.tmp"
+            df.to_csv(tmp, index=False)
+            os.replace(tmp, self.path)
+        return df
+
+    def close(self) -> None:
+        if self._file is not None and not self._file.closed:
+            self._file.close()
+
+
+class _Progress:
+    """tqdm on stderr when installed, else one status line at most once a second."""
+
+    def __init__(self, total: int, done: int, enabled: bool):
+        self.total, self.done, self.enabled, self._bar, self._last = total, done, enabled, None, 0.0
+        if not enabled:
+            return
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            self._line()
+        else:
+            self._bar = tqdm(total=total, initial=done, desc="sweep", unit="pt", file=sys.stderr)
+
+    def _line(self) -> None:
+        print(f"\rsweep: {self.done}/{self.total} points", end="", file=sys.stderr, flush=True)
+        self._last = _time.monotonic()
+
+    def update(self, k: int) -> None:
+        self.done += k
+        if self._bar is not None:
+            self._bar.update(k)
+        elif self.enabled and (_time.monotonic() - self._last >= 1.0 or self.done == self.total):
+            self._line()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+        elif self.enabled:
+            print(file=sys.stderr)
 
 
 def run_sweep(
@@ -540,6 +760,10 @@ def run_sweep(
     scheduler: str | None = None,
     progress: bool = True,
     stop: float | None = None,
+    engine: str = "native",
+    out: str | None = None,
+    resume: bool = False,
+    batch: int | None = None,
 ):
     """Runs every point of the Cartesian ``grid`` on Dask and returns a DataFrame with one row
     per point, in grid order: the parameters, then the metrics.
@@ -547,13 +771,16 @@ def run_sweep(
     Without ``scheduler`` a ``LocalCluster(n_workers=workers, threads_per_worker=1,
     processes=True)`` is started (``workers=None``: Dask's default for this machine) and closed
     afterwards; with ``scheduler="tcp://HOST:PORT"`` the points run on that existing cluster
-    (only the client made here is closed). One task per point (``client.map``), with a tqdm
-    progress bar on stderr when ``progress`` (Dask's own without tqdm).
-    """
-    import pandas as pd
-    from dask.distributed import Client, LocalCluster, as_completed
+    (only the client made here is closed).
 
+    Points go out in batches of ``batch`` per task (default: about ``TASK_SECONDS`` of work, from
+    the first point timed here, and at least 4 tasks per worker). With ``out``, every finished
+    batch is appended to that CSV at once, and the file is rewritten in grid order at the end;
+    ``resume=True`` keeps the points an earlier (killed) run left in ``out`` and runs only the
+    others. ``progress``: a progress bar on stderr (tqdm when installed).
+    """
     ms = _check_metrics(metrics)
+    _check_engine(engine)
     parse_scenario(scenario)  # fail before starting anything
     points = grid_points(grid)
     fmu_dir = os.path.abspath(fmu_dir)
@@ -562,6 +789,37 @@ def run_sweep(
         raise ValueError("give workers or scheduler, not both")
     if workers is not None and int(workers) < 1:
         raise ValueError(f"workers = {workers}: must be at least 1")
+    if batch is not None and int(batch) < 1:
+        raise ValueError(f"batch = {batch}: must be at least 1")
+
+    results = _Results(out, list(grid), ms, points, resume)
+    try:
+        todo = [(i, p) for i, p in enumerate(points) if i not in results.rows]
+        if resume and out is not None:
+            print(f"resuming {out}: {len(results.rows)} of {len(points)} points done, "
+                  f"{len(todo)} to run", file=sys.stderr)
+        point_seconds = 0.0
+        if todo and batch is None:
+            # The first point runs here: it checks the parameters and times a point.
+            t0 = _time.perf_counter()
+            i0, p0 = todo[0]
+            results.add([(i0, run_point(fmu_dir, p0, scenario, stop, ms, engine))])
+            point_seconds = _time.perf_counter() - t0
+            todo = todo[1:]
+        bar = _Progress(len(points), len(points) - len(todo), progress)
+        if todo:
+            _dask_run(fmu_dir, engine, todo, scenario, stop, ms, workers, scheduler, batch,
+                      point_seconds, results, bar)
+        bar.close()
+        return results.finish()
+    finally:
+        results.close()
+
+
+def _dask_run(fmu_dir, engine, todo, scenario, stop, ms, workers, scheduler, batch,
+              point_seconds, results, bar):
+    """Runs the points ``todo`` in batches on Dask, handing each finished batch to ``results``."""
+    from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
     if scheduler is not None:
@@ -575,35 +833,27 @@ def run_sweep(
         )
         client = Client(cluster)
     try:
-        n = len(points)
-        futures = client.map(
-            _point_task,
-            [fmu_dir] * n,
-            points,
-            [scenario] * n,
-            [stop] * n,
-            [ms] * n,
-            key=[f"tworotor-sweep-{i}-{_time.monotonic_ns()}" for i in range(n)],
-            pure=False,
-        )
-        if progress:
-            try:
-                from tqdm import tqdm
-            except ImportError:  # Dask's own text progress bar
-                from dask.distributed import progress as dask_progress
-
-                dask_progress(futures)
-            else:
-                with tqdm(total=n, desc="sweep", unit="pt", file=sys.stderr) as bar:
-                    for _ in as_completed(futures):
-                        bar.update(1)
-        rows = client.gather(futures)
+        slots = max(1, sum(client.nthreads().values()))
+        size = int(batch) if batch is not None else batch_size(point_seconds, len(todo), slots)
+        chunks = [todo[k:k + size] for k in range(0, len(todo), size)]
+        stamp = _time.monotonic_ns()
+        futures = [
+            client.submit(_batch_task, fmu_dir, engine, c, scenario, stop, ms,
+                          key=f"tworotor-sweep-{stamp}-{j}", pure=False)
+            for j, c in enumerate(chunks)
+        ]
+        try:
+            for fut in as_completed(futures):
+                items = fut.result()
+                results.add(items)
+                bar.update(len(items))
+        except BaseException:
+            client.cancel(futures)
+            raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-    columns = list(grid) + ms
-    return pd.DataFrame(rows, columns=columns)
 
 
 # --------------------------------------------------------------------------------------------
@@ -726,7 +976,16 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                    help="worker processes of the local Dask cluster [default: Dask's]")
     g.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                    help="run on this existing Dask cluster instead of a local one")
-    parser.add_argument("--out", required=True, help="output CSV, one row per grid point")
+    parser.add_argument("--engine", default="native", choices=list(ENGINES),
+                        help="native: the tworotor module's Rust master; fmpy: fmpy's FMU2Slave "
+                             "from Python (same metrics, to 1e-9) [default: native]")
+    parser.add_argument("--batch", type=int, default=None, metavar="N",
+                        help="points per Dask task [default: about 0.3 s of work each]")
+    parser.add_argument("--out", required=True,
+                        help="output CSV, one row per grid point; rows are appended as batches "
+                             "finish and the file is put in grid order at the end")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the points already in --out (a killed sweep's) and run the rest")
     parser.add_argument("--plot", default=None,
                         help="plot of --metric: a line for 1 parameter, a heatmap for 2")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -755,6 +1014,8 @@ def sweep_main(args: argparse.Namespace) -> int:
         return fail(str(e))
     if args.workers is not None and args.workers < 1:
         return fail(f"--workers {args.workers}: must be at least 1")
+    if args.batch is not None and args.batch < 1:
+        return fail(f"--batch {args.batch}: must be at least 1")
     if args.stop is not None and not (math.isfinite(args.stop) and args.stop > 0):
         return fail(f"--stop {args.stop}: must be positive")
     swept = [n for n, v in grid.items() if len(v) > 1]
@@ -764,8 +1025,16 @@ def sweep_main(args: argparse.Namespace) -> int:
         fmu_dir = os.path.abspath(args.fmu_dir)
         # Check names and types on one point here, before starting a cluster.
         cpath, ppath = _fmu_paths(fmu_dir)
-        _resolve({"controller": _load(cpath), "plant": _load(ppath)}, grid_points(grid)[0])
-    except (OSError, ValueError) as e:
+        if args.engine == "native":
+            try:
+                import tworotor  # noqa: F401
+            except ImportError as e:
+                return fail(f"--engine native needs the tworotor module "
+                            f"(pip install ./clients/python-native): {e}")
+        describe = _describe_native if args.engine == "native" else _load
+        _resolve({"controller": describe(cpath), "plant": describe(ppath)},
+                 grid_points(grid)[0])
+    except (OSError, ValueError, RuntimeError) as e:
         return fail(str(e))
     n = math.prod(len(v) for v in grid.values())
     t0 = _time.perf_counter()
@@ -778,10 +1047,14 @@ def sweep_main(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=not args.no_progress,
         stop=args.stop,
+        engine=args.engine,
+        out=args.out,
+        resume=args.resume,
+        batch=args.batch,
     )
     dt = _time.perf_counter() - t0
-    df.to_csv(args.out, index=False)
-    print(f"{n} points in {dt:.2f} s ({n / dt:.1f} points/s) -> {args.out}", file=sys.stderr)
+    print(f"{n} points in {dt:.2f} s ({n / dt:.1f} points/s, {args.engine} engine) -> {args.out}",
+          file=sys.stderr)
     if args.plot:
         plot_params = swept or list(grid)[:1]
         plot_sweep(df, plot_params, args.metric, args.plot,
