@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Sweep throughput of the Python client (tworotor_client.sweep): grid points per second with 1
+# Sweep throughput of the Python client (tworotor_client.sweep, fmpy engine; the native engine
+# and a real scheduler are in scripts/bench/native_sweep.py): grid points per second with 1
 # and 2 Dask worker processes on the same grid (default 40 points of step:15, stop 10 s, 412
 # closed-loop steps each), plus the same points run one by one in-process (no Dask).
 # The time of a sweep includes starting and closing its LocalCluster (run_sweep does both);
@@ -43,19 +44,19 @@ def main():
         return statistics.median(ts)
 
     # In-process, one by one (FMUs extracted and loaded once, as a worker does after its first task).
-    sweep.run_point(fmu_dir, {}, "step:15", 10.0)
+    sweep.run_point(fmu_dir, {}, "step:15", 10.0, engine="fmpy")
     pts = sweep.grid_points(grid)
-    t_inproc = timed(lambda: [sweep.run_point(fmu_dir, p, "step:15", 10.0) for p in pts])
+    t_inproc = timed(lambda: [sweep.run_point(fmu_dir, p, "step:15", 10.0, engine="fmpy") for p in pts])
 
     rows = [("in-process (no Dask)", "-", t_inproc, n / t_inproc, n / t_inproc)]
     ref = None
     for w in (1, 2):
         t_full = timed(lambda: sweep.run_sweep(fmu_dir, grid, "step:15", workers=w,
-                                               progress=False, stop=10.0))
+                                               progress=False, stop=10.0, engine="fmpy"))
         cl = LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=":0")
         try:
             warm = lambda: sweep.run_sweep(fmu_dir, grid, "step:15", scheduler=cl.scheduler_address,
-                                           progress=False, stop=10.0)
+                                           progress=False, stop=10.0, engine="fmpy")
             df = warm()  # first run on the cluster: workers extract and load the FMUs
             t_warm = timed(warm)
         finally:

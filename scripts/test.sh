@@ -29,6 +29,16 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/pip install -q --disable-pip-version-check -r tests/fmu/requirements.txt
 .venv/bin/pip install -q --disable-pip-version-check "./clients/python[dev]"
+
+# --- The native Python module (issue 17) ---------------------------------------------------
+# `tworotor` (clients/python-native): pip builds it with maturin (from PyPI, into pip's build
+# environment) as one release cargo build into this target/, reusing the release build above,
+# and installs the abi3 wheel. Its tests compare it with the release binary and the FMUs; the
+# client's sweep tests below use it as their default engine (and run a real `dask scheduler`
+# with `dask worker` processes on loopback).
+.venv/bin/pip install -q --disable-pip-version-check ./clients/python-native
+.venv/bin/python -m pytest -q clients/python-native/tests
+# --- end of the native Python module ---------------------------------------------------------
 # Two suites with their own conftest modules: two pytest runs.
 .venv/bin/python -m pytest -q tests/fmu
 .venv/bin/python -m pytest -q clients/python/tests
