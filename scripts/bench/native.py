@@ -76,7 +76,8 @@ def main() -> None:
     versions = ", ".join(f"{d} {peers.version(d)}" for d in ("imufusion", "ahrs", "numpy"))
     out = [
         f"Command: `{invocation}`: {n:,} samples of `tworotor dataset --seed 1 --duration "
-        f"{duration}`, the whole call on numpy arrays (inputs converted beforehand for the peers), "
+        f"{duration}`, each tool's whole call from the y_a and y_g columns (the peers' calls include "
+        f"building their 3-axis inputs, as in estimate.py), "
         f"median of {a.runs} runs; {versions}.",
         "",
         "| tool | call | ns/sample (median) | ratio to the module's filter of the same kind | P (deg^2) |",

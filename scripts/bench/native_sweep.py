@@ -5,12 +5,14 @@ Usage (from the repository root, in .venv with the client and the tworotor modul
     .venv/bin/python scripts/bench/native_sweep.py --fmu-dir target/fmu/fmi2 --out FRAGMENT.md \
         [--points 10000] [--runs 3]
 
-A `dask scheduler` and W single-threaded `dask worker` processes on 127.0.0.1 (W = 1, then 2),
-started here and stopped after their runs; on each, `sweep.run_sweep(..., scheduler=ADDRESS)`
+A `dask scheduler` and W single-threaded `dask worker` processes on 127.0.0.1 (W = 1 and 2, both
+up at once, runs alternating between them), started here and stopped after their runs; on each, `sweep.run_sweep(..., scheduler=ADDRESS)`
 over a kp x a_c grid of --points step:15 points (10 s, 412 closed-loop steps each), with the
 native engine and with the fmpy engine, batched as the sweep batches by default. Points/s is
 points over the wall time of run_sweep (the cluster already up), median of --runs runs (fmpy:
-one run). The speedup of 2 workers over 1 is measured in the same invocation.
+one run). The speedup of 2 workers over 1 is measured in the same invocation, beside what the
+machine gives two processes at that moment: the same native points run one by one in 1 process,
+then in 2 processes at once, without Dask (the ceiling of the Dask speedup).
 """
 
 from __future__ import annotations
@@ -29,6 +31,32 @@ from pathlib import Path
 import numpy as np
 
 from tworotor_client import sweep
+
+
+def _burn(args) -> float:
+    fmu_dir, k = args
+    t0 = time.perf_counter()
+    for _ in range(k):
+        sweep.run_point(fmu_dir, {"kp": 0.5}, "step:15", 10.0, engine="native")
+    return time.perf_counter() - t0
+
+
+def machine_parallelism(fmu_dir: str, k: int = 1000, runs: int = 3) -> float:
+    """Throughput of 2 processes running points at once over 1 process alone (2.0: two free
+    cores), median over ``runs`` alternations of the two."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    ratios = []
+    # Two single-process pools: each process imports and loads the FMUs once, outside the timing.
+    with ctx.Pool(1) as a, ctx.Pool(1) as b:
+        a.apply(_burn, ((fmu_dir, 20),))
+        b.apply(_burn, ((fmu_dir, 20),))
+        for _ in range(runs):
+            one = a.apply(_burn, ((fmu_dir, k),))
+            ra, rb = a.apply_async(_burn, ((fmu_dir, k),)), b.apply_async(_burn, ((fmu_dir, k),))
+            ratios.append(2 * one / max(ra.get(), rb.get()))
+    return statistics.median(ratios)
 
 
 class Cluster:
@@ -87,43 +115,54 @@ def main() -> None:
         for _ in range(50):
             sweep.run_point(fmu_dir, {"kp": 0.5}, "step:15", 10.0, engine=engine)
         per_point[engine] = (time.perf_counter() - t0) / 50
+    par = machine_parallelism(fmu_dir)
     res: dict[tuple[str, int], float] = {}
+    ratios: dict[str, list[float]] = {e: [] for e in sweep.ENGINES}
     frames = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for w in (1, 2):
-            cl = Cluster(w, tmp)
-            try:
-                for engine in sweep.ENGINES:
-                    runs = a.runs if engine == "native" else 1
-                    ts = []
-                    for _ in range(runs):
+        # Both clusters up at once (idle workers cost nothing), the runs alternating between
+        # them, so that the load of the moment falls on both sides of each ratio alike.
+        clusters = {}
+        try:
+            for w in (1, 2):
+                clusters[w] = Cluster(w, tmp)
+            for engine in sweep.ENGINES:
+                times: dict[int, list[float]] = {1: [], 2: []}
+                for _ in range(a.runs if engine == "native" else 1):
+                    for w in (1, 2):
                         t0 = time.perf_counter()
-                        df = sweep.run_sweep(fmu_dir, grid, "step:15", scheduler=cl.address,
-                                             progress=False, stop=10.0, engine=engine)
-                        ts.append(time.perf_counter() - t0)
-                    res[(engine, w)] = n / statistics.median(ts)
-                    frames[(engine, w)] = df
-            finally:
-                cl.close()
+                        frames[(engine, w)] = sweep.run_sweep(
+                            fmu_dir, grid, "step:15", scheduler=clusters[w].address,
+                            progress=False, stop=10.0, engine=engine)
+                        times[w].append(time.perf_counter() - t0)
+                    ratios[engine].append(times[1][-1] / times[2][-1])
+                for w in (1, 2):
+                    res[(engine, w)] = n / statistics.median(times[w])
+        finally:
+            for c in clusters.values():
+                c.close()
     worst = max(float(np.nanmax(np.abs(frames[("native", 2)][m].to_numpy()
                                        - frames[("fmpy", 2)][m].to_numpy())))
                 for m in sweep.METRICS)
     out = [
         f"Command: `{invocation}`: {n:,} points (kp x a_c, step:15, 10 s = 412 steps each) on a "
         f"`dask scheduler` with 1 and 2 `dask worker` processes (1 thread each) on 127.0.0.1, "
-        f"started by the script; points/s over the wall time of `run_sweep` on the running "
-        f"cluster (batches of about {sweep.TASK_SECONDS} s of work), median of {a.runs} runs "
-        f"(fmpy: 1 run). Machine: {os.cpu_count()} cores, shared with other jobs.",
+        f"started by the script, both up at once and the runs alternating between them; points/s "
+        f"over the wall time of `run_sweep` on the running cluster (batches of about "
+        f"{sweep.TASK_SECONDS} s of work), median of {a.runs} runs (fmpy: 1 run). Machine: {os.cpu_count()} cores, shared with other jobs.",
         "",
         "| engine | one point in-process (ms) | 1 worker (points/s) | 2 workers (points/s) "
-        "| 2 workers / 1 worker |",
+        "| 2 workers / 1 worker (median of the pairs; each pair) |",
         "|---|---|---|---|---|",
     ]
     for engine in sweep.ENGINES:
         r1, r2 = res[(engine, 1)], res[(engine, 2)]
+        each = ", ".join(f"{x:.2f}" for x in ratios[engine])
         out.append(f"| {engine} | {per_point[engine] * 1e3:.3f} | {r1:,.0f} | {r2:,.0f} | "
-                   f"{r2 / r1:.2f}x |")
-    out += ["", f"Native over fmpy on 2 workers: {res[('native', 2)] / res[('fmpy', 2)]:.1f}x "
+                   f"{statistics.median(ratios[engine]):.2f}x ({each}) |")
+    out += ["", f"Two processes running points at once without Dask got {par:.2f}x the "
+            f"throughput of one in this run (the machine's share for us at that moment; 2.00x "
+            f"on two free cores).", "", f"Native over fmpy on 2 workers: {res[('native', 2)] / res[('fmpy', 2)]:.1f}x "
             f"the points/s; largest metric difference between the two engines over the "
             f"{n:,} points: {worst:.1e}."]
     with open(a.out, "w") as f:

@@ -79,6 +79,9 @@ def test_estimate_takes_any_float_array_like():
     rng = np.random.default_rng(1)
     y = rng.normal(0, 5, (400, 2))
     ref = tworotor.estimate(np.ascontiguousarray(y[:, 0]), np.ascontiguousarray(y[:, 1]))
+    # float64 arrays, strided or not, are handed over as they are (no copy before the call).
+    col = y[:, 0]
+    assert tworotor._samples("y_a", col) is col
     # Strided float64 views (read in place), lists, float32 and int arrays.
     np.testing.assert_array_equal(tworotor.estimate(y[:, 0], y[:, 1]), ref)
     np.testing.assert_array_equal(tworotor.estimate(list(y[:, 0]), list(y[:, 1])), ref)

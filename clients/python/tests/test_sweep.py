@@ -117,13 +117,14 @@ def test_local_cluster_sweep_equals_in_process_points():
     assert np.all(np.isfinite(df["overshoot"])) and np.all(df["P"] >= 0)
 
 
-def test_sweep_on_an_existing_scheduler(cluster):
+def test_sweep_on_an_existing_scheduler(cluster, capsys):
     grid = {"kd": [0.6, 0.86, 1.2], "plant.viscous": [0.0, 0.5]}
     df = sweep.run_sweep(
         str(FMU_DIR), grid, "paper-steps", metrics=["overshoot", "P"],
         scheduler=cluster, progress=True, stop=20.0, batch=2,
     )
     assert list(df.columns) == ["kd", "plant.viscous", "overshoot", "P"]
+    assert "6/6" in capsys.readouterr().err  # the progress bar reached the end
     exp = _expected(grid, "paper-steps", 20.0)[["kd", "plant.viscous", "overshoot", "P"]]
     pd.testing.assert_frame_equal(df, exp, check_exact=True)
     # The client made by run_sweep is closed; the cluster it did not make still runs.
@@ -370,6 +371,7 @@ def test_cli_line_plot_one_param(tmp_path):
     args = _parser().parse_args([
         "--fmu-dir", str(FMU_DIR), "--param", "a_c=1,5.3,9", "--metric", "P",
         "--workers", "1", "--out", str(out), "--plot", str(png), "--no-progress",
+        "--engine", "fmpy",
     ])
     assert sweep.sweep_main(args) == 0
     df = pd.read_csv(out)

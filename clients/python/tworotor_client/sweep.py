@@ -1,9 +1,11 @@
 """Parameter sweeps of the two-rotor closed loop over the project's FMUs, on Dask.
 
 One grid point is one closed-loop co-simulation of ``TwoRotorController.fmu`` and
-``TwoRotorPlant.fmu`` (FMI 2.0 co-simulation) driven from Python with fmpy's ``FMU2Slave``,
-coupled exactly like ``tworotor cosim`` and ``tworotor simulate`` (Gauss-Seidel, controller
-first, communication step = the controller's ``Ts``, 0.0243 s by default):
+``TwoRotorPlant.fmu`` (FMI 2.0 co-simulation), stepped by one of two engines: ``native`` (the
+default: the Rust master of the ``tworotor`` module, ``pip install ./clients/python-native``)
+or ``fmpy`` (fmpy's ``FMU2Slave`` driven from Python). Both couple exactly like ``tworotor
+cosim`` and ``tworotor simulate`` (Gauss-Seidel, controller first, communication step = the
+controller's ``Ts``, 0.0243 s by default), and their metrics agree to 1e-9:
 
     at t_k = k * Ts, k = 0 .. round(stop / Ts) - 1:
         controller.theta_ref = reference(t_k)
@@ -41,8 +43,11 @@ The FMUs are extracted once per process (cached by path in a module-level dict) 
 point gets fresh FMU instances, so a point's result depends only on its arguments: the same
 point gives bit-identical metrics in-process and on any Dask worker.
 
+On Dask, points go out in batches of about ``TASK_SECONDS`` of work per task, and with an output
+file every finished batch is appended to it at once (``run_sweep(out=..., resume=...)``).
 Running on an existing Dask cluster (``scheduler="tcp://HOST:8786"``) needs, on every worker,
-this package, fmpy, numpy, and the FMU directory at the same path (or a shared file system).
+this package, the ``tworotor`` module (or fmpy for ``engine="fmpy"``), numpy, and the FMU
+directory at the same path (or a shared file system).
 """
 
 from __future__ import annotations
@@ -63,6 +68,9 @@ import numpy as np
 
 __all__ = [
     "METRICS",
+    "ENGINES",
+    "TASK_SECONDS",
+    "batch_size",
     "Scenario",
     "parse_scenario",
     "parse_param_spec",
