@@ -20,6 +20,12 @@ ROOT = Path(__file__).resolve().parents[2]
 FMU_DIR = ROOT / "target" / "fmu"
 MODELS = ("TwoRotorController", "TwoRotorPlant")
 VERSIONS = ("fmi2", "fmi3")
+# The binaries every FMU carries, as (platform directory, extension), per FMI version
+# (`cargo fmu` with every cross toolchain present, as scripts/test.sh installs them).
+PLATFORMS = {
+    "fmi2": (("linux64", "so"), ("win64", "dll")),
+    "fmi3": (("x86_64-linux", "so"), ("x86_64-windows", "dll"), ("aarch64-linux", "so")),
+}
 SSP = FMU_DIR / "TwoRotorLoop.ssp"
 CLI = ROOT / "target" / "release" / "tworotor"
 TS = 0.0243

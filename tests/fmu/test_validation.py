@@ -1,8 +1,9 @@
 """Static checks of the four FMUs: fmpy's validator, FMU Manipulation Toolbox's checker, the
-modelDescription flags of the contract, and the exported symbols against the official headers
-shipped with fmpy."""
+modelDescription flags of the contract, and, for the binary of every platform, the exported
+symbols against the official headers shipped with fmpy and the absence of debug info."""
 
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -13,7 +14,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from conftest import MODELS, VERSIONS
+from conftest import MODELS, PLATFORMS, VERSIONS
 
 HEADERS = Path(fmpy.__file__).parent / "c-code"
 FMUTOOL = Path(sys.executable).parent / "fmutool"
@@ -116,25 +117,73 @@ def test_model_description_contract(artifacts, version, model):
         assert float(names["Ts"].start) == 0.0243
 
 
-def _binary(fmu: Path, version: str, model: str, tmp_path: Path) -> Path:
-    member = f"binaries/{'linux64' if version == 'fmi2' else 'x86_64-linux'}/{model}.so"
+# Per platform: how to list a binary's exported functions and its sections.
+OBJDUMP = {"so": "objdump", "dll": "x86_64-w64-mingw32-objdump"}
+BINARIES = [(v, m, plat, ext) for v in VERSIONS for m in MODELS for plat, ext in PLATFORMS[v]]
+BIN_IDS = [f"{v}-{m}-{plat}" for v, m, plat, _ in BINARIES]
+
+
+def _binary(fmu: Path, member: str, tmp_path: Path) -> Path:
     with zipfile.ZipFile(fmu) as z:
         assert member in z.namelist(), z.namelist()
         z.extract(member, tmp_path)
     return tmp_path / member
 
 
-@pytest.mark.parametrize("version,model", CASES, ids=IDS)
-def test_exported_symbols_are_exactly_the_standard_ones(artifacts, tmp_path, version, model):
-    so = _binary(artifacts[(version, model)], version, model, tmp_path)
-    p = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True)
+def _run(*cmd: str) -> str:
+    assert shutil.which(cmd[0]), f"{cmd[0]} is missing (scripts/test.sh installs it)"
+    p = subprocess.run(list(cmd), capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
-    syms = [line.split() for line in p.stdout.splitlines() if line.strip()]
+    return p.stdout
+
+
+def _elf_symbols(so: Path) -> tuple[set[str], set[tuple[str, str]]]:
+    """(global functions, every fmi* symbol that is not one) of an ELF shared object."""
+    syms = [line.split() for line in _run("nm", "-D", "--defined-only", str(so)).splitlines()]
     syms = [(s[-2], s[-1]) for s in syms if len(s) >= 2]
     functions = {name for kind, name in syms if kind == "T"}
+    # no fmi* symbol of any other kind either (data, weak, indirect)
+    other_fmi = {(k, n) for k, n in syms if n.startswith("fmi") and k != "T"}
+    return functions, other_fmi
+
+
+def pe_exports(dll: Path) -> set[str]:
+    """The names in a PE DLL's export table, as objdump -p prints them
+    ("[Ordinal/Name Pointer] Table" then one "[  i] name" line each)."""
+    out = _run(OBJDUMP["dll"], "-p", str(dll))
+    table = out.split("[Ordinal/Name Pointer] Table", 1)
+    assert len(table) == 2, "no export table"
+    names = set()
+    for line in table[1].splitlines()[1:]:
+        m = re.match(r"\s*\[\s*\d+\]\s+(\S+)", line)
+        if not m:
+            break
+        names.add(m.group(1))
+    return names
+
+
+@pytest.mark.parametrize("version,model,platform,ext", BINARIES, ids=BIN_IDS)
+def test_exported_symbols_are_exactly_the_standard_ones(
+    artifacts, tmp_path, version, model, platform, ext
+):
+    lib = _binary(artifacts[(version, model)], f"binaries/{platform}/{model}.{ext}", tmp_path)
+    if ext == "so":
+        functions, other_fmi = _elf_symbols(lib)
+        assert other_fmi == set(), sorted(other_fmi)
+    else:
+        # A DLL's export table holds functions and data alike: it must be exactly the set.
+        functions = pe_exports(lib)
     want = FMI2_CS if version == "fmi2" else FMI3_ALL
     assert functions - want == set(), f"extra global functions: {sorted(functions - want)}"
     assert want - functions == set(), f"missing functions: {sorted(want - functions)}"
-    # no fmi* symbol of any other kind either (data, weak, indirect)
-    other_fmi = {(k, n) for k, n in syms if n.startswith("fmi") and k != "T"}
-    assert other_fmi == set(), sorted(other_fmi)
+
+
+@pytest.mark.parametrize("version,model,platform,ext", BINARIES, ids=BIN_IDS)
+def test_binaries_carry_no_debug_info(artifacts, tmp_path, version, model, platform, ext):
+    lib = _binary(artifacts[(version, model)], f"binaries/{platform}/{model}.{ext}", tmp_path)
+    tool = "aarch64-linux-gnu-objdump" if platform.startswith("aarch64") else OBJDUMP[ext]
+    sections = [line.split()[1] for line in _run(tool, "-h", str(lib)).splitlines()
+                if re.match(r"\s*\d+\s", line)]
+    assert ".text" in sections, sections  # the parse found the section table
+    debug = [s for s in sections if s.startswith((".debug", ".zdebug"))]
+    assert debug == [], debug

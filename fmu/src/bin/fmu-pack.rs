@@ -1,11 +1,223 @@
-//! `cargo fmu`: builds the FMU binary once per FMI version and packs
+//! `cargo fmu`: builds the FMU binary once per FMI version and platform and packs
 //! target/fmu/fmi2/{TwoRotorController,TwoRotorPlant}.fmu, the same under target/fmu/fmi3/, and
-//! target/fmu/TwoRotorLoop.ssp (the two FMI 2 FMUs in a closed loop).
+//! target/fmu/TwoRotorLoop.ssp (the two FMI 2 FMUs in a closed loop). `--platforms LIST` picks the
+//! platforms; by default every platform whose toolchain is present, naming each one left out and
+//! what it needs.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use tworotor_fmu::vars::{Fmi, Kind, documentation, model_description};
+
+const USAGE: &str = "usage: cargo fmu [--platforms LIST]
+  LIST: comma-separated platforms out of x86_64-linux (FMI 2: linux64), x86_64-windows
+  (FMI 2: win64) and aarch64-linux (FMI 3 only); default: every platform whose toolchain is
+  present. macOS (darwin64, x86_64-darwin, aarch64-darwin) needs Apple's SDK and cannot be
+  built here.";
+
+/// A platform the FMUs can carry a binary for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Platform {
+    /// The FMI 3 platform tuple, which `--platforms` takes.
+    fmi3: &'static str,
+    /// The FMI 2 platform name; FMI 2 names none for aarch64.
+    fmi2: Option<&'static str>,
+    /// The Rust target.
+    triple: &'static str,
+    /// The linker of a cross build (the host's own build uses cargo's default) and the Debian
+    /// package that has it.
+    linker: &'static str,
+    linker_package: &'static str,
+    /// The file cargo writes, and the extension the FMU's binary has.
+    lib: &'static str,
+    ext: &'static str,
+}
+
+const PLATFORMS: [Platform; 3] = [
+    Platform {
+        fmi3: "x86_64-linux",
+        fmi2: Some("linux64"),
+        triple: "x86_64-unknown-linux-gnu",
+        linker: "x86_64-linux-gnu-gcc",
+        linker_package: "gcc-x86-64-linux-gnu",
+        lib: "libtworotor_fmu.so",
+        ext: "so",
+    },
+    // Statically linked runtime (crt-static, libgcc, winpthread): see .cargo/config.toml.
+    Platform {
+        fmi3: "x86_64-windows",
+        fmi2: Some("win64"),
+        triple: "x86_64-pc-windows-gnu",
+        linker: "x86_64-w64-mingw32-gcc",
+        linker_package: "mingw-w64",
+        lib: "tworotor_fmu.dll",
+        ext: "dll",
+    },
+    Platform {
+        fmi3: "aarch64-linux",
+        fmi2: None,
+        triple: "aarch64-unknown-linux-gnu",
+        linker: "aarch64-linux-gnu-gcc",
+        linker_package: "gcc-aarch64-linux-gnu",
+        lib: "libtworotor_fmu.so",
+        ext: "so",
+    },
+];
+
+impl Platform {
+    /// The platform directory under binaries/ for `fmi`, if that standard names one.
+    fn dir(&self, fmi: Fmi) -> Option<&'static str> {
+        match fmi {
+            Fmi::V2 => self.fmi2,
+            Fmi::V3 => Some(self.fmi3),
+        }
+    }
+
+    fn label(&self) -> String {
+        match self.fmi2 {
+            Some(n) => format!("{} (FMI 2: {n})", self.fmi3),
+            None => format!("{} (FMI 3 only)", self.fmi3),
+        }
+    }
+
+    /// The environment variable through which cargo takes this target's linker.
+    fn linker_var(&self) -> String {
+        format!(
+            "CARGO_TARGET_{}_LINKER",
+            self.triple.to_uppercase().replace('-', "_")
+        )
+    }
+
+    /// The linker a cross build uses: the user's choice, else ours.
+    fn cross_linker(&self) -> String {
+        std::env::var(self.linker_var()).unwrap_or_else(|_| self.linker.to_string())
+    }
+
+    /// What this machine lacks to build the platform (empty: it can).
+    fn missing(&self, host: &str) -> Vec<String> {
+        if self.triple == host {
+            return Vec::new();
+        }
+        let mut needs = Vec::new();
+        if !rust_target_installed(self.triple) {
+            needs.push(format!(
+                "the Rust target {t} (`rustup target add {t}`)",
+                t = self.triple
+            ));
+        }
+        let linker = self.cross_linker();
+        let runs = Command::new(&linker)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !runs {
+            needs.push(format!(
+                "the linker {linker} (Debian: `apt-get install {}`)",
+                self.linker_package
+            ));
+        }
+        needs
+    }
+}
+
+fn rustc() -> String {
+    std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into())
+}
+
+/// The host's Rust target, from `rustc -vV`.
+fn host_triple() -> Result<String, String> {
+    let o = Command::new(rustc())
+        .arg("-vV")
+        .output()
+        .map_err(|e| format!("cannot run rustc: {e}"))?;
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .find_map(|l| l.strip_prefix("host: "))
+        .map(|h| h.trim().to_string())
+        .ok_or_else(|| "`rustc -vV` names no host".to_string())
+}
+
+/// Whether the standard library of `triple` is installed (rustup or not).
+fn rust_target_installed(triple: &str) -> bool {
+    let Ok(o) = Command::new(rustc())
+        .args(["--print", "target-libdir", "--target", triple])
+        .output()
+    else {
+        return false;
+    };
+    let dir = PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+    o.status.success()
+        && std::fs::read_dir(dir).is_ok_and(|mut d| {
+            d.any(|e| e.is_ok_and(|e| e.file_name().to_string_lossy().starts_with("libstd-")))
+        })
+}
+
+/// The platform named `name` (its FMI 3 tuple or its FMI 2 name).
+fn platform_named(name: &str) -> Result<Platform, String> {
+    if let Some(p) = PLATFORMS
+        .iter()
+        .find(|p| p.fmi3 == name || p.fmi2 == Some(name))
+    {
+        return Ok(*p);
+    }
+    if name.contains("darwin") || name.contains("macos") {
+        return Err(format!(
+            "{name}: macOS binaries need Apple's SDK, which this build does not use; build the FMU binary on a Mac"
+        ));
+    }
+    let known: Vec<String> = PLATFORMS.iter().map(Platform::label).collect();
+    Err(format!(
+        "unknown platform {name:?}; known: {}",
+        known.join(", ")
+    ))
+}
+
+/// The platforms to build: those of `--platforms` (each must be buildable), else every one
+/// whose toolchain is present, with a note on stderr for each one left out.
+fn select(requested: Option<&str>, host: &str) -> Result<Vec<Platform>, String> {
+    let chosen = match requested {
+        Some(list) => {
+            let mut v: Vec<Platform> = Vec::new();
+            for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+                let p = platform_named(name)?;
+                let needs = p.missing(host);
+                if !needs.is_empty() {
+                    return Err(format!(
+                        "cannot build {}: needs {}",
+                        p.label(),
+                        needs.join(" and ")
+                    ));
+                }
+                if !v.contains(&p) {
+                    v.push(p);
+                }
+            }
+            v
+        }
+        None => PLATFORMS
+            .iter()
+            .filter(|p| {
+                let needs = p.missing(host);
+                if !needs.is_empty() {
+                    eprintln!(
+                        "cargo fmu: leaving out {}: needs {}",
+                        p.label(),
+                        needs.join(" and ")
+                    );
+                }
+                needs.is_empty()
+            })
+            .copied()
+            .collect(),
+    };
+    if !chosen.iter().any(|p| p.fmi2.is_some()) {
+        return Err(
+            "no FMI 2 platform (x86_64-linux or x86_64-windows) to build: the FMI 2 FMUs would carry no binary"
+                .into(),
+        );
+    }
+    Ok(chosen)
+}
 
 fn target_dir() -> PathBuf {
     if let Ok(d) = std::env::var("CARGO_TARGET_DIR") {
@@ -18,30 +230,42 @@ fn target_dir() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("target"))
 }
 
-fn build(fmi: Fmi, target: &Path) -> Result<Vec<u8>, String> {
+/// Builds the FMU library for `fmi` on `p` in release and returns its bytes. The host's own
+/// build goes without `--target`, to target/release.
+fn build(fmi: Fmi, p: &Platform, host: &str, target: &Path) -> Result<Vec<u8>, String> {
     let feature = match fmi {
         Fmi::V2 => "fmi2",
         Fmi::V3 => "fmi3",
     };
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let st = Command::new(cargo)
-        .args([
-            "build",
-            "-q",
-            "--release",
-            "-p",
-            "tworotor-fmu",
-            "--lib",
-            "--features",
-            feature,
-        ])
-        .status()
-        .map_err(|e| format!("cannot run cargo: {e}"))?;
+    let mut cmd = Command::new(cargo);
+    cmd.args([
+        "build",
+        "-q",
+        "--release",
+        "--locked",
+        "-p",
+        "tworotor-fmu",
+        "--lib",
+        "--features",
+        feature,
+    ]);
+    let dir = if p.triple == host {
+        target.join("release")
+    } else {
+        cmd.args(["--target", p.triple])
+            .env(p.linker_var(), p.cross_linker());
+        target.join(p.triple).join("release")
+    };
+    let st = cmd.status().map_err(|e| format!("cannot run cargo: {e}"))?;
     if !st.success() {
-        return Err(format!("cargo build --features {feature} failed"));
+        return Err(format!(
+            "cargo build --features {feature} --target {} failed",
+            p.triple
+        ));
     }
-    let so = target.join("release").join("libtworotor_fmu.so");
-    std::fs::read(&so).map_err(|e| format!("{}: {e}", so.display()))
+    let lib = dir.join(p.lib);
+    std::fs::read(&lib).map_err(|e| format!("{}: {e}", lib.display()))
 }
 
 fn zip(path: &Path, files: &[(String, Vec<u8>)]) -> Result<(), String> {
@@ -131,33 +355,40 @@ fn ssd() -> String {
     s
 }
 
-fn run() -> Result<(), String> {
+fn run(requested: Option<&str>) -> Result<(), String> {
+    let host = host_triple()?;
+    let platforms = select(requested, &host)?;
     let target = target_dir();
     let out = target.join("fmu");
     let mut fmi2_fmus = Vec::new();
     for fmi in [Fmi::V2, Fmi::V3] {
-        let so = build(fmi, &target)?;
-        let (dir, platform) = match fmi {
-            Fmi::V2 => ("fmi2", "linux64"),
-            Fmi::V3 => ("fmi3", "x86_64-linux"),
-        };
-        let d = out.join(dir);
+        let mut binaries = Vec::new();
+        for p in &platforms {
+            if let Some(dir) = p.dir(fmi) {
+                binaries.push((dir, p.ext, build(fmi, p, &host, &target)?));
+            }
+        }
+        let d = out.join(match fmi {
+            Fmi::V2 => "fmi2",
+            Fmi::V3 => "fmi3",
+        });
         std::fs::create_dir_all(&d).map_err(|e| format!("{}: {e}", d.display()))?;
+        let names: Vec<&str> = binaries.iter().map(|(dir, _, _)| *dir).collect();
         for kind in Kind::ALL {
-            let files = vec![
-                (
-                    "modelDescription.xml".to_string(),
-                    model_description(kind, fmi).into_bytes(),
-                ),
-                (format!("binaries/{platform}/{}.so", kind.id()), so.clone()),
-                (
-                    "documentation/index.html".to_string(),
-                    documentation(kind, fmi).into_bytes(),
-                ),
-            ];
+            let mut files = vec![(
+                "modelDescription.xml".to_string(),
+                model_description(kind, fmi).into_bytes(),
+            )];
+            for (dir, ext, lib) in &binaries {
+                files.push((format!("binaries/{dir}/{}.{ext}", kind.id()), lib.clone()));
+            }
+            files.push((
+                "documentation/index.html".to_string(),
+                documentation(kind, fmi).into_bytes(),
+            ));
             let path = d.join(format!("{}.fmu", kind.id()));
             zip(&path, &files)?;
-            println!("{}", path.display());
+            println!("{} ({})", path.display(), names.join(", "));
             if fmi == Fmi::V2 {
                 let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
                 fmi2_fmus.push((format!("resources/{}.fmu", kind.id()), bytes));
@@ -172,11 +403,37 @@ fn run() -> Result<(), String> {
     Ok(())
 }
 
+/// `--platforms LIST` (or `--platforms=LIST`), if given.
+fn parse_args(args: &[String]) -> Result<Option<String>, String> {
+    let mut platforms = None;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        if let Some(v) = a.strip_prefix("--platforms=") {
+            platforms = Some(v.to_string());
+        } else if a == "--platforms" {
+            let v = it.next().ok_or("--platforms needs a LIST")?;
+            platforms = Some(v.clone());
+        } else {
+            return Err(format!("unexpected argument {a:?}"));
+        }
+    }
+    Ok(platforms)
+}
+
 fn main() -> ExitCode {
-    match run() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "-h" || a == "--help") {
+        println!("{USAGE}");
+        return ExitCode::SUCCESS;
+    }
+    let result = parse_args(&args).and_then(|requested| run(requested.as_deref()));
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("cargo fmu: error: {e}");
+            if e.starts_with("unexpected argument") || e.starts_with("--platforms") {
+                eprintln!("{USAGE}");
+            }
             ExitCode::FAILURE
         }
     }
