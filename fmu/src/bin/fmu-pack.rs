@@ -93,24 +93,20 @@ impl Platform {
         std::env::var(self.linker_var()).unwrap_or_else(|_| self.linker.to_string())
     }
 
-    /// What this machine lacks to build the platform (empty: it can).
-    fn missing(&self, host: &str) -> Vec<String> {
-        if self.triple == host {
+    /// What `tools` lacks to build the platform (empty: it can).
+    fn missing(&self, tools: &Toolchains) -> Vec<String> {
+        if self.triple == tools.host {
             return Vec::new();
         }
         let mut needs = Vec::new();
-        if !rust_target_installed(self.triple) {
+        if !(tools.has_target)(self.triple) {
             needs.push(format!(
                 "the Rust target {t} (`rustup target add {t}`)",
                 t = self.triple
             ));
         }
-        let linker = self.cross_linker();
-        let runs = Command::new(&linker)
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success());
-        if !runs {
+        let linker = (tools.linker)(self);
+        if !(tools.runs)(&linker) {
             needs.push(format!(
                 "the linker {linker} (Debian: `apt-get install {}`)",
                 self.linker_package
@@ -118,6 +114,33 @@ impl Platform {
         }
         needs
     }
+}
+
+/// What the machine has: the host's target, and probes for the others' toolchains (the real
+/// ones in `main`, stand-ins in the tests).
+struct Toolchains<'a> {
+    host: String,
+    /// Whether the Rust standard library of a target is installed.
+    has_target: &'a dyn Fn(&str) -> bool,
+    /// The linker a cross build of a platform uses.
+    linker: &'a dyn Fn(&Platform) -> String,
+    /// Whether a command runs.
+    runs: &'a dyn Fn(&str) -> bool,
+}
+
+impl std::fmt::Debug for Toolchains<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Toolchains")
+            .field("host", &self.host)
+            .finish_non_exhaustive()
+    }
+}
+
+fn command_runs(cmd: &str) -> bool {
+    Command::new(cmd)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success())
 }
 
 fn rustc() -> String {
@@ -162,7 +185,7 @@ fn platform_named(name: &str) -> Result<Platform, String> {
     }
     if name.contains("darwin") || name.contains("macos") {
         return Err(format!(
-            "{name}: macOS binaries need Apple's SDK, which this build does not use; build the FMU binary on a Mac"
+            "{name}: macOS is not supported: its binaries need Apple's SDK, which a Linux machine does not have"
         ));
     }
     let known: Vec<String> = PLATFORMS.iter().map(Platform::label).collect();
@@ -173,14 +196,18 @@ fn platform_named(name: &str) -> Result<Platform, String> {
 }
 
 /// The platforms to build: those of `--platforms` (each must be buildable), else every one
-/// whose toolchain is present, with a note on stderr for each one left out.
-fn select(requested: Option<&str>, host: &str) -> Result<Vec<Platform>, String> {
-    let chosen = match requested {
+/// whose toolchain is present; and a note for each one left out, naming what it needs.
+fn select(
+    requested: Option<&str>,
+    tools: &Toolchains,
+) -> Result<(Vec<Platform>, Vec<String>), String> {
+    let mut chosen: Vec<Platform> = Vec::new();
+    let mut notes = Vec::new();
+    match requested {
         Some(list) => {
-            let mut v: Vec<Platform> = Vec::new();
             for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
                 let p = platform_named(name)?;
-                let needs = p.missing(host);
+                let needs = p.missing(tools);
                 if !needs.is_empty() {
                     return Err(format!(
                         "cannot build {}: needs {}",
@@ -188,35 +215,33 @@ fn select(requested: Option<&str>, host: &str) -> Result<Vec<Platform>, String> 
                         needs.join(" and ")
                     ));
                 }
-                if !v.contains(&p) {
-                    v.push(p);
+                if !chosen.contains(&p) {
+                    chosen.push(p);
                 }
             }
-            v
         }
-        None => PLATFORMS
-            .iter()
-            .filter(|p| {
-                let needs = p.missing(host);
-                if !needs.is_empty() {
-                    eprintln!(
-                        "cargo fmu: leaving out {}: needs {}",
+        None => {
+            for p in PLATFORMS {
+                let needs = p.missing(tools);
+                if needs.is_empty() {
+                    chosen.push(p);
+                } else {
+                    notes.push(format!(
+                        "leaving out {}: needs {}",
                         p.label(),
                         needs.join(" and ")
-                    );
+                    ));
                 }
-                needs.is_empty()
-            })
-            .copied()
-            .collect(),
-    };
+            }
+        }
+    }
     if !chosen.iter().any(|p| p.fmi2.is_some()) {
         return Err(
             "no FMI 2 platform (x86_64-linux or x86_64-windows) to build: the FMI 2 FMUs would carry no binary"
                 .into(),
         );
     }
-    Ok(chosen)
+    Ok((chosen, notes))
 }
 
 fn target_dir() -> PathBuf {
@@ -357,7 +382,16 @@ fn ssd() -> String {
 
 fn run(requested: Option<&str>) -> Result<(), String> {
     let host = host_triple()?;
-    let platforms = select(requested, &host)?;
+    let tools = Toolchains {
+        host: host.clone(),
+        has_target: &rust_target_installed,
+        linker: &Platform::cross_linker,
+        runs: &command_runs,
+    };
+    let (platforms, notes) = select(requested, &tools)?;
+    for n in notes {
+        eprintln!("cargo fmu: {n}");
+    }
     let target = target_dir();
     let out = target.join("fmu");
     let mut fmi2_fmus = Vec::new();
@@ -436,5 +470,134 @@ fn main() -> ExitCode {
             }
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `select` on an x86_64 Linux host that has the Rust targets and linkers listed.
+    fn check_select(
+        requested: Option<&str>,
+        targets: &[&str],
+        linkers: &[&str],
+    ) -> Result<(Vec<&'static str>, Vec<String>), String> {
+        let has_target = |t: &str| targets.contains(&t);
+        let runs = |l: &str| linkers.contains(&l);
+        let linker = |p: &Platform| p.linker.to_string();
+        let tools = Toolchains {
+            host: "x86_64-unknown-linux-gnu".into(),
+            has_target: &has_target,
+            linker: &linker,
+            runs: &runs,
+        };
+        select(requested, &tools).map(|(ps, notes)| (ps.iter().map(|p| p.fmi3).collect(), notes))
+    }
+
+    const ALL_TARGETS: [&str; 2] = ["x86_64-pc-windows-gnu", "aarch64-unknown-linux-gnu"];
+    const ALL_LINKERS: [&str; 2] = ["x86_64-w64-mingw32-gcc", "aarch64-linux-gnu-gcc"];
+
+    #[test]
+    fn by_default_every_platform_with_a_toolchain() {
+        let (ps, notes) = check_select(None, &ALL_TARGETS, &ALL_LINKERS).expect("select");
+        assert_eq!(ps, ["x86_64-linux", "x86_64-windows", "aarch64-linux"]);
+        assert!(notes.is_empty(), "{notes:?}");
+    }
+
+    #[test]
+    fn a_platform_left_out_is_named_with_what_it_needs() {
+        // mingw missing, and the aarch64 Rust target too
+        let (ps, notes) = check_select(None, &ALL_TARGETS[..1], &ALL_LINKERS[1..]).expect("select");
+        assert_eq!(ps, ["x86_64-linux"]);
+        assert_eq!(
+            notes,
+            [
+                "leaving out x86_64-windows (FMI 2: win64): needs the linker x86_64-w64-mingw32-gcc (Debian: `apt-get install mingw-w64`)",
+                "leaving out aarch64-linux (FMI 3 only): needs the Rust target aarch64-unknown-linux-gnu (`rustup target add aarch64-unknown-linux-gnu`)",
+            ]
+        );
+        // nothing at all beyond the host
+        let (ps, notes) = check_select(None, &[], &[]).expect("select");
+        assert_eq!(ps, ["x86_64-linux"]);
+        assert_eq!(notes.len(), 2);
+        assert!(notes[0].contains("rustup target add x86_64-pc-windows-gnu"));
+        assert!(notes[0].contains(" and the linker x86_64-w64-mingw32-gcc"));
+    }
+
+    #[test]
+    fn platforms_by_fmi3_or_fmi2_name_once_each_in_order() {
+        let (ps, notes) = check_select(
+            Some("win64, x86_64-linux,x86_64-windows"),
+            &ALL_TARGETS,
+            &ALL_LINKERS,
+        )
+        .expect("select");
+        assert_eq!(ps, ["x86_64-windows", "x86_64-linux"]);
+        assert!(notes.is_empty());
+        let (ps, _) = check_select(Some("linux64"), &[], &[]).expect("select");
+        assert_eq!(ps, ["x86_64-linux"]);
+    }
+
+    #[test]
+    fn a_requested_platform_without_its_toolchain_is_an_error() {
+        let e = check_select(
+            Some("linux64,aarch64-linux"),
+            &ALL_TARGETS,
+            &ALL_LINKERS[..1],
+        )
+        .expect_err("no aarch64 linker");
+        assert_eq!(
+            e,
+            "cannot build aarch64-linux (FMI 3 only): needs the linker aarch64-linux-gnu-gcc (Debian: `apt-get install gcc-aarch64-linux-gnu`)"
+        );
+    }
+
+    #[test]
+    fn unknown_macos_and_fmi2less_lists_are_errors() {
+        let e = check_select(Some("win32"), &[], &[]).expect_err("unknown");
+        assert!(e.starts_with("unknown platform \"win32\"; known: x86_64-linux (FMI 2: linux64), x86_64-windows (FMI 2: win64), aarch64-linux"), "{e}");
+        for mac in ["darwin64", "aarch64-darwin", "x86_64-darwin"] {
+            let e = check_select(Some(mac), &[], &[]).expect_err("macOS");
+            assert!(e.contains("Apple's SDK"), "{e}");
+        }
+        let e = check_select(Some("aarch64-linux"), &ALL_TARGETS, &ALL_LINKERS)
+            .expect_err("no FMI 2 binary");
+        assert!(e.contains("the FMI 2 FMUs would carry no binary"), "{e}");
+        let e = check_select(Some(""), &[], &[]).expect_err("empty list");
+        assert!(e.contains("no FMI 2 platform"), "{e}");
+    }
+
+    #[test]
+    fn the_host_needs_no_cross_toolchain() {
+        let has_target = |_: &str| false;
+        let runs = |_: &str| false;
+        let linker = |p: &Platform| p.linker.to_string();
+        let tools = Toolchains {
+            host: "aarch64-unknown-linux-gnu".into(),
+            has_target: &has_target,
+            linker: &linker,
+            runs: &runs,
+        };
+        // on an aarch64 host, x86_64 Linux is the cross build
+        let e = select(Some("aarch64-linux,linux64"), &tools).expect_err("no x86_64 toolchain");
+        assert!(e.starts_with("cannot build x86_64-linux (FMI 2: linux64): needs the Rust target x86_64-unknown-linux-gnu"), "{e}");
+        let aarch64 = platform_named("aarch64-linux").expect("known");
+        assert!(aarch64.missing(&tools).is_empty());
+        let x86 = platform_named("x86_64-linux").expect("known");
+        assert_eq!(x86.missing(&tools).len(), 2);
+    }
+
+    #[test]
+    fn arguments() {
+        let a = |v: &[&str]| parse_args(&v.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        assert_eq!(a(&[]), Ok(None));
+        assert_eq!(a(&["--platforms", "win64"]), Ok(Some("win64".into())));
+        assert_eq!(
+            a(&["--platforms=linux64,win64"]),
+            Ok(Some("linux64,win64".into()))
+        );
+        assert!(a(&["--platforms"]).is_err());
+        assert!(a(&["--release"]).is_err());
     }
 }
