@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The whole test suite, as README.md gives it and .ci/run calls it:
 #   formatting, clippy with warnings as errors, every Rust test (core, CLI, reproduce, the FMU
-#   C ABI for FMI 2 and FMI 3), then the FMUs packed by `cargo fmu` and tested from Python with
-#   fmpy, fmutool and pythonfmu, and the Python client (tworotor-client, against a real
+#   C ABI for FMI 2 and FMI 3), then the FMUs packed by `cargo fmu` (for Linux x86-64, Windows
+#   and Linux aarch64) and tested from Python with fmpy, fmutool and pythonfmu (and the foreign
+#   binaries under Wine and qemu-user), and the Python client (tworotor-client, against a real
 #   `tworotor serve`, and its Dask sweeps) in one virtual environment (.venv, made here if
 #   missing), and a short libFuzzer run of every fuzz target when nightly is there.
-# Everything comes from crates.io and PyPI.
+# Everything comes from crates.io and PyPI, and the cross toolchains, Wine and QEMU from Debian.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -15,9 +16,21 @@ for f in fmi2 fmi3; do
   cargo clippy -p tworotor-fmu --features "$f" --all-targets --locked -- -D warnings
 done
 
+# --- FMUs for Windows and aarch64 Linux (issue 16) ------------------------------------------
+# `cargo fmu` below builds every FMU binary once, in release: linux64/win64 (FMI 2) and
+# x86_64-linux/x86_64-windows/aarch64-linux (FMI 3). The cross toolchains, and Wine and
+# qemu-user that tests/fmu/test_cross_platform.py runs those binaries under, are installed here
+# when missing; naming the platforms makes a missing toolchain an error, not a note.
+source scripts/lib/need.sh
+need_apt x86_64-w64-mingw32-gcc mingw-w64
+need_apt aarch64-linux-gnu-gcc gcc-aarch64-linux-gnu
+need_apt_pkg libc6-dev-arm64-cross wine64 qemu-user
+need_target x86_64-pc-windows-gnu aarch64-unknown-linux-gnu
+FMU_PLATFORMS=x86_64-linux,x86_64-windows,aarch64-linux
+
 # The FMUs first: the importer's and the FMU rig's tests load them.
 cargo build --release --locked -p tworotor
-cargo fmu
+cargo fmu --platforms "$FMU_PLATFORMS"
 
 cargo test --workspace --locked
 for f in fmi2 fmi3; do
