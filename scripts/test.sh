@@ -22,7 +22,7 @@ done
 # qemu-user that tests/fmu/test_cross_platform.py runs those binaries under, are installed here
 # when missing; naming the platforms makes a missing toolchain an error, not a note.
 source scripts/lib/need.sh
-need_apt x86_64-w64-mingw32-gcc mingw-w64
+need_apt x86_64-w64-mingw32-gcc gcc-mingw-w64-x86-64   # mingw-w64 without i686 and C++
 need_apt aarch64-linux-gnu-gcc gcc-aarch64-linux-gnu
 need_apt_pkg libc6-dev-arm64-cross wine64 qemu-user
 need_target x86_64-pc-windows-gnu aarch64-unknown-linux-gnu
