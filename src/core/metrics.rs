@@ -15,6 +15,12 @@ pub fn rms(est: &[f64], truth: &[f64]) -> f64 {
     (performance_index(est, truth) / n as f64).sqrt()
 }
 
+/// Steps smaller than this (in the signal's unit: degrees for the rig, the simulator and the
+/// report; the CRA design's unit step is exactly 1) get no overshoot percentage (NaN). Below a
+/// degree the encoder's resolution and the loop's own transient at arming are a large part of
+/// the step, and a percentage of them means nothing: a first step of 0.6 deg read 146 %.
+pub const MIN_PERCENT_STEP: f64 = 1.0;
+
 /// Metrics of one step from `from` to `to` at `t_step`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct StepMetrics {
@@ -24,7 +30,8 @@ pub struct StepMetrics {
     pub from: f64,
     /// Reference after the step.
     pub to: f64,
-    /// Overshoot beyond `to`, percent of the step size (0 when there is none).
+    /// Overshoot beyond `to`, percent of the step size (0 when there is none); NaN for a step
+    /// smaller than [`MIN_PERCENT_STEP`].
     pub overshoot_pct: f64,
     /// Peak value reached in the step's direction.
     pub peak: f64,
@@ -94,7 +101,11 @@ pub fn step_metrics(
         t_step,
         from,
         to,
-        overshoot_pct: ((zmax - 1.0) * 100.0).max(0.0),
+        overshoot_pct: if d.abs() < MIN_PERCENT_STEP {
+            f64::NAN
+        } else {
+            ((zmax - 1.0) * 100.0).max(0.0)
+        },
         peak,
         rise_time: match (t10, t90) {
             (Some(a), Some(b)) => Some(b - a),
@@ -160,5 +171,45 @@ mod tests {
         let short = step_metrics(&t, &y, 0.0, 1.0, 0.0, -15.0).expect("metrics");
         assert_eq!(short.settling_time, None);
         assert!(step_metrics(&t, &y, 0.0, 1.0, 2.0, 2.0).is_none());
+    }
+
+    #[test]
+    fn steps_under_one_degree_have_no_overshoot_percentage() {
+        // The same response shape (10 % overshoot of the step, then settled) at three sizes,
+        // plus an absolute bump of 0.4 deg such as the loop's transient at arming.
+        let t: Vec<f64> = (0..200).map(|k| k as f64 * 0.05).collect();
+        let run = |d: f64| -> Vec<f64> {
+            t.iter()
+                .map(|&t| {
+                    let shape = if t < 1.0 {
+                        t
+                    } else {
+                        1.0 + 0.1 * (-(t - 1.0) * 5.0).exp()
+                    };
+                    let bump = if (0.9..1.2).contains(&t) { 0.4 } else { 0.0 };
+                    d * shape.min(1.1) + bump
+                })
+                .collect()
+        };
+        // 0.6 deg: a percentage would be (0.06 + 0.4) / 0.6 = 77 %; none is given.
+        let small = step_metrics(&t, &run(0.6), 0.0, 10.0, 0.0, 0.6).expect("metrics");
+        assert!(small.overshoot_pct.is_nan());
+        assert!(small.iae.is_finite() && small.steady_state_error.abs() < 1e-3);
+        let small_neg = step_metrics(&t, &run(-0.99), 0.0, 10.0, 0.0, -0.99).expect("metrics");
+        assert!(small_neg.overshoot_pct.is_nan());
+        // At exactly 1 (the CRA unit step) and above, the percentage is there:
+        // 1 deg: (0.1 + 0.4) / 1 = 50 %; 15 deg: (1.5 + 0.4) / 15 = 12.67 %.
+        let one = step_metrics(&t, &run(1.0), 0.0, 10.0, 0.0, 1.0).expect("metrics");
+        assert!(
+            (one.overshoot_pct - 50.0).abs() < 1e-9,
+            "{}",
+            one.overshoot_pct
+        );
+        let big = step_metrics(&t, &run(15.0), 0.0, 10.0, 0.0, 15.0).expect("metrics");
+        assert!(
+            (big.overshoot_pct - 1.9 / 15.0 * 100.0).abs() < 1e-9,
+            "{}",
+            big.overshoot_pct
+        );
     }
 }

@@ -7,6 +7,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 import types
 
@@ -248,3 +249,88 @@ def test_console_script_and_sigterm(fresh_server):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+# ---------------------------------------------------------------- issue 15
+
+
+def test_sequence_cut_by_an_estop_exits_1_naming_it_and_keeps_the_csv(capsys, fresh_server, tmp_path):
+    a = fresh_server.addr
+    steps = tmp_path / "steps.csv"
+    steps.write_text("theta_ref_deg,hold_s\n0,0.5\n8,30\n")
+    out = tmp_path / "cut.csv"
+    cut = {}
+
+    def estop_midway():
+        with Rig(a, control=False) as obs:
+            end = time.monotonic() + 20
+            while time.monotonic() < end:
+                st = obs.status()
+                if st["sequence_running"] and st["theta_ref_deg"] == 8.0:
+                    break
+                time.sleep(0.02)
+            time.sleep(0.3)  # some rows of the second step
+            cut["t"] = obs.estop("cut by the cli test")["time_s"]
+
+    th = threading.Thread(target=estop_midway)
+    th.start()
+    rc, stdout, err = run(capsys, a, "sequence", str(steps), "--out", str(out))
+    th.join()
+    assert rc == 1, err
+    line = error_line(err)
+    assert "cut by the cli test" in line and "ESTOP" in line, line
+    assert "partial" in err
+    df = pd.read_csv(out)
+    assert len(df) > 20 and df["t"].diff().dropna().max() < 1.5 * 0.0243  # every loop sample
+    assert set(df["theta_ref"]) == {0.0, 8.0}
+    assert abs(df["t"].iloc[-1] - cut["t"]) < 5 * 0.0243  # up to the cut
+    assert "step 0:" in stdout  # the finished step's summary is printed too
+
+
+def test_options_after_the_command(capsys, fresh_server):
+    a = fresh_server.addr
+    with Rig(a, client_name="holder") as holder:
+        rc, _, err = run(capsys, a, "setpoint", "5", "--hold-s", "0")
+        line = error_line(err)
+        assert rc == 1 and "--takeover" in line and "set takeover" not in line, line
+        rc, out, err = run(capsys, a, "setpoint", "5", "--hold-s", "0.3", "--takeover", "--json")
+        assert rc == 0, err
+        assert json.loads(out)["theta_ref_deg"] == 5.0
+        assert wait_lost(holder)
+    rc, out, _ = run(capsys, "127.0.0.1:1", "status", "--addr", a, "--json")
+    assert rc == 0 and json.loads(out)["rig"] == "sim"  # after the command it wins
+
+
+def wait_lost(rig, timeout=2.0):
+    end = time.monotonic() + timeout
+    while rig.lease_lost is None and time.monotonic() < end:
+        time.sleep(0.02)
+    return rig.lease_lost is not None
+
+
+def test_refused_connection_is_reported_at_once(capsys):
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    t = time.monotonic()
+    rc, _, err = run(capsys, f"127.0.0.1:{port}", "--timeout", "5", "status")
+    assert time.monotonic() - t < 1.0
+    line = error_line(err)
+    assert rc == 1 and "UNAVAILABLE" in line and "refused" in line.lower(), line
+
+
+def test_small_and_unsettled_steps_are_printed_as_such(capsys, fresh_server, tmp_path):
+    steps = tmp_path / "steps.csv"
+    steps.write_text("theta_ref_deg,hold_s\n3,2\n3.6,1\n")
+    rc, stdout, err = run(capsys, fresh_server.addr, "sequence", str(steps), "--out", str(tmp_path / "r.csv"))
+    assert rc == 0, err
+    lines = [ln for ln in stdout.splitlines() if ln.startswith("step ")]
+    assert len(lines) == 2
+    assert "overshoot n/a (step < 1 deg)" in lines[1] and "%" not in lines[1].split("overshoot")[1].split("settling")[0]
+    assert "-1.000" not in stdout and "settling -" not in stdout
+    for ln in lines:
+        assert "not settled" in ln or " s  e_ss" in ln
+    assert "not settled" in stdout  # 2 % of 0.6 deg in 1 s is below the encoder's resolution

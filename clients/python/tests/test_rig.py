@@ -444,3 +444,85 @@ def test_motor_test_mode(fresh_server):
         assert rig.exit_test_mode()["safety"] == "DISARMED"
         with pytest.raises(FailedPrecondition):
             rig.exit_test_mode()
+
+
+# ---------------------------------------------------------------- issue 15: ends, connections
+
+
+def test_refused_connection_fails_at_once_with_the_cause():
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()  # nothing listens there now
+    t = time.monotonic()
+    with pytest.raises(Unavailable) as e:
+        with Rig(f"127.0.0.1:{port}", connect_timeout_s=5.0):
+            pass
+    assert time.monotonic() - t < 1.0  # not after the 5 s timeout
+    assert "refused" in e.value.details.lower() and str(port) in e.value.details
+
+
+def test_a_sequence_cut_by_an_estop_raises_with_the_partial_run(fresh_server):
+    from tworotor_client import SequenceIncomplete
+
+    with Rig(fresh_server.addr) as rig, Rig(fresh_server.addr, control=False) as other:
+        rig.arm()
+        seen = []
+
+        def on_progress(p):
+            seen.append(p)
+            if len(seen) == 100:  # 100 loop samples in: e-stop from another client
+                other.estop("cut by the test")
+
+        with pytest.raises(SequenceIncomplete) as e:
+            rig.sequence([(0.0, 0.5), (8.0, 30.0)], on_progress=on_progress)
+    assert "cut by the test" in e.value.details and "of 2 steps" in e.value.details
+    run = e.value.run
+    df = run.frame()
+    assert len(df) >= 99 and df["t"].diff().dropna().max() < 1.5 * 0.0243  # every sample up to the cut
+    assert df["u_R"].notna().mean() > 0.8
+
+
+def test_a_sequence_cancelled_or_ended_by_a_shutdown_is_incomplete(fresh_server):
+    from tworotor_client import SequenceIncomplete
+
+    with Rig(fresh_server.addr) as rig:
+        rig.arm()
+
+        def cancel_at(n):
+            def f(p, seen=[]):
+                seen.append(p)
+                if len(seen) == n:
+                    rig.cancel_sequence()
+
+            return f
+
+        with pytest.raises(SequenceIncomplete) as e:
+            rig.sequence([(3.0, 30.0)], on_progress=cancel_at(20))
+        assert "cancelled" in e.value.details and len(e.value.run.progress) >= 20
+    s = fresh_server.make()
+    rig = Rig(s.addr).__enter__()
+    try:
+        rig.arm()
+
+        def stop_server(p, seen=[]):
+            seen.append(p)
+            if len(seen) == 20:
+                s.stop()
+
+        with pytest.raises(SequenceIncomplete) as e:
+            rig.sequence([(3.0, 30.0)], on_progress=stop_server, with_telemetry=False)
+        assert len(e.value.run.progress) >= 20 and "of 1 steps" in e.value.details
+    finally:
+        rig.close()
+
+
+def test_steps_under_one_degree_have_no_overshoot(fresh_server):
+    with Rig(fresh_server.addr) as rig:
+        rig.arm()
+        run = rig.sequence([(3.0, 2.0), (3.6, 2.0)], with_telemetry=False)
+    big, small = run.summaries
+    assert big["to_deg"] == 3.0 and math.isfinite(big["overshoot_pct"])
+    assert small["from_deg"] == 3.0 and small["to_deg"] == 3.6 and math.isnan(small["overshoot_pct"])

@@ -11,10 +11,14 @@ from .errors import (
     LeaseLost,
     PermissionDenied,
     RigError,
+    SequenceIncomplete,
     Unauthenticated,
     Unavailable,
 )
-from .rig import Rig, SequenceRun, TelemetryRecorder, read_token_file
+from .connection import read_token_file
+from .rig import Rig
+from .sequence import SequenceRun
+from .telemetry import TelemetryRecorder, TelemetryStream
 
 __version__ = "0.1.0"
 
@@ -22,6 +26,7 @@ __all__ = [
     "Rig",
     "SequenceRun",
     "TelemetryRecorder",
+    "TelemetryStream",
     "read_token_file",
     "RigError",
     "InvalidArgument",
@@ -30,5 +35,6 @@ __all__ = [
     "Unauthenticated",
     "Unavailable",
     "LeaseLost",
+    "SequenceIncomplete",
     "__version__",
 ]

@@ -1,11 +1,17 @@
-"""Protobuf messages to plain Python dicts (enum values as their names)."""
+"""Conversions between Python values and the protobuf messages: messages to plain dicts (enums
+as names), enum names to numbers, step lists, and the two grpc.health.v1 messages."""
 from __future__ import annotations
 
-from typing import Any, Dict
+from typing import Any, Dict, Iterable, List, Tuple, Union
 
 from google.protobuf.descriptor import FieldDescriptor
 
+from ._pb.tworotor.v1 import attitude_pb2, common_pb2, motors_pb2
+from .errors import InvalidArgument
+
 _LABEL_REPEATED = FieldDescriptor.LABEL_REPEATED
+
+# ------------------------------------------------------------------------ messages to dicts
 
 
 def _is_repeated(field: FieldDescriptor) -> bool:
@@ -44,3 +50,124 @@ def _has_presence(field: FieldDescriptor) -> bool:
     if hp is not None:  # protobuf >= 4.21 exposes it
         return bool(hp)
     return field.type == FieldDescriptor.TYPE_MESSAGE or field.containing_oneof is not None
+
+
+# ------------------------------------------------------------------------ enum names
+
+FILTER_KINDS = {
+    "cf": common_pb2.COMPLEMENTARY,
+    "complementary": common_pb2.COMPLEMENTARY,
+    "kf": common_pb2.KALMAN,
+    "kalman": common_pb2.KALMAN,
+    "ikf": common_pb2.INDIRECT_KALMAN,
+    "indirect_kalman": common_pb2.INDIRECT_KALMAN,
+    "bkf": common_pb2.BIAS_KALMAN,
+    "bias_kalman": common_pb2.BIAS_KALMAN,
+}
+FILTER_SHORT = {
+    common_pb2.COMPLEMENTARY: "cf",
+    common_pb2.KALMAN: "kf",
+    common_pb2.INDIRECT_KALMAN: "ikf",
+    common_pb2.BIAS_KALMAN: "bkf",
+}
+FILTER_PARAMS = ("a_c", "q", "r_a", "r_g", "q_bias")
+STRUCTURES = {
+    "pi-d": common_pb2.PI_D,
+    "pi_d": common_pb2.PI_D,
+    "fig4": common_pb2.PI_D,
+    "i-pd": common_pb2.I_PD,
+    "i_pd": common_pb2.I_PD,
+}
+MOTORS = {"right": motors_pb2.RIGHT, "r": motors_pb2.RIGHT, "left": motors_pb2.LEFT, "l": motors_pb2.LEFT}
+
+
+def _enum(value: Any, table: Dict[str, int], enum_type: Any, what: str) -> int:
+    """An enum value from a short name, the proto name, or the number."""
+    if isinstance(value, bool):
+        raise InvalidArgument(f"{what} = {value!r}: not a valid value")
+    if isinstance(value, int):
+        return value
+    s = str(value).strip()
+    if s.lower() in table:
+        return table[s.lower()]
+    try:
+        return enum_type.Value(s.upper().replace("-", "_"))
+    except ValueError:
+        names = sorted({k for k in table if "_" not in k})
+        raise InvalidArgument(f"{what} = {value!r}: must be one of {', '.join(names)}") from None
+
+
+def filter_kind(value: Any) -> int:
+    return _enum(value, FILTER_KINDS, common_pb2.FilterKind, "filter kind")
+
+
+def structure_value(value: Any) -> int:
+    return _enum(value, STRUCTURES, common_pb2.Structure, "structure")
+
+
+def motor_value(value: Any) -> int:
+    return _enum(value, MOTORS, motors_pb2.Motor, "motor")
+
+
+# ------------------------------------------------------------------------ sequence steps
+
+StepLike = Union[Tuple[float, float], Dict[str, float], "attitude_pb2.SequenceStep"]
+
+
+def steps(items: Iterable[StepLike]) -> List[attitude_pb2.SequenceStep]:
+    """SequenceStep messages from (theta_ref_deg, hold_s) pairs, dicts with those keys, or
+    SequenceStep messages."""
+    out = []
+    for s in items:
+        if isinstance(s, attitude_pb2.SequenceStep):
+            out.append(s)
+        elif isinstance(s, dict):
+            out.append(attitude_pb2.SequenceStep(theta_ref_deg=float(s["theta_ref_deg"]), hold_s=float(s["hold_s"])))
+        else:
+            deg, hold = s
+            out.append(attitude_pb2.SequenceStep(theta_ref_deg=float(deg), hold_s=float(hold)))
+    return out
+
+
+# ------------------------------------------------------------------------ grpc.health.v1
+
+# By hand (two tiny messages, no extra dependency or descriptor registration):
+# HealthCheckRequest { string service = 1; }  HealthCheckResponse { ServingStatus status = 1; }
+_HEALTH = {0: "UNKNOWN", 1: "SERVING", 2: "NOT_SERVING", 3: "SERVICE_UNKNOWN"}
+
+
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        b = n & 0x7F
+        n >>= 7
+        if n:
+            out.append(b | 0x80)
+        else:
+            out.append(b)
+            return bytes(out)
+
+
+def health_request(service: str) -> bytes:
+    b = service.encode("utf-8")
+    return (b"\x0a" + _varint(len(b)) + b) if b else b""
+
+
+def health_response(data: bytes) -> str:
+    i, status = 0, 0
+    while i < len(data):
+        key = data[i]
+        i += 1
+        if key == 0x08:  # field 1, varint
+            v, shift = 0, 0
+            while True:
+                c = data[i]
+                i += 1
+                v |= (c & 0x7F) << shift
+                shift += 7
+                if not c & 0x80:
+                    break
+            status = v
+        else:
+            break  # unknown field: stop (the status comes first)
+    return _HEALTH.get(status, str(status))

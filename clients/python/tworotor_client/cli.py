@@ -6,12 +6,14 @@ import csv
 import json
 import math
 import os
+import re
 import signal
 import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-from .errors import InvalidArgument, RigError
+from .errors import FailedPrecondition, RigError, SequenceIncomplete
+from .sequence import overshoot_text, settling_text
 
 PROG = "tworotor-client"
 
@@ -44,6 +46,19 @@ class CliError(Exception):
         super().__init__(details)
         self.code = code
         self.details = details
+
+
+_SET_TAKEOVER = re.compile(r"\bset (the )?takeover( field)?\b")
+
+
+def cli_details(e: RigError) -> str:
+    """The server's message in the command line's words: a lease held by another client is
+    taken with the --takeover option here, not by setting the proto field."""
+    d = e.details
+    if isinstance(e, FailedPrecondition) and "lease" in d and "takeover" in d and "--takeover" not in d:
+        d2 = _SET_TAKEOVER.sub("run again with --takeover", d)
+        return d2 if d2 != d else f"{d} (run again with --takeover to take the lease over)"
+    return d
 
 
 def _die(code: str, details: str) -> int:
@@ -88,7 +103,8 @@ def _progress_end() -> None:
 
 
 def _rig(args: argparse.Namespace, control: bool, takeover: Optional[bool] = None):
-    from .rig import Rig, read_token_file
+    from .connection import read_token_file
+    from .rig import Rig
 
     token = None
     if args.token_file:
@@ -259,7 +275,7 @@ def cmd_sequence(args) -> int:
                 s = p["summary"]
                 _progress(
                     f"step {s['step'] + 1}/{n_steps} {s['from_deg']:+.1f} -> {s['to_deg']:+.1f} deg: "
-                    f"overshoot {s['overshoot_pct']:.1f} %, settling {s['settling_time_s']:.2f} s, "
+                    f"overshoot {overshoot_text(s)}, settling {settling_text(s)}, "
                     f"e_ss {s['steady_state_error_deg']:+.2f} deg"
                 )
                 _progress_end() if sys.stderr.isatty() else None
@@ -271,27 +287,49 @@ def cmd_sequence(args) -> int:
                 )
 
         t0 = [rig.status()["time_s"]]
-        run = rig.sequence(steps, paper=args.which == "paper", on_progress=show)
+        cut: Optional[SequenceIncomplete] = None
+        try:
+            run = rig.sequence(steps, paper=args.which == "paper", on_progress=show)
+        except SequenceIncomplete as e:
+            if e.run is None:
+                raise
+            cut, run = e, e.run
         _progress_end()
-        rig.disarm()
+        if cut is None:
+            rig.disarm()
+    # Written also for a cut sequence: every row received up to the cut.
     df = run.frame()
-    out = df[["t", "theta_ref", "theta", "theta_hat", "u_R", "u_L"] + [c for c in df.columns if c not in ("t", "theta_ref", "theta", "theta_hat", "u_R", "u_L")]]
+    first = ["t", "theta_ref", "theta", "theta_hat", "u_R", "u_L"]
+    out = df[first + [c for c in df.columns if c not in first]]
     out.to_csv(args.out, index=False)
-    print(f"{PROG}: wrote {args.out} ({len(out)} rows)", file=sys.stderr)
-    if args.plot:
+    print(f"{PROG}: wrote {args.out} ({len(out)} rows{', partial' if cut is not None else ''})", file=sys.stderr)
+    if args.plot and len(out):
         from .plotting import plot_tracking
 
         plot_tracking(out, args.plot, title="Step tracking (tworotor serve)")
         print(f"{PROG}: wrote {args.plot}", file=sys.stderr)
     if args.json:
-        print(json.dumps(run.summaries, indent=2))
+        print(json.dumps([summary_json(s) for s in run.summaries], indent=2))
     else:
         for s in run.summaries:
             print(
-                f"step {s['step']}: {s['from_deg']:+.1f} -> {s['to_deg']:+.1f} deg  overshoot {s['overshoot_pct']:.2f} %  "
-                f"settling {s['settling_time_s']:.3f} s  e_ss {s['steady_state_error_deg']:+.3f} deg  iae {s['iae']:.3f}"
+                f"step {s['step']}: {s['from_deg']:+.1f} -> {s['to_deg']:+.1f} deg  overshoot {overshoot_text(s, 2)}  "
+                f"settling {settling_text(s, 3)}  e_ss {s['steady_state_error_deg']:+.3f} deg  iae {s['iae']:.3f}"
             )
+    if cut is not None:
+        raise cut
     return 0
+
+
+def summary_json(s: Dict[str, Any]) -> Dict[str, Any]:
+    """A step summary for --json: null where the figure does not exist (overshoot of a step
+    under 1 deg, settling time of a step that did not settle) instead of NaN or -1."""
+    out = dict(s)
+    if overshoot_text(s).startswith("n/a"):
+        out["overshoot_pct"] = None
+    if settling_text(s) == "not settled":
+        out["settling_time_s"] = None
+    return out
 
 
 FILTER_FLAGS = (("a_c", "--a-c"), ("q", "--q"), ("r_a", "--r-a"), ("r_g", "--r-g"), ("q_bias", "--q-bias"))
@@ -440,7 +478,7 @@ def cmd_telemetry(args) -> int:
             w = csv.writer(f)
             w.writerow(TELEMETRY_COLUMNS)
             n = 0
-            for s in rig.telemetry(args.rate, seconds=args.seconds):
+            for s in rig.telemetry(args.rate, seconds=args.seconds, max_lag_s=None):  # a record: every sample
                 w.writerow([s[c] for c in TELEMETRY_COLUMNS])
                 n += 1
                 if args.out and n % 50 == 0:
@@ -518,6 +556,24 @@ def _nonneg(s: str) -> float:
     return v
 
 
+def add_global_options(ap: argparse.ArgumentParser, defaults: bool = True) -> None:
+    """The options every command takes (before or after the command's name)."""
+
+    def d(v: Any) -> Dict[str, Any]:
+        return {"default": v} if defaults else {}
+
+    ap.add_argument("--addr", **d(os.environ.get("TWOROTOR_ADDR", "127.0.0.1:50051")), help="server HOST:PORT (default: $TWOROTOR_ADDR or 127.0.0.1:50051)")
+    ap.add_argument("--token-file", **d(os.environ.get("TWOROTOR_TOKEN_FILE")), help="file with the bearer token")
+    ap.add_argument("--tls", action="store_true", **d(False), help="use TLS with the system's roots")
+    ap.add_argument("--tls-ca", **d(None), help="CA certificate (PEM) for the server's certificate (implies TLS)")
+    ap.add_argument("--tls-cert", **d(None), help="client certificate (PEM) for mutual TLS")
+    ap.add_argument("--tls-key", **d(None), help="client key (PEM) for mutual TLS")
+    ap.add_argument("--client-name", **d(None), help="name shown as the lease holder")
+    ap.add_argument("--takeover", action="store_true", **d(False), help="take the lease from its current holder")
+    ap.add_argument("--timeout", type=float, **d(5.0), help="connect and call deadline (s, default 5)")
+    ap.add_argument("--json", action="store_true", **d(False), help="print results as JSON")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog=PROG,
@@ -525,39 +581,37 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=LEASE_NOTE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    ap.add_argument("--addr", default=os.environ.get("TWOROTOR_ADDR", "127.0.0.1:50051"), help="server HOST:PORT (default: $TWOROTOR_ADDR or 127.0.0.1:50051)")
-    ap.add_argument("--token-file", default=os.environ.get("TWOROTOR_TOKEN_FILE"), help="file with the bearer token")
-    ap.add_argument("--tls", action="store_true", help="use TLS with the system's roots")
-    ap.add_argument("--tls-ca", help="CA certificate (PEM) for the server's certificate (implies TLS)")
-    ap.add_argument("--tls-cert", help="client certificate (PEM) for mutual TLS")
-    ap.add_argument("--tls-key", help="client key (PEM) for mutual TLS")
-    ap.add_argument("--client-name", help="name shown as the lease holder")
-    ap.add_argument("--takeover", action="store_true", help="take the lease from its current holder")
-    ap.add_argument("--timeout", type=float, default=5.0, help="connect and call deadline (s, default 5)")
-    ap.add_argument("--json", action="store_true", help="print results as JSON")
+    add_global_options(ap)
+    # The same options after the command too (`setpoint 5 --takeover`): the subcommands share
+    # them with defaults suppressed, so a value given before the command is not overwritten.
+    common = argparse.ArgumentParser(add_help=False, argument_default=argparse.SUPPRESS)
+    add_global_options(common, defaults=False)
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     fmt = argparse.RawDescriptionHelpFormatter
 
-    p = sub.add_parser("status", help="rig, safety and loop status")
+    def add(name: str, **kw: Any) -> argparse.ArgumentParser:
+        return sub.add_parser(name, parents=[common], **kw)
+
+    p = add("status", help="rig, safety and loop status")
     p.set_defaults(func=cmd_status)
 
-    p = sub.add_parser("arm", help="arm and hold the rig armed at its angle (until Ctrl-C or --hold-s)", description=LEASE_NOTE, formatter_class=fmt)
+    p = add("arm", help="arm and hold the rig armed at its angle (until Ctrl-C or --hold-s)", description=LEASE_NOTE, formatter_class=fmt)
     p.add_argument("--hold-s", type=_nonneg, default=None, help="stay armed this long, then disarm (default: until Ctrl-C)")
     p.add_argument("--settle-timeout", type=_nonneg, default=10.0, help="wait this long for the estimator to settle first")
     p.set_defaults(func=cmd_arm)
 
-    p = sub.add_parser("disarm", help="disarm (takes the lease over if another client holds it)")
+    p = add("disarm", help="disarm (takes the lease over if another client holds it)")
     p.set_defaults(func=cmd_disarm)
 
-    p = sub.add_parser("estop", help="latch the emergency stop (no lease needed)")
+    p = add("estop", help="latch the emergency stop (no lease needed)")
     p.add_argument("reason", nargs="?", default="tworotor-client estop")
     p.set_defaults(func=cmd_estop)
 
-    p = sub.add_parser("clear-estop", help="clear a latched emergency stop (rig disarmed)")
+    p = add("clear-estop", help="clear a latched emergency stop (rig disarmed)")
     p.set_defaults(func=cmd_clear_estop)
 
-    p = sub.add_parser("setpoint", help="arm, fly to DEG, hold, disarm", description=LEASE_NOTE, formatter_class=fmt)
+    p = add("setpoint", help="arm, fly to DEG, hold, disarm", description=LEASE_NOTE, formatter_class=fmt)
     p.add_argument("deg", type=float, help="theta_ref (deg, inside the envelope)")
     p.add_argument("--ttl-ms", type=int, default=0, help="the server returns the setpoint to 0 deg after this (0: none)")
     p.add_argument("--hold-s", type=_nonneg, default=5.0, help="hold the setpoint this long, then disarm (default 5)")
@@ -565,7 +619,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle-timeout", type=_nonneg, default=10.0)
     p.set_defaults(func=cmd_setpoint)
 
-    p = sub.add_parser(
+    p = add(
         "sequence",
         help="run a step sequence (paper, or a CSV theta_ref_deg,hold_s) and record it",
         description="Arms, runs the sequence, writes one CSV row per loop sample (t, theta_ref, theta, "
@@ -578,27 +632,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle-timeout", type=_nonneg, default=10.0)
     p.set_defaults(func=cmd_sequence)
 
-    p = sub.add_parser("filter", help="show the estimator, or switch it (cf|kf|ikf|bkf)")
+    p = add("filter", help="show the estimator, or switch it (cf|kf|ikf|bkf)")
     p.add_argument("kind", nargs="?", choices=["cf", "kf", "ikf", "bkf"])
     for k, flag in FILTER_FLAGS:
         p.add_argument(flag, dest=k, type=float)
     p.set_defaults(func=cmd_filter)
 
-    p = sub.add_parser("gains", help="show the gains, or set them (those not given keep their values)")
+    p = add("gains", help="show the gains, or set them (those not given keep their values)")
     p.add_argument("--kp", type=float)
     p.add_argument("--ki", type=float)
     p.add_argument("--kd", type=float)
     p.add_argument("--structure", choices=["pi-d", "i-pd"])
     p.set_defaults(func=cmd_gains)
 
-    p = sub.add_parser("design", help="CRA design (optionally applied)")
+    p = add("design", help="CRA design (optionally applied)")
     p.add_argument("--alpha1", type=float, required=True)
     p.add_argument("--tau", type=float, help="impose tau (s) instead of alpha_3")
     p.add_argument("--structure", choices=["pi-d", "i-pd"])
     p.add_argument("--apply", action="store_true", help="apply the gains (needs the lease)")
     p.set_defaults(func=cmd_design)
 
-    p = sub.add_parser(
+    p = add(
         "pwm",
         help="motor test mode and direct PWM (without options: motor state)",
         description="--motor/--value enter test mode if needed, set the PWM target, watch the motor for "
@@ -613,7 +667,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hold-s", type=_nonneg, default=None)
     p.set_defaults(func=cmd_pwm)
 
-    p = sub.add_parser(
+    p = add(
         "thrust-test",
         help="record a thrust test (hold at --base, step one motor) as CSV for `tworotor identify`",
         description="Enters motor test mode if needed, holds both motors at --base for 1 s, steps --motor by "
@@ -629,20 +683,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="CSV to write")
     p.set_defaults(func=cmd_thrust_test)
 
-    p = sub.add_parser("telemetry", help="stream telemetry as CSV (stdout or --out)")
+    p = add("telemetry", help="stream telemetry as CSV (stdout or --out)")
     p.add_argument("--rate", type=_nonneg, default=0.0, help="samples per second (0: every loop sample)")
     p.add_argument("--out", help="CSV file (default: stdout)")
     p.add_argument("--seconds", type=_nonneg, help="stop after this long (default: until Ctrl-C)")
     p.set_defaults(func=cmd_telemetry)
 
-    p = sub.add_parser("watch", help="live view of angle, estimate and motor outputs")
+    p = add("watch", help="live view of angle, estimate and motor outputs")
     p.add_argument("--seconds", type=_nonneg, help="stop after this long (default: until Ctrl-C)")
     p.add_argument("--rate", type=_nonneg, default=50.0, help="telemetry rate (Hz)")
     p.add_argument("--refresh", type=_nonneg, default=10.0, help="screen refreshes per second")
     p.set_defaults(func=cmd_watch)
 
     # Its options belong to tworotor_client.sweep and are parsed there ("sweep --help").
-    p = sub.add_parser("sweep", help="gain/parameter study (tworotor_client.sweep; see sweep --help)", add_help=False)
+    p = add("sweep", help="gain/parameter study (tworotor_client.sweep; see sweep --help)", add_help=False)
     p.set_defaults(func=cmd_sweep)
     return ap
 
@@ -664,7 +718,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return int(args.func(args) or 0)
     except RigError as e:
         _progress_end()
-        return _die(e.code.name, e.details)
+        return _die(e.code.name, cli_details(e))
     except CliError as e:
         return _die(e.code, e.details)
     except KeyboardInterrupt:

@@ -1,7 +1,7 @@
 """Typed errors: every failed call raises a :class:`RigError` carrying the gRPC status."""
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional
 
 import grpc
 
@@ -59,6 +59,19 @@ class LeaseLost(RigError):
     default_code = grpc.StatusCode.ABORTED
 
 
+class SequenceIncomplete(RigError):
+    """A step sequence ended before its last step's summary: cut by an e-stop, a disarm, a
+    cancel or a broken stream. ``code`` is the stream's error status (ABORTED when the stream
+    ended cleanly without completing), ``details`` says why, and ``run`` holds everything
+    received up to the cut (a :class:`~tworotor_client.SequenceRun`, or None)."""
+
+    default_code = grpc.StatusCode.ABORTED
+
+    def __init__(self, details: str = "", code: Optional[grpc.StatusCode] = None, run: Any = None):
+        super().__init__(details, code)
+        self.run = run
+
+
 _BY_CODE = {
     grpc.StatusCode.INVALID_ARGUMENT: InvalidArgument,
     grpc.StatusCode.FAILED_PRECONDITION: FailedPrecondition,
@@ -88,5 +101,6 @@ __all__ = [
     "Unauthenticated",
     "Unavailable",
     "LeaseLost",
+    "SequenceIncomplete",
     "from_rpc_error",
 ]

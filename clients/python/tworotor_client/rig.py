@@ -25,17 +25,16 @@ Safety rules of the client:
 """
 from __future__ import annotations
 
-import dataclasses
-import getpass
 import os
-import socket
 import threading
 import time
-from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Tuple, Union
 
 import grpc
 
 from . import _convert
+from ._convert import FILTER_KINDS, FILTER_PARAMS, FILTER_SHORT, MOTORS, STRUCTURES, StepLike  # noqa: F401
+from ._convert import filter_kind, motor_value, structure_value  # noqa: F401 - public since 0.1
 from ._pb.tworotor.v1 import (
     attitude_pb2,
     attitude_pb2_grpc,
@@ -51,242 +50,11 @@ from ._pb.tworotor.v1 import (
     telemetry_pb2,
     telemetry_pb2_grpc,
 )
-from .errors import (
-    FailedPrecondition,
-    InvalidArgument,
-    LeaseLost,
-    RigError,
-    Unavailable,
-    from_rpc_error,
-)
-
-LEASE_METADATA = "tworotor-lease"
-
-FILTER_KINDS = {
-    "cf": common_pb2.COMPLEMENTARY,
-    "complementary": common_pb2.COMPLEMENTARY,
-    "kf": common_pb2.KALMAN,
-    "kalman": common_pb2.KALMAN,
-    "ikf": common_pb2.INDIRECT_KALMAN,
-    "indirect_kalman": common_pb2.INDIRECT_KALMAN,
-    "bkf": common_pb2.BIAS_KALMAN,
-    "bias_kalman": common_pb2.BIAS_KALMAN,
-}
-FILTER_SHORT = {
-    common_pb2.COMPLEMENTARY: "cf",
-    common_pb2.KALMAN: "kf",
-    common_pb2.INDIRECT_KALMAN: "ikf",
-    common_pb2.BIAS_KALMAN: "bkf",
-}
-FILTER_PARAMS = ("a_c", "q", "r_a", "r_g", "q_bias")
-STRUCTURES = {
-    "pi-d": common_pb2.PI_D,
-    "pi_d": common_pb2.PI_D,
-    "fig4": common_pb2.PI_D,
-    "i-pd": common_pb2.I_PD,
-    "i_pd": common_pb2.I_PD,
-}
-MOTORS = {"right": motors_pb2.RIGHT, "r": motors_pb2.RIGHT, "left": motors_pb2.LEFT, "l": motors_pb2.LEFT}
-
-StepLike = Union[Tuple[float, float], Dict[str, float], "attitude_pb2.SequenceStep"]
-
-
-def _enum(value: Any, table: Dict[str, int], enum_type: Any, what: str) -> int:
-    """An enum value from a short name, the proto name, or the number."""
-    if isinstance(value, bool):
-        raise InvalidArgument(f"{what} = {value!r}: not a valid value")
-    if isinstance(value, int):
-        return value
-    s = str(value).strip()
-    if s.lower() in table:
-        return table[s.lower()]
-    try:
-        return enum_type.Value(s.upper().replace("-", "_"))
-    except ValueError:
-        names = sorted({k for k in table if "_" not in k})
-        raise InvalidArgument(f"{what} = {value!r}: must be one of {', '.join(names)}") from None
-
-
-def filter_kind(value: Any) -> int:
-    return _enum(value, FILTER_KINDS, common_pb2.FilterKind, "filter kind")
-
-
-def structure_value(value: Any) -> int:
-    return _enum(value, STRUCTURES, common_pb2.Structure, "structure")
-
-
-def motor_value(value: Any) -> int:
-    return _enum(value, MOTORS, motors_pb2.Motor, "motor")
-
-
-def _default_client_name() -> str:
-    try:
-        user = getpass.getuser()
-    except Exception:
-        user = "user"
-    return f"tworotor-client:{user}@{socket.gethostname()}:{os.getpid()}"
-
-
-def _credentials(tls: Any) -> Optional[grpc.ChannelCredentials]:
-    if tls is None or tls is False:
-        return None
-    if isinstance(tls, grpc.ChannelCredentials):
-        return tls
-    if tls is True:
-        return grpc.ssl_channel_credentials()
-    if isinstance(tls, (str, os.PathLike)):
-        with open(tls, "rb") as f:
-            return grpc.ssl_channel_credentials(root_certificates=f.read())
-    if isinstance(tls, dict):
-
-        def rd(k: str) -> Optional[bytes]:
-            p = tls.get(k)
-            if p is None:
-                return None
-            with open(p, "rb") as f:
-                return f.read()
-
-        return grpc.ssl_channel_credentials(
-            root_certificates=rd("ca"), private_key=rd("key"), certificate_chain=rd("cert")
-        )
-    raise TypeError("tls must be None, True, a CA file path, a dict(ca=, cert=, key=) or grpc.ChannelCredentials")
-
-
-def read_token_file(path: Union[str, os.PathLike]) -> str:
-    """The bearer token in ``path`` (surrounding whitespace removed)."""
-    with open(path, "r", encoding="utf-8") as f:
-        return f.read().strip()
-
-
-@dataclasses.dataclass
-class SequenceRun:
-    """Everything a sequence produced (see :meth:`Rig.sequence`)."""
-
-    progress: List[Dict[str, Any]]
-    summaries: List[Dict[str, Any]]
-    telemetry: List[Dict[str, Any]]
-
-    def frame(self):
-        """The run as a DataFrame: one row per loop sample with columns t, step, theta_ref,
-        theta, theta_hat, tracking_error and, joined from the telemetry by rig time, u, u_R,
-        u_L, y_a, y_g, bias_hat (NaN where the telemetry lost the sample)."""
-        import pandas as pd
-
-        rows = [
-            p
-            for p in self.progress
-            if not (p["done"] and p["t_s"] == 0.0 and p["summary"] is None)  # end markers
-        ]
-        prog = pd.DataFrame(
-            {
-                "t": [p["t_s"] for p in rows],
-                "step": [p["step"] for p in rows],
-                "theta_ref": [p["theta_ref_deg"] for p in rows],
-                "theta": [p["theta_deg"] for p in rows],
-                "theta_hat": [p["theta_hat_deg"] for p in rows],
-                "tracking_error": [p["tracking_error_deg"] for p in rows],
-            }
-        )
-        # A step's summary comes with the first sample of the next step, which is then sent
-        # again as progress: keep one row per instant (the later, which has the new step).
-        prog = prog.drop_duplicates(subset="t", keep="last").sort_values("t").reset_index(drop=True)
-        cols = ["u", "u_R", "u_L", "y_a", "y_g", "bias_hat"]
-        if not self.telemetry:
-            for c in cols:
-                prog[c] = float("nan")
-            return prog
-        tel = pd.DataFrame(
-            {
-                "t": [s["t_s"] for s in self.telemetry],
-                "u": [s["u"] for s in self.telemetry],
-                "u_R": [s["u_r"] for s in self.telemetry],
-                "u_L": [s["u_l"] for s in self.telemetry],
-                "y_a": [s["y_a_deg"] for s in self.telemetry],
-                "y_g": [s["y_g_dps"] for s in self.telemetry],
-                "bias_hat": [s["bias_hat_dps"] for s in self.telemetry],
-            }
-        )
-        tel = tel.drop_duplicates(subset="t").sort_values("t").reset_index(drop=True)
-        if len(tel) > 1:
-            tol = float(tel["t"].diff().median()) / 2.0
-        else:
-            tol = 1e-6
-        return pd.merge_asof(prog, tel, on="t", direction="nearest", tolerance=max(tol, 1e-9))
-
-    def to_csv(self, path: Union[str, os.PathLike]):
-        df = self.frame()
-        df.to_csv(path, index=False)
-        return df
-
-
-class TelemetryRecorder:
-    """Collects telemetry in a background thread (see :meth:`Rig.record_telemetry`)."""
-
-    def __init__(self, rig: "Rig", rate_hz: float = 0.0):
-        self.samples: List[Dict[str, Any]] = []
-        self._rig = rig
-        self._rate = rate_hz
-        self._first = threading.Event()
-        self._stop = threading.Event()
-        self._call: Any = None
-        self.error: Optional[BaseException] = None
-        self._thread = threading.Thread(target=self._run, name="tworotor-telemetry", daemon=True)
-
-    def start(self, wait_first_s: float = 5.0) -> "TelemetryRecorder":
-        self._thread.start()
-        if not self._first.wait(wait_first_s) and self.error is None:
-            self.stop()
-            raise Unavailable(f"no telemetry within {wait_first_s} s")
-        if self.error is not None:
-            raise self.error
-        return self
-
-    def _run(self) -> None:
-        try:
-            for s in self._rig.telemetry(self._rate, _call_sink=self._set_call):
-                self.samples.append(s)
-                self._first.set()
-                if self._stop.is_set():
-                    break
-        except RigError as e:
-            if not self._stop.is_set():
-                self.error = e
-        finally:
-            self._first.set()
-
-    def _set_call(self, call: Any) -> None:
-        self._call = call
-        if self._stop.is_set():
-            call.cancel()
-
-    def wait_until_t(self, t: float, timeout_s: float = 2.0) -> bool:
-        """Waits until a sample at rig time >= t has arrived."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if self.samples and self.samples[-1]["t_s"] >= t:
-                return True
-            time.sleep(0.01)
-        return False
-
-    def stop(self) -> List[Dict[str, Any]]:
-        self._stop.set()
-        c = self._call
-        if c is not None:
-            c.cancel()
-        if self._thread.is_alive():
-            self._thread.join(timeout=5.0)
-        return self.samples
-
-    def frame(self):
-        import pandas as pd
-
-        return pd.DataFrame(self.samples)
-
-    def __enter__(self) -> "TelemetryRecorder":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.stop()
+from .connection import default_client_name, open_channel, read_token_file, wait_connected
+from .errors import LeaseLost, RigError, SequenceIncomplete, Unavailable, from_rpc_error
+from .lease import LEASE_METADATA, Lease
+from .sequence import SequenceRun, completed, is_end_marker
+from .telemetry import BUFFER_SAMPLES, MAX_LAG_S, TelemetryRecorder, TelemetryStream
 
 
 class Rig:
@@ -321,19 +89,13 @@ class Rig:
     ):
         self.addr = addr
         self.token = token
-        self.client_name = client_name or _default_client_name()
-        self.heartbeat_s = float(heartbeat_s)
+        self.client_name = client_name or default_client_name()
         self.control = control
         self.takeover = takeover
         self.timeout_s = timeout_s
         self.read_retries = int(read_retries)
         self.connect_timeout_s = connect_timeout_s
-        creds = _credentials(tls)
-        opts = [("grpc.enable_retries", 0), ("grpc.keepalive_time_ms", 10000)]
-        if creds is None:
-            self._channel = grpc.insecure_channel(addr, options=opts)
-        else:
-            self._channel = grpc.secure_channel(addr, creds, options=opts)
+        self._channel = open_channel(addr, tls)
         self._session = session_pb2_grpc.SessionStub(self._channel)
         self._attitude = attitude_pb2_grpc.AttitudeStub(self._channel)
         self._estimator = estimator_pb2_grpc.EstimatorStub(self._channel)
@@ -342,19 +104,11 @@ class Rig:
         self._telemetry = telemetry_pb2_grpc.TelemetryStub(self._channel)
         self._health = self._channel.unary_unary(
             "/grpc.health.v1.Health/Check",
-            request_serializer=_health_request,
-            response_deserializer=_health_response,
+            request_serializer=_convert.health_request,
+            response_deserializer=_convert.health_response,
         )
         self._lock = threading.RLock()
-        self._lease_id: Optional[str] = None
-        self._lease_timeout_ms: int = 0
-        self._lost: Optional[str] = None
-        self._hb_thread: Optional[threading.Thread] = None
-        self._hb_stop = threading.Event()
-        self._hb_call: Any = None
-        self._hb_last_ok = 0.0
-        self._hb_count = 0
-        self._releasing = False
+        self._lease = Lease(self._session.Heartbeat, self._metadata, heartbeat_s)
         self._closed = False
 
     # ----------------------------------------------------------------- lifecycle
@@ -373,51 +127,45 @@ class Rig:
         self.close()
 
     def __repr__(self) -> str:
-        state = "lease" if self.has_lease else ("lease lost" if self._lost else "observer")
+        state = "lease" if self.has_lease else ("lease lost" if self._lease.lost else "observer")
         return f"Rig({self.addr!r}, {state})"
 
     def connect(self, timeout_s: Optional[float] = None) -> None:
-        """Waits until the channel is connected; raises :class:`Unavailable` if it is not."""
+        """Connects; raises :class:`Unavailable` at once with the cause when the connection is
+        refused (or the host unknown, or TLS fails), and after ``timeout_s`` (default
+        ``connect_timeout_s``) when the server does not answer."""
         t = self.connect_timeout_s if timeout_s is None else timeout_s
-        try:
-            grpc.channel_ready_future(self._channel).result(timeout=t)
-        except grpc.FutureTimeoutError:
-            raise Unavailable(f"cannot connect to {self.addr} within {t} s") from None
+        wait_connected(self._health, self.addr, t)
 
     def acquire(self, takeover: Optional[bool] = None) -> Dict[str, Any]:
         """Takes the control lease and starts the heartbeat thread. Raises
         :class:`FailedPrecondition` if another client holds it (unless ``takeover``)."""
         with self._lock:
             if self.has_lease:
-                return {"lease_id": self._lease_id, "lease_timeout_ms": self._lease_timeout_ms}
-            self._stop_heartbeat()
+                return {"lease_id": self._lease.id, "lease_timeout_ms": self._lease.timeout_ms}
+            self._lease.stop()
             tk = self.takeover if takeover is None else takeover
             req = session_pb2.AcquireControlRequest(client_name=self.client_name, takeover=tk)
             lease = self._unary(self._session.AcquireControl, req)
-            self._lease_id = lease.lease_id
-            self._lease_timeout_ms = lease.lease_timeout_ms or 300
-            self._lost = None
-            self._releasing = False
-            self._hb_last_ok = time.monotonic()
-            self._start_heartbeat()
+            self._lease.start(lease.lease_id, lease.lease_timeout_ms)
             return _convert.to_dict(lease)
 
     def release(self, disarm: bool = True) -> None:
         """Disarms (if asked), gives the lease back and stops the heartbeat. Errors are
         swallowed when the lease is already gone."""
         with self._lock:
-            lease = self._lease_id
+            lease = self._lease.id
             if lease is None:
-                self._stop_heartbeat()
+                self._lease.stop()
                 return
-            self._releasing = True
+            self._lease.releasing = True
             try:
-                if disarm and self._lost is None:
+                if disarm and self._lease.lost is None:
                     try:
                         self._unary(self._session.Disarm, common_pb2.Empty(), lease=True)
                     except RigError:
                         pass
-                if self._lost is None:
+                if self._lease.lost is None:
                     try:
                         self._unary(
                             self._session.ReleaseControl,
@@ -426,9 +174,7 @@ class Rig:
                     except RigError:
                         pass
             finally:
-                self._stop_heartbeat()
-                self._lease_id = None
-                self._releasing = False
+                self._lease.forget()
 
     def close(self) -> None:
         """Disarms and releases the lease (if held), stops the heartbeat, closes the channel."""
@@ -443,103 +189,25 @@ class Rig:
     @property
     def has_lease(self) -> bool:
         """True while this client holds a lease it has not lost (as far as it knows)."""
-        return self._lease_id is not None and self._lost is None
+        return self._lease.held
 
     @property
     def lease_id(self) -> Optional[str]:
-        return self._lease_id
+        return self._lease.id
 
     @property
     def lease_timeout_ms(self) -> int:
-        return self._lease_timeout_ms
+        return self._lease.timeout_ms
 
     @property
     def lease_lost(self) -> Optional[str]:
         """Why the lease was lost, or None."""
-        return self._lost
+        return self._lease.lost
 
     @property
     def heartbeats(self) -> int:
         """Heartbeats answered so far (all streams)."""
-        return self._hb_count
-
-    # ----------------------------------------------------------------- heartbeat
-
-    def _start_heartbeat(self) -> None:
-        self._hb_stop = threading.Event()
-        self._hb_thread = threading.Thread(
-            target=self._heartbeat_loop, args=(self._lease_id, self._hb_stop), name="tworotor-heartbeat", daemon=True
-        )
-        self._hb_thread.start()
-
-    def _stop_heartbeat(self) -> None:
-        self._hb_stop.set()
-        call = self._hb_call
-        if call is not None:
-            call.cancel()
-        t = self._hb_thread
-        if t is not None and t.is_alive() and t is not threading.current_thread():
-            t.join(timeout=2.0)
-        self._hb_thread = None
-        self._hb_call = None
-
-    def _heartbeat_period(self) -> float:
-        p = self.heartbeat_s
-        if self._lease_timeout_ms:
-            p = min(p, self._lease_timeout_ms / 1000.0 / 3.0)
-        return max(p, 0.005)
-
-    def _heartbeat_loop(self, lease_id: str, stop: threading.Event) -> None:
-        period = self._heartbeat_period()
-        reconnected = False
-        while not stop.is_set():
-            stream_done = threading.Event()
-
-            def requests() -> Iterator[session_pb2.HeartbeatRequest]:
-                while not stop.is_set() and not stream_done.is_set():
-                    yield session_pb2.HeartbeatRequest(lease_id=lease_id)
-                    stop.wait(period)
-
-            why: Optional[str] = None
-            code: Optional[grpc.StatusCode] = None
-            try:
-                call = self._session.Heartbeat(requests(), metadata=self._metadata())
-                self._hb_call = call
-                if stop.is_set():
-                    call.cancel()
-                for st in call:
-                    if not st.valid:
-                        why = "the server answered the heartbeat with valid = false"
-                        code = grpc.StatusCode.ABORTED
-                        break
-                    self._hb_last_ok = time.monotonic()
-                    self._hb_count += 1
-                    reconnected = False  # a working stream earns a new reconnection
-                else:
-                    why = "the heartbeat stream ended"
-                    code = grpc.StatusCode.UNAVAILABLE
-            except grpc.RpcError as e:
-                if stop.is_set() or e.code() == grpc.StatusCode.CANCELLED:
-                    return
-                code, why = e.code(), e.details() or e.code().name
-            finally:
-                stream_done.set()
-            if stop.is_set() or self._releasing:
-                return
-            if code in (grpc.StatusCode.ABORTED, grpc.StatusCode.PERMISSION_DENIED, grpc.StatusCode.UNAUTHENTICATED):
-                self._mark_lost(why or "heartbeat refused")
-                return
-            # The stream broke (transport, server restart, ...): re-establish it once while
-            # the lease may still be valid.
-            age = time.monotonic() - self._hb_last_ok
-            if reconnected or age * 1000.0 >= self._lease_timeout_ms:
-                self._mark_lost(f"heartbeat stream broke ({why}) and could not be re-established in time")
-                return
-            reconnected = True
-
-    def _mark_lost(self, why: str) -> None:
-        if self._lost is None:
-            self._lost = why
+        return self._lease.heartbeats
 
     # ----------------------------------------------------------------- plumbing
 
@@ -547,8 +215,8 @@ class Rig:
         md: List[Tuple[str, str]] = []
         if self.token:
             md.append(("authorization", f"Bearer {self.token}"))
-        if lease and self._lease_id is not None:
-            md.append((LEASE_METADATA, self._lease_id))
+        if lease and self._lease.id is not None:
+            md.append((LEASE_METADATA, self._lease.id))
         return md
 
     def _unary(self, method: Callable, req: Any, lease: bool = False, timeout_s: Optional[float] = None) -> Any:
@@ -557,7 +225,7 @@ class Rig:
         except grpc.RpcError as e:
             err = from_rpc_error(e)
             if isinstance(err, LeaseLost) and lease:
-                self._mark_lost(err.details)
+                self._lease.mark_lost(err.details)
             raise err from None
 
     def _read(self, method: Callable, req: Any, lease: bool = False) -> Any:
@@ -575,12 +243,8 @@ class Rig:
 
     def _command(self, method: Callable, req: Any, timeout_s: Optional[float] = None) -> Any:
         """A command: carries the lease, is never retried."""
-        self._check_lease()
+        self._lease.check()
         return self._unary(method, req, lease=True, timeout_s=timeout_s)
-
-    def _check_lease(self) -> None:
-        if self._lost is not None:
-            raise LeaseLost(f"the control lease was lost: {self._lost}")
 
     # ----------------------------------------------------------------- session
 
@@ -618,7 +282,7 @@ class Rig:
         """Arms the closed loop (theta_ref starts at the current estimate). First waits (reading
         the status only) up to ``wait_settled_s`` for the estimator to settle and the angle to be
         inside the envelope; None skips that. Arm itself is sent once."""
-        self._check_lease()
+        self._lease.check()
         if wait_settled_s:
             try:
                 self.wait_until(lambda s: self.armable(s) or s["safety"] != "DISARMED", wait_settled_s)
@@ -628,7 +292,7 @@ class Rig:
 
     def disarm(self) -> Dict[str, Any]:
         """Disarms (motors to their safe state). Retried on UNAVAILABLE: it only makes the rig safer."""
-        self._check_lease()
+        self._lease.check()
         return _convert.to_dict(self._read(self._session.Disarm, common_pb2.Empty(), lease=True))
 
     def estop(self, reason: str = "") -> Dict[str, Any]:
@@ -646,19 +310,6 @@ class Rig:
         """Sets theta_ref (deg, inside the envelope; armed). ``ttl_ms`` > 0: back to 0 deg after."""
         self._command(self._attitude.SetSetpoint, attitude_pb2.SetpointRequest(theta_ref_deg=float(deg), ttl_ms=int(ttl_ms)))
 
-    @staticmethod
-    def _steps(steps: Iterable[StepLike]) -> List[attitude_pb2.SequenceStep]:
-        out = []
-        for s in steps:
-            if isinstance(s, attitude_pb2.SequenceStep):
-                out.append(s)
-            elif isinstance(s, dict):
-                out.append(attitude_pb2.SequenceStep(theta_ref_deg=float(s["theta_ref_deg"]), hold_s=float(s["hold_s"])))
-            else:
-                deg, hold = s
-                out.append(attitude_pb2.SequenceStep(theta_ref_deg=float(deg), hold_s=float(hold)))
-        return out
-
     def run_sequence(
         self,
         steps: Optional[Iterable[StepLike]] = None,
@@ -670,11 +321,11 @@ class Rig:
         ``steps``: (theta_ref_deg, hold_s) pairs or dicts; None (or paper=True) runs the paper's
         0, -15, 0, 15, 0 deg, 10 s each. Hold times are rig seconds. If the iteration is abandoned
         before the end, the sequence is cancelled (theta_ref holds)."""
-        self._check_lease()
+        self._lease.check()
         if steps is None:
             paper = True
         req = attitude_pb2.SequenceRequest(
-            paper=paper, steps=[] if paper else self._steps(steps or []), progress_rate_hz=float(progress_rate_hz)
+            paper=paper, steps=[] if paper else _convert.steps(steps or []), progress_rate_hz=float(progress_rate_hz)
         )
         return self._sequence_iter(req)
 
@@ -691,7 +342,7 @@ class Rig:
         except grpc.RpcError as e:
             err = from_rpc_error(e)
             if isinstance(err, LeaseLost):
-                self._mark_lost(err.details)
+                self._lease.mark_lost(err.details)
             raise err from None
         finally:
             call.cancel()
@@ -700,6 +351,7 @@ class Rig:
                     self._unary(self._attitude.CancelSequence, common_pb2.Empty(), lease=True)
                 except RigError:
                     pass
+        raise SequenceIncomplete("the sequence stream ended without its final message")
 
     def sequence(
         self,
@@ -711,15 +363,31 @@ class Rig:
     ) -> SequenceRun:
         """Runs a sequence and collects it: the progress, the step summaries and (if
         ``with_telemetry``) every telemetry sample from just before the start to the end, so
-        that :meth:`SequenceRun.frame` has the motor outputs too."""
-        it = self.run_sequence(steps, paper=paper, progress_rate_hz=progress_rate_hz)
-        rec = TelemetryRecorder(self, 0.0).start() if with_telemetry else None
+        that :meth:`SequenceRun.frame` has the motor outputs too.
+
+        Raises :class:`SequenceIncomplete` when the sequence did not run to its end (an e-stop
+        or disarm from anywhere, a cancel, a broken stream): its ``details`` name the reason
+        (the stream's error status, or the rig's state and latched cause), and its ``run``
+        holds everything received up to the cut."""
+        paper = paper or steps is None
+        step_list = [] if paper else list(steps or [])
+        n_steps = 5 if paper else len(step_list)
+        it = self.run_sequence(step_list, paper=paper, progress_rate_hz=progress_rate_hz)
+        rec = self.record_telemetry(0.0) if with_telemetry else None
         progress: List[Dict[str, Any]] = []
+        cut: Optional[RigError] = None
         try:
-            for p in it:
-                progress.append(p)
-                if on_progress is not None:
-                    on_progress(p)
+            try:
+                for p in it:
+                    progress.append(p)
+                    if on_progress is not None:
+                        on_progress(p)
+            except SequenceIncomplete:
+                pass  # the stream ended early: the status says why (below)
+            except RigError as e:
+                if not progress:
+                    raise  # refused at the start: nothing ran
+                cut = e
             if rec is not None and progress:
                 rec.wait_until_t(max(p["t_s"] for p in progress), timeout_s=2.0)
         finally:
@@ -728,7 +396,36 @@ class Rig:
         t0 = min((p["t_s"] for p in progress if p["t_s"] > 0), default=0.0)
         t1 = max((p["t_s"] for p in progress), default=0.0)
         tel = [s for s in tel if t0 - 1e-9 <= s["t_s"] <= t1 + 1e-9]
-        return SequenceRun(progress=progress, summaries=summaries, telemetry=tel)
+        run = SequenceRun(progress=progress, summaries=summaries, telemetry=tel)
+        if cut is None and completed(progress, n_steps):
+            return run
+        raise self._incomplete(run, n_steps, cut) from cut
+
+    def _incomplete(self, run: SequenceRun, n_steps: int, cut: Optional[RigError]) -> SequenceIncomplete:
+        """The error of a sequence that did not run to its end, naming why."""
+        rows = [p for p in run.progress if not is_end_marker(p)]
+        where = f"after {len(run.summaries)} of {n_steps} steps"
+        if rows:
+            where += f" (rig time {rows[-1]['t_s']:.3f} s)"
+        st: Optional[Dict[str, Any]] = None
+        try:
+            st = self.status()
+        except RigError:
+            pass
+        cause = st["latched_cause"] if st else ""
+        if cut is not None:
+            why = cut.details
+            if cause and cause not in why:
+                why += f" (rig {st['safety']}, cause: {cause})"
+            return SequenceIncomplete(f"the sequence was cut {where}: {why}", cut.code, run=run)
+        why = "the stream ended without the final step's summary"
+        if st is not None:
+            why = f"the rig is {st['safety']}"
+            if cause:
+                why += f", cause: {cause}"
+            elif st["safety"] == "ARMED":
+                why += " (cancelled)"
+        return SequenceIncomplete(f"the sequence was cut {where}: {why}", run=run)
 
     def cancel_sequence(self) -> None:
         """Stops a running sequence; theta_ref holds its current value."""
@@ -765,7 +462,7 @@ class Rig:
     ) -> Dict[str, Any]:
         """Sets the gains and structure ('pi-d' = the paper's Fig. 4, 'i-pd'); those not given
         keep their current values. Bumpless."""
-        self._check_lease()
+        self._lease.check()
         cur = None
         if kp is None or ki is None or kd is None or structure is None:
             cur = self._read(self._controller.GetGains, common_pb2.Empty())
@@ -810,7 +507,7 @@ class Rig:
 
     def iter_thrust_test(self, motor: Any, base_pwm: float, step_pwm: float, duration_s: float) -> Iterator[Dict[str, Any]]:
         """In test mode: streams every loop sample (t_s, pwm_r, pwm_l, theta_deg, y_g_dps)."""
-        self._check_lease()
+        self._lease.check()
         req = motors_pb2.ThrustTestRequest(
             motor=motor_value(motor), base_pwm=float(base_pwm), step_pwm=float(step_pwm), duration_s=float(duration_s)
         )
@@ -821,7 +518,7 @@ class Rig:
         except grpc.RpcError as e:
             err = from_rpc_error(e)
             if isinstance(err, LeaseLost):
-                self._mark_lost(err.details)
+                self._lease.mark_lost(err.details)
             raise err from None
         finally:
             call.cancel()
@@ -838,61 +535,45 @@ class Rig:
         seconds: Optional[float] = None,
         max_samples: Optional[int] = None,
         reconnect: bool = True,
-        _call_sink: Optional[Callable[[Any], None]] = None,
-    ) -> Iterator[Dict[str, Any]]:
-        """Yields telemetry samples as dicts (t_s, seq, theta_ref_deg, theta_deg, theta_hat_deg,
-        y_a_deg, y_g_dps, u, u_r, u_l, filter, safety, ..., dropped) at up to ``rate_hz`` (0:
-        every loop sample) for ``seconds`` (wall clock) or ``max_samples``, or until the caller
-        stops. On UNAVAILABLE it resubscribes with backoff, at most ``read_retries`` times in a
-        row (``dropped`` counts per subscription)."""
-        end = None if seconds is None else time.monotonic() + seconds
-        n = 0
-        failures = 0
-        delay = 0.1
+        max_lag_s: Optional[float] = MAX_LAG_S,
+        buffer_samples: int = BUFFER_SAMPLES,
+    ) -> TelemetryStream:
+        """Telemetry samples as dicts (t_s, seq, theta_ref_deg, theta_deg, theta_hat_deg,
+        y_a_deg, y_g_dps, u, u_r, u_l, filter, safety, ..., dropped, missed) at up to
+        ``rate_hz`` (0: every loop sample) for ``seconds`` (wall clock) or ``max_samples``, or
+        until the caller stops (or calls ``.close()``).
+
+        The iterator keeps up by design: a thread drains the stream into a buffer, and a
+        consumer more than ``max_lag_s`` (wall-clock seconds; None: no time bound) or
+        ``buffer_samples`` samples behind loses the oldest samples, counted in ``missed``
+        (``dropped`` counts what the server dropped). So a slow consumer sees live data and a
+        stalled one does not grow memory. On UNAVAILABLE it resubscribes with backoff, at most
+        ``read_retries`` times in a row (``dropped`` counts per subscription)."""
         req = telemetry_pb2.SubscribeRequest(rate_hz=float(rate_hz))
-        while True:
-            remaining = None if end is None else end - time.monotonic()
-            if remaining is not None and remaining <= 0:
-                return
-            call = self._telemetry.Subscribe(req, metadata=self._metadata(), timeout=remaining)
-            if _call_sink is not None:
-                _call_sink(call)
-            try:
-                for msg in call:
-                    failures, delay = 0, 0.1
-                    yield _convert.to_dict(msg)
-                    n += 1
-                    if max_samples is not None and n >= max_samples:
-                        return
-                    if end is not None and time.monotonic() >= end:
-                        return
-                return  # the server ended the stream (shutdown)
-            except grpc.RpcError as e:
-                code = e.code()
-                if code == grpc.StatusCode.DEADLINE_EXCEEDED and end is not None:
-                    return
-                if code == grpc.StatusCode.CANCELLED:
-                    return
-                if code == grpc.StatusCode.UNAVAILABLE and reconnect and failures < self.read_retries:
-                    failures += 1
-                    time.sleep(delay)
-                    delay = min(delay * 2.0, 2.0)
-                    continue
-                raise from_rpc_error(e) from None
-            finally:
-                call.cancel()
+
+        def subscribe(timeout: Optional[float]) -> Any:
+            return self._telemetry.Subscribe(req, metadata=self._metadata(), timeout=timeout)
+
+        return TelemetryStream(
+            subscribe,
+            seconds=seconds,
+            max_samples=max_samples,
+            retries=self.read_retries if reconnect else 0,
+            max_lag_s=max_lag_s,
+            buffer_samples=buffer_samples,
+        )
 
     def record_telemetry(self, rate_hz: float = 0.0) -> TelemetryRecorder:
-        """Starts collecting telemetry in the background; use as a context manager, then
-        ``.samples`` or ``.frame()``."""
-        return TelemetryRecorder(self, rate_hz).start()
+        """Starts collecting every telemetry sample in the background; use as a context
+        manager, then ``.samples`` or ``.frame()``."""
+        return TelemetryRecorder(self.telemetry, rate_hz).start()
 
     def telemetry_frame(self, seconds: float, rate_hz: float = 0.0):
         """Telemetry for ``seconds`` as a pandas DataFrame (one row per sample, columns as in
         :meth:`telemetry`)."""
         import pandas as pd
 
-        return pd.DataFrame(list(self.telemetry(rate_hz, seconds=seconds)))
+        return pd.DataFrame(list(self.telemetry(rate_hz, seconds=seconds, max_lag_s=None)))
 
     def record_csv(self, path: Union[str, os.PathLike], seconds: float, rate_hz: float = 0.0):
         """Writes ``seconds`` of telemetry to a CSV file; returns the DataFrame."""
@@ -901,46 +582,4 @@ class Rig:
         return df
 
 
-# grpc.health.v1 by hand (two tiny messages, no extra dependency or descriptor registration):
-# HealthCheckRequest { string service = 1; }  HealthCheckResponse { ServingStatus status = 1; }
-_HEALTH = {0: "UNKNOWN", 1: "SERVING", 2: "NOT_SERVING", 3: "SERVICE_UNKNOWN"}
-
-
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        b = n & 0x7F
-        n >>= 7
-        if n:
-            out.append(b | 0x80)
-        else:
-            out.append(b)
-            return bytes(out)
-
-
-def _health_request(service: str) -> bytes:
-    b = service.encode("utf-8")
-    return (b"\x0a" + _varint(len(b)) + b) if b else b""
-
-
-def _health_response(data: bytes) -> str:
-    i, status = 0, 0
-    while i < len(data):
-        key = data[i]
-        i += 1
-        if key == 0x08:  # field 1, varint
-            v, shift = 0, 0
-            while True:
-                c = data[i]
-                i += 1
-                v |= (c & 0x7F) << shift
-                shift += 7
-                if not c & 0x80:
-                    break
-            status = v
-        else:
-            break  # unknown field: stop (the status comes first)
-    return _HEALTH.get(status, str(status))
-
-
-__all__ = ["Rig", "SequenceRun", "TelemetryRecorder", "read_token_file", "LEASE_METADATA"]
+__all__ = ["Rig", "SequenceRun", "TelemetryRecorder", "TelemetryStream", "read_token_file", "LEASE_METADATA"]

@@ -1,0 +1,91 @@
+"""The telemetry iterator keeps up by design (issue 15, item 2): a consumer that sleeps per
+sample sees samples at most max_lag_s behind the loop, one that stalls holds a bounded buffer,
+and every sample lost is counted (server `dropped` + client `missed` = the seq gaps)."""
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from tworotor_client import Rig
+
+from conftest import Server
+
+TS = 0.0243  # the loop period (s); at time scale 1 rig time is wall-clock time
+
+
+@pytest.fixture
+def realtime_server():
+    s = Server(time_scale=1.0)  # 41 samples/s, rig seconds = wall seconds
+    yield s
+    s.stop()
+
+
+def lost_between(a, b):
+    """Samples counted as lost between two consecutive samples a, b of one subscription."""
+    return (b["dropped"] - a["dropped"]) + (b["missed"] - a["missed"])
+
+
+def test_a_slow_consumer_sees_live_samples(realtime_server):
+    addr = realtime_server.addr
+    with Rig(addr, control=False) as obs, Rig(addr, control=False) as clock:
+        lags, gaps, lost, prev = [], 0, 0, None
+        stream = obs.telemetry(0, seconds=4.0, max_lag_s=0.25)
+        for s in stream:
+            lags.append(clock.status()["time_s"] - s["t_s"])  # behind the loop, rig s = wall s
+            if prev is not None:
+                gaps += s["seq"] - prev["seq"] - 1
+                lost += lost_between(prev, s)
+            prev = s
+            time.sleep(0.05)  # 20 samples/s read of 41 produced
+        stream.close()
+    # Without the bound the backlog grows by about 0.5 s per second: 2 s behind at the end.
+    late = lags[len(lags) // 2 :]
+    assert len(lags) > 40
+    assert max(late) < 0.25 + 0.2, late
+    # Every sample not seen is counted, and about half were not seen.
+    assert gaps == lost
+    assert lost > 40, (gaps, lost)
+
+
+def test_a_stalled_consumer_holds_a_bounded_buffer(realtime_server):
+    addr = realtime_server.addr
+    with Rig(addr, control=False) as obs, Rig(addr, control=False) as clock:
+        # Memory bound only: the 20 newest samples are kept.
+        stream = obs.telemetry(0, max_lag_s=None, buffer_samples=20)
+        a = next(stream)
+        time.sleep(2.0)  # stalled: about 82 samples arrive
+        assert stream.received >= 60
+        assert stream.buffered == 20
+        b = next(stream)
+        lag = clock.status()["time_s"] - b["t_s"]
+        assert lag < 21 * TS + 0.2, lag  # the oldest of the 20 newest
+        assert b["seq"] - a["seq"] - 1 == lost_between(a, b)
+        assert b["missed"] >= 40
+        stream.close()
+        # Time bound: after a stall the next sample is at most max_lag_s old.
+        stream = obs.telemetry(0, max_lag_s=0.25)
+        a = next(stream)
+        time.sleep(1.5)
+        assert stream.buffered <= 0.25 / TS + 3
+        b = next(stream)
+        lag = clock.status()["time_s"] - b["t_s"]
+        assert lag < 0.25 + 0.2, lag
+        assert b["seq"] - a["seq"] - 1 == lost_between(a, b) and b["missed"] >= 20
+        stream.close()
+
+
+def test_a_fast_consumer_loses_nothing(realtime_server):
+    with Rig(realtime_server.addr, control=False) as obs:
+        samples = list(obs.telemetry(0, seconds=1.0))
+    seqs = [s["seq"] for s in samples]
+    assert len(samples) >= 25 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    assert samples[-1]["missed"] == 0 and samples[-1]["dropped"] == samples[0]["dropped"]
+
+
+def test_bad_bounds_are_refused(server):
+    with Rig(server.addr, control=False) as obs:
+        with pytest.raises(ValueError, match="max_lag_s"):
+            obs.telemetry(0, max_lag_s=0)
+        with pytest.raises(ValueError, match="buffer_samples"):
+            obs.telemetry(0, buffer_samples=0)
