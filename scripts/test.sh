@@ -27,8 +27,12 @@ done
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
-.venv/bin/pip install -q --disable-pip-version-check -r tests/fmu/requirements.txt
-.venv/bin/pip install -q --disable-pip-version-check "./clients/python[dev]"
+# --- Python client (issue 15): one pip resolution for everything in the venv (two installs in a
+# row can leave a conflict that `pip check` reports: tests/test_packaging.py runs it), the dev
+# extra (pytest, ruff, the grpcio-tools that made the committed stubs) and the sweep extra.
+.venv/bin/pip install -q --disable-pip-version-check -r tests/fmu/requirements.txt "./clients/python[dev,sweep]"
+.venv/bin/ruff check clients/python
+# --- end of the Python client block
 # Two suites with their own conftest modules: two pytest runs.
 .venv/bin/python -m pytest -q tests/fmu
 .venv/bin/python -m pytest -q clients/python/tests

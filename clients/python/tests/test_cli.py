@@ -14,10 +14,7 @@ import types
 import pandas as pd
 import pytest
 
-from tworotor_client import Rig
-from tworotor_client import cli
-
-from conftest import TOKEN
+from tworotor_client import Rig, cli
 
 
 @pytest.fixture(autouse=True)

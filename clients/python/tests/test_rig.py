@@ -7,6 +7,7 @@ import time
 
 import grpc
 import pytest
+from conftest import TOKEN
 
 from tworotor_client import (
     FailedPrecondition,
@@ -19,8 +20,6 @@ from tworotor_client import (
     Unavailable,
 )
 from tworotor_client.errors import from_rpc_error
-
-from conftest import TOKEN, python_child
 
 
 def wait_for(pred, timeout=3.0, poll=0.02):
@@ -491,25 +490,26 @@ def test_a_sequence_cancelled_or_ended_by_a_shutdown_is_incomplete(fresh_server)
     with Rig(fresh_server.addr) as rig:
         rig.arm()
 
-        def cancel_at(n):
-            def f(p, seen=[]):
-                seen.append(p)
-                if len(seen) == n:
-                    rig.cancel_sequence()
+        seen = []
 
-            return f
+        def cancel_at_20(p):
+            seen.append(p)
+            if len(seen) == 20:
+                rig.cancel_sequence()
 
         with pytest.raises(SequenceIncomplete) as e:
-            rig.sequence([(3.0, 30.0)], on_progress=cancel_at(20))
+            rig.sequence([(3.0, 30.0)], on_progress=cancel_at_20)
         assert "cancelled" in e.value.details and len(e.value.run.progress) >= 20
     s = fresh_server.make()
     rig = Rig(s.addr).__enter__()
     try:
         rig.arm()
 
-        def stop_server(p, seen=[]):
-            seen.append(p)
-            if len(seen) == 20:
+        seen2 = []
+
+        def stop_server(p):
+            seen2.append(p)
+            if len(seen2) == 20:
                 s.stop()
 
         with pytest.raises(SequenceIncomplete) as e:

@@ -1,48 +1,53 @@
-"""The committed stubs in tworotor_client/_pb must match the protos (regenerated into a temp dir)."""
+"""The committed stubs in tworotor_client/_pb must match the protos: regenerated into a temp dir
+with the pinned grpcio-tools (the dev extra installs it) and compared byte for byte. Never
+skipped: without that grpcio-tools the test fails and says how to install it."""
 from __future__ import annotations
 
-import importlib
-import importlib.util
-import re
 import sys
 from pathlib import Path
-
-import pytest
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 import gen_stubs  # noqa: E402
 
-pytest.importorskip("grpc_tools", reason="grpcio-tools is needed to regenerate the stubs")
+
+def test_the_pinned_grpcio_tools_is_installed():
+    have = gen_stubs.installed_tools_version()
+    assert have == gen_stubs.GRPC_TOOLS_VERSION, (
+        f"grpcio-tools {have} is installed; the stubs are made with {gen_stubs.GRPC_TOOLS_VERSION}: "
+        "pip install './clients/python[dev]'"
+    )
 
 
 def test_committed_stubs_are_fresh(tmp_path):
     out = tmp_path / "_pb"
     gen_stubs.generate(out)
-    committed = gen_stubs.PACKAGE_DIR / "_pb"
-    have = gen_stubs.installed_tools_version()
-    if have == gen_stubs.GRPC_TOOLS_VERSION:
-        diff = gen_stubs.diff_trees(committed, out)
-        assert not diff, "stale stubs; run clients/python/gen_stubs.py:\n" + "".join(diff[:80])
-        return
-    # Another grpcio-tools formats the files differently: compare what they define instead.
-    from google.protobuf import descriptor_pb2
+    diff = gen_stubs.diff_trees(gen_stubs.PACKAGE_DIR / "_pb", out)
+    assert not diff, "stale stubs; run clients/python/gen_stubs.py:\n" + "".join(diff[:80])
 
-    names = sorted(p.stem for p in (committed / "tworotor" / "v1").glob("*_pb2.py"))
-    fresh_names = sorted(p.stem for p in (out / "tworotor" / "v1").glob("*_pb2.py"))
-    assert names == fresh_names, "the set of proto files changed; run gen_stubs.py"
-    for name in names:
-        mod = importlib.import_module(f"tworotor_client._pb.tworotor.v1.{name}")
-        committed_fd = descriptor_pb2.FileDescriptorProto.FromString(mod.DESCRIPTOR.serialized_pb)
-        text = (out / "tworotor" / "v1" / f"{name}.py").read_text()
-        start = text.index("AddSerializedFile(") + len("AddSerializedFile(")
-        end = text.index(")\n", start)
-        fresh_fd = descriptor_pb2.FileDescriptorProto.FromString(eval(text[start:end]))  # a bytes literal
-        assert committed_fd == fresh_fd, f"{name}: the committed stub is stale; run gen_stubs.py"
-        grpc_committed = (committed / "tworotor" / "v1" / f"{name}_grpc.py").read_text()
-        grpc_fresh = (out / "tworotor" / "v1" / f"{name}_grpc.py").read_text()
-        methods = lambda t: sorted(set(re.findall(r"'/tworotor\.v1\.\w+/\w+'", t)))  # noqa: E731
-        assert methods(grpc_committed) == methods(grpc_fresh), f"{name}_grpc: stale; run gen_stubs.py"
+
+def test_the_check_sees_a_stale_stub(tmp_path):
+    # The comparison itself: one changed proto field makes it fail.
+    protos = tmp_path / "proto"
+    src = gen_stubs.DEFAULT_PROTO_ROOT / gen_stubs.PROTO_PACKAGE_DIR
+    dst = protos / gen_stubs.PROTO_PACKAGE_DIR
+    dst.mkdir(parents=True)
+    for p in src.glob("*.proto"):
+        text = p.read_text()
+        if p.name == "telemetry.proto":
+            text = text.replace("double link_rtt_us = 19;", "double link_rtt_us = 19;\n  double extra = 20;")
+        (dst / p.name).write_text(text)
+    gen_stubs.generate(tmp_path / "_pb", protos)
+    diff = gen_stubs.diff_trees(gen_stubs.PACKAGE_DIR / "_pb", tmp_path / "_pb")
+    assert any("telemetry_pb2" in line for line in diff)
+
+
+def test_new_proto_fields_are_in_the_stubs():
+    from tworotor_client._pb.tworotor.v1 import session_pb2, telemetry_pb2
+
+    fields = telemetry_pb2.TelemetrySample.DESCRIPTOR.fields_by_name
+    assert {"rig_healthy", "link_rtt_us", "wall_time_unix_ns"} <= set(fields)
+    assert "link" in session_pb2.Status.DESCRIPTOR.fields_by_name
 
 
 def test_imports_are_package_relative():

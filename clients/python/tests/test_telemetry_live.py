@@ -6,10 +6,9 @@ from __future__ import annotations
 import time
 
 import pytest
+from conftest import Server
 
 from tworotor_client import Rig
-
-from conftest import Server
 
 TS = 0.0243  # the loop period (s); at time scale 1 rig time is wall-clock time
 

@@ -5,6 +5,7 @@
         rig.arm()
         rig.setpoint(10)
 """
+from .connection import read_token_file
 from .errors import (
     FailedPrecondition,
     InvalidArgument,
@@ -15,7 +16,6 @@ from .errors import (
     Unauthenticated,
     Unavailable,
 )
-from .connection import read_token_file
 from .rig import Rig
 from .sequence import SequenceRun
 from .telemetry import TelemetryRecorder, TelemetryStream

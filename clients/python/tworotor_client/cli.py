@@ -468,6 +468,7 @@ def cmd_thrust_test(args) -> int:
 TELEMETRY_COLUMNS = [
     "t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l",
     "filter", "safety", "bias_hat_dps", "loop_work_us", "loop_late_us", "dropped", "wall_time_unix_ns",
+    "rig_healthy", "link_rtt_us",
 ]
 
 
@@ -536,8 +537,12 @@ def cmd_watch(args) -> int:
 
 def cmd_sweep(args, extra: Sequence[str] = ()) -> int:
     # Imported only here: the other commands work without the sweep module (and its dask).
+    from ._extras import MissingExtra
+
     try:
         from . import sweep
+    except MissingExtra as e:
+        raise CliError("FAILED_PRECONDITION", str(e)) from None
     except ImportError as e:
         raise CliError("UNIMPLEMENTED", f"the sweep module is not available ({e})") from None
     p = argparse.ArgumentParser(prog=f"{PROG} sweep", description="Parameter/gain study (tworotor_client.sweep).")

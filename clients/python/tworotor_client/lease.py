@@ -95,8 +95,8 @@ class Lease:
         while not stop.is_set():
             stream_done = threading.Event()
 
-            def requests() -> Iterator[session_pb2.HeartbeatRequest]:
-                while not stop.is_set() and not stream_done.is_set():
+            def requests(done: threading.Event = stream_done) -> Iterator[session_pb2.HeartbeatRequest]:
+                while not stop.is_set() and not done.is_set():
                     yield session_pb2.HeartbeatRequest(lease_id=lease_id)
                     stop.wait(period)
 

@@ -33,8 +33,7 @@ from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Tupl
 import grpc
 
 from . import _convert
-from ._convert import FILTER_KINDS, FILTER_PARAMS, FILTER_SHORT, MOTORS, STRUCTURES, StepLike  # noqa: F401
-from ._convert import filter_kind, motor_value, structure_value  # noqa: F401 - public since 0.1
+from ._convert import FILTER_KINDS, FILTER_PARAMS, FILTER_SHORT, MOTORS, STRUCTURES, StepLike, filter_kind, motor_value, structure_value  # noqa: F401  # noqa: F401 - public since 0.1
 from ._pb.tworotor.v1 import (
     attitude_pb2,
     attitude_pb2_grpc,

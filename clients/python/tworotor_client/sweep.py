@@ -61,6 +61,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from . import _sweep_extra  # noqa: F401  (raises MissingExtra naming the [sweep] extra)
+
 __all__ = [
     "METRICS",
     "Scenario",

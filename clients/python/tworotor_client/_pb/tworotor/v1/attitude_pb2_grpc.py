@@ -36,8 +36,10 @@ class AttitudeServicer(object):
     """Missing associated documentation comment in .proto file."""
 
     def SetSetpoint(self, request, context):
-        """Sets theta_ref (lease holder, armed). Inside the envelope; ttl_ms > 0 returns the setpoint to
-        0 deg when it runs out.
+        """Sets theta_ref (lease holder, armed). Inside the envelope; ttl_ms > 0 (wall-clock) returns the
+        setpoint to 0 deg when it runs out. The reply comes once the setpoint is checked and queued;
+        the loop applies it in its next period. An armed bar that swings more than 15 deg beyond the
+        envelope disarms.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')

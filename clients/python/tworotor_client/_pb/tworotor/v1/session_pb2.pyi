@@ -1,9 +1,67 @@
 from tworotor_client._pb.tworotor.v1 import common_pb2 as _common_pb2
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
-from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
+from typing import ClassVar as _ClassVar, Mapping as _Mapping, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
+
+class CalibrateRequest(_message.Message):
+    __slots__ = ("duration_s", "write")
+    DURATION_S_FIELD_NUMBER: _ClassVar[int]
+    WRITE_FIELD_NUMBER: _ClassVar[int]
+    duration_s: float
+    write: bool
+    def __init__(self, duration_s: _Optional[float] = ..., write: bool = ...) -> None: ...
+
+class CalibrateReply(_message.Message):
+    __slots__ = ("frames", "gyro_offset", "accel_offset_x", "accel_offset_z", "old_gyro_offset", "old_accel_offset_x", "old_accel_offset_z", "written_to")
+    FRAMES_FIELD_NUMBER: _ClassVar[int]
+    GYRO_OFFSET_FIELD_NUMBER: _ClassVar[int]
+    ACCEL_OFFSET_X_FIELD_NUMBER: _ClassVar[int]
+    ACCEL_OFFSET_Z_FIELD_NUMBER: _ClassVar[int]
+    OLD_GYRO_OFFSET_FIELD_NUMBER: _ClassVar[int]
+    OLD_ACCEL_OFFSET_X_FIELD_NUMBER: _ClassVar[int]
+    OLD_ACCEL_OFFSET_Z_FIELD_NUMBER: _ClassVar[int]
+    WRITTEN_TO_FIELD_NUMBER: _ClassVar[int]
+    frames: int
+    gyro_offset: float
+    accel_offset_x: float
+    accel_offset_z: float
+    old_gyro_offset: float
+    old_accel_offset_x: float
+    old_accel_offset_z: float
+    written_to: str
+    def __init__(self, frames: _Optional[int] = ..., gyro_offset: _Optional[float] = ..., accel_offset_x: _Optional[float] = ..., accel_offset_z: _Optional[float] = ..., old_gyro_offset: _Optional[float] = ..., old_accel_offset_x: _Optional[float] = ..., old_accel_offset_z: _Optional[float] = ..., written_to: _Optional[str] = ...) -> None: ...
+
+class LinkStatus(_message.Message):
+    __slots__ = ("connected", "down_cause", "reconnects", "frames_tx", "frames_rx", "frames_lost", "corrupt_frames", "timeouts", "rtt_last_us", "rtt_p50_us", "rtt_max_us", "mcu_state", "firmware")
+    CONNECTED_FIELD_NUMBER: _ClassVar[int]
+    DOWN_CAUSE_FIELD_NUMBER: _ClassVar[int]
+    RECONNECTS_FIELD_NUMBER: _ClassVar[int]
+    FRAMES_TX_FIELD_NUMBER: _ClassVar[int]
+    FRAMES_RX_FIELD_NUMBER: _ClassVar[int]
+    FRAMES_LOST_FIELD_NUMBER: _ClassVar[int]
+    CORRUPT_FRAMES_FIELD_NUMBER: _ClassVar[int]
+    TIMEOUTS_FIELD_NUMBER: _ClassVar[int]
+    RTT_LAST_US_FIELD_NUMBER: _ClassVar[int]
+    RTT_P50_US_FIELD_NUMBER: _ClassVar[int]
+    RTT_MAX_US_FIELD_NUMBER: _ClassVar[int]
+    MCU_STATE_FIELD_NUMBER: _ClassVar[int]
+    FIRMWARE_FIELD_NUMBER: _ClassVar[int]
+    connected: bool
+    down_cause: str
+    reconnects: int
+    frames_tx: int
+    frames_rx: int
+    frames_lost: int
+    corrupt_frames: int
+    timeouts: int
+    rtt_last_us: float
+    rtt_p50_us: float
+    rtt_max_us: float
+    mcu_state: str
+    firmware: str
+    def __init__(self, connected: bool = ..., down_cause: _Optional[str] = ..., reconnects: _Optional[int] = ..., frames_tx: _Optional[int] = ..., frames_rx: _Optional[int] = ..., frames_lost: _Optional[int] = ..., corrupt_frames: _Optional[int] = ..., timeouts: _Optional[int] = ..., rtt_last_us: _Optional[float] = ..., rtt_p50_us: _Optional[float] = ..., rtt_max_us: _Optional[float] = ..., mcu_state: _Optional[str] = ..., firmware: _Optional[str] = ...) -> None: ...
 
 class AcquireControlRequest(_message.Message):
     __slots__ = ("client_name", "takeover")
@@ -48,7 +106,7 @@ class EmergencyStopRequest(_message.Message):
     def __init__(self, reason: _Optional[str] = ...) -> None: ...
 
 class Status(_message.Message):
-    __slots__ = ("safety", "latched_cause", "estop_latched", "lease_holder", "rig_healthy", "rig", "time_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "estimator_settled", "loop_period_s", "overruns", "sequence_running", "envelope_deg", "realtime")
+    __slots__ = ("safety", "latched_cause", "estop_latched", "lease_holder", "rig_healthy", "rig", "time_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "estimator_settled", "loop_period_s", "overruns", "sequence_running", "envelope_deg", "realtime", "link")
     SAFETY_FIELD_NUMBER: _ClassVar[int]
     LATCHED_CAUSE_FIELD_NUMBER: _ClassVar[int]
     ESTOP_LATCHED_FIELD_NUMBER: _ClassVar[int]
@@ -66,6 +124,7 @@ class Status(_message.Message):
     SEQUENCE_RUNNING_FIELD_NUMBER: _ClassVar[int]
     ENVELOPE_DEG_FIELD_NUMBER: _ClassVar[int]
     REALTIME_FIELD_NUMBER: _ClassVar[int]
+    LINK_FIELD_NUMBER: _ClassVar[int]
     safety: _common_pb2.SafetyState
     latched_cause: str
     estop_latched: bool
@@ -83,4 +142,5 @@ class Status(_message.Message):
     sequence_running: bool
     envelope_deg: float
     realtime: bool
-    def __init__(self, safety: _Optional[_Union[_common_pb2.SafetyState, str]] = ..., latched_cause: _Optional[str] = ..., estop_latched: bool = ..., lease_holder: _Optional[str] = ..., rig_healthy: bool = ..., rig: _Optional[str] = ..., time_s: _Optional[float] = ..., seq: _Optional[int] = ..., theta_ref_deg: _Optional[float] = ..., theta_deg: _Optional[float] = ..., theta_hat_deg: _Optional[float] = ..., estimator_settled: bool = ..., loop_period_s: _Optional[float] = ..., overruns: _Optional[int] = ..., sequence_running: bool = ..., envelope_deg: _Optional[float] = ..., realtime: bool = ...) -> None: ...
+    link: LinkStatus
+    def __init__(self, safety: _Optional[_Union[_common_pb2.SafetyState, str]] = ..., latched_cause: _Optional[str] = ..., estop_latched: bool = ..., lease_holder: _Optional[str] = ..., rig_healthy: bool = ..., rig: _Optional[str] = ..., time_s: _Optional[float] = ..., seq: _Optional[int] = ..., theta_ref_deg: _Optional[float] = ..., theta_deg: _Optional[float] = ..., theta_hat_deg: _Optional[float] = ..., estimator_settled: bool = ..., loop_period_s: _Optional[float] = ..., overruns: _Optional[int] = ..., sequence_running: bool = ..., envelope_deg: _Optional[float] = ..., realtime: bool = ..., link: _Optional[_Union[LinkStatus, _Mapping]] = ...) -> None: ...

@@ -55,6 +55,11 @@ class SessionStub(object):
                 request_serializer=tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
                 response_deserializer=tworotor_dot_v1_dot_session__pb2.Status.FromString,
                 )
+        self.Calibrate = channel.unary_unary(
+                '/tworotor.v1.Session/Calibrate',
+                request_serializer=tworotor_dot_v1_dot_session__pb2.CalibrateRequest.SerializeToString,
+                response_deserializer=tworotor_dot_v1_dot_session__pb2.CalibrateReply.FromString,
+                )
 
 
 class SessionServicer(object):
@@ -118,6 +123,16 @@ class SessionServicer(object):
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def Calibrate(self, request, context):
+        """Standstill calibration of a rig with raw sensors (the serial hardware): averages the raw
+        gyro and accelerometer over the given time with the bar at rest and the motors safe, sets the
+        new offsets, and with `write` saves them to the server's calibration file. Lease holder only,
+        disarmed; FAILED_PRECONDITION on a rig without raw readings, UNAVAILABLE with the link down.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_SessionServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -160,6 +175,11 @@ def add_SessionServicer_to_server(servicer, server):
                     servicer.ClearEmergencyStop,
                     request_deserializer=tworotor_dot_v1_dot_common__pb2.Empty.FromString,
                     response_serializer=tworotor_dot_v1_dot_session__pb2.Status.SerializeToString,
+            ),
+            'Calibrate': grpc.unary_unary_rpc_method_handler(
+                    servicer.Calibrate,
+                    request_deserializer=tworotor_dot_v1_dot_session__pb2.CalibrateRequest.FromString,
+                    response_serializer=tworotor_dot_v1_dot_session__pb2.CalibrateReply.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -304,5 +324,22 @@ class Session(object):
         return grpc.experimental.unary_unary(request, target, '/tworotor.v1.Session/ClearEmergencyStop',
             tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
             tworotor_dot_v1_dot_session__pb2.Status.FromString,
+            options, channel_credentials,
+            insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
+
+    @staticmethod
+    def Calibrate(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(request, target, '/tworotor.v1.Session/Calibrate',
+            tworotor_dot_v1_dot_session__pb2.CalibrateRequest.SerializeToString,
+            tworotor_dot_v1_dot_session__pb2.CalibrateReply.FromString,
             options, channel_credentials,
             insecure, call_credentials, compression, wait_for_ready, timeout, metadata)

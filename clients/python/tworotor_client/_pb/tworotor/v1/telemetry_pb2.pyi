@@ -12,7 +12,7 @@ class SubscribeRequest(_message.Message):
     def __init__(self, rate_hz: _Optional[float] = ...) -> None: ...
 
 class TelemetrySample(_message.Message):
-    __slots__ = ("t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l", "filter", "safety", "loop_work_us", "loop_late_us", "dropped", "bias_hat_dps", "wall_time_unix_ns")
+    __slots__ = ("t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l", "filter", "safety", "loop_work_us", "loop_late_us", "dropped", "bias_hat_dps", "wall_time_unix_ns", "rig_healthy", "link_rtt_us")
     T_S_FIELD_NUMBER: _ClassVar[int]
     SEQ_FIELD_NUMBER: _ClassVar[int]
     THETA_REF_DEG_FIELD_NUMBER: _ClassVar[int]
@@ -30,6 +30,8 @@ class TelemetrySample(_message.Message):
     DROPPED_FIELD_NUMBER: _ClassVar[int]
     BIAS_HAT_DPS_FIELD_NUMBER: _ClassVar[int]
     WALL_TIME_UNIX_NS_FIELD_NUMBER: _ClassVar[int]
+    RIG_HEALTHY_FIELD_NUMBER: _ClassVar[int]
+    LINK_RTT_US_FIELD_NUMBER: _ClassVar[int]
     t_s: float
     seq: int
     theta_ref_deg: float
@@ -47,4 +49,6 @@ class TelemetrySample(_message.Message):
     dropped: int
     bias_hat_dps: float
     wall_time_unix_ns: int
-    def __init__(self, t_s: _Optional[float] = ..., seq: _Optional[int] = ..., theta_ref_deg: _Optional[float] = ..., theta_deg: _Optional[float] = ..., theta_hat_deg: _Optional[float] = ..., y_a_deg: _Optional[float] = ..., y_g_dps: _Optional[float] = ..., u: _Optional[float] = ..., u_r: _Optional[float] = ..., u_l: _Optional[float] = ..., filter: _Optional[_Union[_common_pb2.FilterKind, str]] = ..., safety: _Optional[_Union[_common_pb2.SafetyState, str]] = ..., loop_work_us: _Optional[float] = ..., loop_late_us: _Optional[float] = ..., dropped: _Optional[int] = ..., bias_hat_dps: _Optional[float] = ..., wall_time_unix_ns: _Optional[int] = ...) -> None: ...
+    rig_healthy: bool
+    link_rtt_us: float
+    def __init__(self, t_s: _Optional[float] = ..., seq: _Optional[int] = ..., theta_ref_deg: _Optional[float] = ..., theta_deg: _Optional[float] = ..., theta_hat_deg: _Optional[float] = ..., y_a_deg: _Optional[float] = ..., y_g_dps: _Optional[float] = ..., u: _Optional[float] = ..., u_r: _Optional[float] = ..., u_l: _Optional[float] = ..., filter: _Optional[_Union[_common_pb2.FilterKind, str]] = ..., safety: _Optional[_Union[_common_pb2.SafetyState, str]] = ..., loop_work_us: _Optional[float] = ..., loop_late_us: _Optional[float] = ..., dropped: _Optional[int] = ..., bias_hat_dps: _Optional[float] = ..., wall_time_unix_ns: _Optional[int] = ..., rig_healthy: bool = ..., link_rtt_us: _Optional[float] = ...) -> None: ...

@@ -1,0 +1,34 @@
+"""Optional dependencies: a missing one raises an ImportError that names the extra to install."""
+from __future__ import annotations
+
+import importlib.util
+from typing import Sequence
+
+#: The modules each extra of pyproject.toml brings.
+EXTRAS = {"sweep": ("dask.distributed", "fmpy")}
+
+
+class MissingExtra(ImportError):
+    """An optional dependency is not installed; the message says which extra brings it."""
+
+
+def missing(modules: Sequence[str]) -> list:
+    out = []
+    for m in modules:
+        try:
+            found = importlib.util.find_spec(m) is not None
+        except (ImportError, ValueError):  # a parent package is missing (or blocked)
+            found = False
+        if not found:
+            out.append(m.split(".")[0])
+    return out
+
+
+def require(extra: str, what: str) -> None:
+    """Raises :class:`MissingExtra` unless every module of ``extra`` can be imported."""
+    gone = missing(EXTRAS[extra])
+    if gone:
+        raise MissingExtra(
+            f"{what} needs the [{extra}] extra (missing: {', '.join(gone)}): "
+            f"pip install './clients/python[{extra}]' (or 'tworotor-client[{extra}]')"
+        )
