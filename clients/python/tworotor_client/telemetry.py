@@ -22,7 +22,7 @@ BUFFER_SAMPLES = 4096
 
 class _Drainer:
     """The thread's half: subscribes (and resubscribes on UNAVAILABLE), appends each sample
-    with its arrival time, and drops from the old end what is past the bounds. It holds no
+    with the loop's time stamp, and drops from the old end what is past the bounds. It holds no
     reference to the :class:`TelemetryStream`, so an abandoned stream is collected and stops it."""
 
     def __init__(
@@ -50,7 +50,10 @@ class _Drainer:
         self.thread = threading.Thread(target=self.run, name="tworotor-telemetry-drainer", daemon=True)
 
     def push(self, msg: Any) -> None:
-        now = time.monotonic()
+        # The loop's own clock stamps each sample: the lag is measured against the loop, also
+        # when samples arrive in a burst. Arrival time only for a server that does not stamp.
+        stamp = msg.wall_time_unix_ns
+        now = stamp / 1e9 if stamp else time.time()
         with self.cond:
             self.received += 1
             self.newest = msg
