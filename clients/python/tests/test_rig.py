@@ -526,3 +526,34 @@ def test_steps_under_one_degree_have_no_overshoot(fresh_server):
     big, small = run.summaries
     assert big["to_deg"] == 3.0 and math.isfinite(big["overshoot_pct"])
     assert small["from_deg"] == 3.0 and small["to_deg"] == 3.6 and math.isnan(small["overshoot_pct"])
+
+
+def test_a_sequence_stream_ending_with_an_error_status_names_it(fresh_server, monkeypatch):
+    # The server ends a cut sequence's stream with a status that says why: the client raises
+    # SequenceIncomplete with that code and message, and keeps the rows received.
+    from tworotor_client import SequenceIncomplete
+    from tworotor_client._pb.tworotor.v1 import attitude_pb2
+
+    class Cut(grpc.RpcError):
+        def code(self):
+            return grpc.StatusCode.ABORTED
+
+        def details(self):
+            return "sequence cut: emergency stop: from the test"
+
+    class Call:
+        def __iter__(self):
+            for k in range(5):
+                yield attitude_pb2.SequenceProgress(step=0, t_s=1.0 + k * 0.0243, theta_ref_deg=2.0)
+            raise Cut()
+
+        def cancel(self):
+            pass
+
+    with Rig(fresh_server.addr) as rig:
+        monkeypatch.setattr(rig._attitude, "RunSequence", lambda req, metadata=None: Call())
+        with pytest.raises(SequenceIncomplete) as e:
+            rig.sequence([(2.0, 1.0)], with_telemetry=False)
+    assert e.value.code == grpc.StatusCode.ABORTED
+    assert "emergency stop: from the test" in e.value.details and "after 0 of 1 steps" in e.value.details
+    assert len(e.value.run.frame()) == 5
