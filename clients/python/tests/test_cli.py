@@ -321,7 +321,10 @@ def test_refused_connection_is_reported_at_once(capsys):
 
 def test_small_and_unsettled_steps_are_printed_as_such(capsys, fresh_server, tmp_path):
     steps = tmp_path / "steps.csv"
-    steps.write_text("theta_ref_deg,hold_s\n3,2\n3.6,1\n")
+    # 3 -> 3.55 deg: a step of 0.55 deg (the core gives no percentage under 1 deg) whose 2 %
+    # band, 3.539 to 3.561 deg, holds no level of the 4096-count encoder (3.516, 3.604 deg):
+    # it cannot settle.
+    steps.write_text("theta_ref_deg,hold_s\n3,2\n3.55,1\n")
     rc, stdout, err = run(capsys, fresh_server.addr, "sequence", str(steps), "--out", str(tmp_path / "r.csv"))
     assert rc == 0, err
     lines = [ln for ln in stdout.splitlines() if ln.startswith("step ")]
@@ -330,4 +333,4 @@ def test_small_and_unsettled_steps_are_printed_as_such(capsys, fresh_server, tmp
     assert "-1.000" not in stdout and "settling -" not in stdout
     for ln in lines:
         assert "not settled" in ln or " s  e_ss" in ln
-    assert "not settled" in stdout  # 2 % of 0.6 deg in 1 s is below the encoder's resolution
+    assert "not settled" in lines[1]

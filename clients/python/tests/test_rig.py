@@ -522,10 +522,12 @@ def test_a_sequence_cancelled_or_ended_by_a_shutdown_is_incomplete(fresh_server)
 def test_steps_under_one_degree_have_no_overshoot(fresh_server):
     with Rig(fresh_server.addr) as rig:
         rig.arm()
-        run = rig.sequence([(3.0, 2.0), (3.6, 2.0)], with_telemetry=False)
+        run = rig.sequence([(3.0, 2.0), (3.55, 2.0)], with_telemetry=False)
     big, small = run.summaries
     assert big["to_deg"] == 3.0 and math.isfinite(big["overshoot_pct"])
-    assert small["from_deg"] == 3.0 and small["to_deg"] == 3.6 and math.isnan(small["overshoot_pct"])
+    # 0.55 deg: above the server's 0.5 deg cutoff, so the core's metrics decide (NaN under 1 deg).
+    assert small["from_deg"] == 3.0 and small["to_deg"] == 3.55 and math.isnan(small["overshoot_pct"])
+    assert small["settling_time_s"] < 0  # its 2 % band holds no encoder level
 
 
 def test_a_sequence_stream_ending_with_an_error_status_names_it(fresh_server, monkeypatch):
