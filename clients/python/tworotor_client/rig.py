@@ -565,7 +565,7 @@ class Rig:
     def record_telemetry(self, rate_hz: float = 0.0) -> TelemetryRecorder:
         """Starts collecting every telemetry sample in the background; use as a context
         manager, then ``.samples`` or ``.frame()``."""
-        return TelemetryRecorder(self.telemetry, rate_hz).start()
+        return TelemetryRecorder(self, rate_hz).start()
 
     def telemetry_frame(self, seconds: float, rate_hz: float = 0.0):
         """Telemetry for ``seconds`` as a pandas DataFrame (one row per sample, columns as in

@@ -216,9 +216,10 @@ class TelemetryRecorder:
     :meth:`~tworotor_client.Rig.record_telemetry`): no time bound, so nothing is dropped while
     the recorder keeps up with the stream, which it does (it only appends)."""
 
-    def __init__(self, open_stream: Callable[..., TelemetryStream], rate_hz: float = 0.0):
+    def __init__(self, source: Any, rate_hz: float = 0.0):
+        """``source``: a :class:`~tworotor_client.Rig`, or its ``telemetry`` method."""
         self.samples: List[Dict[str, Any]] = []
-        self._open = open_stream
+        self._open: Callable[..., TelemetryStream] = getattr(source, "telemetry", source)
         self._rate = rate_hz
         self._first = threading.Event()
         self._stop = threading.Event()
