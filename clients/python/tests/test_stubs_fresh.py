@@ -27,7 +27,7 @@ def test_committed_stubs_are_fresh(tmp_path):
 
 
 def test_the_check_sees_a_stale_stub(tmp_path):
-    # The comparison itself: one changed proto field makes it fail.
+    # The comparison itself: one message more in a proto makes it fail.
     protos = tmp_path / "proto"
     src = gen_stubs.DEFAULT_PROTO_ROOT / gen_stubs.PROTO_PACKAGE_DIR
     dst = protos / gen_stubs.PROTO_PACKAGE_DIR
@@ -35,7 +35,7 @@ def test_the_check_sees_a_stale_stub(tmp_path):
     for p in src.glob("*.proto"):
         text = p.read_text()
         if p.name == "telemetry.proto":
-            text = text.replace("double link_rtt_us = 19;", "double link_rtt_us = 19;\n  double extra = 20;")
+            text += "\nmessage StaleCheck { double x = 1; }\n"
         (dst / p.name).write_text(text)
     gen_stubs.generate(tmp_path / "_pb", protos)
     diff = gen_stubs.diff_trees(gen_stubs.PACKAGE_DIR / "_pb", tmp_path / "_pb")
