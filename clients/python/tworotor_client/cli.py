@@ -524,7 +524,7 @@ def cmd_watch(args) -> int:
                 f"  theta_hat {s['theta_hat_deg']:+7.2f} deg  [{_bar(s['theta_hat_deg'], -env, env)}]",
                 f"  u_R       {s['u_r']:7.2f} %    [{_bar(s['u_r'], 0, 100)}]",
                 f"  u_L       {s['u_l']:7.2f} %    [{_bar(s['u_l'], 0, 100)}]",
-                f"  gyro {s['y_g_dps']:+8.2f} deg/s  bias_hat {s['bias_hat_dps']:+6.2f}  dropped {s['dropped']}"
+                f"  gyro {s['y_g_dps']:+8.2f} deg/s  bias_hat {s['bias_hat_dps']:+6.2f}  lost {s['dropped']} by the server, {s['missed']} here"
                 + (f"  cause: {st['latched_cause']}" if st["latched_cause"] else ""),
             ]
             if tty and lines_drawn:
