@@ -334,3 +334,17 @@ def test_small_and_unsettled_steps_are_printed_as_such(capsys, fresh_server, tmp
     for ln in lines:
         assert "not settled" in ln or " s  e_ss" in ln
     assert "not settled" in lines[1]
+
+
+def test_summary_texts():
+    from tworotor_client.sequence import overshoot_text, settling_text
+
+    s = {"from_deg": 0.0, "to_deg": 15.0, "overshoot_pct": 12.345, "settling_time_s": 1.5}
+    assert overshoot_text(s) == "12.3 %" and settling_text(s) == "1.50 s"
+    assert settling_text({**s, "settling_time_s": -1.0}) == "not settled"
+    assert overshoot_text({**s, "to_deg": 0.9}) == "n/a (step < 1 deg)"  # even if a number came
+    assert overshoot_text({**s, "overshoot_pct": float("nan")}).startswith("n/a")
+    tiny = {**s, "to_deg": 0.2, "overshoot_pct": float("nan"), "settling_time_s": -1.0}
+    assert settling_text(tiny) == "n/a (step < 0.5 deg)"
+    assert cli.summary_json(tiny)["settling_time_s"] is None and cli.summary_json(tiny)["overshoot_pct"] is None
+    assert cli.summary_json(s) == s

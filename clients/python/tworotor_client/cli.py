@@ -323,11 +323,12 @@ def cmd_sequence(args) -> int:
 
 def summary_json(s: Dict[str, Any]) -> Dict[str, Any]:
     """A step summary for --json: null where the figure does not exist (overshoot of a step
-    under 1 deg, settling time of a step that did not settle) instead of NaN or -1."""
+    under 1 deg, settling time of a step under 0.5 deg or one that did not settle) instead of
+    NaN or -1."""
     out = dict(s)
     if overshoot_text(s).startswith("n/a"):
         out["overshoot_pct"] = None
-    if settling_text(s) == "not settled":
+    if settling_text(s) == "not settled" or settling_text(s).startswith("n/a"):
         out["settling_time_s"] = None
     return out
 

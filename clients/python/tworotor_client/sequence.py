@@ -95,10 +95,17 @@ def overshoot_text(s: Dict[str, Any], digits: int = 1) -> str:
     return f"{v:.{digits}f} %"
 
 
+#: Steps smaller than this (deg) get no settling time from the server (StepSummary's contract).
+MIN_SETTLING_STEP_DEG = 0.5
+
+
 def settling_text(s: Dict[str, Any], digits: int = 2) -> str:
-    """A step summary's settling time for people: "1.23 s", or "not settled" (the server
-    sends a negative time when the response never stayed within 2 % before the step ended)."""
+    """A step summary's settling time for people: "1.23 s", "not settled" (the server sends a
+    negative time when the response never stayed within 2 % before the step ended), or "n/a"
+    for a step under 0.5 deg, which gets no settling time."""
     v: Optional[float] = s.get("settling_time_s")
+    if abs(s["to_deg"] - s["from_deg"]) < MIN_SETTLING_STEP_DEG:
+        return f"n/a (step < {MIN_SETTLING_STEP_DEG:g} deg)"
     if v is None or not math.isfinite(v) or v < 0:
         return "not settled"
     return f"{v:.{digits}f} s"
