@@ -541,7 +541,7 @@ def test_a_sequence_stream_ending_with_an_error_status_names_it(fresh_server, mo
             return grpc.StatusCode.ABORTED
 
         def details(self):
-            return "sequence cut: emergency stop: from the test"
+            return "the sequence was aborted at step 0: emergency stop: from the test"
 
     class Call:
         def __iter__(self):
@@ -556,6 +556,7 @@ def test_a_sequence_stream_ending_with_an_error_status_names_it(fresh_server, mo
         monkeypatch.setattr(rig._attitude, "RunSequence", lambda req, metadata=None: Call())
         with pytest.raises(SequenceIncomplete) as e:
             rig.sequence([(2.0, 1.0)], with_telemetry=False)
+        assert rig.has_lease and rig.lease_lost is None  # ABORTED here is the sequence's, not the lease's
     assert e.value.code == grpc.StatusCode.ABORTED
     assert "emergency stop: from the test" in e.value.details and "after 0 of 1 steps" in e.value.details
     assert len(e.value.run.frame()) == 5

@@ -331,8 +331,10 @@ class Rig:
     def _sequence_iter(self, req: attitude_pb2.SequenceRequest) -> Iterator[Dict[str, Any]]:
         call = self._attitude.RunSequence(req, metadata=self._metadata(lease=True))
         done = False
+        started = False
         try:
             for msg in call:
+                started = True
                 d = _convert.to_dict(msg)
                 done = d["done"]
                 yield d
@@ -340,6 +342,11 @@ class Rig:
                     return
         except grpc.RpcError as e:
             err = from_rpc_error(e)
+            if started and e.code() == grpc.StatusCode.ABORTED:
+                # A running sequence cut short (e-stop, disarm, safety rule): the server ends
+                # the stream ABORTED naming the cause. Not a lost lease: that is refused at the
+                # start, and the heartbeat finds out by itself.
+                raise SequenceIncomplete(err.details, err.code) from None
             if isinstance(err, LeaseLost):
                 self._lease.mark_lost(err.details)
             raise err from None
@@ -350,7 +357,7 @@ class Rig:
                     self._unary(self._attitude.CancelSequence, common_pb2.Empty(), lease=True)
                 except RigError:
                     pass
-        raise SequenceIncomplete("the sequence stream ended without its final message")
+        raise _StreamEnded("the sequence stream ended without its final message")
 
     def sequence(
         self,
@@ -381,8 +388,8 @@ class Rig:
                     progress.append(p)
                     if on_progress is not None:
                         on_progress(p)
-            except SequenceIncomplete:
-                pass  # the stream ended early: the status says why (below)
+            except _StreamEnded:
+                pass  # the stream ended early without a status: the rig's status says why
             except RigError as e:
                 if not progress:
                     raise  # refused at the start: nothing ran
@@ -401,11 +408,12 @@ class Rig:
         raise self._incomplete(run, n_steps, cut) from cut
 
     def _incomplete(self, run: SequenceRun, n_steps: int, cut: Optional[RigError]) -> SequenceIncomplete:
-        """The error of a sequence that did not run to its end, naming why."""
+        """The error of a sequence that did not run to its end, naming why: the stream's error
+        status if it ended with one, and the rig's state and latched cause."""
         rows = [p for p in run.progress if not is_end_marker(p)]
         where = f"after {len(run.summaries)} of {n_steps} steps"
         if rows:
-            where += f" (rig time {rows[-1]['t_s']:.3f} s)"
+            where += f", rig time {rows[-1]['t_s']:.3f} s"
         st: Optional[Dict[str, Any]] = None
         try:
             st = self.status()
@@ -413,10 +421,12 @@ class Rig:
             pass
         cause = st["latched_cause"] if st else ""
         if cut is not None:
-            why = cut.details
-            if cause and cause not in why:
-                why += f" (rig {st['safety']}, cause: {cause})"
-            return SequenceIncomplete(f"the sequence was cut {where}: {why}", cut.code, run=run)
+            extra = [where]
+            if st is not None:
+                extra.append(f"rig {st['safety']}")
+            if cause and cause not in cut.details:
+                extra.append(f"cause: {cause}")
+            return SequenceIncomplete(f"{cut.details} ({'; '.join(extra)})", cut.code, run=run)
         why = "the stream ended without the final step's summary"
         if st is not None:
             why = f"the rig is {st['safety']}"
@@ -424,7 +434,7 @@ class Rig:
                 why += f", cause: {cause}"
             elif st["safety"] == "ARMED":
                 why += " (cancelled)"
-        return SequenceIncomplete(f"the sequence was cut {where}: {why}", run=run)
+        return SequenceIncomplete(f"the sequence was cut ({where}): {why}", run=run)
 
     def cancel_sequence(self) -> None:
         """Stops a running sequence; theta_ref holds its current value."""
@@ -579,6 +589,10 @@ class Rig:
         df = self.telemetry_frame(seconds, rate_hz)
         df.to_csv(path, index=False)
         return df
+
+
+class _StreamEnded(SequenceIncomplete):
+    """The sequence stream ended without its final message and without an error status."""
 
 
 __all__ = ["Rig", "SequenceRun", "TelemetryRecorder", "TelemetryStream", "read_token_file", "LEASE_METADATA"]
