@@ -12,7 +12,7 @@ class SubscribeRequest(_message.Message):
     def __init__(self, rate_hz: _Optional[float] = ...) -> None: ...
 
 class TelemetrySample(_message.Message):
-    __slots__ = ("t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l", "filter", "safety", "loop_work_us", "loop_late_us", "dropped", "bias_hat_dps", "wall_time_unix_ns", "rig_healthy", "link_rtt_us")
+    __slots__ = ("t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l", "filter", "safety", "loop_work_us", "loop_late_us", "dropped", "bias_hat_dps", "wall_time_unix_ns", "rig_healthy", "link_rtt_us", "late_periods")
     T_S_FIELD_NUMBER: _ClassVar[int]
     SEQ_FIELD_NUMBER: _ClassVar[int]
     THETA_REF_DEG_FIELD_NUMBER: _ClassVar[int]
@@ -32,6 +32,7 @@ class TelemetrySample(_message.Message):
     WALL_TIME_UNIX_NS_FIELD_NUMBER: _ClassVar[int]
     RIG_HEALTHY_FIELD_NUMBER: _ClassVar[int]
     LINK_RTT_US_FIELD_NUMBER: _ClassVar[int]
+    LATE_PERIODS_FIELD_NUMBER: _ClassVar[int]
     t_s: float
     seq: int
     theta_ref_deg: float
@@ -51,4 +52,5 @@ class TelemetrySample(_message.Message):
     wall_time_unix_ns: int
     rig_healthy: bool
     link_rtt_us: float
-    def __init__(self, t_s: _Optional[float] = ..., seq: _Optional[int] = ..., theta_ref_deg: _Optional[float] = ..., theta_deg: _Optional[float] = ..., theta_hat_deg: _Optional[float] = ..., y_a_deg: _Optional[float] = ..., y_g_dps: _Optional[float] = ..., u: _Optional[float] = ..., u_r: _Optional[float] = ..., u_l: _Optional[float] = ..., filter: _Optional[_Union[_common_pb2.FilterKind, str]] = ..., safety: _Optional[_Union[_common_pb2.SafetyState, str]] = ..., loop_work_us: _Optional[float] = ..., loop_late_us: _Optional[float] = ..., dropped: _Optional[int] = ..., bias_hat_dps: _Optional[float] = ..., wall_time_unix_ns: _Optional[int] = ..., rig_healthy: bool = ..., link_rtt_us: _Optional[float] = ...) -> None: ...
+    late_periods: int
+    def __init__(self, t_s: _Optional[float] = ..., seq: _Optional[int] = ..., theta_ref_deg: _Optional[float] = ..., theta_deg: _Optional[float] = ..., theta_hat_deg: _Optional[float] = ..., y_a_deg: _Optional[float] = ..., y_g_dps: _Optional[float] = ..., u: _Optional[float] = ..., u_r: _Optional[float] = ..., u_l: _Optional[float] = ..., filter: _Optional[_Union[_common_pb2.FilterKind, str]] = ..., safety: _Optional[_Union[_common_pb2.SafetyState, str]] = ..., loop_work_us: _Optional[float] = ..., loop_late_us: _Optional[float] = ..., dropped: _Optional[int] = ..., bias_hat_dps: _Optional[float] = ..., wall_time_unix_ns: _Optional[int] = ..., rig_healthy: bool = ..., link_rtt_us: _Optional[float] = ..., late_periods: _Optional[int] = ...) -> None: ...
