@@ -29,7 +29,8 @@ if [ ! -x .venv/bin/python ]; then
 fi
 # --- Python client (issue 15): one pip resolution for everything in the venv (two installs in a
 # row can leave a conflict that `pip check` reports: tests/test_packaging.py runs it), the dev
-# extra (pytest, ruff, the grpcio-tools that made the committed stubs) and the sweep extra.
+# extra (pytest, ruff, the grpcio-tools that made the committed stubs, grpcio-reflection for the
+# raw-grpcio service tests) and the sweep extra.
 .venv/bin/pip install -q --disable-pip-version-check -r tests/fmu/requirements.txt "./clients/python[dev,sweep]"
 .venv/bin/ruff check clients/python
 # --- end of the Python client block
