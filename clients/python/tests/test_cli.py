@@ -348,3 +348,11 @@ def test_summary_texts():
     assert settling_text(tiny) == "n/a (step < 0.5 deg)"
     assert cli.summary_json(tiny)["settling_time_s"] is None and cli.summary_json(tiny)["overshoot_pct"] is None
     assert cli.summary_json(s) == s
+
+
+def test_the_telemetry_csv_has_every_sample_field():
+    from tworotor_client._pb.tworotor.v1 import telemetry_pb2
+
+    fields = [f.name for f in telemetry_pb2.TelemetrySample.DESCRIPTOR.fields]
+    assert sorted(cli.TELEMETRY_COLUMNS) == sorted(fields)
+    assert len(set(cli.TELEMETRY_COLUMNS)) == len(cli.TELEMETRY_COLUMNS)

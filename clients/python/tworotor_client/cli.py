@@ -466,10 +466,12 @@ def cmd_thrust_test(args) -> int:
     return 0
 
 
+# Every TelemetrySample field (a test holds them to the proto), in the order that `tworotor log
+# export --csv` writes too: one set of columns for a live record and a recorded one.
 TELEMETRY_COLUMNS = [
     "t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l",
     "filter", "safety", "bias_hat_dps", "loop_work_us", "loop_late_us", "dropped", "wall_time_unix_ns",
-    "rig_healthy", "link_rtt_us",
+    "rig_healthy", "link_rtt_us", "late_periods",
 ]
 
 
@@ -480,12 +482,16 @@ def cmd_telemetry(args) -> int:
             w = csv.writer(f)
             w.writerow(TELEMETRY_COLUMNS)
             n = 0
-            for s in rig.telemetry(args.rate, seconds=args.seconds, max_lag_s=None):  # a record: every sample
+            stream = rig.telemetry(args.rate, seconds=args.seconds, max_lag_s=None)  # a record: every sample
+            for s in stream:
                 w.writerow([s[c] for c in TELEMETRY_COLUMNS])
                 n += 1
                 if args.out and n % 50 == 0:
                     _progress(f"{n} samples, t {s['t_s']:.2f} s, dropped {s['dropped']}")
             f.flush()
+            if stream.missed:
+                _progress_end()
+                print(f"{PROG}: warning: {stream.missed} samples dropped here: the output was slower than the loop", file=sys.stderr)
         finally:
             if args.out:
                 f.close()
