@@ -7,16 +7,14 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 import types
 
 import pandas as pd
 import pytest
 
-from tworotor_client import Rig
-from tworotor_client import cli
-
-from conftest import TOKEN
+from tworotor_client import Rig, cli
 
 
 @pytest.fixture(autouse=True)
@@ -248,3 +246,113 @@ def test_console_script_and_sigterm(fresh_server):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+# ---------------------------------------------------------------- issue 15
+
+
+def test_sequence_cut_by_an_estop_exits_1_naming_it_and_keeps_the_csv(capsys, fresh_server, tmp_path):
+    a = fresh_server.addr
+    steps = tmp_path / "steps.csv"
+    steps.write_text("theta_ref_deg,hold_s\n0,0.5\n8,30\n")
+    out = tmp_path / "cut.csv"
+    cut = {}
+
+    def estop_midway():
+        with Rig(a, control=False) as obs:
+            end = time.monotonic() + 20
+            while time.monotonic() < end:
+                st = obs.status()
+                if st["sequence_running"] and st["theta_ref_deg"] == 8.0:
+                    break
+                time.sleep(0.02)
+            time.sleep(0.3)  # some rows of the second step
+            cut["t"] = obs.estop("cut by the cli test")["time_s"]
+
+    th = threading.Thread(target=estop_midway)
+    th.start()
+    rc, stdout, err = run(capsys, a, "sequence", str(steps), "--out", str(out))
+    th.join()
+    assert rc == 1, err
+    line = error_line(err)
+    assert "cut by the cli test" in line and "ESTOP" in line, line
+    assert "partial" in err
+    df = pd.read_csv(out)
+    assert len(df) > 20 and df["t"].diff().dropna().max() < 1.5 * 0.0243  # every loop sample
+    assert set(df["theta_ref"]) == {0.0, 8.0}
+    assert abs(df["t"].iloc[-1] - cut["t"]) < 5 * 0.0243  # up to the cut
+    assert "step 0:" in stdout  # the finished step's summary is printed too
+
+
+def test_options_after_the_command(capsys, fresh_server):
+    a = fresh_server.addr
+    with Rig(a, client_name="holder") as holder:
+        rc, _, err = run(capsys, a, "setpoint", "5", "--hold-s", "0")
+        line = error_line(err)
+        assert rc == 1 and "--takeover" in line and "set takeover" not in line, line
+        rc, out, err = run(capsys, a, "setpoint", "5", "--hold-s", "0.3", "--takeover", "--json")
+        assert rc == 0, err
+        assert json.loads(out)["theta_ref_deg"] == 5.0
+        assert wait_lost(holder)
+    rc, out, _ = run(capsys, "127.0.0.1:1", "status", "--addr", a, "--json")
+    assert rc == 0 and json.loads(out)["rig"] == "sim"  # after the command it wins
+
+
+def wait_lost(rig, timeout=2.0):
+    end = time.monotonic() + timeout
+    while rig.lease_lost is None and time.monotonic() < end:
+        time.sleep(0.02)
+    return rig.lease_lost is not None
+
+
+def test_refused_connection_is_reported_at_once(capsys):
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    t = time.monotonic()
+    rc, _, err = run(capsys, f"127.0.0.1:{port}", "--timeout", "5", "status")
+    assert time.monotonic() - t < 1.0
+    line = error_line(err)
+    assert rc == 1 and "UNAVAILABLE" in line and "refused" in line.lower(), line
+
+
+def test_small_and_unsettled_steps_are_printed_as_such(capsys, fresh_server, tmp_path):
+    steps = tmp_path / "steps.csv"
+    # 3 -> 3.55 deg: a step of 0.55 deg (the core gives no percentage under 1 deg) whose 2 %
+    # band, 3.539 to 3.561 deg, holds no level of the 4096-count encoder (3.516, 3.604 deg):
+    # it cannot settle.
+    steps.write_text("theta_ref_deg,hold_s\n3,2\n3.55,1\n")
+    rc, stdout, err = run(capsys, fresh_server.addr, "sequence", str(steps), "--out", str(tmp_path / "r.csv"))
+    assert rc == 0, err
+    lines = [ln for ln in stdout.splitlines() if ln.startswith("step ")]
+    assert len(lines) == 2
+    assert "overshoot n/a (step < 1 deg)" in lines[1] and "%" not in lines[1].split("overshoot")[1].split("settling")[0]
+    assert "-1.000" not in stdout and "settling -" not in stdout
+    for ln in lines:
+        assert "not settled" in ln or " s  e_ss" in ln
+    assert "not settled" in lines[1]
+
+
+def test_summary_texts():
+    from tworotor_client.sequence import overshoot_text, settling_text
+
+    s = {"from_deg": 0.0, "to_deg": 15.0, "overshoot_pct": 12.345, "settling_time_s": 1.5}
+    assert overshoot_text(s) == "12.3 %" and settling_text(s) == "1.50 s"
+    assert settling_text({**s, "settling_time_s": -1.0}) == "not settled"
+    assert overshoot_text({**s, "to_deg": 0.9}) == "n/a (step < 1 deg)"  # even if a number came
+    assert overshoot_text({**s, "overshoot_pct": float("nan")}).startswith("n/a")
+    tiny = {**s, "to_deg": 0.2, "overshoot_pct": float("nan"), "settling_time_s": -1.0}
+    assert settling_text(tiny) == "n/a (step < 0.5 deg)"
+    assert cli.summary_json(tiny)["settling_time_s"] is None and cli.summary_json(tiny)["overshoot_pct"] is None
+    assert cli.summary_json(s) == s
+
+
+def test_the_telemetry_csv_has_every_sample_field():
+    from tworotor_client._pb.tworotor.v1 import telemetry_pb2
+
+    fields = [f.name for f in telemetry_pb2.TelemetrySample.DESCRIPTOR.fields]
+    assert sorted(cli.TELEMETRY_COLUMNS) == sorted(fields)
+    assert len(set(cli.TELEMETRY_COLUMNS)) == len(cli.TELEMETRY_COLUMNS)

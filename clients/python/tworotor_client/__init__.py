@@ -5,16 +5,20 @@
         rig.arm()
         rig.setpoint(10)
 """
+from .connection import read_token_file
 from .errors import (
     FailedPrecondition,
     InvalidArgument,
     LeaseLost,
     PermissionDenied,
     RigError,
+    SequenceIncomplete,
     Unauthenticated,
     Unavailable,
 )
-from .rig import Rig, SequenceRun, TelemetryRecorder, read_token_file
+from .rig import Rig
+from .sequence import SequenceRun
+from .telemetry import TelemetryRecorder, TelemetryStream
 
 __version__ = "0.1.0"
 
@@ -22,6 +26,7 @@ __all__ = [
     "Rig",
     "SequenceRun",
     "TelemetryRecorder",
+    "TelemetryStream",
     "read_token_file",
     "RigError",
     "InvalidArgument",
@@ -30,5 +35,6 @@ __all__ = [
     "Unauthenticated",
     "Unavailable",
     "LeaseLost",
+    "SequenceIncomplete",
     "__version__",
 ]
