@@ -5,7 +5,7 @@
 #   fmpy, fmutool and pythonfmu, and the Python client (tworotor-client, against a real
 #   `tworotor serve`, and its Dask sweeps) in one virtual environment (.venv, made here if
 #   missing), and a short libFuzzer run of every fuzz target when nightly is there.
-# Everything comes from crates.io and PyPI.
+# Everything comes from crates.io, PyPI, npm and Debian.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -32,6 +32,12 @@ fi
 # Two suites with their own conftest modules: two pytest runs.
 .venv/bin/python -m pytest -q tests/fmu
 .venv/bin/python -m pytest -q clients/python/tests
+
+# The web console (issue 14): Vitest unit tests, the committed web/dist and web/src/gen checked
+# against a fresh npm build, and the end-to-end run in Debian's chromium (installed if missing,
+# driven by playwright-core from npm; no browser download) against the release binary above,
+# with the Python client (grpcio, .venv above) checking the server. Screenshots: target/web-e2e.
+bash web/check.sh
 
 # Fuzzing: the bounded stable runs of every target are part of `cargo test` above
 # (tests/fuzz_smoke.rs, fmu/tests/fuzz_calls.rs, replaying fuzz/regressions/); with a nightly

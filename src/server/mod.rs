@@ -7,6 +7,7 @@
 pub mod control_loop;
 pub mod pb;
 pub mod record;
+pub mod web;
 
 use crate::core::control::LawConfig;
 use crate::core::controller::{ControllerConfig, Gains, Structure};
@@ -1333,7 +1334,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         .build_v1()
         .map_err(|e| bad(format!("reflection: {e}")))?;
     let a = auth(token);
-    let router = builder
+    let router = web::builder(builder)
         .add_service(health)
         .add_service(tonic::service::interceptor::InterceptedService::new(
             reflection,

@@ -1,0 +1,42 @@
+// What the page tells the operator when a call fails: a wrong token, a server that is gone, a
+// refused command, each in words (the server's own explanation included).
+import { Code, ConnectError } from "@connectrpc/connect";
+
+export type Failure = { kind: "token" | "gone" | "refused" | "lease" | "other"; text: string };
+
+export function describe(action: string, e: unknown): Failure {
+  const err = ConnectError.from(e);
+  const msg = err.rawMessage;
+  switch (err.code) {
+    case Code.Unauthenticated:
+      return {
+        kind: "token",
+        text: `Wrong token: the server refused it (${msg}). Enter the server's token and press Connect.`,
+      };
+    case Code.Aborted:
+      return { kind: "lease", text: `${action}: control lost (${msg}). Acquire control again.` };
+    case Code.PermissionDenied:
+    case Code.FailedPrecondition:
+    case Code.InvalidArgument:
+    case Code.OutOfRange:
+    case Code.ResourceExhausted:
+      return { kind: "refused", text: `${action} refused: ${msg}` };
+    case Code.Unavailable:
+    case Code.Canceled:
+    case Code.DeadlineExceeded:
+      return gone(action, msg);
+    case Code.Unknown:
+      // fetch() failing (connection refused, reset) surfaces as Unknown with the browser's text.
+      if (/fetch|network|load failed|connection/i.test(msg)) return gone(action, msg);
+      return { kind: "other", text: `${action} failed: ${msg}` };
+    default:
+      return { kind: "other", text: `${action} failed (${Code[err.code]}): ${msg}` };
+  }
+}
+
+function gone(action: string, msg: string): Failure {
+  return {
+    kind: "gone",
+    text: `Server unreachable (${action}: ${msg}). Reconnecting every second…`,
+  };
+}

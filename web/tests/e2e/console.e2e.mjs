@@ -1,0 +1,292 @@
+// End to end: Debian's chromium (driven by playwright-core, no browser download) against a real
+// `tworotor serve --time-scale 5`, with grpcio (probe.py) checking on the server what the page
+// did. Screenshots go to $ARTIFACTS (target/web-e2e). Exits non-zero on the first failed check.
+//
+//   TWOROTOR=target/release/tworotor PYTHON=.venv/bin/python node web/tests/e2e/console.e2e.mjs
+import { chromium } from "playwright-core";
+import { spawn } from "node:child_process";
+import { mkdtempSync, mkdirSync, writeFileSync, rmSync, readFileSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join, dirname, resolve } from "node:path";
+import { fileURLToPath } from "node:url";
+import { once } from "node:events";
+import { createInterface } from "node:readline";
+
+const here = dirname(fileURLToPath(import.meta.url));
+const root = resolve(here, "../../..");
+const BIN = resolve(root, process.env.TWOROTOR ?? "target/release/tworotor");
+const PY = resolve(root, process.env.PYTHON ?? ".venv/bin/python");
+const ART = resolve(root, process.env.ARTIFACTS ?? "target/web-e2e");
+const LEASE_MS = 300;
+const TS = 0.0243; // the server's default period (rig s)
+const SCALE = 5;
+const PERIOD_WALL_MS = (TS * 1000) / SCALE;
+const TOKEN = "e2e-" + Math.random().toString(36).slice(2);
+
+mkdirSync(ART, { recursive: true });
+const work = mkdtempSync(join(tmpdir(), "tworotor-e2e-"));
+const tokenFile = join(work, "token");
+writeFileSync(tokenFile, TOKEN + "\n");
+const t00 = Date.now();
+const log = (m) => console.log(`[e2e ${((Date.now() - t00) / 1000).toFixed(1)} s] ${m}`);
+let failed = false;
+function check(ok, what) {
+  if (!ok) {
+    failed = true;
+    throw new Error(`FAILED: ${what}`);
+  }
+  log(`ok: ${what}`);
+}
+
+/** Starts `serve` on a free loopback port; resolves to { proc, addr }. */
+async function serve(listen = "127.0.0.1:0") {
+  const proc = spawn(BIN, ["serve", "--listen", listen, "--time-scale", String(SCALE),
+    "--token-file", tokenFile, "--lease-timeout-ms", String(LEASE_MS)],
+    { stdio: ["ignore", "pipe", "pipe"] });
+  let stderr = "";
+  proc.stderr.on("data", (d) => (stderr += d));
+  const rl = createInterface({ input: proc.stdout });
+  const addr = await new Promise((res, rej) => {
+    const t = setTimeout(() => rej(new Error(`serve did not start: ${stderr}`)), 15000);
+    rl.on("line", (l) => {
+      const m = /listening on (\S+)/.exec(l);
+      if (m) { clearTimeout(t); res(m[1]); }
+    });
+    proc.on("exit", (c) => rej(new Error(`serve exited ${c}: ${stderr}`)));
+  });
+  proc.stderrText = () => stderr;
+  return { proc, addr };
+}
+
+function probe(cmd, addr) {
+  const p = spawn(PY, [join(here, "probe.py"), cmd, addr, tokenFile], { stdio: ["ignore", "pipe", "inherit"] });
+  const lines = [];
+  const waiters = [];
+  createInterface({ input: p.stdout }).on("line", (l) => {
+    lines.push(l);
+    waiters.splice(0).forEach((w) => w());
+  });
+  const next = async (i, ms = 20000) => {
+    const end = Date.now() + ms;
+    while (lines.length <= i) {
+      if (Date.now() > end) throw new Error(`probe ${cmd}: no line ${i} within ${ms} ms`);
+      await new Promise((r) => { waiters.push(r); setTimeout(r, 200); });
+    }
+    return lines[i];
+  };
+  return { p, next };
+}
+
+async function status(addr) {
+  return JSON.parse(await probe("status", addr).next(0));
+}
+
+const alert = (page) => page.getByRole("alert");
+async function waitText(loc, re, ms = 10000, what = String(re)) {
+  const end = Date.now() + ms;
+  let last = "";
+  while (Date.now() < end) {
+    last = (await loc.textContent()) ?? "";
+    if (re.test(last)) return last;
+    await new Promise((r) => setTimeout(r, 50));
+  }
+  throw new Error(`FAILED: waiting for ${what}; last text: '${last}'`);
+}
+
+const shot = (page, name) => page.screenshot({ path: join(ART, `${name}.png`), fullPage: true });
+
+const userDir = mkdtempSync(join(tmpdir(), "tworotor-chromium-"));
+let srv = await serve();
+log(`serve on ${srv.addr}`);
+const ctx = await chromium.launchPersistentContext(userDir, {
+  executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
+  headless: true,
+  args: ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync"],
+  viewport: { width: 1400, height: 1000 },
+});
+const consoleText = [];
+const watch = (page) => {
+  page.on("console", (m) => consoleText.push(`${m.type()}: ${m.text()}`));
+  page.on("pageerror", (e) => consoleText.push(`pageerror: ${e.message}`));
+};
+const requests = [];
+ctx.on("request", (r) => requests.push(r.url()));
+
+try {
+  const url = `http://${srv.addr}/`;
+  let page = ctx.pages()[0] ?? (await ctx.newPage());
+  watch(page);
+  const resp = await page.goto(url);
+  const csp = resp.headers()["content-security-policy"] ?? "";
+  check(csp.includes("script-src 'self'") && !csp.includes("*"), `CSP header on the page: ${csp}`);
+  check(resp.headers()["access-control-allow-origin"] === undefined, "no CORS header on the page");
+  // A page from another origin gets no CORS grant: its preflight is refused without
+  // Access-Control-Allow-Origin, so a browser never sends it the token-bearing call.
+  const pre = await fetch(`${url}tworotor.v1.Session/EmergencyStop`, {
+    method: "OPTIONS",
+    headers: { Origin: "http://evil.example", "Access-Control-Request-Method": "POST",
+      "Access-Control-Request-Headers": "authorization,content-type,x-grpc-web" },
+  });
+  check(pre.headers.get("access-control-allow-origin") === null, `cross-origin preflight gets no grant (HTTP ${pre.status})`);
+  // And a gRPC-Web call without the token is refused by the server itself.
+  const bare = await fetch(`${url}tworotor.v1.Session/EmergencyStop`, {
+    method: "POST", headers: { "content-type": "application/grpc-web+proto", "x-grpc-web": "1" },
+    body: new Uint8Array([0, 0, 0, 0, 0]),
+  });
+  check(bare.headers.get("grpc-status") === "16", `gRPC-Web call without the token: grpc-status ${bare.headers.get("grpc-status")}`);
+
+  // Every named control is there, by its accessible name.
+  for (const name of ["Connect", "Acquire control", "Emergency stop", "Arm", "Disarm", "Run paper sequence"]) {
+    check((await page.getByRole("button", { name, exact: true }).count()) === 1, `button '${name}'`);
+  }
+  check((await page.getByLabel("Token", { exact: true }).count()) === 1, "field 'Token'");
+  check((await page.getByLabel("Safety state", { exact: true }).count()) === 1, "readout 'Safety state'");
+  check((await page.getByLabel("Angle", { exact: true }).count()) === 1, "readout 'Angle'");
+
+  // Wrong token: a clear message, and the server still refuses it.
+  await page.getByLabel("Token", { exact: true }).fill("not-the-token");
+  await page.getByRole("button", { name: "Connect", exact: true }).click();
+  await waitText(alert(page), /Wrong token/, 5000, "the wrong-token message");
+  check(/invalid bearer token/.test(await alert(page).textContent()), "the server's reason is shown");
+  await shot(page, "01-wrong-token");
+
+  // Right token: connected, token in sessionStorage and never in a URL.
+  await page.getByLabel("Token", { exact: true }).fill(TOKEN);
+  await page.getByRole("button", { name: "Connect", exact: true }).click();
+  await waitText(alert(page), /^Connected\./, 5000, "Connected");
+  check((await page.evaluate(() => sessionStorage.getItem("tworotor.token"))) === TOKEN, "token kept in sessionStorage");
+  await waitText(page.getByLabel("Safety state", { exact: true }), /^Disarmed/, 5000, "Safety state Disarmed");
+
+  // A refused command: Arm without the lease.
+  await page.getByRole("button", { name: "Arm", exact: true }).click();
+  await waitText(alert(page), /^Arm refused: .*control lease/, 5000, "the refused Arm message");
+
+  // Acquire, arm (the server's precheck may wait for the estimator to settle).
+  await page.getByRole("button", { name: "Acquire control", exact: true }).click();
+  await waitText(page.getByLabel("Heartbeat", { exact: true }), /^ok #([3-9]|\d\d)/, 5000, "heartbeats");
+  let st = await status(srv.addr);
+  check(st.lease_holder === "web console", `the server names the page as lease holder (${st.lease_holder})`);
+  for (let i = 0; i < 50; i++) {
+    await page.getByRole("button", { name: "Arm", exact: true }).click();
+    const t = await waitText(alert(page), /^Arm/, 3000);
+    if (/done/.test(t)) break;
+    await new Promise((r) => setTimeout(r, 200));
+  }
+  await waitText(page.getByLabel("Safety state", { exact: true }), /^Armed/, 5000, "Safety state Armed");
+
+  // The paper sequence: 0, -15, 0, 15, 0 deg, 10 rig s each (10 s of wall time at --time-scale 5).
+  // The plot keeps 20 rig s, so the page's plotted data are sampled every second and merged.
+  await page.getByRole("button", { name: "Run paper sequence", exact: true }).click();
+  const seen = new Map();
+  const end = Date.now() + 30000;
+  let mid = false;
+  let maxRows = 0;
+  let capacity = 0;
+  while (Date.now() < end) {
+    const p = await page.evaluate(() => window.tworotorConsole.plotted());
+    p.t.forEach((t, i) => seen.set(t, [p.thetaRef[i], p.theta[i]]));
+    const fig = await page.evaluate(() => window.tworotorConsole.figures());
+    maxRows = Math.max(maxRows, fig.rows);
+    if (fig.rows > fig.capacity) check(false, `plot ring bounded (${fig.rows} <= ${fig.capacity})`);
+    capacity = fig.capacity;
+    if (!mid && seen.size > 0 && [...seen.values()].some(([r]) => r === 15)) {
+      await shot(page, "02-paper-sequence-running");
+      mid = true;
+    }
+    if (/finished/.test((await alert(page).textContent()) ?? "")) break;
+    await new Promise((r) => setTimeout(r, 1000));
+  }
+  check(maxRows === capacity, `plot ring full and bounded (${maxRows} of ${capacity} rows)`);
+  check(/Run paper sequence: finished/.test(await alert(page).textContent()), "the sequence finished");
+  await shot(page, "03-paper-sequence-done");
+  const rows = await page.locator("#step-rows tr").count();
+  check(rows === 5, `five step rows in the table (${rows})`);
+  // The plotted theta follows each step: over the last 3 rig s of a step, within 1 deg of it.
+  const pts = [...seen.entries()].sort((a, b) => a[0] - b[0]);
+  for (const target of [-15, 15]) {
+    const seg = pts.filter(([, [r]]) => r === target);
+    check(seg.length > (8 / TS), `${seg.length} plotted samples at theta_ref ${target}`);
+    const tEnd = seg[seg.length - 1][0];
+    const tail = seg.filter(([t]) => t > tEnd - 3);
+    const mean = tail.reduce((s, [, [, th]]) => s + th, 0) / tail.length;
+    check(Math.abs(mean - target) < 1.0, `plotted theta settles at ${target} deg (mean ${mean.toFixed(3)})`);
+    const early = seg.filter(([t]) => t < seg[0][0] + 0.1);
+    const prev = target === -15 ? 0 : 0;
+    check(early.every(([, [, th]]) => Math.abs(th - prev) < 5), `plotted theta starts near ${prev} at the ${target} step`);
+  }
+  // The CSV download holds the run.
+  const [dl] = await Promise.all([page.waitForEvent("download"), page.getByRole("button", { name: "Download CSV" }).click()]);
+  const csvPath = join(ART, "run.csv");
+  await dl.saveAs(csvPath);
+  const csv = readFileSync(csvPath, "utf8").trim().split("\n");
+  check(csv[0].startsWith("t_s,seq,wall_ms,theta_ref_deg") && csv.length > 50 / TS * 0.9, `CSV of the run (${csv.length - 1} rows)`);
+
+  // Emergency stop: the page says it, and the server latched it (grpcio).
+  await page.getByRole("button", { name: "Emergency stop", exact: true }).click();
+  await waitText(page.getByLabel("Safety state", { exact: true }), /^Emergency stop/, 3000, "Safety state Emergency stop");
+  st = await status(srv.addr);
+  check(st.safety === "ESTOP" && st.estop_latched === true, `server latched the e-stop (${st.safety}, ${st.latched_cause})`);
+  await shot(page, "04-estop");
+
+  // Clear, arm again, and close the tab while armed: motors safe within lease + two periods.
+  await page.getByRole("button", { name: "Disarm", exact: true }).click();
+  await page.getByRole("button", { name: "Clear emergency stop", exact: true }).click();
+  await waitText(alert(page), /^Clear emergency stop: done/, 3000, "e-stop cleared");
+  await page.getByRole("button", { name: "Arm", exact: true }).click();
+  await waitText(page.getByLabel("Safety state", { exact: true }), /^Armed/, 5000, "armed again");
+  const w = probe("watch-safe", srv.addr);
+  check((await w.next(0)) === "armed", "the probe sees armed telemetry");
+  const tClose = Date.now();
+  await page.close();
+  const safe = JSON.parse(await w.next(1, 5000));
+  const dt = Number(BigInt(safe.wall_time_unix_ns) / 1000n) / 1000 - tClose;
+  const bound = LEASE_MS + 2 * PERIOD_WALL_MS;
+  log(`tab closed -> motors safe in ${dt.toFixed(1)} ms (bound ${bound.toFixed(1)} ms): ${JSON.stringify(safe)}`);
+  check(safe.safety === "DISARMED" && safe.u_r === 0 && safe.u_l === 0, "first non-armed sample has the motors at the safe PWM");
+  check(dt <= bound, `motors safe ${dt.toFixed(1)} ms after the tab closed (<= ${bound.toFixed(1)})`);
+  check(dt >= LEASE_MS - 120, `it was the lease that ran out (${dt.toFixed(1)} ms >= ${LEASE_MS - 120})`);
+  st = await status(srv.addr);
+  check(/lease/.test(st.latched_cause) && st.lease_holder === "", `server: ${st.latched_cause}`);
+
+  // The server goes away and comes back on the same port: the page says so and reconnects.
+  page = await ctx.newPage();
+  watch(page);
+  await page.goto(url);
+  check((await page.getByLabel("Token", { exact: true }).inputValue()) === "", "a new tab starts without the token (sessionStorage is per tab)");
+  await page.getByLabel("Token", { exact: true }).fill(TOKEN);
+  await page.getByRole("button", { name: "Connect", exact: true }).click();
+  await waitText(alert(page), /^Connected\./, 5000, "Connected");
+  srv.proc.kill("SIGTERM");
+  await once(srv.proc, "exit");
+  await waitText(alert(page), /^Server unreachable/, 5000, "the server-gone message");
+  await shot(page, "05-server-gone");
+  srv = await serve(new URL(url).host); // the same port again
+  log(`restarted on ${srv.addr}`);
+  await waitText(alert(page), /^Reconnected/, 10000, "the reconnected message");
+  await waitText(page.getByLabel("Safety state", { exact: true }), /^Disarmed/, 5000, "status after reconnecting");
+  await new Promise((r) => setTimeout(r, 1500));
+  const fig = await page.evaluate(() => window.tworotorConsole.figures());
+  check(fig.telemetryUp && fig.rows > 100, `telemetry resumed after reconnecting (${fig.rows} rows)`);
+  await shot(page, "06-reconnected");
+
+  // The token appears in no URL the browser requested and nothing the page logged.
+  check(requests.length > 10 && requests.every((u) => !u.includes(TOKEN)), `token in none of ${requests.length} request URLs`);
+  check(consoleText.every((l) => !l.includes(TOKEN)), "token in no console message");
+  check(!consoleText.some((l) => /Content.Security.Policy|Refused to/i.test(l)), `no CSP violations (${consoleText.length} console lines)`);
+  check(!srv.proc.stderrText().includes(TOKEN), "token not in the server's log");
+} catch (e) {
+  failed = true;
+  console.error(e);
+  console.error(consoleText.join("\n"));
+  try {
+    for (const p of ctx.pages()) await shot(p, "99-failure");
+  } catch {}
+} finally {
+  await ctx.close();
+  srv.proc.kill("SIGTERM");
+  rmSync(userDir, { recursive: true, force: true });
+  rmSync(work, { recursive: true, force: true });
+}
+log(failed ? "FAILED" : "all checks passed");
+process.exit(failed ? 1 : 0);
