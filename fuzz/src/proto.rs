@@ -16,19 +16,18 @@
 //!   returns pass the same validation (with the ratios imposed, up to alpha_1 = 10: beyond, one
 //!   design takes seconds here, see [`FUZZ_MAX_ALPHA1`]).
 //!
-//! The server's own conversion functions (`filter_core`, `structure_core`, `motor`) are
-//! private to `tworotor::server`, and the checks of the other requests are written inline in
-//! the async handlers, so this target mirrors the conversions it needs from the public core.
+//! The conversions are the server's own (`tworotor::server::convert`), the same functions its
+//! handlers call.
 
 use crate::bytes::{Bytes, costly};
 use prost::Message;
 use std::sync::atomic::AtomicUsize;
 use tworotor::core::TS_PAPER;
-use tworotor::core::controller::{Controller, ControllerConfig, Gains, Limits, Structure};
+use tworotor::core::controller::{Controller, ControllerConfig};
 use tworotor::core::cra::{self, Mode};
-use tworotor::core::estimator::{Estimator, FilterConfig, FilterKind, FilterParams};
+use tworotor::core::estimator::{Estimator, FilterConfig, FilterKind};
 use tworotor::core::plant::RigParams;
-use tworotor::server::pb;
+use tworotor::server::{convert, pb};
 
 pub fn run(data: &[u8]) {
     decode::<pb::Empty>(data);
@@ -75,32 +74,8 @@ fn input(b: &mut Bytes) -> f64 {
 
 const SAMPLES: usize = 64;
 
-/// The server's SetFilter conversion.
-fn filter_config(p: &pb::FilterConfig) -> Option<FilterConfig> {
-    let kind = match pb::FilterKind::try_from(p.kind) {
-        Ok(pb::FilterKind::Complementary) => FilterKind::Cf,
-        Ok(pb::FilterKind::Kalman) => FilterKind::Kf,
-        Ok(pb::FilterKind::IndirectKalman) => FilterKind::Ikf,
-        Ok(pb::FilterKind::BiasKalman) => FilterKind::Bkf,
-        _ => return None,
-    };
-    let d = FilterParams::default();
-    let params = FilterParams {
-        a_c: p.a_c.unwrap_or(d.a_c),
-        q: p.q.unwrap_or(d.q),
-        r_a: p.r_a.unwrap_or(d.r_a),
-        r_g: p.r_g.unwrap_or(d.r_g),
-        q_bias: p.q_bias,
-        bias_p0: d.bias_p0,
-    };
-    FilterKind::ALL
-        .iter()
-        .all(|&k| FilterConfig { kind: k, params }.validate().is_ok())
-        .then_some(FilterConfig { kind, params })
-}
-
 fn filter(p: &pb::FilterConfig, b: &mut Bytes) {
-    let Some(cfg) = filter_config(p) else {
+    let Ok(cfg) = convert::filter_core(p) else {
         return;
     };
     let check = |e: tworotor::core::estimator::Estimate, what: &str| {
@@ -134,31 +109,9 @@ fn filter(p: &pb::FilterConfig, b: &mut Bytes) {
     }
 }
 
-/// The server's structure conversion (`structure_core`).
-fn structure(v: i32) -> Option<Structure> {
-    match pb::Structure::try_from(v) {
-        Ok(pb::Structure::PiD) => Some(Structure::PiD),
-        Ok(pb::Structure::IPd) => Some(Structure::IPd),
-        _ => None,
-    }
-}
-
 fn gains(g: &pb::Gains, b: &mut Bytes) {
-    let Some(structure) = structure(g.structure) else {
+    let Ok(cfg) = convert::gains_core(g, ControllerConfig::default()) else {
         return;
-    };
-    let gains = Gains {
-        kp: g.kp,
-        ki: g.ki,
-        kd: g.kd,
-    };
-    if gains.validate().is_err() {
-        return;
-    }
-    let cfg = ControllerConfig {
-        gains,
-        structure,
-        limits: Limits::default(),
     };
     let (lo, hi) = (cfg.limits.u_min, cfg.limits.u_max);
     let mut c = Controller::new(ControllerConfig::default(), TS_PAPER)

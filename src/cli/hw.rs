@@ -1,7 +1,7 @@
 //! The hardware subcommands: `firmware-emulator` and `calibrate`.
 
 use super::CliError;
-use crate::rig::calib::Calibration;
+use crate::rig::calib::{Calibration, Standstill};
 use crate::rig::emulator::{Emulator, EmulatorConfig, Fault};
 use crate::rig::serial::{LinkConfig, SerialRig};
 use crate::rig::{Rig, RigError};
@@ -136,24 +136,21 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
     let cfg = LinkConfig::default();
     let link_err = |e: RigError| usage(e.to_string());
     let mut rig = SerialRig::open(&a.device, old, cfg, Duration::from_secs(3)).map_err(link_err)?;
-    let n = (a.seconds / cfg.ts).ceil() as usize;
-    let mut frames = Vec::with_capacity(n);
+    let mut run = Standstill::new((a.seconds / cfg.ts).ceil() as usize);
     let period = Duration::from_secs_f64(cfg.ts);
     let mut next = Instant::now();
-    while frames.len() < n {
+    while !run.done() {
         rig.read().map_err(link_err)?;
-        if let Some(f) = rig.raw() {
-            frames.push(f);
-        }
+        run.push(rig.diagnostics().raw);
         rig.command(rig.safe_pwm(), rig.safe_pwm())
             .map_err(link_err)?;
         next += period;
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
     }
-    let new = old.standstill(&frames).map_err(|e| usage(e.to_string()))?;
+    let new = run.finish(&old).map_err(|e| usage(e.to_string()))?;
     say!(
         "calibrated from {} frames: gyro offset {:.2} -> {:.2} counts, accelerometer offset x {:.2} -> {:.2}, z {:.2} -> {:.2}",
-        frames.len(),
+        run.len(),
         old.gyro.offset,
         new.gyro.offset,
         old.accelerometer.offset_x,

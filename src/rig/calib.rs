@@ -289,6 +289,54 @@ impl Calibration {
     }
 }
 
+/// A standstill calibration in progress: the raw frames of successive periods (motors off),
+/// then the fit. The server's control loop and `tworotor calibrate` both collect through it.
+#[derive(Debug, Clone)]
+pub struct Standstill {
+    want: usize,
+    frames: Vec<SensorFrame>,
+}
+
+impl Standstill {
+    /// Collects `want` frames (at least the 10 that [`Calibration::standstill`] needs).
+    pub fn new(want: usize) -> Self {
+        let want = want.max(10);
+        Standstill {
+            want,
+            frames: Vec::with_capacity(want),
+        }
+    }
+
+    /// Takes this period's raw frame (a rig without raw readings gives none); true once enough
+    /// frames are in.
+    pub fn push(&mut self, frame: Option<SensorFrame>) -> bool {
+        if let Some(f) = frame {
+            self.frames.push(f);
+        }
+        self.done()
+    }
+
+    /// Whether enough frames are in.
+    pub fn done(&self) -> bool {
+        self.frames.len() >= self.want
+    }
+
+    /// Frames collected so far.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Whether no frame is in yet.
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// The new calibration: `old` with the offsets fitted to the frames.
+    pub fn finish(&self, old: &Calibration) -> Result<Calibration, CalibrationError> {
+        old.standstill(&self.frames)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

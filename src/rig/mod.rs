@@ -9,7 +9,10 @@ pub mod calib;
 pub mod emulator;
 pub mod pty;
 pub mod serial;
+pub mod spec;
 pub mod wire;
+
+pub use spec::{RigSpec, SIM_RIG, open};
 
 use crate::core::plant::RigParams;
 use crate::core::sensors::SensorParams;
@@ -35,6 +38,15 @@ pub enum RigError {
     LinkDown(String),
 }
 
+/// A rig's view of itself, for status and calibration.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Diagnostics {
+    /// Link measurements, for a rig behind a link.
+    pub link: Option<serial::LinkStats>,
+    /// The last raw sensor frame, for a rig that has raw readings.
+    pub raw: Option<wire::SensorFrame>,
+}
+
 /// What the control loop needs from a rig.
 pub trait Rig: Send {
     /// A short description ("sim", "fmu:PATH", "serial:DEV").
@@ -54,13 +66,10 @@ pub trait Rig: Send {
     fn arm(&mut self) -> Result<(), RigError> {
         Ok(())
     }
-    /// Link measurements, for a rig behind a link.
-    fn link(&self) -> Option<serial::LinkStats> {
-        None
-    }
-    /// The last raw sensor frame, for a rig that has raw readings.
-    fn raw(&self) -> Option<wire::SensorFrame> {
-        None
+    /// What the rig can tell about itself beyond its readings (a link's measurements, the last
+    /// raw sensor frame); nothing for a rig without a link.
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics::default()
     }
     /// The calibration in use, for a rig that has one.
     fn calibration(&self) -> Option<calib::Calibration> {

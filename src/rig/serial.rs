@@ -457,12 +457,12 @@ impl Rig for SerialRig {
         self.cal.motors.u_nom
     }
 
-    fn link(&self) -> Option<LinkStats> {
-        Some(self.stats())
-    }
-
-    fn raw(&self) -> Option<SensorFrame> {
-        self.last_frame()
+    fn diagnostics(&self) -> crate::rig::Diagnostics {
+        let g = self.shared.lock();
+        crate::rig::Diagnostics {
+            link: Some(g.stats.clone()),
+            raw: g.latest,
+        }
     }
 
     fn calibration(&self) -> Option<Calibration> {

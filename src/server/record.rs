@@ -6,6 +6,7 @@
 //! chunk.
 
 use super::control_loop::Sample;
+use super::convert::sample_pb;
 use super::pb;
 use prost::Message;
 use std::io::Write;
@@ -15,31 +16,6 @@ use std::time::{Duration, Instant};
 
 /// Longest time between two flushes.
 pub const FLUSH: Duration = Duration::from_millis(200);
-
-/// The protobuf form of a sample.
-pub fn to_pb(s: &Sample, dropped: u64) -> pb::TelemetrySample {
-    pb::TelemetrySample {
-        t_s: s.t,
-        seq: s.seq,
-        theta_ref_deg: s.theta_ref,
-        theta_deg: s.theta,
-        theta_hat_deg: s.theta_hat,
-        y_a_deg: s.y_a,
-        y_g_dps: s.y_g,
-        u: s.u,
-        u_r: s.u_r,
-        u_l: s.u_l,
-        filter: s.filter.map_or(0, |k| super::filter_kind_pb(k) as i32),
-        safety: super::safety_pb(s.safety) as i32,
-        loop_work_us: s.work_us,
-        loop_late_us: s.late_us,
-        dropped,
-        bias_hat_dps: s.bias_hat,
-        wall_time_unix_ns: s.wall_ns,
-        rig_healthy: s.healthy,
-        link_rtt_us: s.link_rtt_us,
-    }
-}
 
 /// What `start` hands back: the loop's sender, the file, and the writer thread.
 pub type Recorder = (
@@ -85,7 +61,7 @@ fn write_loop(file: std::fs::File, path: &Path, rx: mpsc::Receiver<Sample>) -> R
         match rx.recv_timeout(FLUSH) {
             Ok(s) => {
                 buf.clear();
-                to_pb(&s, 0).encode(&mut buf).map_err(|e| err(&e))?;
+                sample_pb(&s, 0).encode(&mut buf).map_err(|e| err(&e))?;
                 let t = (s.t * 1e9) as u64;
                 w.write_to_known_channel(
                     &mcap::records::MessageHeader {

@@ -1,0 +1,169 @@
+//! The safety rules, each written once: the refusals that a handler may check early against the
+//! published status and the loop checks again when it acts, and the conditions that make the
+//! loop disarm on its own (checked every period).
+
+use super::cmd::{LoopError, Safety};
+use std::time::Duration;
+
+/// How far beyond the envelope an armed bar may swing (overshoot) before the loop disarms.
+pub const ENVELOPE_MARGIN_DEG: f64 = 15.0;
+
+/// The safety state, the latched cause of the last fail-safe and the e-stop latch.
+#[derive(Debug, Default)]
+pub(super) struct SafetyState {
+    pub safety: Safety,
+    pub cause: String,
+    pub estop: bool,
+}
+
+impl SafetyState {
+    /// Goes from a driving state to Disarmed with `cause` latched; true if it did.
+    pub fn fail_safe(&mut self, cause: String) -> bool {
+        if self.safety.driving() {
+            self.safety = Safety::Disarmed;
+            self.cause = cause;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// A setpoint needs an armed rig and no sequence (which owns the reference).
+pub fn setpoint(safety: Safety, sequence_running: bool) -> Result<(), LoopError> {
+    if safety != Safety::Armed {
+        Err(LoopError::Precondition(format!(
+            "setpoint refused: the rig is {safety:?}, not Armed"
+        )))
+    } else if sequence_running {
+        Err(LoopError::Precondition(
+            "setpoint refused: a sequence is running (cancel it first)".into(),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// A sequence needs an armed rig and no other sequence.
+pub fn sequence(safety: Safety, sequence_running: bool) -> Result<(), LoopError> {
+    if safety != Safety::Armed {
+        Err(LoopError::Precondition(format!(
+            "sequence refused: the rig is {safety:?}, not Armed"
+        )))
+    } else if sequence_running {
+        Err(LoopError::Precondition(
+            "sequence refused: another sequence is running".into(),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// What arming and entering motor test need from the rig besides the lease and the estimator.
+#[derive(Debug, Clone, Copy)]
+pub struct Gate<'a> {
+    pub safety: Safety,
+    pub estop: bool,
+    pub calibrating: bool,
+    pub healthy: bool,
+    /// The rig's last fault, named when it is unhealthy.
+    pub rig_fault: &'a str,
+}
+
+impl Gate<'_> {
+    /// The checks common to `what` ("arm", "motor test") that start the motors from Disarmed.
+    fn start(&self, what: &str, estop_hint: &str) -> Result<(), LoopError> {
+        if self.calibrating {
+            Err(LoopError::Precondition(format!(
+                "{what} refused: a calibration is running"
+            )))
+        } else if self.estop {
+            Err(LoopError::Precondition(format!(
+                "{what} refused: the emergency stop is latched{estop_hint}"
+            )))
+        } else if self.safety != Safety::Disarmed {
+            Err(LoopError::Precondition(format!(
+                "{what} refused: the rig is {:?}, not Disarmed",
+                self.safety
+            )))
+        } else if !self.healthy {
+            Err(LoopError::Unavailable(format!(
+                "{what} refused: the rig link is down ({})",
+                self.rig_fault
+            )))
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Arming: the motors may start under closed loop.
+    pub fn arm(&self) -> Result<(), LoopError> {
+        self.start("arm", " (clear it first)")
+    }
+
+    /// Motor test: the motors may start under direct PWM.
+    pub fn motor_test(&self) -> Result<(), LoopError> {
+        self.start("motor test", "")
+    }
+
+    /// A standstill calibration: motors off, no other calibration, a healthy rig.
+    pub fn calibrate(&self, rig: &str, has_calibration: bool) -> Result<(), LoopError> {
+        if !matches!(self.safety, Safety::Disarmed | Safety::EStop) {
+            Err(LoopError::Precondition(format!(
+                "calibration refused: the rig is {:?}; it needs the motors off (Disarmed)",
+                self.safety
+            )))
+        } else if self.calibrating {
+            Err(LoopError::Precondition(
+                "calibration refused: another one is running".into(),
+            ))
+        } else if !has_calibration {
+            Err(LoopError::Precondition(format!(
+                "calibration refused: the {rig} rig has no raw sensor readings to calibrate"
+            )))
+        } else if !self.healthy {
+            Err(LoopError::Unavailable(format!(
+                "calibration refused: the rig link is down ({})",
+                self.rig_fault
+            )))
+        } else {
+            Ok(())
+        }
+    }
+}
+
+/// Arming with the bar where the estimator and the encoder put it: both inside the envelope.
+pub fn arm_angle(theta_hat: f64, encoder: f64, envelope_deg: f64) -> Result<(), LoopError> {
+    if theta_hat.abs() > envelope_deg {
+        Err(LoopError::Precondition(format!(
+            "arm refused: theta_hat = {theta_hat:.2} deg is outside the envelope of +-{envelope_deg} deg"
+        )))
+    } else if encoder.is_finite() && encoder.abs() > envelope_deg {
+        Err(LoopError::Precondition(format!(
+            "arm refused: the encoder angle {encoder:.2} deg is outside the envelope of +-{envelope_deg} deg"
+        )))
+    } else {
+        Ok(())
+    }
+}
+
+/// Fail-safe: a driving rig whose lease expired.
+pub fn lease_expired(safety: Safety, remaining: Option<Duration>) -> Option<String> {
+    (safety.driving() && remaining.is_none())
+        .then(|| "control lease expired (no heartbeat within the lease timeout)".to_string())
+}
+
+/// Fail-safe: an armed bar beyond the envelope plus the margin.
+pub fn left_envelope(safety: Safety, theta: f64, envelope_deg: f64) -> Option<String> {
+    let lim = envelope_deg + ENVELOPE_MARGIN_DEG;
+    (safety == Safety::Armed && theta.is_finite() && theta.abs() > lim).then(|| {
+        format!(
+            "the bar left the envelope: theta = {theta:.1} deg, limit +-{lim} deg (envelope + {ENVELOPE_MARGIN_DEG} deg)"
+        )
+    })
+}
+
+/// Fail-safe: `run` overruns in a row reached `max`.
+pub fn overran(run: u32, max: u32) -> Option<String> {
+    (run >= max).then(|| format!("the loop overran its period {run} times in a row"))
+}
