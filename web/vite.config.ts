@@ -1,5 +1,6 @@
 // Vite builds the console into dist/ with fixed file names: src/server/web.rs embeds exactly
-// index.html, assets/console.js and assets/console.css (no inline script, for the CSP).
+// index.html, assets/console.js, assets/console-heartbeat.js (the heartbeat worker)
+// and assets/console.css (no inline script, for the CSP).
 import { defineConfig } from "vite";
 
 export default defineConfig({
@@ -17,6 +18,12 @@ export default defineConfig({
         chunkFileNames: "assets/console-[name].js",
         assetFileNames: "assets/console[extname]",
       },
+    },
+  },
+  worker: {
+    format: "es",
+    rollupOptions: {
+      output: { entryFileNames: "assets/console-heartbeat.js" },
     },
   },
   test: {

@@ -45,6 +45,11 @@ const ASSETS: &[Asset] = &[
         body: dist!("assets/console.js"),
     },
     Asset {
+        path: "/assets/console-heartbeat.js",
+        mime: "text/javascript; charset=utf-8",
+        body: dist!("assets/console-heartbeat.js"),
+    },
+    Asset {
         path: "/assets/console.css",
         mime: "text/css; charset=utf-8",
         body: dist!("assets/console.css"),

@@ -6,10 +6,10 @@ import type { Transport } from "@connectrpc/connect";
 import type { DescMethodStreaming } from "@bufbuild/protobuf";
 import { Session, HeartbeatRequestSchema, LeaseStatusSchema } from "./gen/tworotor/v1/session_pb";
 
-/** Three beats per lease timeout, but no faster than every 50 ms nor slower than every 1 s. */
+/** Four beats per lease timeout, but no faster than every 50 ms nor slower than every 1 s. */
 export function heartbeatIntervalMs(leaseTimeoutMs: number): number {
   if (!(leaseTimeoutMs > 0)) throw new RangeError(`lease timeout ${leaseTimeoutMs} ms`);
-  return Math.min(1000, Math.max(50, Math.floor(leaseTimeoutMs / 3)));
+  return Math.min(1000, Math.max(50, Math.floor(leaseTimeoutMs / 4)));
 }
 
 const oneShot = {

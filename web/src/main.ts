@@ -21,7 +21,7 @@ import { toCsv } from "./csv";
 import { describe, type Failure } from "./messages";
 import { safetyText } from "./safety";
 import { parseSteps, checkSetpoint, fmt } from "./steps";
-import { beat, heartbeatIntervalMs } from "./lease";
+import type { Report, Start } from "./heartbeat.worker";
 
 const WINDOW_S = 20; // rig seconds on the plots
 const RUN_ROWS = 60_000; // the CSV's run: 10 rig minutes at 100 Hz, then the oldest rows go
@@ -204,6 +204,7 @@ async function telemetryLoop(gen: number): Promise<void> {
 }
 
 function dropLease(why: string): void {
+  if (state.lease) heart.postMessage(null);
   state.lease = null;
   $("heartbeat").textContent = why ? `lost: ${why}` : "not holding control";
 }
@@ -218,27 +219,29 @@ async function acquire(): Promise<void> {
     state.lease = { id: l.leaseId, timeoutMs: l.leaseTimeoutMs };
     state.beats = 0;
     say(`Control acquired (lease timeout ${l.leaseTimeoutMs} ms).`);
-    void heartbeatLoop(state.lease.id, state.generation);
+    startHeartbeat(l.leaseId, l.leaseTimeoutMs);
   } catch (e) {
     fail("Acquire control", e);
   }
 }
 
-async function heartbeatLoop(id: string, gen: number): Promise<void> {
-  while (state.lease?.id === id && gen === state.generation && state.clients) {
-    const every = heartbeatIntervalMs(state.lease.timeoutMs);
-    const t0 = performance.now();
-    try {
-      const rem = await beat(state.clients.transport, id, state.lease.timeoutMs);
-      state.beats++;
-      $("heartbeat").textContent = `ok #${state.beats}, ${rem} ms left`;
-    } catch (e) {
-      if (state.lease?.id === id) fail("Heartbeat", e);
-      dropLease(describe("Heartbeat", e).text);
-      return;
-    }
-    await sleep(Math.max(0, every - (performance.now() - t0)));
+// The heartbeat runs in a worker (see heartbeat.worker.ts); the page shows what it reports.
+const heart = new Worker(new URL("./heartbeat.worker.ts", import.meta.url), { type: "module" });
+heart.onmessage = (e: MessageEvent<Report>) => {
+  const r = e.data;
+  if (state.lease?.id !== r.leaseId) return;
+  if ("error" in r) {
+    say(r.error, "lease");
+    dropLease(r.error);
+    return;
   }
+  state.beats = r.beats;
+  $("heartbeat").textContent = `ok #${r.beats}, ${r.remainingMs} ms left`;
+};
+
+function startHeartbeat(id: string, timeoutMs: number): void {
+  const token = $<HTMLInputElement>("token").value.trim();
+  heart.postMessage({ baseUrl: window.location.origin, token, leaseId: id, timeoutMs } satisfies Start);
 }
 
 async function release(): Promise<void> {

@@ -237,15 +237,20 @@ try {
   await waitText(page.getByLabel("Safety state", { exact: true }), /^Armed/, 5000, "armed again");
   const w = probe("watch-safe", srv.addr);
   check((await w.next(0)) === "armed", "the probe sees armed telemetry");
+  // From the moment the tab is gone (close() returned: no more heartbeats, from the page or its
+  // worker) to the first sample with the motors safe.
   const tClose = Date.now();
   await page.close();
+  const tGone = Date.now();
   const safe = JSON.parse(await w.next(1, 5000));
-  const dt = Number(BigInt(safe.wall_time_unix_ns) / 1000n) / 1000 - tClose;
+  const tSafe = Number(BigInt(safe.wall_time_unix_ns) / 1000n) / 1000;
+  const dt = tSafe - tGone;
   const bound = LEASE_MS + 2 * PERIOD_WALL_MS;
-  log(`tab closed -> motors safe in ${dt.toFixed(1)} ms (bound ${bound.toFixed(1)} ms): ${JSON.stringify(safe)}`);
+  log(`tab close took ${tGone - tClose} ms; gone -> motors safe in ${dt.toFixed(1)} ms, close() called -> safe ` +
+    `${(tSafe - tClose).toFixed(1)} ms (bound ${bound.toFixed(1)} ms): ${JSON.stringify(safe)}`);
   check(safe.safety === "DISARMED" && safe.u_r === 0 && safe.u_l === 0, "first non-armed sample has the motors at the safe PWM");
   check(dt <= bound, `motors safe ${dt.toFixed(1)} ms after the tab closed (<= ${bound.toFixed(1)})`);
-  check(dt >= LEASE_MS - 120, `it was the lease that ran out (${dt.toFixed(1)} ms >= ${LEASE_MS - 120})`);
+  check(tSafe - tClose >= LEASE_MS - 120, `it was the lease that ran out (${(tSafe - tClose).toFixed(1)} ms >= ${LEASE_MS - 120})`);
   st = await status(srv.addr);
   check(/lease/.test(st.latched_cause) && st.lease_holder === "", `server: ${st.latched_cause}`);
 

@@ -115,8 +115,9 @@ test("safety readout with the latched cause", () => {
   expect(safetyText(3, "")).toBe("Motor test");
 });
 
-test("heartbeat period: three per lease timeout, within [50, 1000] ms", () => {
-  expect(heartbeatIntervalMs(300)).toBe(100);
+test("heartbeat period: four per lease timeout, within [50, 1000] ms", () => {
+  expect(heartbeatIntervalMs(300)).toBe(75);
+  expect(heartbeatIntervalMs(1000)).toBe(250);
   expect(heartbeatIntervalMs(60)).toBe(50);
   expect(heartbeatIntervalMs(60000)).toBe(1000);
   expect(() => heartbeatIntervalMs(0)).toThrow();
