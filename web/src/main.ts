@@ -206,7 +206,7 @@ async function telemetryLoop(gen: number): Promise<void> {
 function dropLease(why: string): void {
   if (state.lease) heart.postMessage(null);
   state.lease = null;
-  $("heartbeat").textContent = why ? `lost: ${why}` : "not holding control";
+  $("heartbeat").textContent = why || "not holding control";
 }
 
 async function acquire(): Promise<void> {

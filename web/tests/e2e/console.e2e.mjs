@@ -275,6 +275,25 @@ try {
   check(fig.telemetryUp && fig.rows > 100, `telemetry resumed after reconnecting (${fig.rows} rows)`);
   await shot(page, "06-reconnected");
 
+  // Takeover: a second tab is refused with the holder's name, then takes the lease over; the
+  // first tab says it lost control.
+  await page.getByRole("button", { name: "Acquire control", exact: true }).click();
+  await waitText(page.getByLabel("Heartbeat", { exact: true }), /^ok #/, 5000, "tab 2 heartbeats");
+  const other = await ctx.newPage();
+  watch(other);
+  await other.goto(url);
+  await other.getByLabel("Token", { exact: true }).fill(TOKEN);
+  await other.getByRole("button", { name: "Connect", exact: true }).click();
+  await waitText(alert(other), /^Connected\./, 5000, "tab 3 connected");
+  await other.getByRole("button", { name: "Acquire control", exact: true }).click();
+  await waitText(alert(other), /^Acquire control refused: the control lease is held by 'web console'/, 5000, "refusal naming the holder");
+  await other.getByLabel("Take over").check();
+  await other.getByRole("button", { name: "Acquire control", exact: true }).click();
+  await waitText(other.getByLabel("Heartbeat", { exact: true }), /^ok #/, 5000, "tab 3 heartbeats after the takeover");
+  await waitText(alert(page), /control lost .*taken over/, 5000, "tab 2 told it lost control");
+  await shot(page, "07-taken-over");
+  await other.close();
+
   // The token appears in no URL the browser requested and nothing the page logged.
   check(requests.length > 10 && requests.every((u) => !u.includes(TOKEN)), `token in none of ${requests.length} request URLs`);
   check(consoleText.every((l) => !l.includes(TOKEN)), "token in no console message");
