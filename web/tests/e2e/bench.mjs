@@ -7,7 +7,7 @@
 // CPU: the CPU time of every process of this browser (from /proc, the browser and all its
 // children, so the renderer, the heartbeat worker's thread, GPU and network services) over wall
 // time; the renderer main thread's own busy time (CDP Performance.getMetrics TaskDuration);
-// memory: the JS heap (CDP) and the summed RSS of the browser's processes. A baseline of the
+// memory: the JS heap (CDP; also after a forced full GC at the start and end) and the summed RSS of the browser's processes. A baseline of the
 // same page, loaded but not connected, is measured first in the same run.
 import { chromium } from "playwright-core";
 import { spawn, execFileSync } from "node:child_process";
@@ -65,9 +65,16 @@ async function metrics() {
 const median = (a) => { const s = [...a].sort((x, y) => x - y); return s.length ? s[Math.floor(s.length / 2)] : NaN; };
 const pct = (a, p) => { const s = [...a].sort((x, y) => x - y); return s[Math.min(s.length - 1, Math.floor(p * s.length))]; };
 
+/** The JS heap (MiB) still live after a full garbage collection. */
+async function liveHeap() {
+  await cdp.send("HeapProfiler.collectGarbage");
+  return (await metrics()).JSHeapUsedSize / 2 ** 20;
+}
+
 async function phase(seconds, withLag) {
+  const live0 = await liveHeap();
   const p0 = procs(), m0 = await metrics(), t0 = Date.now();
-  const lags = [], heap = [], rss = [];
+  const lags = [], heap = [], rss = [], live = [];
   let rows0 = null;
   while (Date.now() - t0 < seconds * 1000) {
     await sleep(1000);
@@ -79,9 +86,12 @@ async function phase(seconds, withLag) {
     const m = await metrics();
     heap.push(m.JSHeapUsedSize / 2 ** 20);
     if (heap.length % 10 === 0) rss.push(procs().rssMiB);
+    if (heap.length % 60 === 0) live.push(+(await liveHeap()).toFixed(2));
   }
   const p1 = procs(), m1 = await metrics(), wall = (Date.now() - t0) / 1000;
+  const live1 = await liveHeap();
   return {
+    liveHeapFirst: live0, liveHeapLast: live1, liveHeapEachMinute: live,
     wall,
     cpuPct: (100 * (p1.cpu - p0.cpu)) / wall,
     mainPct: (100 * (m1.TaskDuration - m0.TaskDuration)) / wall,
@@ -99,8 +109,6 @@ await page.getByRole("button", { name: "Connect", exact: true }).click();
 await sleep(2000);
 const run = await phase(RUN_S, true);
 const fig = await page.evaluate(() => window.tworotorConsole.figures());
-const st = await fetch(`http://${addr}/`).then(() => null);
-void st;
 await ctx.close();
 srv.kill("SIGTERM");
 rmSync(work, { recursive: true, force: true });
