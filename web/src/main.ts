@@ -57,6 +57,8 @@ const state = {
   lagMs: NaN,
   drawn: 0,
   telemetryUp: false,
+  newestSub: 0,
+  lastSeq: -1,
   sequence: null as AbortController | null,
 };
 
@@ -101,6 +103,7 @@ async function connect(): Promise<void> {
   const token = $<HTMLInputElement>("token").value.trim();
   sessionStorage.setItem(TOKEN_KEY, token);
   const gen = ++state.generation;
+  state.lastSeq = -1;
   dropLease("");
   state.clients = makeClients(token);
   $("conn").textContent = "connecting…";
@@ -114,7 +117,7 @@ async function connect(): Promise<void> {
     if (f.kind === "token") return; // retrying a wrong token would only repeat the refusal
   }
   void statusLoop(gen);
-  void telemetryLoop(gen);
+  subscribe(gen);
 }
 
 function showStatus(st: Status): void {
@@ -187,20 +190,43 @@ function pushSample(s: TelemetrySample): void {
   state.run.push(r);
 }
 
-async function telemetryLoop(gen: number): Promise<void> {
-  while (gen === state.generation && state.clients) {
+// A telemetry stream is handed over to a fresh one every ROTATE samples: a long-lived stream
+// read through connect-web's async iterators retains memory per message (measured: about
+// 130 bytes a sample in Chromium, freed when the call ends; BENCHMARKS.md). The new stream starts
+// before the old one stops and samples are taken once by seq, so the plots have no gap.
+const ROTATE = 10_000;
+let subCounter = 0;
+
+function subscribe(gen: number): void {
+  const c = state.clients;
+  if (!c || gen !== state.generation) return;
+  const id = ++subCounter;
+  const ac = new AbortController();
+  let n = 0;
+  void (async () => {
     try {
-      for await (const s of state.clients.telemetry.subscribe({ rateHz: 0 })) {
-        if (gen !== state.generation) return;
+      for await (const s of c.telemetry.subscribe({ rateHz: 0 }, { signal: ac.signal })) {
+        if (gen !== state.generation) return ac.abort();
+        if (n++ === 0) state.newestSub = id;
+        else if (state.newestSub !== id) return ac.abort(); // a newer stream took over
         state.telemetryUp = true;
-        pushSample(s);
+        const seq = Number(s.seq);
+        if (seq + 1000 < state.lastSeq) state.lastSeq = -1; // the server restarted
+        if (seq > state.lastSeq) {
+          state.lastSeq = seq;
+          pushSample(s);
+        }
+        if (n === ROTATE) subscribe(gen);
       }
     } catch (e) {
+      if (ac.signal.aborted) return;
       if (describe("Telemetry", e).kind === "token") return;
     }
+    if (n > 0 && state.newestSub !== id) return; // superseded
     state.telemetryUp = false;
     await sleep(1000);
-  }
+    subscribe(gen);
+  })();
 }
 
 function dropLease(why: string): void {
@@ -429,6 +455,7 @@ window.tworotorConsole = {
     beats: state.beats,
     holding: state.lease !== null,
     telemetryUp: state.telemetryUp,
+    subscriptions: subCounter,
   }),
 };
 
