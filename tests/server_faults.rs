@@ -409,3 +409,91 @@ fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
     let text = std::fs::read_to_string(&csv).expect("csv");
     assert_eq!(text.lines().count(), samples.len() + 1);
 }
+
+/// A stalled host (the server process stopped with SIGSTOP for 400 ms, as a VM stall would)
+/// while armed: the late period is counted, and a stall beyond `--max-stall-periods` (10 x
+/// 10 ms here) disarms with the cause latched. The lease (5 s) outlives the stall, so the
+/// stall rule is what acts.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() {
+    let (mut c, addr) = server_common::serve_process(&[
+        "--ts",
+        "0.01",
+        "--lease-timeout-ms",
+        "5000",
+        "--max-stall-periods",
+        "10",
+    ]);
+    let ch = server_common::connect(&format!("http://{addr}")).await;
+    let mut s = pb::session_client::SessionClient::new(ch.clone());
+    let id = s
+        .acquire_control(pb::AcquireControlRequest {
+            client_name: "stall".into(),
+            takeover: false,
+        })
+        .await
+        .expect("acquire")
+        .into_inner()
+        .lease_id;
+    let hb = server_common::Heartbeat::spawn(ch.clone(), id.clone(), Duration::from_millis(40));
+    let t0 = Instant::now();
+    loop {
+        match s.arm(with_lease(pb::Empty {}, &id)).await {
+            Ok(_) => break,
+            Err(e) if e.message().contains("settled") && t0.elapsed() < Duration::from_secs(5) => {
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            Err(e) => panic!("arm: {e:?}"),
+        }
+    }
+    let before = s
+        .get_status(pb::Empty {})
+        .await
+        .expect("status")
+        .into_inner();
+    assert_eq!(before.safety, pb::SafetyState::Armed as i32);
+    let pid = c.id().to_string();
+    let sig = |s: &str| {
+        assert!(
+            Command::new("kill")
+                .args([s, &pid])
+                .status()
+                .expect("kill")
+                .success()
+        )
+    };
+    sig("-STOP");
+    std::thread::sleep(Duration::from_millis(400));
+    sig("-CONT");
+    let t1 = Instant::now();
+    let after = loop {
+        let st = s
+            .get_status(pb::Empty {})
+            .await
+            .expect("status")
+            .into_inner();
+        if st.safety != pb::SafetyState::Armed as i32 || t1.elapsed() > Duration::from_secs(3) {
+            break st;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    };
+    assert_eq!(after.safety, pb::SafetyState::Disarmed as i32, "{after:?}");
+    assert!(
+        after.latched_cause.contains("the loop stalled")
+            && after.latched_cause.contains("limit 100 ms"),
+        "{after:?}"
+    );
+    assert!(
+        after.late_periods > before.late_periods,
+        "late periods {} -> {}",
+        before.late_periods,
+        after.late_periods
+    );
+    eprintln!(
+        "stall of 400 ms while armed: disarmed ({}), late periods {} -> {}",
+        after.latched_cause, before.late_periods, after.late_periods
+    );
+    let _ = hb.stop().await;
+    let _ = c.kill();
+    let _ = c.wait();
+}

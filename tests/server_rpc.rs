@@ -736,6 +736,46 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
     srv.stop().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sequence_cut_by_another_clients_estop_ends_aborted_naming_it() {
+    let srv = Srv::start(opts(5.0)).await;
+    let (id, _hb) = acquire(&srv, "ada").await;
+    arm(&srv, &id).await;
+    let mut stream = srv
+        .attitude()
+        .run_sequence(meta(seq(vec![step(5.0, 100.0)], 0.0), &id))
+        .await
+        .expect("sequence")
+        .into_inner();
+    assert!(!next(&mut stream, D2).await.done);
+    // Another client, on its own connection and without the lease.
+    let mut other = pb::session_client::SessionClient::new(srv.new_channel().await);
+    other
+        .emergency_stop(pb::EmergencyStopRequest {
+            reason: "operator on the bench".into(),
+        })
+        .await
+        .expect("e-stop");
+    let end = within(D2 * 5, "the sequence's last word", async {
+        loop {
+            match stream.message().await {
+                Ok(Some(m)) => assert!(!m.done, "an e-stop must not end the stream as done"),
+                other => return other,
+            }
+        }
+    })
+    .await;
+    let st = end.expect_err("the stream ends with an error status");
+    assert_eq!(st.code(), Code::Aborted, "{st:?}");
+    assert!(
+        st.message()
+            .contains("emergency stop: operator on the bench"),
+        "{st:?}"
+    );
+    assert!(!status(&srv).await.sequence_running);
+    srv.stop().await;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Estimator
 

@@ -163,6 +163,11 @@ struct ServeArgs {
     /// Lease timeout (ms): without a heartbeat for this long the rig disarms.
     #[arg(long, default_value_t = 300)]
     lease_timeout_ms: u64,
+    /// Stall limit: a period that starts more than this many control periods (N x Ts of
+    /// wall-clock time) late while the rig is armed or in motor test disarms it, with the
+    /// cause latched.
+    #[arg(long, default_value_t = crate::server::options::MAX_STALL_PERIODS)]
+    max_stall_periods: u32,
     /// Attitude envelope (deg).
     #[arg(long, default_value_t = 30.0)]
     envelope: f64,
@@ -868,6 +873,7 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
         ts: a.ts,
         time_scale: a.time_scale,
         lease_timeout: std::time::Duration::from_millis(a.lease_timeout_ms),
+        max_stall_periods: a.max_stall_periods,
         envelope_deg: a.envelope,
         token,
         tls: a

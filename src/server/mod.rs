@@ -109,6 +109,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         envelope_deg: opts.envelope_deg,
         slew_pwm_per_s: SLEW,
         max_overruns: 5,
+        max_stall: Duration::from_secs_f64(opts.ts * f64::from(opts.max_stall_periods)),
     };
     let lh = control_loop::spawn(lcfg, rig, law, rec_tx).map_err(|e| bad(e.to_string()))?;
     let (stop_tx, stop_rx) = watch::channel(false);
@@ -159,8 +160,17 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
             .set_service_status(name, tonic_health::ServingStatus::Serving)
             .await;
     }
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
+    // Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
+    // v1alpha), listing the health service beside ours.
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let reflection_v1alpha = reflection()
+        .build_v1alpha()
+        .map_err(|e| bad(format!("reflection: {e}")))?;
+    let reflection = reflection()
         .build_v1()
         .map_err(|e| bad(format!("reflection: {e}")))?;
     let a = auth::interceptor(token);
@@ -168,6 +178,10 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         .add_service(health)
         .add_service(tonic::service::interceptor::InterceptedService::new(
             reflection,
+            a.clone(),
+        ))
+        .add_service(tonic::service::interceptor::InterceptedService::new(
+            reflection_v1alpha,
             a.clone(),
         ))
         .add_service(pb::session_server::SessionServer::with_interceptor(
@@ -194,7 +208,10 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
             api, a,
         ));
     let mut stop = stop_rx;
-    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+    // The server accepts on its own listener, so tonic's builder settings do not reach these
+    // sockets: TCP_NODELAY is set here, or a small reply (an e-stop's) can wait behind a PING
+    // ACK for the client's delayed ACK (~40 ms).
+    let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
     let task = tokio::spawn(async move {
         router
             .serve_with_incoming_shutdown(incoming, async move {

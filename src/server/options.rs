@@ -7,6 +7,9 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// The default stall limit (`--max-stall-periods`): 25 periods, 0.25 s at the paper's Ts.
+pub const MAX_STALL_PERIODS: u32 = 25;
+
 /// TLS material.
 #[derive(Debug, Clone)]
 pub struct TlsFiles {
@@ -23,6 +26,9 @@ pub struct ServeOptions {
     pub ts: f64,
     pub time_scale: f64,
     pub lease_timeout: Duration,
+    /// A driving rig disarms when a period starts more than this many periods (N x Ts of
+    /// wall-clock time) late.
+    pub max_stall_periods: u32,
     pub envelope_deg: f64,
     pub token: Option<String>,
     pub tls: Option<TlsFiles>,
@@ -39,6 +45,7 @@ impl Default for ServeOptions {
             ts: crate::core::TS_PAPER,
             time_scale: 1.0,
             lease_timeout: Duration::from_millis(300),
+            max_stall_periods: MAX_STALL_PERIODS,
             envelope_deg: 30.0,
             token: None,
             tls: None,
@@ -78,6 +85,12 @@ impl ServeOptions {
             return bad(format!(
                 "--lease-timeout-ms {}: must be in [20, 60000]",
                 self.lease_timeout.as_millis()
+            ));
+        }
+        if !(1..=10_000).contains(&self.max_stall_periods) {
+            return bad(format!(
+                "--max-stall-periods {}: must be in [1, 10000]",
+                self.max_stall_periods
             ));
         }
         let protected = self.token.is_some() && self.tls.is_some();

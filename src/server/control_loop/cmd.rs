@@ -68,6 +68,8 @@ pub struct Progress {
     pub sample: Sample,
     pub summary: Option<StepMetrics>,
     pub done: bool,
+    /// The sequence was cut short by an emergency stop or a safety rule: the latched cause.
+    pub aborted: Option<String>,
 }
 
 /// A sample of a thrust test.

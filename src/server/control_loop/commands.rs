@@ -60,15 +60,15 @@ impl Loop {
             Cmd::Disarm(r) => {
                 if self.safe.safety.driving() {
                     self.safe.safety = Safety::Disarmed;
-                    self.end_runs();
+                    self.end_runs(None);
                 }
                 self.reply(r, Ok(()));
             }
             Cmd::EStop(reason, r) => {
-                self.end_runs();
                 self.safe.safety = Safety::EStop;
                 self.safe.estop = true;
                 self.safe.cause = format!("emergency stop: {reason}");
+                self.end_runs(Some(&self.safe.cause.clone()));
                 self.reply(r, Ok(()));
             }
             Cmd::ClearEStop(r) => {
@@ -104,7 +104,16 @@ impl Loop {
                 }
                 self.reply(reply, res);
             }
-            Cmd::CancelSequence => self.reference.end(),
+            Cmd::CancelSequence => {
+                // Published before the stream hears `done`, so that a status read after the
+                // stream's end shows no sequence running.
+                let run = self.reference.end();
+                let last = self.last;
+                self.publish_status(&last);
+                if let Some(r) = run {
+                    r.finish(None);
+                }
+            }
             Cmd::SetFilter(f, r) => {
                 let res = self
                     .law
@@ -135,7 +144,7 @@ impl Loop {
             }
             Cmd::ExitTest(r) => {
                 let res = if self.safe.safety == Safety::MotorTest {
-                    self.end_runs();
+                    self.end_runs(None);
                     self.safe.safety = Safety::Disarmed;
                     Ok(())
                 } else {
@@ -206,7 +215,7 @@ impl Loop {
                 }
             }
             Cmd::Shutdown(r) => {
-                self.end_runs();
+                self.end_runs(None);
                 if self.safe.safety != Safety::EStop {
                     self.safe.safety = Safety::Disarmed;
                 }
@@ -249,16 +258,22 @@ impl Loop {
         Ok(())
     }
 
-    /// Ends a running sequence or thrust test (their streams get a final `done`).
-    pub(super) fn end_runs(&mut self) {
-        self.reference.end();
+    /// Ends a running sequence or thrust test (their streams get a final `done`; a sequence
+    /// cut by an e-stop or a safety rule is told the cause).
+    pub(super) fn end_runs(&mut self, aborted: Option<&str>) {
+        if let Some(r) = self.reference.end() {
+            let last = self.last;
+            self.publish_status(&last);
+            r.finish(aborted);
+        }
         self.motors.end_thrust();
     }
 
     /// Disarms from a driving state with `cause` latched, ending the runs.
     pub(super) fn fail_safe(&mut self, cause: String) {
         if self.safe.fail_safe(cause) {
-            self.end_runs();
+            let cause = self.safe.cause.clone();
+            self.end_runs(Some(&cause));
         }
     }
 }

@@ -7,8 +7,9 @@
 //! recorder, an unbounded channel (so that the recording has no gaps).
 //!
 //! Safety rules (`rules`), checked every period: an armed rig (or one in motor test) whose lease
-//! has expired, whose link fails, or whose loop overran five periods in a row goes to the safe
-//! state (motors at their safe PWM), disarms, and latches the cause. An emergency stop does the
+//! has expired, whose link fails, whose loop overran five periods in a row, or whose period
+//! started more than `--max-stall-periods` periods late (a stalled host) goes to the safe state
+//! (motors at their safe PWM), disarms, and latches the cause. An emergency stop does the
 //! same and latches until the lease holder clears it while disarmed.
 //!
 //! One file per concern: `cmd` (the commands and what they answer), `commands` (the loop's side
@@ -56,6 +57,8 @@ pub struct Sample {
     pub safety: Safety,
     pub work_us: f64,
     pub late_us: f64,
+    /// Periods so far that started a whole period or more late.
+    pub late_periods: u64,
     /// Wall-clock production time (ns since the Unix epoch).
     pub wall_ns: u64,
     /// The rig's readings were trusted this period.
@@ -77,6 +80,8 @@ pub struct LoopConfig {
     pub slew_pwm_per_s: f64,
     /// Overruns in a row that disarm.
     pub max_overruns: u32,
+    /// A driving rig disarms when a period starts later than this (wall-clock).
+    pub max_stall: Duration,
 }
 
 /// Handles to a running loop.
@@ -128,6 +133,8 @@ struct Timing {
     seq: u64,
     overruns: u64,
     overrun_run: u32,
+    /// Periods that started a whole period or more after their deadline.
+    late_periods: u64,
     realtime: bool,
 }
 
@@ -212,6 +219,15 @@ impl Loop {
             }
             let start = Instant::now();
             let late = start.saturating_duration_since(deadline);
+            if late >= period {
+                self.timing.late_periods += 1;
+            }
+            // Checked first: a stall also outlasts the lease, but the stall is the cause.
+            if let Some(why) =
+                rules::stalled(self.safe.safety, late, self.cfg.max_stall, self.cfg.ts)
+            {
+                self.fail_safe(why);
+            }
             // Commands that came in while the loop was working, before this period's step.
             let mut t_rig = self.timing.seq as f64 * self.cfg.ts;
             loop {
@@ -288,6 +304,7 @@ impl Loop {
                 filter: Some(self.law.config().filter.kind),
                 safety: self.safe.safety,
                 work_us: work.as_secs_f64() * 1e6,
+                late_periods: self.timing.late_periods,
                 late_us: late.as_secs_f64() * 1e6,
                 wall_ns: wall_ns(),
                 healthy: self.health.healthy,

@@ -163,6 +163,20 @@ pub fn left_envelope(safety: Safety, theta: f64, envelope_deg: f64) -> Option<St
     })
 }
 
+/// Fail-safe: a driving rig's period started `late` after its deadline, beyond `max`
+/// (`ts`: the control period, to say how many periods were missed).
+pub fn stalled(safety: Safety, late: Duration, max: Duration, ts: f64) -> Option<String> {
+    (safety.driving() && late > max).then(|| {
+        format!(
+            "the loop stalled: a period started {:.0} ms late ({:.0} periods of Ts = {} s; limit {:.0} ms, --max-stall-periods)",
+            late.as_secs_f64() * 1e3,
+            late.as_secs_f64() / ts,
+            ts,
+            max.as_secs_f64() * 1e3
+        )
+    })
+}
+
 /// Fail-safe: `run` overruns in a row reached `max`.
 pub fn overran(run: u32, max: u32) -> Option<String> {
     (run >= max).then(|| format!("the loop overran its period {run} times in a row"))

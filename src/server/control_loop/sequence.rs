@@ -46,6 +46,19 @@ fn step_index(steps: &[(f64, f64)], rel: f64) -> usize {
     steps.len()
 }
 
+impl SequenceRun {
+    /// Tells the stream that the sequence is done, or (`aborted`) why it was cut short.
+    pub fn finish(self, aborted: Option<&str>) {
+        let _ = self.progress.send(Progress {
+            step: self.idx as u32,
+            sample: Sample::default(),
+            summary: None,
+            done: true,
+            aborted: aborted.map(str::to_string),
+        });
+    }
+}
+
 impl Reference {
     /// Holds `deg` (for `ttl`, then 0).
     pub fn set(&mut self, deg: f64, ttl: Option<std::time::Duration>) {
@@ -75,16 +88,9 @@ impl Reference {
         });
     }
 
-    /// Ends a running sequence, telling its stream it is done.
-    pub fn end(&mut self) {
-        if let Some(s) = self.run.take() {
-            let _ = s.progress.send(Progress {
-                step: s.idx as u32,
-                sample: Sample::default(),
-                summary: None,
-                done: true,
-            });
-        }
+    /// Ends a running sequence; the caller publishes the status, then tells the stream.
+    pub fn end(&mut self) -> Option<SequenceRun> {
+        self.run.take()
     }
 
     /// The reference for this period, advancing a running sequence.
@@ -136,6 +142,7 @@ impl Reference {
                 sample: *sample,
                 summary: m,
                 done: idx >= s.steps.len(),
+                aborted: None,
             });
             s.from = to;
             s.buf_t.clear();
@@ -155,6 +162,7 @@ impl Reference {
                 sample: *sample,
                 summary: None,
                 done: false,
+                aborted: None,
             });
         }
     }

@@ -20,6 +20,7 @@ pub struct StatusSnap {
     pub last: Sample,
     pub settled: bool,
     pub overruns: u64,
+    pub late_periods: u64,
     pub sequence_running: bool,
     pub filter: Option<FilterConfig>,
     pub controller: Option<ControllerConfig>,
@@ -89,6 +90,7 @@ impl Loop {
             s.last = *last;
             s.settled = self.settle.settled(self.cfg.ts);
             s.overruns = self.timing.overruns;
+            s.late_periods = self.timing.late_periods;
             s.sequence_running = self.reference.run.is_some();
             s.filter = Some(self.law.config().filter);
             s.controller = Some(self.law.config().controller);

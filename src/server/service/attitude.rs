@@ -89,6 +89,15 @@ impl pb::attitude_server::Attitude for Api {
         let (tx, rx) = mpsc::channel(64);
         tokio::spawn(async move {
             while let Some(p) = prx.recv().await {
+                if let Some(cause) = &p.aborted {
+                    // Cut short: the stream ends with a status that says why.
+                    let e = ServerError::Aborted(format!(
+                        "the sequence was aborted at step {}: {cause}",
+                        p.step
+                    ));
+                    let _ = tx.send(Err(e.into())).await;
+                    break;
+                }
                 let s = p.sample;
                 let msg = pb::SequenceProgress {
                     step: p.step,
