@@ -29,6 +29,11 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/pip install -q --disable-pip-version-check -r tests/fmu/requirements.txt
 .venv/bin/pip install -q --disable-pip-version-check "./clients/python[dev]"
+# --- issue 15, server side: the raw-grpcio service tests (clients/python/tests/
+# test_service_grpcio.py) use grpcio-reflection's own client (it speaks v1alpha); protobuf kept
+# below 7 as the client needs, so that the install resolves.
+.venv/bin/pip install -q --disable-pip-version-check grpcio-reflection "protobuf<7"
+# --- end issue 15, server side
 # Two suites with their own conftest modules: two pytest runs.
 .venv/bin/python -m pytest -q tests/fmu
 .venv/bin/python -m pytest -q clients/python/tests
