@@ -128,6 +128,13 @@ async fn slow_subscriber_loses_samples_without_slowing_the_loop_or_others() {
 async fn recording_has_every_sample_and_exports_csv() {
     use tworotor::server::record;
 
+    let wall = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .expect("clock")
+            .as_nanos() as u64
+    };
+    let started_ns = wall();
     let dir = TempDir::new("rec");
     let mut o = opts(10.0);
     o.record = Some(dir.0.clone());
@@ -166,6 +173,7 @@ async fn recording_has_every_sample_and_exports_csv() {
     let el = t0.elapsed().as_secs_f64();
     let rate = srv.wall_rate();
     srv.stop().await;
+    let ended_ns = wall();
 
     let (samples, complete) = record::read(&path).expect("read recording");
     assert!(complete, "a clean shutdown finishes the file");
@@ -216,16 +224,79 @@ async fn recording_has_every_sample_and_exports_csv() {
     let text = std::fs::read_to_string(&csv).expect("csv");
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), n + 1, "header + one line per sample");
-    assert!(
-        lines[0].starts_with("t,seq,theta_ref,theta,"),
-        "{}",
-        lines[0]
+    // One set of columns with the client's CSV: every TelemetrySample field by its proto name
+    // (read from the .proto here, independently of the exporter), enums as names.
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let proto = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/proto/tworotor/v1/telemetry.proto"
+    ))
+    .expect("telemetry.proto");
+    let body = proto
+        .split("message TelemetrySample {")
+        .nth(1)
+        .and_then(|b| b.split('}').next())
+        .expect("TelemetrySample");
+    let mut fields: Vec<&str> = body
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.starts_with("//") && l.contains('='))
+        .filter_map(|l| l.split_whitespace().nth(1))
+        .collect();
+    let mut got = header.clone();
+    fields.sort_unstable();
+    got.sort_unstable();
+    assert_eq!(got, fields, "the CSV has every TelemetrySample field, once");
+    assert_eq!(
+        header[..4],
+        ["t_s", "seq", "theta_ref_deg", "theta_deg"],
+        "the client's column order"
     );
-    let cols = lines[0].split(',').count();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (c_seq, c_theta, c_safety, c_filter, c_wall, c_healthy, c_dropped) = (
+        col("seq"),
+        col("theta_deg"),
+        col("safety"),
+        col("filter"),
+        col("wall_time_unix_ns"),
+        col("rig_healthy"),
+        col("dropped"),
+    );
     for (i, l) in lines[1..].iter().enumerate() {
         let f: Vec<&str> = l.split(',').collect();
-        assert_eq!(f.len(), cols, "line {}: {l}", i + 2);
-        assert_eq!(f[1].parse::<u64>().expect("seq"), samples[i].seq);
-        assert_eq!(f[3].parse::<f64>().expect("theta"), samples[i].theta_deg);
+        assert_eq!(f.len(), header.len(), "line {}: {l}", i + 2);
+        let s = &samples[i];
+        assert_eq!(f[c_seq].parse::<u64>().expect("seq"), s.seq);
+        assert_eq!(f[c_theta].parse::<f64>().expect("theta"), s.theta_deg);
+        assert_eq!(f[c_wall].parse::<u64>().expect("wall"), s.wall_time_unix_ns);
+        assert_eq!(f[c_healthy], "true");
+        assert_eq!(f[c_dropped], "0");
+        assert_eq!(f[c_filter], "COMPLEMENTARY");
+        let safety = if s.safety == ARMED {
+            "ARMED"
+        } else {
+            "DISARMED"
+        };
+        assert_eq!(f[c_safety], safety, "line {}", i + 2);
     }
+
+    // MCAP log and publish times are the wall clock of each sample (ns since the epoch), within
+    // this test's run; rig time stays in the message.
+    let bytes = std::fs::read(&path).expect("mcap");
+    let mut k = 0;
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("message");
+        let s = &samples[k];
+        assert_eq!(
+            (m.log_time, m.publish_time),
+            (s.wall_time_unix_ns, s.wall_time_unix_ns)
+        );
+        assert!(
+            (started_ns..ended_ns).contains(&m.log_time),
+            "log_time {} outside the run [{started_ns}, {ended_ns})",
+            m.log_time
+        );
+        k += 1;
+    }
+    assert_eq!(k, n);
 }

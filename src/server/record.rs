@@ -62,13 +62,14 @@ fn write_loop(file: std::fs::File, path: &Path, rx: mpsc::Receiver<Sample>) -> R
             Ok(s) => {
                 buf.clear();
                 sample_pb(&s, 0).encode(&mut buf).map_err(|e| err(&e))?;
-                let t = (s.t * 1e9) as u64;
+                // Wall-clock time, so that a viewer places the recording when it happened; rig
+                // time stays in the message (t_s).
                 w.write_to_known_channel(
                     &mcap::records::MessageHeader {
                         channel_id: ch,
                         sequence: s.seq as u32,
-                        log_time: t,
-                        publish_time: t,
+                        log_time: s.wall_ns,
+                        publish_time: s.wall_ns,
                     },
                     &buf,
                 )
@@ -113,34 +114,71 @@ pub fn read(path: &Path) -> Result<(Vec<pb::TelemetrySample>, bool), String> {
     Ok((out, complete))
 }
 
+/// The columns of `tworotor log export --csv`: every field of `TelemetrySample` by its proto
+/// name, in the order of the client's `telemetry --out` CSV (tworotor_client), the same set.
+pub const CSV_COLUMNS: [&str; 20] = [
+    "t_s",
+    "seq",
+    "theta_ref_deg",
+    "theta_deg",
+    "theta_hat_deg",
+    "y_a_deg",
+    "y_g_dps",
+    "u",
+    "u_r",
+    "u_l",
+    "filter",
+    "safety",
+    "bias_hat_dps",
+    "loop_work_us",
+    "loop_late_us",
+    "dropped",
+    "wall_time_unix_ns",
+    "rig_healthy",
+    "link_rtt_us",
+    "late_periods",
+];
+
+/// One CSV row in [`CSV_COLUMNS`] order; enums by their proto names, as the client writes them.
+fn csv_row(s: &pb::TelemetrySample) -> String {
+    let filter = pb::FilterKind::try_from(s.filter)
+        .map_or_else(|_| s.filter.to_string(), |k| k.as_str_name().into());
+    let safety = pb::SafetyState::try_from(s.safety)
+        .map_or_else(|_| s.safety.to_string(), |k| k.as_str_name().into());
+    format!(
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        s.t_s,
+        s.seq,
+        s.theta_ref_deg,
+        s.theta_deg,
+        s.theta_hat_deg,
+        s.y_a_deg,
+        s.y_g_dps,
+        s.u,
+        s.u_r,
+        s.u_l,
+        filter,
+        safety,
+        s.bias_hat_dps,
+        s.loop_work_us,
+        s.loop_late_us,
+        s.dropped,
+        s.wall_time_unix_ns,
+        s.rig_healthy,
+        s.link_rtt_us,
+        s.late_periods
+    )
+}
+
 /// `tworotor log export --csv`: writes the samples as CSV.
 pub fn export_csv(input: &Path, output: &Path) -> Result<(usize, bool), String> {
     let (samples, complete) = read(input)?;
     let f = std::fs::File::create(output).map_err(|e| format!("{}: {e}", output.display()))?;
     let mut w = std::io::BufWriter::new(f);
     let io = |e: std::io::Error| format!("{}: {e}", output.display());
-    writeln!(w, "t,seq,theta_ref,theta,theta_hat,y_a,y_g,u,u_R,u_L,bias_hat,filter,safety,loop_work_us,loop_late_us").map_err(io)?;
+    writeln!(w, "{}", CSV_COLUMNS.join(",")).map_err(io)?;
     for s in &samples {
-        writeln!(
-            w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            s.t_s,
-            s.seq,
-            s.theta_ref_deg,
-            s.theta_deg,
-            s.theta_hat_deg,
-            s.y_a_deg,
-            s.y_g_dps,
-            s.u,
-            s.u_r,
-            s.u_l,
-            s.bias_hat_dps,
-            s.filter,
-            s.safety,
-            s.loop_work_us,
-            s.loop_late_us
-        )
-        .map_err(io)?;
+        writeln!(w, "{}", csv_row(s)).map_err(io)?;
     }
     w.flush().map_err(io)?;
     Ok((samples.len(), complete))
