@@ -248,3 +248,85 @@ fn simulate_writes_the_run_and_reports_step_metrics() {
     let w = json(&tworotor(&["simulate", "--structure", "i-pd", "--json"]));
     assert!(w["steps"][0]["overshoot_pct"].as_f64().expect("os") < os - 5.0);
 }
+
+/// The exit codes as a table: 2 for bad usage, 1 for a job that failed, whatever failed (the
+/// rig link, a file, binding the service).
+#[test]
+fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let busy = busy.local_addr().expect("addr").to_string();
+    let no_dev = tmp("no-such-tty").display().to_string();
+    let no_file = tmp("no-such.mcap").display().to_string();
+    let csv = tmp("exit-codes.csv").display().to_string();
+    let cal = tmp("exit-codes-cal.toml").display().to_string();
+    let table: Vec<(Vec<&str>, i32, &str)> = vec![
+        (vec!["frobnicate"], 2, "unrecognized subcommand"),
+        (vec!["serve", "--ts", "5"], 2, "--ts 5"),
+        (
+            vec!["serve", "--max-stall-periods", "0"],
+            2,
+            "--max-stall-periods 0",
+        ),
+        (
+            vec!["serve", "--rig", "carrier-pigeon"],
+            2,
+            "--rig carrier-pigeon",
+        ),
+        (vec!["serve", "--listen", &busy], 1, "cannot listen on"),
+        (
+            vec!["log", "export", &no_file, "--csv", &csv],
+            1,
+            "no-such.mcap",
+        ),
+        (
+            vec![
+                "calibrate",
+                "--device",
+                &no_dev,
+                "--calibration",
+                &cal,
+                "--init",
+            ],
+            1,
+            "no-such-tty",
+        ),
+        (
+            vec![
+                "calibrate",
+                "--device",
+                &no_dev,
+                "--calibration",
+                &cal,
+                "--seconds",
+                "0",
+            ],
+            2,
+            "--seconds 0",
+        ),
+    ];
+    for (args, code, needle) in table {
+        let out = bounded(&args, std::time::Duration::from_secs(20));
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(code), "{args:?}: {e}");
+        assert!(e.contains(needle), "{args:?}: {e}");
+    }
+}
+
+/// Runs tworotor, killing it (and failing) if it has not exited within `d`.
+fn bounded(args: &[&str], d: std::time::Duration) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run tworotor");
+    let t0 = std::time::Instant::now();
+    while c.try_wait().expect("wait").is_none() {
+        if t0.elapsed() > d {
+            let _ = c.kill();
+            panic!("{args:?} did not exit within {d:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    c.wait_with_output().expect("output")
+}

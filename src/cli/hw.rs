@@ -39,7 +39,7 @@ pub struct EmulatorArgs {
 pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
     let usage = CliError::Usage;
     let hardware = match &a.hardware {
-        Some(p) => Calibration::load(p).map_err(|e| usage(e.to_string()))?,
+        Some(p) => Calibration::load(p).map_err(|e| CliError::File(e.to_string()))?,
         None => Calibration::default(),
     };
     let schedule = a
@@ -64,7 +64,7 @@ pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
         control: a.control.clone(),
         ..Default::default()
     })
-    .map_err(usage)?;
+    .map_err(CliError::Link)?;
     let stop = stop_flag();
     // Events carry the wall clock too, so another process can time them against its own.
     let wall0 = std::time::SystemTime::now()
@@ -131,10 +131,10 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
     let old = if a.init && !a.calibration.exists() {
         Calibration::default()
     } else {
-        Calibration::load(&a.calibration).map_err(|e| usage(e.to_string()))?
+        Calibration::load(&a.calibration).map_err(|e| CliError::File(e.to_string()))?
     };
     let cfg = LinkConfig::default();
-    let link_err = |e: RigError| usage(e.to_string());
+    let link_err = |e: RigError| CliError::Link(e.to_string());
     let mut rig = SerialRig::open(&a.device, old, cfg, Duration::from_secs(3)).map_err(link_err)?;
     let mut run = Standstill::new((a.seconds / cfg.ts).ceil() as usize);
     let period = Duration::from_secs_f64(cfg.ts);
@@ -147,7 +147,9 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
         next += period;
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
     }
-    let new = run.finish(&old).map_err(|e| usage(e.to_string()))?;
+    let new = run
+        .finish(&old)
+        .map_err(|e| CliError::Link(e.to_string()))?;
     say!(
         "calibrated from {} frames: gyro offset {:.2} -> {:.2} counts, accelerometer offset x {:.2} -> {:.2}, z {:.2} -> {:.2}",
         run.len(),
@@ -159,7 +161,8 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
         new.accelerometer.offset_z
     );
     if a.write {
-        new.save(&a.calibration).map_err(|e| usage(e.to_string()))?;
+        new.save(&a.calibration)
+            .map_err(|e| CliError::File(e.to_string()))?;
         say!("wrote {}", a.calibration.display());
     }
     Ok(())

@@ -1,8 +1,9 @@
 //! The `tworotor` command line: `design`, `estimate`, `dataset`, `simulate`, `identify` and the
 //! service, report and co-simulation commands.
 //!
-//! Every error is one line on stderr naming the problem, and a non-zero exit (1 for a failed
-//! job, 2 for bad usage).
+//! Every error is one line on stderr naming the problem, and a non-zero exit decided by one
+//! [`CliError::exit_code`]: 1 for a failed job (including a rig link, a file, binding or
+//! shutting down the service), 2 for bad usage.
 
 use crate::core::control::LawConfig;
 use crate::core::controller::{ControllerConfig, Gains, Limits, Structure};
@@ -35,6 +36,32 @@ pub enum CliError {
     /// one, the line).
     #[error("{0}")]
     Identify(String),
+    /// The rig's link (serial device or emulator) failed.
+    #[error("{0}")]
+    Link(String),
+    /// A file could not be read or written (the message names it).
+    #[error("{0}")]
+    File(String),
+    /// The service could not start (bind, rig), run or shut down.
+    #[error("{0}")]
+    Serve(String),
+}
+
+impl CliError {
+    /// The process exit code: 2 for bad usage (arguments, option values), 1 for a job that
+    /// failed.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Usage(_) => 2,
+            CliError::Config(_)
+            | CliError::Csv(_)
+            | CliError::Report(_)
+            | CliError::Identify(_)
+            | CliError::Link(_)
+            | CliError::File(_)
+            | CliError::Serve(_) => 1,
+        }
+    }
 }
 
 #[derive(Debug, Parser)]
@@ -855,7 +882,7 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
     let token = match &a.token_file {
         Some(p) => {
             let t = std::fs::read_to_string(p)
-                .map_err(|e| CliError::Usage(format!("--token-file {}: {e}", p.display())))?;
+                .map_err(|e| CliError::File(format!("--token-file {}: {e}", p.display())))?;
             let t = t.trim().to_string();
             if t.is_empty() {
                 return Err(CliError::Usage(format!(
@@ -889,14 +916,17 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
         record: a.record.clone(),
         seed: a.seed,
     };
+    // Bad option values are usage errors; what fails after (bind, rig, shutdown) fails the job.
+    opts.validate()
+        .map_err(|e| CliError::Usage(e.to_string()))?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
-        .map_err(|e| CliError::Usage(format!("cannot start the async runtime: {e}")))?;
+        .map_err(|e| CliError::Serve(format!("cannot start the async runtime: {e}")))?;
     rt.block_on(async move {
         let running = crate::server::start(opts)
             .await
-            .map_err(|e| CliError::Usage(e.to_string()))?;
+            .map_err(|e| CliError::Serve(e.to_string()))?;
         say!(
             "tworotor serve: listening on {} (rig {})",
             running.addr,
@@ -906,7 +936,7 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
             say!("tworotor serve: recording to {}", p.display());
         }
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .map_err(|e| CliError::Usage(format!("cannot watch SIGTERM: {e}")))?;
+            .map_err(|e| CliError::Serve(format!("cannot watch SIGTERM: {e}")))?;
         tokio::select! {
             _ = tokio::signal::ctrl_c() => {},
             _ = term.recv() => {},
@@ -915,7 +945,7 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
         running
             .shutdown(std::time::Duration::from_secs(2))
             .await
-            .map_err(CliError::Usage)?;
+            .map_err(CliError::Serve)?;
         Ok(())
     })
 }
@@ -985,16 +1015,13 @@ pub fn main() -> i32 {
                     }
                 );
             })
-            .map_err(CliError::Usage),
+            .map_err(CliError::File),
     };
     match r {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("tworotor: error: {e}");
-            match e {
-                CliError::Usage(_) => 2,
-                _ => 1,
-            }
+            e.exit_code()
         }
     }
 }

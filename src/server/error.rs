@@ -48,3 +48,48 @@ impl From<LoopError> for ServerError {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    /// The invariant of this file: no other server source builds a `Status` (they convert a
+    /// `ServerError`).
+    #[test]
+    fn only_error_rs_builds_a_status() {
+        fn walk(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+            for e in std::fs::read_dir(dir).expect("src/server").flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    walk(&p, out);
+                } else if p.extension().is_some_and(|x| x == "rs") {
+                    out.push(p);
+                }
+            }
+        }
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/server");
+        let mut files = Vec::new();
+        walk(&root, &mut files);
+        assert!(files.len() > 10, "{files:?}");
+        let builders = [
+            "Status::new(",
+            "Status::invalid_argument(",
+            "Status::failed_precondition(",
+            "Status::permission_denied(",
+            "Status::unauthenticated(",
+            "Status::unavailable(",
+            "Status::aborted(",
+            "Status::internal(",
+            "Status::unknown(",
+            "Status::not_found(",
+            "Status::cancelled(",
+            "Status::deadline_exceeded(",
+            "Status::resource_exhausted(",
+            "Status::unimplemented(",
+        ];
+        for f in files.iter().filter(|f| !f.ends_with("error.rs")) {
+            let text = std::fs::read_to_string(f).expect("read");
+            for b in builders {
+                assert!(!text.contains(b), "{} builds a Status ({b})", f.display());
+            }
+        }
+    }
+}
