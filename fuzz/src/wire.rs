@@ -1,4 +1,4 @@
-//! Fuzz target `wire_decoder`: the host–MCU wire protocol (`tworotor::rig::wire`).
+//! Fuzz target `wire_decoder`: the host–MCU wire protocol (crate `tworotor-wire`).
 //!
 //! Each input is used twice:
 //! 1. as raw bytes from the serial line: fed to a [`Deframer`] for either direction's messages
@@ -12,8 +12,8 @@
 //!    could break this, with odds of 2^-32 for a random corruption.)
 
 use crate::bytes::Bytes;
-use tworotor::rig::wire::{
-    self, Deframer, Frame, FrameError, HostMsg, MAX_FRAME, McuMsg, MotorState, SensorFrame,
+use tworotor_wire::{
+    self as wire, Deframer, Frame, FrameError, HostMsg, MAX_FRAME, McuMsg, MotorState, SensorFrame,
     Validate, fault,
 };
 
@@ -67,9 +67,10 @@ fn mcu_msg(b: &mut Bytes) -> McuMsg {
     match b.below(2) {
         0 => {
             let version = b.u16();
-            // Up to a little past the longest allowed description, so both sides are tried.
-            let n = b.below(wire::MAX_FIRMWARE_LEN + 9);
-            let firmware = String::from_utf8_lossy(b.take(n)).into_owned();
+            // Up to the longest allowed description (a longer one cannot be built: the unit
+            // test `firmware_names_longer_than_the_limit_are_refused` sends one by hand).
+            let n = b.below(wire::MAX_FIRMWARE_LEN + 1);
+            let firmware = wire::FirmwareName::truncated(&String::from_utf8_lossy(b.take(n)));
             McuMsg::Hello { version, firmware }
         }
         _ => {
@@ -220,7 +221,7 @@ pub fn seeds() -> Vec<Vec<u8>> {
         0,
         &McuMsg::Hello {
             version: wire::PROTOCOL_VERSION,
-            firmware: "tworotor-fw 1.0".into(),
+            firmware: wire::FirmwareName::truncated("tworotor-fw 1.0"),
         },
     ));
     line.extend(wire::encode(

@@ -532,7 +532,7 @@ impl Mcu {
             self.event(format!("hello (host protocol v{version})"));
             self.send(&McuMsg::Hello {
                 version: wire::PROTOCOL_VERSION,
-                firmware: "tworotor-emulator 1".into(),
+                firmware: wire::FirmwareName::truncated("tworotor-emulator 1"),
             });
             self.send_sensor(f.seq);
             return;
@@ -630,7 +630,7 @@ impl Mcu {
     }
 
     fn send(&mut self, m: &McuMsg) {
-        let mut bytes = wire::encode(self.tx_seq, m);
+        let mut bytes = wire::encode(self.tx_seq, m).to_vec();
         self.tx_seq = self.tx_seq.wrapping_add(1);
         if self.corrupt > 0 {
             self.corrupt -= 1;

@@ -540,7 +540,7 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
                         seq,
                     }) if answer.is_none() => {
                         answer = Some(if version == wire::PROTOCOL_VERSION && seq == 0 {
-                            Ok((version, firmware))
+                            Ok((version, firmware.to_string()))
                         } else {
                             Err(format!(
                                 "the MCU speaks protocol v{version} (seq {seq}); this host speaks v{}",

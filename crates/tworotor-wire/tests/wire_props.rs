@@ -2,9 +2,7 @@
 //! accepts a corrupted frame as anything but the original.
 
 use proptest::prelude::*;
-use tworotor::rig::wire::{
-    self, Deframer, Frame, FrameError, HostMsg, McuMsg, MotorState, SensorFrame, fault,
-};
+use tworotor_wire::{Deframer, Frame, FrameError, HostMsg, McuMsg, MotorState, SensorFrame, fault};
 
 fn sensor() -> impl Strategy<Value = McuMsg> {
     (
@@ -97,19 +95,19 @@ proptest! {
         d.push::<McuMsg>(&bytes, |_| n += 1);
         let mut d = Deframer::new();
         d.push::<HostMsg>(&bytes, |_| n += 1);
-        let _ = wire::decode::<McuMsg>(&bytes);
-        let _ = wire::decode::<HostMsg>(&bytes);
+        let _ = tworotor_wire::decode::<McuMsg>(&bytes);
+        let _ = tworotor_wire::decode::<HostMsg>(&bytes);
         // At most one result per delimiter.
         prop_assert!(n <= 2 * bytes.iter().filter(|&&b| b == 0).count());
     }
 
     #[test]
     fn a_corrupted_sensor_frame_is_refused(seq in any::<u16>(), m in sensor(), cs in corruption()) {
-        let f = wire::encode(seq, &m);
+        let f = tworotor_wire::encode(seq, &m);
         let body = &f[..f.len() - 1];
         let bad = corrupt(body, &cs);
         if bad != body {
-            match wire::decode::<McuMsg>(&bad) {
+            match tworotor_wire::decode::<McuMsg>(&bad) {
                 Err(_) => {}
                 Ok(got) => prop_assert_eq!(got, Frame { seq, msg: m }, "a corrupted frame was accepted"),
             }
@@ -125,11 +123,11 @@ proptest! {
         cs in corruption(),
     ) {
         let m = HostMsg::Pwm { right: r, left: l, watchdog_ms: w };
-        let f = wire::encode(seq, &m);
+        let f = tworotor_wire::encode(seq, &m);
         let body = &f[..f.len() - 1];
         let bad = corrupt(body, &cs);
         if bad != body {
-            match wire::decode::<HostMsg>(&bad) {
+            match tworotor_wire::decode::<HostMsg>(&bad) {
                 Err(_) => {}
                 Ok(got) => prop_assert_eq!(got, Frame { seq, msg: m }, "a corrupted frame was accepted"),
             }
@@ -143,7 +141,7 @@ proptest! {
     ) {
         let mut stream = Vec::new();
         for (i, m) in msgs.iter().enumerate() {
-            stream.extend(wire::encode(i as u16, m));
+            stream.extend(tworotor_wire::encode(i as u16, m));
         }
         let mut d = Deframer::new();
         let mut got: Vec<Result<Frame<McuMsg>, FrameError>> = Vec::new();
