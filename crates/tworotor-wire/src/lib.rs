@@ -33,11 +33,12 @@ pub mod fault {
     pub const RX_CORRUPT: u16 = 1 << 3;
     /// The MCU saw a gap in the host's sequence numbers since its last sensor frame.
     pub const RX_SEQ_GAP: u16 = 1 << 4;
-    /// A PWM frame arrived while the motors were not armed (it was ignored), or with a duty the
-    /// firmware had to clamp.
+    /// A PWM frame arrived while the motors were not armed (it was ignored).
     pub const NOT_ARMED: u16 = 1 << 5;
+    /// A PWM frame asked for more than the firmware's configured maximum duty (it was clamped).
+    pub const DUTY_CLAMPED: u16 = 1 << 6;
     /// Every defined bit.
-    pub const ALL: u16 = 0x3f;
+    pub const ALL: u16 = 0x7f;
 }
 
 /// Host to MCU.
