@@ -1,13 +1,16 @@
-//! The firmware emulator (`tworotor firmware-emulator --link PATH`): a pseudo-terminal that
-//! behaves as the documented MCU firmware (docs/hardware-protocol.md), with the core's plant and
-//! sensor models behind it and its own watchdog, plus fault injection.
+//! The firmware emulator (`tworotor firmware-emulator --link PATH`): the firmware core
+//! (firmware/core, `tworotor_firmware::Link`: link state machine, watchdog, fault bits) on a
+//! pseudo-terminal, with simulated peripherals behind its `Hardware` trait (the core's plant and
+//! sensor models, made into raw counts with the emulated hardware's calibration), plus fault
+//! injection on the transport.
 //!
-//! The emulated plant advances one Ts per PWM frame it answers, so a run is reproducible for a
-//! seed whatever the host's timing; the watchdog runs on the wall clock, as on the MCU.
+//! The emulated plant advances one Ts per PWM frame the firmware answers, so a run is
+//! reproducible for a seed whatever the host's timing; the watchdog runs on the wall clock, as on
+//! the MCU.
 
 use super::calib::Calibration;
 use super::pty::Pty;
-use super::wire::{self, Deframer, Frame, HostMsg, McuMsg, MotorState, SensorFrame, fault};
+use super::wire::{self, FirmwareName, MotorState};
 use crate::core::plant::RigParams;
 use crate::core::sensors::SensorParams;
 use crate::core::sim;
@@ -16,9 +19,12 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use tworotor_firmware::{Hardware, Link, LinkConfig, LinkEvent, Outgoing, RawSample};
 
 /// The watchdog after an `Arm`, until the first PWM frame sets its own (docs/hardware-protocol.md).
-pub const ARM_WATCHDOG: Duration = Duration::from_millis(500);
+pub const ARM_WATCHDOG: Duration = Duration::from_micros(tworotor_firmware::ARM_WATCHDOG_US);
+/// The firmware description the emulator announces.
+pub const FIRMWARE: &str = "tworotor-fw-core (emulator)";
 
 /// The emulator's configuration.
 #[derive(Debug, Clone)]
@@ -174,7 +180,11 @@ impl Emulator {
         let stop = Arc::new(AtomicBool::new(false));
         let start = Instant::now();
         let mut m = Mcu::new(cfg, rig, pty, shared.clone(), start);
-        m.event(format!("linked {} to {}", m.cfg.link.display(), m.slave()));
+        m.p.log(format!(
+            "linked {} to {}",
+            m.cfg.link.display(),
+            m.p.slave()
+        ));
         let st = stop.clone();
         let thread = std::thread::Builder::new()
             .name("firmware-emulator".into())
@@ -265,34 +275,33 @@ fn relink(link: &std::path::Path, pty: &Pty) -> Result<(), String> {
         .map_err(|e| format!("firmware emulator: cannot link {}: {e}", link.display()))
 }
 
-/// The emulated MCU.
+/// The emulated MCU: the firmware core and its simulated peripherals.
 struct Mcu {
     cfg: EmulatorConfig,
+    link: Link,
+    p: Periph,
+    gone_until: Option<Instant>,
+    control_off: u64,
+    control_checked: Instant,
+    schedule: Vec<(f64, Fault)>,
+}
+
+/// The peripherals the firmware core drives: the simulated rig and sensors, the motor outputs,
+/// and the pty as its UART, with the injected transport faults.
+struct Periph {
     rig: sim::SimRig,
+    hardware: Calibration,
     pty: Option<Pty>,
     shared: Arc<Shared>,
     start: Instant,
-    deframer: Deframer,
-    tx_seq: u16,
-    rx_expected: Option<u16>,
-    state: MotorState,
     motors: [u16; 2],
-    watchdog_at: Option<Instant>,
-    watchdog_latched: bool,
-    rx_faults: u16,
-    // Injected faults.
+    stuck: Option<SensorKind>,
+    last_raw: Option<(i16, i16, i16)>,
     corrupt: u32,
     drop: u32,
     delay: Duration,
     silent_until: Option<Instant>,
-    gone_until: Option<Instant>,
-    stuck: Option<SensorKind>,
-    last_raw: Option<(i16, i16, i16)>,
     outbox: VecDeque<(Instant, Vec<u8>)>,
-    control_off: u64,
-    control_checked: Instant,
-    schedule: Vec<(f64, Fault)>,
-    hello_seen: bool,
 }
 
 impl Mcu {
@@ -305,54 +314,44 @@ impl Mcu {
     ) -> Mcu {
         let mut schedule = cfg.schedule.clone();
         schedule.sort_by(|a, b| a.0.total_cmp(&b.0));
-        Mcu {
-            cfg,
+        let mut p = Periph {
             rig,
+            hardware: cfg.hardware,
             pty: Some(pty),
             shared,
             start,
-            deframer: Deframer::new(),
-            tx_seq: 0,
-            rx_expected: None,
-            state: MotorState::Disarmed,
             motors: [0; 2],
-            watchdog_at: None,
-            watchdog_latched: false,
-            rx_faults: 0,
+            stuck: None,
+            last_raw: None,
             corrupt: 0,
             drop: 0,
             delay: Duration::ZERO,
             silent_until: None,
-            gone_until: None,
-            stuck: None,
-            last_raw: None,
             outbox: VecDeque::new(),
+        };
+        let mut link = Link::new(LinkConfig {
+            firmware: FirmwareName::truncated(FIRMWARE),
+            max_duty: u16::MAX,
+        });
+        link.power_up(&mut p);
+        Mcu {
+            cfg,
+            link,
+            p,
+            gone_until: None,
             control_off: 0,
             control_checked: start,
             schedule,
-            hello_seen: false,
         }
     }
 
-    fn slave(&self) -> String {
-        self.pty
-            .as_ref()
-            .map(|p| p.slave_path.display().to_string())
-            .unwrap_or_default()
-    }
-
-    fn event(&self, what: String) {
-        if let Ok(mut e) = self.shared.events.lock() {
-            e.push(Event {
-                t: self.start.elapsed(),
-                what,
-            });
-        }
-    }
-
+    /// Publishes the outputs and the state for [`Emulator::outputs`].
     fn publish(&self) {
-        if let Ok(mut o) = self.shared.outputs.lock() {
-            *o = (self.motors, self.hello_seen.then_some(self.state));
+        if let Ok(mut o) = self.p.shared.outputs.lock() {
+            *o = (
+                self.p.motors,
+                self.link.in_session().then_some(self.link.state()),
+            );
         }
     }
 
@@ -361,7 +360,8 @@ impl Mcu {
         while !stop.load(Ordering::SeqCst) {
             let now = Instant::now();
             self.take_faults(now);
-            self.check_watchdog(now);
+            self.link.poll(&mut self.p);
+            self.publish();
             if let Some(until) = self.gone_until {
                 if now < until {
                     std::thread::sleep((until - now).min(Duration::from_millis(5)));
@@ -373,53 +373,50 @@ impl Mcu {
                     Ok(p)
                 }) {
                     Ok(p) => {
-                        if let Ok(mut l) = self.shared.link.lock() {
+                        if let Ok(mut l) = self.p.shared.link.lock() {
                             l.clone_from(&p.slave_path);
                         }
-                        self.pty = Some(p);
-                        self.event(format!(
+                        self.p.pty = Some(p);
+                        self.p.log(format!(
                             "reconnected: {} is {}",
                             self.cfg.link.display(),
-                            self.slave()
+                            self.p.slave()
                         ));
                     }
                     Err(e) => {
-                        self.event(format!("reconnect failed: {e}"));
+                        self.p.log(format!("reconnect failed: {e}"));
                         self.gone_until = Some(now + Duration::from_millis(100));
                     }
                 }
                 continue;
             }
-            self.flush_outbox(now);
-            let n = match self.pty.as_ref().map(|p| p.read(&mut buf, 1)) {
+            self.p.flush_outbox(now);
+            let n = match self.p.pty.as_ref().map(|p| p.read(&mut buf, 1)) {
                 Some(Ok(n)) => n,
                 Some(Err(e)) => {
-                    self.event(format!("pty read failed: {e}"));
+                    self.p.log(format!("pty read failed: {e}"));
                     std::thread::sleep(Duration::from_millis(5));
                     0
                 }
                 None => 0,
             };
             if n > 0 {
-                let mut frames = Vec::new();
-                self.deframer.push::<HostMsg>(&buf[..n], |r| frames.push(r));
-                for f in frames {
-                    self.on_frame(f);
-                }
+                self.link.on_bytes(&buf[..n], &mut self.p);
+                self.publish();
             }
         }
         if std::fs::read_link(&self.cfg.link).is_ok() {
             let _ = std::fs::remove_file(&self.cfg.link);
         }
-        self.event("stopped".into());
+        self.p.log("stopped".into());
     }
 
     fn take_faults(&mut self, now: Instant) {
         let mut new = Vec::new();
-        if let Ok(mut q) = self.shared.inject.lock() {
+        if let Ok(mut q) = self.p.shared.inject.lock() {
             new.extend(q.drain(..));
         }
-        let t = self.start.elapsed().as_secs_f64();
+        let t = self.p.start.elapsed().as_secs_f64();
         while let Some(&(at, f)) = self.schedule.first() {
             if at > t {
                 break;
@@ -463,140 +460,90 @@ impl Mcu {
             }
             match Fault::parse(line) {
                 Ok(f) => out.push(f),
-                Err(e) => self.event(format!("control file: {e}")),
+                Err(e) => self.p.log(format!("control file: {e}")),
             }
         }
         out
     }
 
     fn apply_fault(&mut self, f: Fault, now: Instant) {
-        self.event(format!("fault injected: {f:?}"));
+        self.p.log(format!("fault injected: {f:?}"));
+        let p = &mut self.p;
         match f {
-            Fault::Corrupt(n) => self.corrupt += n,
-            Fault::Drop(n) => self.drop += n,
-            Fault::Delay(d) => self.delay = d,
-            Fault::Silence(d) => self.silent_until = Some(now + d),
+            Fault::Corrupt(n) => p.corrupt += n,
+            Fault::Drop(n) => p.drop += n,
+            Fault::Delay(d) => p.delay = d,
+            Fault::Silence(d) => p.silent_until = Some(now + d),
             Fault::Disconnect(d) => {
-                self.pty = None;
-                self.outbox.clear();
-                self.deframer = Deframer::new();
+                p.pty = None;
+                p.outbox.clear();
+                self.link.drop_partial_frame();
                 if std::fs::read_link(&self.cfg.link).is_ok() {
                     let _ = std::fs::remove_file(&self.cfg.link);
                 }
                 self.gone_until = Some(now + d);
-                self.event("disconnected".into());
+                self.p.log("disconnected".into());
             }
-            Fault::Stuck(s) => self.stuck = Some(s),
-            Fault::Unstick => self.stuck = None,
+            Fault::Stuck(s) => p.stuck = Some(s),
+            Fault::Unstick => p.stuck = None,
             Fault::Reset => {
-                self.disarm();
-                self.hello_seen = false;
-                self.watchdog_latched = false;
-                self.tx_seq = 0;
-                self.rx_expected = None;
-                self.event("reset".into());
+                self.link.reset(&mut self.p);
+                self.p.log("reset".into());
             }
         }
-    }
-
-    fn check_watchdog(&mut self, now: Instant) {
-        if self.state == MotorState::Armed
-            && let Some(at) = self.watchdog_at
-            && now >= at
-        {
-            self.motors = [0; 2];
-            self.state = MotorState::WatchdogTripped;
-            self.watchdog_latched = true;
-            self.watchdog_at = None;
-            self.publish();
-            self.event("watchdog: motors safe".into());
-        }
-    }
-
-    fn on_frame(&mut self, f: Result<Frame<HostMsg>, wire::FrameError>) {
-        let f = match f {
-            Ok(f) => f,
-            Err(e) => {
-                self.rx_faults |= fault::RX_CORRUPT;
-                self.event(format!("host frame refused: {e}"));
-                return;
-            }
-        };
-        if let HostMsg::Hello { version } = f.msg {
-            self.hello_seen = true;
-            self.tx_seq = 0;
-            self.rx_expected = Some(f.seq.wrapping_add(1));
-            self.rx_faults = 0;
-            self.watchdog_latched = false;
-            self.disarm();
-            self.event(format!("hello (host protocol v{version})"));
-            self.send(&McuMsg::Hello {
-                version: wire::PROTOCOL_VERSION,
-                firmware: wire::FirmwareName::truncated("tworotor-emulator 1"),
-            });
-            self.send_sensor(f.seq);
-            return;
-        }
-        if !self.hello_seen {
-            return; // the documented firmware ignores everything before a Hello
-        }
-        if let Some(e) = self.rx_expected
-            && f.seq != e
-        {
-            self.rx_faults |= fault::RX_SEQ_GAP;
-        }
-        self.rx_expected = Some(f.seq.wrapping_add(1));
-        match f.msg {
-            HostMsg::Hello { .. } => {}
-            HostMsg::Arm => {
-                self.state = MotorState::Armed;
-                self.watchdog_latched = false;
-                // Armed with outputs safe; the watchdog runs from the Arm until the first PWM
-                // frame brings its own deadline.
-                self.watchdog_at = Some(Instant::now() + ARM_WATCHDOG);
-                self.publish();
-                self.event("armed".into());
-            }
-            HostMsg::Disarm => {
-                if self.state != MotorState::Disarmed {
-                    self.event("disarmed".into());
-                }
-                self.disarm();
-            }
-            HostMsg::Pwm {
-                right,
-                left,
-                watchdog_ms,
-            } => {
-                if self.state == MotorState::Armed {
-                    self.motors = [right, left];
-                    self.watchdog_at =
-                        Some(Instant::now() + Duration::from_millis(u64::from(watchdog_ms)));
-                } else if right != 0 || left != 0 {
-                    self.rx_faults |= fault::NOT_ARMED;
-                }
-                self.publish();
-                let m = &self.cfg.hardware.motors;
-                let (lo, hi) = (m.pwm_min, m.pwm_max);
-                self.rig.apply(
-                    wire::pwm_of_duty(self.motors[0], lo, hi),
-                    wire::pwm_of_duty(self.motors[1], lo, hi),
-                );
-                self.send_sensor(f.seq);
-            }
-        }
-    }
-
-    fn disarm(&mut self) {
-        self.motors = [0; 2];
-        self.state = MotorState::Disarmed;
-        self.watchdog_at = None;
         self.publish();
     }
+}
 
-    fn send_sensor(&mut self, ack: u16) {
+impl Periph {
+    fn slave(&self) -> String {
+        self.pty
+            .as_ref()
+            .map(|p| p.slave_path.display().to_string())
+            .unwrap_or_default()
+    }
+
+    fn log(&self, what: String) {
+        if let Ok(mut e) = self.shared.events.lock() {
+            e.push(Event {
+                t: self.start.elapsed(),
+                what,
+            });
+        }
+    }
+
+    fn flush_outbox(&mut self, now: Instant) {
+        while let Some((due, _)) = self.outbox.front() {
+            if *due > now {
+                break;
+            }
+            let Some((_, bytes)) = self.outbox.pop_front() else {
+                break;
+            };
+            if let Some(p) = &self.pty {
+                match p.write_frame(&bytes) {
+                    Ok(true) => {}
+                    Ok(false) => {} // nobody is reading: the frame is lost, as on a real UART
+                    Err(e) => self.log(format!("pty write failed: {e}")),
+                }
+            }
+        }
+    }
+}
+
+impl Hardware for Periph {
+    fn now_us(&mut self) -> u64 {
+        self.start.elapsed().as_micros() as u64
+    }
+
+    fn set_motors(&mut self, right: u16, left: u16) {
+        self.motors = [right, left];
+    }
+
+    fn sample(&mut self) -> RawSample {
         let r = self.rig.read();
-        let (mut x, mut z, mut g, enc, range) = self.cfg.hardware.raw_of(r.y_a, r.y_g, r.theta_enc);
+        // The range bits come from the raw counts, in the firmware core.
+        let (mut x, mut z, mut g, encoder, _) = self.hardware.raw_of(r.y_a, r.y_g, r.theta_enc);
         if let (Some(s), Some((lx, lz, lg))) = (self.stuck, self.last_raw) {
             match s {
                 SensorKind::Gyro => g = lg,
@@ -604,34 +551,29 @@ impl Mcu {
             }
         }
         self.last_raw = Some((x, z, g));
-        let mut faults = range | self.rx_faults;
-        if self.watchdog_latched {
-            faults |= fault::WATCHDOG;
-        }
-        self.rx_faults = 0;
-        let s = SensorFrame {
-            ack,
-            mcu_time_us: self.start.elapsed().as_micros() as u32,
+        RawSample {
             accel_x: x,
             accel_z: z,
             gyro: g,
-            encoder: enc,
-            motor_r: self.motors[0],
-            motor_l: self.motors[1],
-            state: self.state,
-            faults,
-        };
-        if self.drop > 0 {
-            self.drop -= 1;
-            self.tx_seq = self.tx_seq.wrapping_add(1);
-            return;
+            encoder,
         }
-        self.send(&McuMsg::Sensor(s));
     }
 
-    fn send(&mut self, m: &McuMsg) {
-        let mut bytes = wire::encode(self.tx_seq, m).to_vec();
-        self.tx_seq = self.tx_seq.wrapping_add(1);
+    fn period(&mut self, right: u16, left: u16) {
+        let m = &self.hardware.motors;
+        let (lo, hi) = (m.pwm_min, m.pwm_max);
+        self.rig.apply(
+            wire::pwm_of_duty(right, lo, hi),
+            wire::pwm_of_duty(left, lo, hi),
+        );
+    }
+
+    fn send(&mut self, frame: &[u8], what: Outgoing) {
+        if what == Outgoing::Sensor && self.drop > 0 {
+            self.drop -= 1;
+            return; // the firmware's seq advanced: the host sees a gap
+        }
+        let mut bytes = frame.to_vec();
         if self.corrupt > 0 {
             self.corrupt -= 1;
             let i = bytes.len() / 2;
@@ -650,21 +592,24 @@ impl Mcu {
         self.flush_outbox(now);
     }
 
-    fn flush_outbox(&mut self, now: Instant) {
-        while let Some((due, _)) = self.outbox.front() {
-            if *due > now {
-                break;
-            }
-            let Some((_, bytes)) = self.outbox.pop_front() else {
-                break;
-            };
-            if let Some(p) = &self.pty {
-                match p.write_frame(&bytes) {
-                    Ok(true) => {}
-                    Ok(false) => {} // nobody is reading: the frame is lost, as on a real UART
-                    Err(e) => self.event(format!("pty write failed: {e}")),
+    fn event(&mut self, e: LinkEvent) {
+        self.log(
+            match e {
+                LinkEvent::Hello(v) => format!("hello (host protocol v{v})"),
+                LinkEvent::Armed => "armed".into(),
+                LinkEvent::Disarmed => "disarmed".into(),
+                LinkEvent::WatchdogTripped {
+                    since_us,
+                    deadline_us,
+                } => format!(
+                    "watchdog: motors safe ({since_us} us after the last command, deadline {deadline_us} us)"
+                ),
+                LinkEvent::Refused(e) => format!("host frame refused: {e}"),
+                LinkEvent::SeqGap(want, got) => {
+                    format!("host seq gap: expected {want}, got {got}")
                 }
-            }
-        }
+                LinkEvent::Clamped => "duty clamped to the maximum".into(),
+            },
+        );
     }
 }

@@ -112,6 +112,11 @@ impl Link {
         self.counters
     }
 
+    /// Forgets a half-received frame (the transport went away mid-frame).
+    pub fn drop_partial_frame(&mut self) {
+        self.deframer = Deframer::new();
+    }
+
     /// Feeds bytes from the host; answers through `hw.send`.
     pub fn on_bytes<H: Hardware>(&mut self, bytes: &[u8], hw: &mut H) {
         let mut deframer = core::mem::take(&mut self.deframer);
