@@ -51,6 +51,12 @@ case "${1:-}" in
         *"char device redirected to /dev/pts/"*"(label serial0)"*)
           pty="${line#*redirected to }"
           pty="${pty%% *}"
+          # Hold the pty's slave end open in raw mode (never read from it): QEMU polls for a
+          # reader once a second and, until it sees one, leaves what a host writes queued (a
+          # retried Hello is then answered twice, late). The link appears once QEMU has seen it.
+          exec 4<>"$pty"
+          stty raw -echo <&4
+          sleep 1.2
           ln -sfn "$pty" "$link"
           echo "firmware.sh: linked $link to $pty" >&2
           ;;

@@ -19,6 +19,14 @@ done
 cargo build --release --locked -p tworotor
 cargo fmu
 
+# --- Firmware (issue 13) ---------------------------------------------------------------------
+# The firmware images (rustup targets installed by the script) and qemu-system-arm, for
+# tests/firmware_qemu.rs, which `cargo test` below runs: the compiled Cortex-M firmware under QEMU.
+source scripts/lib/need.sh
+need_apt qemu-system-arm qemu-system-arm
+bash scripts/firmware.sh build
+# --- end firmware ------------------------------------------------------------------------------
+
 cargo test --workspace --locked
 for f in fmi2 fmi3; do
   cargo test -p tworotor-fmu --features "$f" --locked
