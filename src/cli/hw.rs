@@ -117,6 +117,13 @@ pub struct CalibrateArgs {
     /// Create the calibration file from the nominal one if it does not exist.
     #[arg(long)]
     pub init: bool,
+    /// How long to wait for the MCU's answer to each PWM frame (ms, 1 to 10000; raise it for a
+    /// slow link such as the QEMU board on a loaded host).
+    #[arg(long, default_value_t = 50)]
+    pub reply_timeout_ms: u64,
+    /// Watchdog deadline each PWM frame carries (ms); must exceed the reply timeout.
+    #[arg(long, default_value_t = 100)]
+    pub watchdog_ms: u16,
 }
 
 /// Standstill calibration straight over the link (no server): motors off, raw frames averaged.
@@ -133,7 +140,17 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
     } else {
         Calibration::load(&a.calibration).map_err(|e| CliError::File(e.to_string()))?
     };
-    let cfg = LinkConfig::default();
+    if !(1..=10_000).contains(&a.reply_timeout_ms) {
+        return Err(usage(format!(
+            "--reply-timeout-ms {}: must be in [1, 10000]",
+            a.reply_timeout_ms
+        )));
+    }
+    let cfg = LinkConfig {
+        reply_timeout: Duration::from_millis(a.reply_timeout_ms),
+        watchdog_ms: a.watchdog_ms,
+        ..LinkConfig::default()
+    };
     let link_err = |e: RigError| CliError::Link(e.to_string());
     let mut rig = SerialRig::open(&a.device, old, cfg, Duration::from_secs(3)).map_err(link_err)?;
     let mut run = Standstill::new((a.seconds / cfg.ts).ceil() as usize);
