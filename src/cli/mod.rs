@@ -109,6 +109,10 @@ struct CosimArgs {
     /// The plant FMU (instance name "plant").
     #[arg(long, conflicts_with = "system", requires = "controller")]
     plant: Option<PathBuf>,
+    /// Any FMU, as [NAME=]PATH (instance name NAME, default the file stem), repeatable, in
+    /// Gauss-Seidel order.
+    #[arg(long = "fmu", value_name = "[NAME=]PATH", conflicts_with_all = ["system", "controller", "plant"])]
+    fmu: Vec<String>,
     /// Explicit connection FROM=TO (instance.variable), repeatable; default: outputs to inputs
     /// of the same name.
     #[arg(long = "connect", value_name = "FROM=TO")]
@@ -702,22 +706,11 @@ fn cosim_inputs(s: &str) -> Result<crate::fmi::master::Inputs, crate::fmi::FmiEr
             msg: format!("header must be t,<input>,...; got {header}"),
         });
     }
-    let mut rows = Vec::new();
+    // Cells stay text until every one is known to be a finite number: a table with String or
+    // Binary inputs is parsed by the master, cell by cell, as the types of the inputs it drives.
+    let mut cells: Vec<(usize, Vec<String>)> = Vec::new();
     for (i, l) in lines {
-        let v: Result<Vec<f64>, String> = l
-            .split(',')
-            .map(|x| {
-                let x = x.trim();
-                match x.parse::<f64>() {
-                    Ok(v) if v.is_finite() => Ok(v),
-                    _ => Err(format!("line {}: '{x}' is not a finite number", i + 1)),
-                }
-            })
-            .collect();
-        let v = v.map_err(|msg| FmiError::File {
-            path: path.into(),
-            msg,
-        })?;
+        let v: Vec<String> = l.split(',').map(|x| x.trim().to_string()).collect();
         if v.len() != cols.len() {
             return Err(FmiError::File {
                 path: path.into(),
@@ -729,11 +722,33 @@ fn cosim_inputs(s: &str) -> Result<crate::fmi::master::Inputs, crate::fmi::FmiEr
                 ),
             });
         }
-        rows.push(v);
+        cells.push((i, v));
     }
-    Ok(Inputs::Table {
+    let number = |x: &str| x.parse::<f64>().ok().filter(|v| v.is_finite());
+    let mut times = Vec::with_capacity(cells.len());
+    for (i, v) in &cells {
+        times.push(number(&v[0]).ok_or_else(|| FmiError::File {
+            path: path.into(),
+            msg: format!("line {}: t = '{}' is not a finite number", i + 1, v[0]),
+        })?);
+    }
+    if cells
+        .iter()
+        .all(|(_, v)| v[1..].iter().all(|x| number(x).is_some()))
+    {
+        let rows = cells
+            .iter()
+            .map(|(_, v)| v.iter().filter_map(|x| number(x)).collect())
+            .collect();
+        return Ok(Inputs::Table {
+            names: cols[1..].to_vec(),
+            rows,
+        });
+    }
+    Ok(Inputs::Text {
         names: cols[1..].to_vec(),
-        rows,
+        times,
+        rows: cells.into_iter().map(|(_, mut v)| v.split_off(1)).collect(),
     })
 }
 
@@ -752,28 +767,53 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
         _fmus = s.fmus;
         s.master
     } else {
-        let (c, p) = match (&a.controller, &a.plant) {
-            (Some(c), Some(p)) => (c, p),
+        let named: Vec<(String, PathBuf)> = match (&a.controller, &a.plant) {
+            (Some(c), Some(p)) => vec![
+                ("controller".into(), c.clone()),
+                ("plant".into(), p.clone()),
+            ],
+            _ if !a.fmu.is_empty() => a
+                .fmu
+                .iter()
+                .map(|f| match f.split_once('=') {
+                    Some((n, p)) if !n.is_empty() && !n.contains('/') => {
+                        (n.to_string(), PathBuf::from(p))
+                    }
+                    _ => {
+                        let p = PathBuf::from(f);
+                        let n = p
+                            .file_stem()
+                            .map(|s| s.to_string_lossy().into_owned())
+                            .unwrap_or_else(|| f.clone());
+                        (n, p)
+                    }
+                })
+                .collect(),
             _ => {
                 return Err(FmiError::Other(
-                    "give SYSTEM.ssp, or both --controller and --plant".into(),
+                    "give SYSTEM.ssp, both --controller and --plant, or --fmu [NAME=]PATH".into(),
                 ));
             }
         };
-        // Unpacking is most of the start-up: both FMUs at once.
-        let (cf, pf) = std::thread::scope(|s| {
-            let h = s.spawn(|| Fmu::load(c));
-            let pf = Fmu::load(p);
-            (h.join(), pf)
+        // Unpacking is most of the start-up: every FMU at once.
+        let loaded: Vec<Result<std::sync::Arc<Fmu>, FmiError>> = std::thread::scope(|s| {
+            let hs: Vec<_> = named
+                .iter()
+                .map(|(_, p)| s.spawn(|| Fmu::load(p)))
+                .collect();
+            hs.into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(FmiError::Other("loading an FMU panicked".into())))
+                })
+                .collect()
         });
-        let cf =
-            cf.map_err(|_| FmiError::Other("loading the controller FMU panicked".into()))??;
-        let pf = pf?;
-        let comps = vec![
-            Instance::new(&cf, "controller")?,
-            Instance::new(&pf, "plant")?,
-        ];
-        _fmus = vec![cf, pf];
+        let mut comps = Vec::new();
+        for ((name, _), f) in named.iter().zip(loaded) {
+            let f = f?;
+            comps.push(Instance::new(&f, name)?);
+            _fmus.push(f);
+        }
         let mut m = master::Master::new(comps);
         if a.connect.is_empty() {
             m.connect_by_name()?;
@@ -787,6 +827,10 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
         m.connect(f, t)?;
     }
     m.drive_unconnected(&inputs)?;
+    m.check_inputs(&inputs).map_err(|msg| FmiError::File {
+        path: a.scenario.clone().into(),
+        msg,
+    })?;
     for s in &a.set {
         let (lhs, v) = s.split_once('=').ok_or_else(|| {
             FmiError::Other(format!("--set {s}: expected instance.variable=value"))
@@ -796,23 +840,36 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
         })?;
         m.component_mut(inst)?.set_from_str(var, v)?;
     }
-    let n = (a.stop / a.step).round() as u64;
-    let mut csv = master::CsvOut::create(&a.out, &m.output_names())?;
+    for c in m.skipped_outputs() {
+        eprintln!("cosim: {c} is a Clock; Clocks are out of scope for this master, not recorded");
+    }
+    let mut csv =
+        master::CsvOut::create_with_text(&a.out, &m.output_names(), &m.text_output_names())?;
     let pb = if a.quiet {
         indicatif::ProgressBar::hidden()
     } else {
-        indicatif::ProgressBar::new(n)
+        indicatif::ProgressBar::new((a.stop / a.step).ceil() as u64)
     };
-    m.run(
+    let run = m.run_until(
         &inputs,
         0.0,
+        a.stop,
         a.step,
-        n,
-        |t, v| csv.row(t, v),
+        |t, v, x| csv.row_with_text(t, v, x),
         |k| pb.set_position(k),
-    )?;
+    );
     pb.finish_and_clear();
-    csv.finish()
+    // Every row computed before a failure is kept: the CSV is finished in either case.
+    let written = csv.finish();
+    match run? {
+        master::RunEnd::Completed { .. } => {}
+        master::RunEnd::Terminated { instance, time } => {
+            eprintln!(
+                "cosim: instance '{instance}' ended the simulation at t = {time}; stopped there"
+            );
+        }
+    }
+    written
 }
 
 fn run_serve(a: &ServeArgs) -> Result<(), CliError> {

@@ -8,7 +8,7 @@
 //! the command over [t_k, t_k+1). A row of outputs is written after each communication point's
 //! steps (and one at the start).
 
-use super::{FmiError, Fmu, Instance, VarType};
+use super::{FmiError, Fmu, Instance, StepEnd, Value, VarType};
 use crate::core::scenario::Scenario;
 use std::io::Write;
 use std::path::Path;
@@ -35,6 +35,23 @@ pub enum Inputs {
         names: Vec<String>,
         rows: Vec<Vec<f64>>,
     },
+    /// A CSV table with cells that are not numbers (String or Binary inputs): as `Table`, each
+    /// cell parsed by the type of the input it drives.
+    Text {
+        names: Vec<String>,
+        times: Vec<f64>,
+        rows: Vec<Vec<String>>,
+    },
+}
+
+/// A connection or a driven input whose types are not both Real: moved one value at a time.
+#[derive(Debug, Clone)]
+struct ExtraLink {
+    /// Component and output (None: driven by the signal of this index in `driven_extra`).
+    from: Option<(usize, u32, VarType)>,
+    to: usize,
+    to_vr: u32,
+    to_ty: VarType,
 }
 
 /// A co-simulation of several components.
@@ -45,16 +62,25 @@ pub struct Master {
     /// (component, input vr, input name) driven by the inputs.
     driven: Vec<(usize, u32, String)>,
     outputs: Vec<(usize, u32, String)>,
+    /// Outputs of the other types (one text column each, after the Real ones).
+    extra_outputs: Vec<(usize, u32, VarType, String)>,
+    /// Connections and driven inputs of the other types; a driven one names its signal.
+    extra_links: Vec<(ExtraLink, Option<String>)>,
+    /// Clock outputs, not recorded.
+    clocks: Vec<String>,
 }
 
 impl Master {
     /// Components in Gauss-Seidel order; nothing connected yet.
     pub fn new(comps: Vec<Instance>) -> Self {
-        let mut outputs = Vec::new();
+        let (mut outputs, mut extra_outputs, mut clocks) = (Vec::new(), Vec::new(), Vec::new());
         for (i, c) in comps.iter().enumerate() {
             for v in c.fmu().md.with_causality("output") {
-                if v.ty == VarType::Real {
-                    outputs.push((i, v.vr, format!("{}.{}", c.name(), v.name)));
+                let col = format!("{}.{}", c.name(), v.name);
+                match v.ty {
+                    VarType::Real => outputs.push((i, v.vr, col)),
+                    VarType::Clock | VarType::Other => clocks.push(col),
+                    ty => extra_outputs.push((i, v.vr, ty, col)),
                 }
             }
         }
@@ -63,6 +89,9 @@ impl Master {
             links: Vec::new(),
             driven: Vec::new(),
             outputs,
+            extra_outputs,
+            extra_links: Vec::new(),
+            clocks,
         }
     }
 
@@ -85,8 +114,8 @@ impl Master {
         let (fi, fv) = split(from)?;
         let (ti, tv) = split(to)?;
         let (fi, ti) = (self.index(&fi)?, self.index(&ti)?);
-        let from_vr = self.comps[fi].var(&fv, VarType::Real)?;
-        let to_vr = self.comps[ti].var(&tv, VarType::Real)?;
+        let (from_vr, from_ty) = self.recordable(fi, &fv)?;
+        let (to_vr, to_ty) = self.recordable(ti, &tv)?;
         let cz = self.comps[ti]
             .fmu()
             .md
@@ -98,16 +127,56 @@ impl Master {
                 "{to} is not an input (its causality is '{cz}')"
             )));
         }
-        self.links.push(Link {
-            from: fi,
-            from_vr,
-            to: ti,
-            to_vr,
-        });
+        if from_ty == VarType::Real && to_ty == VarType::Real {
+            self.links.push(Link {
+                from: fi,
+                from_vr,
+                to: ti,
+                to_vr,
+            });
+        } else {
+            self.extra_links.push((
+                ExtraLink {
+                    from: Some((fi, from_vr, from_ty)),
+                    to: ti,
+                    to_vr,
+                    to_ty,
+                },
+                None,
+            ));
+        }
         Ok(())
     }
 
-    /// Connects every Real output to the inputs of the same name in the other components.
+    /// The value reference and type of `var` of component `i`, refusing Clocks.
+    fn recordable(&self, i: usize, var: &str) -> Result<(u32, VarType), FmiError> {
+        let c = &self.comps[i];
+        let v = c.fmu().md.variable(var).ok_or_else(|| {
+            let names: Vec<&str> = c
+                .fmu()
+                .md
+                .variables
+                .iter()
+                .map(|v| v.name.as_str())
+                .take(30)
+                .collect();
+            FmiError::UnknownVariable {
+                instance: c.name().into(),
+                name: var.into(),
+                hint: format!(" (it has: {})", names.join(", ")),
+            }
+        })?;
+        if matches!(v.ty, VarType::Clock | VarType::Other) {
+            return Err(FmiError::Other(format!(
+                "{}.{var}: {} variables are out of scope for this master",
+                c.name(),
+                v.ty.fmi_name(c.fmu().md.version)
+            )));
+        }
+        Ok((v.vr, v.ty))
+    }
+
+    /// Connects every output to the inputs of the same name in the other components.
     pub fn connect_by_name(&mut self) -> Result<usize, FmiError> {
         let mut pairs = Vec::new();
         for (i, a) in self.comps.iter().enumerate() {
@@ -140,8 +209,20 @@ impl Master {
             .split_once('.')
             .ok_or_else(|| FmiError::Other(format!("'{target}' is not instance.variable")))?;
         let i = self.index(inst)?;
-        let vr = self.comps[i].var(var, VarType::Real)?;
-        self.driven.push((i, vr, signal.to_string()));
+        let (vr, ty) = self.recordable(i, var)?;
+        if ty == VarType::Real {
+            self.driven.push((i, vr, signal.to_string()));
+        } else {
+            self.extra_links.push((
+                ExtraLink {
+                    from: None,
+                    to: i,
+                    to_vr: vr,
+                    to_ty: ty,
+                },
+                Some(signal.to_string()),
+            ));
+        }
         Ok(())
     }
 
@@ -150,19 +231,46 @@ impl Master {
     pub fn drive_unconnected(&mut self, inputs: &Inputs) -> Result<(), FmiError> {
         let signals: Vec<String> = match inputs {
             Inputs::Scenario(_) => vec!["theta_ref".into()],
-            Inputs::Table { names, .. } => names.clone(),
+            Inputs::Table { names, .. } | Inputs::Text { names, .. } => names.clone(),
         };
         let mut todo = Vec::new();
+        let mut free = Vec::new();
+        let mut matched: Vec<String> = Vec::new();
         for (i, c) in self.comps.iter().enumerate() {
             for v in c.fmu().md.with_causality("input") {
                 let full = format!("{}.{}", c.name(), v.name);
-                let connected = self.links.iter().any(|l| l.to == i && l.to_vr == v.vr);
+                let connected = self.links.iter().any(|l| l.to == i && l.to_vr == v.vr)
+                    || self
+                        .extra_links
+                        .iter()
+                        .any(|(l, s)| s.is_none() && l.to == i && l.to_vr == v.vr);
                 if connected {
                     continue;
                 }
                 if let Some(s) = signals.iter().find(|s| **s == full || **s == v.name) {
-                    todo.push((full, s.clone()));
+                    let driven = self.driven.iter().any(|d| d.0 == i && d.1 == v.vr)
+                        || self
+                            .extra_links
+                            .iter()
+                            .any(|(l, _)| l.to == i && l.to_vr == v.vr);
+                    matched.push(s.clone());
+                    if !driven {
+                        todo.push((full.clone(), s.clone()));
+                    }
                 }
+                free.push(full);
+            }
+        }
+        if let Inputs::Table { names, .. } | Inputs::Text { names, .. } = inputs {
+            if let Some(col) = names.iter().find(|n| !matched.contains(n)) {
+                return Err(FmiError::Other(format!(
+                    "scenario column '{col}' matches no unconnected input (they are: {})",
+                    if free.is_empty() {
+                        "none".to_string()
+                    } else {
+                        free.join(", ")
+                    }
+                )));
             }
         }
         for (t, s) in todo {
@@ -177,9 +285,28 @@ impl Master {
         Ok(&mut self.comps[i])
     }
 
-    /// The output column names.
+    /// The Real output column names (the numbers `run` hands to its row callback).
     pub fn output_names(&self) -> Vec<String> {
         self.outputs.iter().map(|o| o.2.clone()).collect()
+    }
+
+    /// The column names of the outputs of every other type, after the Real ones (the texts
+    /// `run_until` hands to its row callback).
+    pub fn text_output_names(&self) -> Vec<String> {
+        self.extra_outputs.iter().map(|o| o.3.clone()).collect()
+    }
+
+    /// Clock outputs, which are not recorded.
+    pub fn skipped_outputs(&self) -> &[String] {
+        &self.clocks
+    }
+
+    /// The row of a table at time t (sample and hold), advancing `cursor`.
+    fn row_at(times: impl Fn(usize) -> f64, len: usize, t: f64, cursor: &mut usize) -> usize {
+        while *cursor + 1 < len && times(*cursor + 1) <= t + 1e-12 {
+            *cursor += 1;
+        }
+        *cursor
     }
 
     fn signal(inputs: &Inputs, name: &str, t: f64, cursor: &mut usize) -> Option<f64> {
@@ -187,19 +314,110 @@ impl Master {
             Inputs::Scenario(s) => (name == "theta_ref").then(|| s.reference(t)),
             Inputs::Table { names, rows } => {
                 let col = names.iter().position(|n| n == name)?;
-                while *cursor + 1 < rows.len() && rows[*cursor + 1][0] <= t + 1e-12 {
-                    *cursor += 1;
-                }
-                rows.get(*cursor).map(|r| r[col + 1])
+                let r = Self::row_at(|k| rows[k][0], rows.len(), t, cursor);
+                rows.get(r).map(|r| r[col + 1])
+            }
+            Inputs::Text { names, times, rows } => {
+                let col = names.iter().position(|n| n == name)?;
+                let r = Self::row_at(|k| times[k], times.len(), t, cursor);
+                rows.get(r).and_then(|r| r[col].trim().parse().ok())
             }
         }
     }
 
-    /// Runs from `start` for `n` steps of `h`, calling `row(t, outputs)` at the start and after
-    /// each communication point, and `progress(k)` every 1000 steps.
-    ///
-    /// Each component is called three times per step: one set of all its inputs, the step, one
-    /// get of all its outputs (which feed the later components and the row).
+    /// A signal as a value of type `ty`, or an error naming the signal and the time.
+    fn signal_value(
+        inputs: &Inputs,
+        name: &str,
+        ty: VarType,
+        t: f64,
+        cursor: &mut usize,
+    ) -> Result<Option<Value>, FmiError> {
+        let bad = |msg: String| FmiError::Other(format!("scenario '{name}' at t = {t}: {msg}"));
+        match inputs {
+            Inputs::Text { names, times, rows } => {
+                let Some(col) = names.iter().position(|n| n == name) else {
+                    return Ok(None);
+                };
+                let r = Self::row_at(|k| times[k], times.len(), t, cursor);
+                match rows.get(r) {
+                    Some(row) => Value::parse(ty, &row[col]).map(Some).map_err(bad),
+                    None => Ok(None),
+                }
+            }
+            _ => match Self::signal(inputs, name, t, cursor) {
+                Some(v) => Value::from_f64(ty, v).map(Some).map_err(bad),
+                None => Ok(None),
+            },
+        }
+    }
+
+    /// Moves the values of component `i`'s non-Real inputs (connections and signals) at t.
+    fn set_extra_inputs(
+        &mut self,
+        i: usize,
+        inputs: &Inputs,
+        t: f64,
+        cursors: &mut [usize],
+    ) -> Result<(), FmiError> {
+        for ((l, sig), cursor) in self.extra_links.iter().zip(cursors.iter_mut()) {
+            if l.to != i {
+                continue;
+            }
+            let (to_vr, to_ty) = (l.to_vr, l.to_ty);
+            let v = match (l.from, sig) {
+                (Some((c, vr, ty)), _) => Some(self.comps[c].get_value(vr, ty)?),
+                (None, Some(name)) => Self::signal_value(inputs, name, to_ty, t, cursor)?,
+                (None, None) => None,
+            };
+            if let Some(v) = v {
+                self.comps[i].set_value(to_vr, to_ty, &v)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks that every cell of a text table parses as the type of each input its column
+    /// drives (numbers for Real inputs), naming the column, the data row and the cell.
+    pub fn check_inputs(&self, inputs: &Inputs) -> Result<(), String> {
+        let Inputs::Text { names, rows, .. } = inputs else {
+            return Ok(());
+        };
+        let reals = self.driven.iter().map(|d| (d.2.as_str(), VarType::Real));
+        let extras = self
+            .extra_links
+            .iter()
+            .filter_map(|(l, s)| s.as_deref().map(|s| (s, l.to_ty)));
+        for (sig, ty) in reals.chain(extras) {
+            let Some(col) = names.iter().position(|n| n == sig) else {
+                continue;
+            };
+            for (k, r) in rows.iter().enumerate() {
+                let ok = match ty {
+                    VarType::Real => r[col].trim().parse::<f64>().is_ok_and(f64::is_finite),
+                    _ => Value::parse(ty, &r[col]).is_ok(),
+                };
+                if !ok {
+                    return Err(format!(
+                        "column '{sig}', data row {}: '{}' is not a valid {ty:?}",
+                        k + 1,
+                        r[col]
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The current texts of the non-Real outputs.
+    fn read_extra_outputs(&mut self, texts: &mut [String]) -> Result<(), FmiError> {
+        for (k, (c, vr, ty, _)) in self.extra_outputs.iter().enumerate() {
+            texts[k] = self.comps[*c].get_value(*vr, *ty)?.to_text();
+        }
+        Ok(())
+    }
+
+    /// Runs from `start` for `n` steps of `h` (see [`Master::run_until`]).
     pub fn run(
         &mut self,
         inputs: &Inputs,
@@ -207,10 +425,57 @@ impl Master {
         h: f64,
         n: u64,
         mut row: impl FnMut(f64, &[f64]) -> Result<(), FmiError>,
+        progress: impl FnMut(u64),
+    ) -> Result<RunEnd, FmiError> {
+        self.run_until(
+            inputs,
+            start,
+            start + n as f64 * h,
+            h,
+            |t, v, _| row(t, v),
+            progress,
+        )
+    }
+
+    /// Runs from `start` to exactly `stop` by steps of `h` (a shorter last step when `stop` is
+    /// not a multiple of `h`, refused up front for an FMU that cannot take one), calling
+    /// `row(t, real outputs, texts of the other outputs)` at the start and after each
+    /// communication point, and `progress(k)` every 1000 steps.
+    ///
+    /// In initialization mode each component gets its inputs at `start` (the scenario's and
+    /// the connected outputs', in Gauss-Seidel order), so the first row sees them. Each
+    /// component is then called three times per step: one set of all its inputs, the step, one
+    /// get of all its outputs (which feed the later components and the row). A component that
+    /// ends the simulation stops the run normally: the last row is at its end time, with the
+    /// outputs as they are then (the components after it in the order have not taken that
+    /// step).
+    pub fn run_until(
+        &mut self,
+        inputs: &Inputs,
+        start: f64,
+        stop: f64,
+        h: f64,
+        mut row: impl FnMut(f64, &[f64], &[String]) -> Result<(), FmiError>,
         mut progress: impl FnMut(u64),
-    ) -> Result<(), FmiError> {
-        if !(h.is_finite() && h > 0.0) {
-            return Err(FmiError::Other(format!("step = {h}: must be positive")));
+    ) -> Result<RunEnd, FmiError> {
+        let grid = Grid::new(start, stop, h)?;
+        self.check_inputs(inputs)
+            .map_err(|msg| FmiError::Other(format!("scenario: {msg}")))?;
+        let has_extra = !self.extra_outputs.is_empty() || !self.extra_links.is_empty();
+        let mut texts = vec![String::new(); self.extra_outputs.len()];
+        let mut extra_cursors = vec![0usize; self.extra_links.len()];
+        if let Some(last) = grid.short_last {
+            if let Some(c) = self
+                .comps
+                .iter()
+                .find(|c| !c.fmu().md.can_handle_variable_step)
+            {
+                return Err(FmiError::Other(format!(
+                    "--stop {stop} is not a multiple of --step {h}: the last step would be {last} s, and {} (instance '{}') cannot take a variable communication step (canHandleVariableCommunicationStepSize is not true)",
+                    c.fmu().path.display(),
+                    c.name()
+                )));
+            }
         }
         enum Src {
             Out(usize),
@@ -256,53 +521,175 @@ impl Master {
             srcs[l.to].push(Src::Out(out_range[l.from].start + p));
         }
         let mut in_buf: Vec<Vec<f64>> = in_vrs.iter().map(|v| vec![0.0; v.len()]).collect();
+        let total = out_range.last().map_or(0, |r| r.end);
+        let mut flat = vec![0.0; total];
+        let mut rowbuf = vec![0.0; self.outputs.len()];
+        let mut cursor = 0usize;
+        let mut sig = vec![0.0; signals.len()];
+        let take_signals = |t: f64, cursor: &mut usize, sig: &mut [f64]| {
+            for (s, name) in signals.iter().enumerate() {
+                if let Some(v) = Self::signal(inputs, name, t, cursor) {
+                    sig[s] = v;
+                }
+            }
+        };
+        let fill = |buf: &mut [f64], srcs: &[Src], flat: &[f64], sig: &[f64]| {
+            for (b, src) in buf.iter_mut().zip(srcs) {
+                *b = match src {
+                    Src::Out(p) => flat[*p],
+                    Src::Signal(s) => sig[*s],
+                };
+            }
+        };
         for c in &mut self.comps {
             c.enter_initialization(start, None)?;
+        }
+        // The inputs at the start time, in initialization mode (as fmpy applies them).
+        take_signals(start, &mut cursor, &mut sig);
+        for i in 0..nc {
+            self.comps[i].get_reals(&out_vrs[i], &mut flat[out_range[i].clone()])?;
+        }
+        for i in 0..nc {
+            if !in_vrs[i].is_empty() {
+                fill(&mut in_buf[i], &srcs[i], &flat, &sig);
+                self.comps[i].set_reals(&in_vrs[i], &in_buf[i])?;
+            }
+            if has_extra {
+                self.set_extra_inputs(i, inputs, start, &mut extra_cursors)?;
+            }
+            self.comps[i].get_reals(&out_vrs[i], &mut flat[out_range[i].clone()])?;
         }
         for c in &mut self.comps {
             c.exit_initialization()?;
         }
-        let total = out_range.last().map_or(0, |r| r.end);
-        let mut flat = vec![0.0; total];
-        let mut rowbuf = vec![0.0; self.outputs.len()];
         for i in 0..nc {
             self.comps[i].get_reals(&out_vrs[i], &mut flat[out_range[i].clone()])?;
         }
         for (k, p) in flat_pos.iter().enumerate() {
             rowbuf[k] = flat[*p];
         }
-        row(start, &rowbuf)?;
-        let mut cursor = 0usize;
-        let mut sig = vec![0.0; signals.len()];
-        for k in 0..n {
-            let t = start + k as f64 * h;
-            for (s, name) in signals.iter().enumerate() {
-                if let Some(v) = Self::signal(inputs, name, t, &mut cursor) {
-                    sig[s] = v;
-                }
-            }
+        self.read_extra_outputs(&mut texts)?;
+        row(start, &rowbuf, &texts)?;
+        for k in 0..grid.n {
+            let (t, hk, t_next) = grid.step(k);
+            take_signals(t, &mut cursor, &mut sig);
+            let mut ended = None;
             for i in 0..nc {
                 if !in_vrs[i].is_empty() {
-                    for (b, src) in in_buf[i].iter_mut().zip(&srcs[i]) {
-                        *b = match src {
-                            Src::Out(p) => flat[*p],
-                            Src::Signal(s) => sig[*s],
-                        };
-                    }
+                    fill(&mut in_buf[i], &srcs[i], &flat, &sig);
                     self.comps[i].set_reals(&in_vrs[i], &in_buf[i])?;
                 }
-                self.comps[i].do_step(t, h)?;
+                if has_extra {
+                    self.set_extra_inputs(i, inputs, t, &mut extra_cursors)?;
+                }
+                let end = self.comps[i].step(t, hk)?;
                 self.comps[i].get_reals(&out_vrs[i], &mut flat[out_range[i].clone()])?;
+                if let StepEnd::Terminated { time } = end {
+                    ended = Some((i, time));
+                    break;
+                }
             }
             for (j, p) in flat_pos.iter().enumerate() {
                 rowbuf[j] = flat[*p];
             }
-            row(start + (k + 1) as f64 * h, &rowbuf)?;
+            if !texts.is_empty() {
+                self.read_extra_outputs(&mut texts)?;
+            }
+            if let Some((i, time)) = ended {
+                row(time, &rowbuf, &texts)?;
+                return Ok(RunEnd::Terminated {
+                    instance: self.comps[i].name().to_string(),
+                    time,
+                });
+            }
+            row(t_next, &rowbuf, &texts)?;
             if k % 1000 == 0 {
                 progress(k);
             }
         }
-        Ok(())
+        Ok(RunEnd::Completed { time: stop })
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunEnd {
+    /// At the stop time.
+    Completed { time: f64 },
+    /// A component ended the simulation at `time`.
+    Terminated { instance: String, time: f64 },
+}
+
+/// The communication points from `start` to `stop` by `h`: start + k h while that is before
+/// `stop`, then `stop` (a point within 1e-9 relative of `stop` counts as it, as in fmpy's
+/// `math.isclose`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Grid {
+    start: f64,
+    stop: f64,
+    h: f64,
+    /// Steps.
+    n: u64,
+    /// The last step's size when it is shorter than h.
+    short_last: Option<f64>,
+}
+
+fn isclose(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+}
+
+impl Grid {
+    fn new(start: f64, stop: f64, h: f64) -> Result<Grid, FmiError> {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(FmiError::Other(format!("step = {h}: must be positive")));
+        }
+        if !(start.is_finite() && stop.is_finite() && stop > start) {
+            return Err(FmiError::Other(format!(
+                "stop = {stop}: must be finite and after the start time {start}"
+            )));
+        }
+        let span = (stop - start) / h;
+        if span > 1e12 {
+            return Err(FmiError::Other(format!(
+                "stop = {stop} with step = {h} is {span:e} steps: more than 10^12"
+            )));
+        }
+        let at = |k: u64| start + k as f64 * h;
+        let mut m = span.floor() as u64;
+        while m > 0 && at(m) > stop && !isclose(at(m), stop) {
+            m -= 1;
+        }
+        while at(m + 1) < stop || isclose(at(m + 1), stop) {
+            m += 1;
+        }
+        // Now at(m) <= stop (or close to it) and at(m + 1) is past it.
+        Ok(if m > 0 && isclose(at(m), stop) {
+            Grid {
+                start,
+                stop,
+                h,
+                n: m,
+                short_last: None,
+            }
+        } else {
+            Grid {
+                start,
+                stop,
+                h,
+                n: m + 1,
+                short_last: Some(stop - at(m)),
+            }
+        })
+    }
+
+    /// Step k: (t_k, its size, the next communication point).
+    fn step(&self, k: u64) -> (f64, f64, f64) {
+        let t = self.start + k as f64 * self.h;
+        if k + 1 == self.n && self.short_last.is_some() {
+            (t, self.stop - t, self.stop)
+        } else {
+            (t, self.h, self.start + (k + 1) as f64 * self.h)
+        }
     }
 }
 
@@ -398,6 +785,15 @@ fn load_ssp_from(path: &Path, dir: &Path) -> Result<SspSystem, FmiError> {
     })
 }
 
+/// A CSV field: as is, or quoted (RFC 4180) when it holds a comma, a quote or a line break.
+fn csv_cell(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\"")).into()
+    } else {
+        s.into()
+    }
+}
+
 /// Rows per chunk handed to the formatting thread.
 const CSV_CHUNK_ROWS: usize = 2048;
 
@@ -408,9 +804,12 @@ const CSV_CHUNK_ROWS: usize = 2048;
 /// writer and is returned by the next `row` or by `finish`; nothing is dropped silently.
 #[derive(Debug)]
 pub struct CsvOut {
-    tx: Option<std::sync::mpsc::SyncSender<Vec<f64>>>,
+    tx: Option<std::sync::mpsc::SyncSender<(Vec<f64>, Vec<String>)>>,
     back: std::sync::mpsc::Receiver<Vec<f64>>,
     chunk: Vec<f64>,
+    /// The text cells of the chunk's rows, `n_text` per row.
+    texts: Vec<String>,
+    n_text: usize,
     width: usize,
     writer: Option<std::thread::JoinHandle<Result<(), FmiError>>>,
     path: std::path::PathBuf,
@@ -419,6 +818,15 @@ pub struct CsvOut {
 impl CsvOut {
     /// Creates the file, writes the header and starts the writer thread.
     pub fn create(path: &Path, names: &[String]) -> Result<Self, FmiError> {
+        Self::create_with_text(path, names, &[])
+    }
+
+    /// As `create`, with text columns after the numeric ones (CSV-quoted where needed).
+    pub fn create_with_text(
+        path: &Path,
+        names: &[String],
+        text_names: &[String],
+    ) -> Result<Self, FmiError> {
         let err = |e: std::io::Error| FmiError::File {
             path: path.to_path_buf(),
             msg: e.to_string(),
@@ -426,14 +834,15 @@ impl CsvOut {
         let f = std::fs::File::create(path).map_err(err)?;
         let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
         let mut h = String::from("time");
-        for n in names {
+        for n in names.iter().chain(text_names) {
             h.push(',');
-            h.push_str(n);
+            h.push_str(&csv_cell(n));
         }
         h.push('\n');
         w.write_all(h.as_bytes()).map_err(err)?;
         let width = names.len() + 1;
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<f64>>(4);
+        let n_text = text_names.len();
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Vec<f64>, Vec<String>)>(4);
         let (back_tx, back) = std::sync::mpsc::sync_channel::<Vec<f64>>(6);
         let p = path.to_path_buf();
         let writer = std::thread::Builder::new()
@@ -445,14 +854,18 @@ impl CsvOut {
                 };
                 let mut text: Vec<u8> = Vec::with_capacity(CSV_CHUNK_ROWS * width * 20);
                 let mut b = zmij::Buffer::new();
-                for chunk in rx {
+                for (chunk, cells) in rx {
                     text.clear();
-                    for row in chunk.chunks_exact(width) {
+                    for (k, row) in chunk.chunks_exact(width).enumerate() {
                         for (j, v) in row.iter().enumerate() {
                             if j > 0 {
                                 text.push(b',');
                             }
                             text.extend_from_slice(b.format(*v).as_bytes());
+                        }
+                        for c in cells.iter().skip(k * n_text).take(n_text) {
+                            text.push(b',');
+                            text.extend_from_slice(csv_cell(c).as_bytes());
                         }
                         text.push(b'\n');
                     }
@@ -468,6 +881,8 @@ impl CsvOut {
             tx: Some(tx),
             back,
             chunk: Vec::with_capacity(CSV_CHUNK_ROWS * width),
+            texts: Vec::new(),
+            n_text,
             width,
             writer: Some(writer),
             path: path.to_path_buf(),
@@ -495,7 +910,11 @@ impl CsvOut {
             })
             .unwrap_or_else(|_| Vec::with_capacity(CSV_CHUNK_ROWS * self.width));
         let full = std::mem::replace(&mut self.chunk, next);
-        let sent = self.tx.as_ref().is_some_and(|tx| tx.send(full).is_ok());
+        let cells = std::mem::take(&mut self.texts);
+        let sent = self
+            .tx
+            .as_ref()
+            .is_some_and(|tx| tx.send((full, cells)).is_ok());
         if sent {
             Ok(())
         } else {
@@ -505,13 +924,26 @@ impl CsvOut {
 
     /// Appends one row.
     pub fn row(&mut self, t: f64, vals: &[f64]) -> Result<(), FmiError> {
-        if vals.len() + 1 != self.width {
+        self.row_with_text(t, vals, &[])
+    }
+
+    /// Appends one row with its text cells.
+    pub fn row_with_text(
+        &mut self,
+        t: f64,
+        vals: &[f64],
+        cells: &[String],
+    ) -> Result<(), FmiError> {
+        if vals.len() + 1 != self.width || cells.len() != self.n_text {
             return Err(FmiError::Other(format!(
-                "CSV row of {} values for {} columns",
+                "CSV row of {} values and {} texts for {} numeric and {} text columns",
                 vals.len() + 1,
-                self.width
+                cells.len(),
+                self.width,
+                self.n_text
             )));
         }
+        self.texts.extend_from_slice(cells);
         self.chunk.push(t);
         self.chunk.extend_from_slice(vals);
         if self.chunk.len() >= CSV_CHUNK_ROWS * self.width {
@@ -539,7 +971,17 @@ impl CsvOut {
 
 impl Drop for CsvOut {
     fn drop(&mut self) {
-        // Not finished (an error elsewhere): let the writer write what it has and stop.
+        // Not finished (an error elsewhere): the rows of the last, partial chunk go to the
+        // writer too, which writes everything it has and stops.
+        if !self.chunk.is_empty() {
+            let last = (
+                std::mem::take(&mut self.chunk),
+                std::mem::take(&mut self.texts),
+            );
+            if let Some(tx) = &self.tx {
+                let _ = tx.send(last);
+            }
+        }
         self.tx = None;
         if let Some(w) = self.writer.take() {
             let _ = w.join();
@@ -574,6 +1016,60 @@ mod csv_tests {
             count += 1;
         }
         assert_eq!(count, n);
+    }
+
+    #[test]
+    fn a_dropped_writer_keeps_every_row_of_its_last_chunk() {
+        // An error elsewhere drops the CsvOut unfinished: the partial chunk is written too.
+        let p = std::env::temp_dir().join(format!("tworotor-csvdrop-{}.csv", std::process::id()));
+        let n = CSV_CHUNK_ROWS + 123;
+        {
+            let mut c = CsvOut::create(&p, &["x".to_string()]).expect("create");
+            for k in 0..n {
+                c.row(k as f64, &[2.0 * k as f64]).expect("row");
+            }
+        }
+        let text = std::fs::read_to_string(&p).expect("read");
+        let _ = std::fs::remove_file(&p);
+        let rows: Vec<&str> = text.lines().skip(1).collect();
+        assert_eq!(rows.len(), n);
+        let last: Vec<f64> = rows[n - 1]
+            .split(',')
+            .map(|x| x.parse().expect("number"))
+            .collect();
+        assert_eq!(last, [(n - 1) as f64, 2.0 * (n - 1) as f64]);
+    }
+
+    #[test]
+    fn the_grid_ends_exactly_at_stop() {
+        let check = |start: f64, stop: f64, h: f64, n: u64, last: Option<f64>| {
+            let g = Grid::new(start, stop, h).expect("grid");
+            assert_eq!(
+                (g.n, g.short_last.is_some()),
+                (n, last.is_some()),
+                "{start} {stop} {h}"
+            );
+            if let Some(l) = last {
+                assert!((g.short_last.unwrap_or(0.0) - l).abs() < 1e-12, "{g:?}");
+            }
+            assert_eq!(
+                g.step(n - 1).2,
+                if last.is_some() {
+                    stop
+                } else {
+                    start + n as f64 * h
+                }
+            );
+        };
+        check(0.0, 0.25, 0.1, 3, Some(0.05));
+        check(0.0, 1.005, 0.01, 101, Some(0.005));
+        check(0.0, 1.0, 0.1, 10, None);
+        check(0.0, 0.3, 0.1, 3, None); // 3 * 0.1 = 0.30000000000000004: close to 0.3
+        check(0.0, 20.0, 0.0243, 824, Some(20.0 - 823.0 * 0.0243));
+        check(0.0, 0.01, 0.1, 1, Some(0.01));
+        assert!(Grid::new(0.0, 1.0, 0.0).is_err());
+        assert!(Grid::new(1.0, 1.0, 0.1).is_err());
+        assert!(Grid::new(0.0, f64::NAN, 0.1).is_err());
     }
 
     #[test]

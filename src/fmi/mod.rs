@@ -8,6 +8,9 @@
 //! its logger is C-variadic).
 
 pub mod master;
+mod value;
+
+pub use value::Value;
 
 use std::collections::HashMap;
 use std::ffi::{CStr, CString, c_char, c_int, c_void};
@@ -65,16 +68,77 @@ pub enum Version {
     V3,
 }
 
-/// A variable's type.
+/// An FMI status code (`fmi2Status` / `fmi3Status`; Pending exists in FMI 2 only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    Ok,
+    Warning,
+    Discard,
+    Error,
+    Fatal,
+    Pending,
+}
+
+impl Status {
+    /// The status a function of standard `v` returned, or None for a code outside the enum.
+    pub fn from_raw(v: Version, s: c_int) -> Option<Status> {
+        Some(match (v, s) {
+            (_, 0) => Status::Ok,
+            (_, 1) => Status::Warning,
+            (_, 2) => Status::Discard,
+            (_, 3) => Status::Error,
+            (_, 4) => Status::Fatal,
+            (Version::V2, 5) => Status::Pending,
+            _ => return None,
+        })
+    }
+
+    fn name(s: Option<Status>) -> &'static str {
+        match s {
+            Some(Status::Ok) => "OK",
+            Some(Status::Warning) => "Warning",
+            Some(Status::Discard) => "Discard",
+            Some(Status::Error) => "Error",
+            Some(Status::Fatal) => "Fatal",
+            Some(Status::Pending) => "Pending",
+            None => "an unknown status",
+        }
+    }
+}
+
+/// How a communication step ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepEnd {
+    /// The FMU is at t + h.
+    Completed,
+    /// The FMU ended the simulation (FMI 2: fmi2Discard with fmi2Terminated; FMI 3:
+    /// terminateSimulation) at `time` (its last successful time).
+    Terminated { time: f64 },
+}
+
+/// A variable's type. FMI 2 has Real, Integer, Boolean, String and Enumeration; FMI 3 every
+/// one (Real is Float64, Integer is Int32).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VarType {
     /// Real / Float64.
     Real,
     /// Integer / Int32.
     Integer,
-    /// Boolean.
     Boolean,
-    /// Anything else (String, other FMI 3 types): listed, not settable here.
+    String,
+    Enumeration,
+    Float32,
+    Int8,
+    UInt8,
+    Int16,
+    UInt16,
+    UInt32,
+    Int64,
+    UInt64,
+    Binary,
+    /// Listed, never set or recorded (Clocks are out of scope for this master).
+    Clock,
+    /// Anything else: listed, not settable here.
     Other,
 }
 
@@ -265,7 +329,8 @@ pub fn parse_model_description(xml: &str, path: &Path) -> Result<ModelDescriptio
                         "Real" => VarType::Real,
                         "Integer" => VarType::Integer,
                         "Boolean" => VarType::Boolean,
-                        _ => VarType::Other,
+                        "String" => VarType::String,
+                        _ => VarType::Enumeration,
                     };
                     p.start = a.get("start").cloned();
                     p.unit = a.get("unit").cloned();
@@ -276,8 +341,18 @@ pub fn parse_model_description(xml: &str, path: &Path) -> Result<ModelDescriptio
                     "Float64" => VarType::Real,
                     "Int32" => VarType::Integer,
                     "Boolean" => VarType::Boolean,
-                    "Float32" | "Int8" | "UInt8" | "Int16" | "UInt16" | "UInt32" | "Int64"
-                    | "UInt64" | "String" | "Binary" | "Clock" | "Enumeration" => VarType::Other,
+                    "Float32" => VarType::Float32,
+                    "Int8" => VarType::Int8,
+                    "UInt8" => VarType::UInt8,
+                    "Int16" => VarType::Int16,
+                    "UInt16" => VarType::UInt16,
+                    "UInt32" => VarType::UInt32,
+                    "Int64" => VarType::Int64,
+                    "UInt64" => VarType::UInt64,
+                    "String" => VarType::String,
+                    "Binary" => VarType::Binary,
+                    "Enumeration" => VarType::Enumeration,
+                    "Clock" => VarType::Clock,
                     _ => continue,
                 };
                 let vr = a
@@ -341,7 +416,15 @@ struct Fmi2 {
     set_integer: unsafe extern "C" fn(*mut c_void, *const u32, usize, *const c_int) -> c_int,
     set_boolean: unsafe extern "C" fn(*mut c_void, *const u32, usize, *const c_int) -> c_int,
     do_step: unsafe extern "C" fn(*mut c_void, f64, f64, c_int) -> c_int,
+    get_string: unsafe extern "C" fn(*mut c_void, *const u32, usize, *mut *const c_char) -> c_int,
+    set_string: unsafe extern "C" fn(*mut c_void, *const u32, usize, *const *const c_char) -> c_int,
+    get_real_status: unsafe extern "C" fn(*mut c_void, c_int, *mut f64) -> c_int,
+    get_boolean_status: unsafe extern "C" fn(*mut c_void, c_int, *mut c_int) -> c_int,
 }
+
+/// `fmi2StatusKind` values the importer asks about.
+const FMI2_LAST_SUCCESSFUL_TIME: c_int = 2;
+const FMI2_TERMINATED: c_int = 3;
 
 #[repr(C)]
 struct Fmi2Callbacks {
@@ -393,6 +476,52 @@ struct Fmi3 {
         *mut bool,
         *mut f64,
     ) -> c_int,
+    /// The other types' getters and setters: resolved if exported, and a missing one is named
+    /// when a variable of its type is used.
+    more: Fmi3More,
+}
+
+type Get3<T> = unsafe extern "C" fn(*mut c_void, *const u32, usize, *mut T, usize) -> c_int;
+type Set3<T> = unsafe extern "C" fn(*mut c_void, *const u32, usize, *const T, usize) -> c_int;
+type GetBin3 = unsafe extern "C" fn(
+    *mut c_void,
+    *const u32,
+    usize,
+    *mut usize,
+    *mut *const u8,
+    usize,
+) -> c_int;
+type SetBin3 = unsafe extern "C" fn(
+    *mut c_void,
+    *const u32,
+    usize,
+    *const usize,
+    *const *const u8,
+    usize,
+) -> c_int;
+
+#[derive(Clone, Copy)]
+struct Fmi3More {
+    get_f32: Option<Get3<f32>>,
+    set_f32: Option<Set3<f32>>,
+    get_i8: Option<Get3<i8>>,
+    set_i8: Option<Set3<i8>>,
+    get_u8: Option<Get3<u8>>,
+    set_u8: Option<Set3<u8>>,
+    get_i16: Option<Get3<i16>>,
+    set_i16: Option<Set3<i16>>,
+    get_u16: Option<Get3<u16>>,
+    set_u16: Option<Set3<u16>>,
+    get_u32: Option<Get3<u32>>,
+    set_u32: Option<Set3<u32>>,
+    get_i64: Option<Get3<i64>>,
+    set_i64: Option<Set3<i64>>,
+    get_u64: Option<Get3<u64>>,
+    set_u64: Option<Set3<u64>>,
+    get_string: Option<Get3<*const c_char>>,
+    set_string: Option<Set3<*const c_char>>,
+    get_binary: Option<GetBin3>,
+    set_binary: Option<SetBin3>,
 }
 
 #[derive(Clone, Copy)]
@@ -537,18 +666,6 @@ unsafe extern "C" {
     );
 }
 
-fn status_name(v: Version, s: c_int) -> &'static str {
-    match (v, s) {
-        (_, 0) => "OK",
-        (_, 1) => "Warning",
-        (_, 2) => "Discard",
-        (_, 3) => "Error",
-        (_, 4) => "Fatal",
-        (Version::V2, 5) => "Pending",
-        _ => "an unknown status",
-    }
-}
-
 fn log_to_tracing(instance: &str, status: c_int, category: &str, message: &str) {
     match status {
         0 => tracing::debug!(target: "fmu", instance, category, "{message}"),
@@ -664,6 +781,12 @@ impl Fmu {
                 *unsafe { lib.get($name.as_bytes()) }.map_err(|_| missing($name))?
             };
         }
+        macro_rules! opt {
+            ($name:literal) => {
+                // SAFETY: as for sym!: the standard's function of that name and C type.
+                unsafe { lib.get($name.as_bytes()) }.ok().map(|f| *f)
+            };
+        }
         let api = match md.version {
             Version::V2 => Api::V2(Fmi2 {
                 instantiate: sym!("fmi2Instantiate"),
@@ -679,6 +802,10 @@ impl Fmu {
                 set_integer: sym!("fmi2SetInteger"),
                 set_boolean: sym!("fmi2SetBoolean"),
                 do_step: sym!("fmi2DoStep"),
+                get_string: sym!("fmi2GetString"),
+                set_string: sym!("fmi2SetString"),
+                get_real_status: sym!("fmi2GetRealStatus"),
+                get_boolean_status: sym!("fmi2GetBooleanStatus"),
             }),
             Version::V3 => Api::V3(Fmi3 {
                 instantiate: sym!("fmi3InstantiateCoSimulation"),
@@ -693,6 +820,28 @@ impl Fmu {
                 set_i32: sym!("fmi3SetInt32"),
                 set_bool: sym!("fmi3SetBoolean"),
                 do_step: sym!("fmi3DoStep"),
+                more: Fmi3More {
+                    get_f32: opt!("fmi3GetFloat32"),
+                    set_f32: opt!("fmi3SetFloat32"),
+                    get_i8: opt!("fmi3GetInt8"),
+                    set_i8: opt!("fmi3SetInt8"),
+                    get_u8: opt!("fmi3GetUInt8"),
+                    set_u8: opt!("fmi3SetUInt8"),
+                    get_i16: opt!("fmi3GetInt16"),
+                    set_i16: opt!("fmi3SetInt16"),
+                    get_u16: opt!("fmi3GetUInt16"),
+                    set_u16: opt!("fmi3SetUInt16"),
+                    get_u32: opt!("fmi3GetUInt32"),
+                    set_u32: opt!("fmi3SetUInt32"),
+                    get_i64: opt!("fmi3GetInt64"),
+                    set_i64: opt!("fmi3SetInt64"),
+                    get_u64: opt!("fmi3GetUInt64"),
+                    set_u64: opt!("fmi3SetUInt64"),
+                    get_string: opt!("fmi3GetString"),
+                    set_string: opt!("fmi3SetString"),
+                    get_binary: opt!("fmi3GetBinary"),
+                    set_binary: opt!("fmi3SetBinary"),
+                },
             }),
         };
         Ok(Arc::new(Fmu {
@@ -710,12 +859,44 @@ impl Fmu {
     }
 }
 
+/// Where an instance is in the standard's state machine, as far as teardown needs to know.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Phase {
     Instantiated,
     Initialization,
     Step,
     Terminated,
+    /// A call returned Error: only FreeInstance (or Reset) is allowed now.
+    Failed,
+    /// A call returned Fatal: no further call is allowed, not even FreeInstance.
+    Fatal,
+}
+
+/// `fmuResourceLocation` of FMI 2.0: a `file:` URI of the absolute resources directory, every
+/// byte other than RFC 3986 unreserved characters and `/` percent-encoded (so that `%`, spaces
+/// and non-ASCII names survive).
+pub fn fmi2_resource_uri(dir: &Path) -> String {
+    let abs = std::path::absolute(dir.join("resources")).unwrap_or_else(|_| dir.join("resources"));
+    let mut uri = String::from("file://");
+    for &b in abs.as_os_str().as_encoded_bytes() {
+        if b.is_ascii_alphanumeric() || b"-._~/".contains(&b) {
+            uri.push(b as char);
+        } else {
+            uri.push_str(&format!("%{b:02X}"));
+        }
+    }
+    uri
+}
+
+/// `resourcePath` of FMI 3.0: the absolute native path of the resources directory, ending in
+/// a separator (FMI 3.0 section 2.3.1), so that `resourcePath + "file.txt"` names a file.
+pub fn fmi3_resource_path(dir: &Path) -> String {
+    let abs = std::path::absolute(dir.join("resources")).unwrap_or_else(|_| dir.join("resources"));
+    let mut p = abs.to_string_lossy().into_owned();
+    if !p.ends_with(std::path::MAIN_SEPARATOR) {
+        p.push(std::path::MAIN_SEPARATOR);
+    }
+    p
 }
 
 /// An FMU instance; freed on drop (terminated first if it was stepping).
@@ -752,7 +933,10 @@ impl Instance {
             .map_err(|_| FmiError::Other(format!("instance name {name:?} contains NUL")))?;
         let token = CString::new(fmu.md.token.as_str())
             .map_err(|_| FmiError::Other("token contains NUL".into()))?;
-        let res = format!("file://{}/resources", fmu.dir.display());
+        let res = match fmu.md.version {
+            Version::V2 => fmi2_resource_uri(&fmu.dir),
+            Version::V3 => fmi3_resource_path(&fmu.dir),
+        };
         let cres = CString::new(res).map_err(|_| FmiError::Other("path contains NUL".into()))?;
         let env = Box::new(name.to_string());
         let envp = &*env as *const String as *mut c_void;
@@ -831,18 +1015,29 @@ impl Instance {
         &self.fmu
     }
 
-    fn check(&self, func: &str, s: c_int) -> Result<(), FmiError> {
-        match s {
-            0 => Ok(()),
-            1 => {
+    /// Checks a returned status: OK and Warning (logged) pass, anything else is an error naming
+    /// the function, the instance and the status, and moves the instance to the state from
+    /// which teardown may only free it (Error, Discard outside doStep) or not touch it (Fatal).
+    fn check(&mut self, func: &str, s: c_int) -> Result<(), FmiError> {
+        let st = Status::from_raw(self.fmu.md.version, s);
+        match st {
+            Some(Status::Ok) => Ok(()),
+            Some(Status::Warning) => {
                 tracing::warn!(target: "fmu", instance = self.name.as_str(), "{func} returned Warning");
                 Ok(())
             }
-            _ => Err(FmiError::Status {
-                func: func.into(),
-                instance: self.name.clone(),
-                status: status_name(self.fmu.md.version, s).into(),
-            }),
+            _ => {
+                match st {
+                    Some(Status::Fatal) | None => self.phase = Phase::Fatal,
+                    Some(Status::Error) => self.phase = Phase::Failed,
+                    _ => {}
+                }
+                Err(FmiError::Status {
+                    func: func.into(),
+                    instance: self.name.clone(),
+                    status: Status::name(st).into(),
+                })
+            }
         }
     }
 
@@ -913,16 +1108,65 @@ impl Instance {
         Ok(())
     }
 
-    /// One communication step from `t` by `h`.
+    /// One communication step from `t` by `h`; an FMU that ends the simulation is an error
+    /// here (see [`Instance::step`] for a master that stops normally).
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmiError> {
-        match self.fmu.api {
+        match self.step(t, h)? {
+            StepEnd::Completed => Ok(()),
+            StepEnd::Terminated { time } => Err(FmiError::Call {
+                func: self.do_step_name().into(),
+                instance: self.name.clone(),
+                msg: format!("the FMU ended the simulation at t = {time}"),
+            }),
+        }
+    }
+
+    fn do_step_name(&self) -> &'static str {
+        match self.fmu.md.version {
+            Version::V2 => "fmi2DoStep",
+            Version::V3 => "fmi3DoStep",
+        }
+    }
+
+    /// One communication step from `t` by `h`: completed, or the FMU ended the simulation
+    /// (FMI 2: fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) true; FMI 3:
+    /// terminateSimulation), at its last successful time.
+    pub fn step(&mut self, t: f64, h: f64) -> Result<StepEnd, FmiError> {
+        let end = match self.fmu.api {
             Api::V2(f) => {
                 // SAFETY: comp is a live instance of this library.
                 let s = unsafe { (f.do_step)(self.comp, t, h, 1) };
-                self.check("fmi2DoStep", s)?;
+                if Status::from_raw(Version::V2, s) == Some(Status::Discard) {
+                    let mut term: c_int = 0;
+                    // SAFETY: comp is live; term is a valid out-pointer.
+                    let sb =
+                        unsafe { (f.get_boolean_status)(self.comp, FMI2_TERMINATED, &mut term) };
+                    if Status::from_raw(Version::V2, sb) != Some(Status::Ok) || term == 0 {
+                        self.phase = Phase::Failed;
+                        return Err(FmiError::Call {
+                            func: "fmi2DoStep".into(),
+                            instance: self.name.clone(),
+                            msg: format!(
+                                "returned Discard at t = {t} and fmi2GetBooleanStatus(fmi2Terminated) does not say the simulation ended"
+                            ),
+                        });
+                    }
+                    let mut last = t;
+                    // SAFETY: as above.
+                    let sr = unsafe {
+                        (f.get_real_status)(self.comp, FMI2_LAST_SUCCESSFUL_TIME, &mut last)
+                    };
+                    if Status::from_raw(Version::V2, sr) != Some(Status::Ok) || !last.is_finite() {
+                        last = t;
+                    }
+                    StepEnd::Terminated { time: last }
+                } else {
+                    self.check("fmi2DoStep", s)?;
+                    StepEnd::Completed
+                }
             }
             Api::V3(f) => {
-                let (mut ev, mut term, mut early, mut last) = (false, false, false, 0.0);
+                let (mut ev, mut term, mut early, mut last) = (false, false, false, t + h);
                 // SAFETY: comp is live; the four out-pointers are valid locals.
                 let s = unsafe {
                     (f.do_step)(
@@ -931,16 +1175,30 @@ impl Instance {
                 };
                 self.check("fmi3DoStep", s)?;
                 if term {
+                    let time = if early && last.is_finite() {
+                        last
+                    } else {
+                        t + h
+                    };
+                    StepEnd::Terminated { time }
+                } else if early {
                     return Err(FmiError::Call {
                         func: "fmi3DoStep".into(),
                         instance: self.name.clone(),
-                        msg: "the FMU asked to terminate the simulation".into(),
+                        msg: format!(
+                            "returned early at t = {last} without ending the simulation, though early return was not allowed"
+                        ),
                     });
+                } else {
+                    StepEnd::Completed
                 }
             }
-        }
-        self.time = t + h;
-        Ok(())
+        };
+        self.time = match end {
+            StepEnd::Completed => t + h,
+            StepEnd::Terminated { time } => time,
+        };
+        Ok(end)
     }
 
     /// The variable called `name` of type `ty`.
@@ -961,9 +1219,12 @@ impl Instance {
             }
         })?;
         if v.ty != ty {
+            let ver = self.fmu.md.version;
             return Err(FmiError::Other(format!(
-                "variable '{name}' of instance '{}' is {:?}, not {ty:?}",
-                self.name, v.ty
+                "variable '{name}' of instance '{}' is {}, not {}",
+                self.name,
+                v.ty.fmi_name(ver),
+                ty.fmi_name(ver)
             )));
         }
         Ok(v.vr)
@@ -1081,51 +1342,300 @@ impl Instance {
         self.check(func, s)
     }
 
-    /// Sets a parameter or input from text: a number, or true/false for booleans.
+    /// Sets a parameter or input from text, parsed by the variable's type (a number,
+    /// true/false/1/0, the String itself, hex bytes for Binary).
     pub fn set_from_str(&mut self, name: &str, text: &str) -> Result<(), FmiError> {
-        let ty =
-            self.fmu
-                .md
-                .variable(name)
-                .map(|v| v.ty)
-                .ok_or_else(|| FmiError::UnknownVariable {
-                    instance: self.name.clone(),
-                    name: name.into(),
-                    hint: String::new(),
-                })?;
-        let bad = || {
+        let (vr, ty) = self
+            .fmu
+            .md
+            .variable(name)
+            .map(|v| (v.vr, v.ty))
+            .ok_or_else(|| FmiError::UnknownVariable {
+                instance: self.name.clone(),
+                name: name.into(),
+                hint: String::new(),
+            })?;
+        let v = Value::parse(ty, text).map_err(|msg| {
             FmiError::Other(format!(
-                "{}.{name} = '{text}': not a valid {ty:?}",
-                self.name
+                "{}.{name} = '{text}': not a valid {}: {msg}",
+                self.name,
+                ty.fmi_name(self.fmu.md.version)
             ))
+        })?;
+        self.set_value(vr, ty, &v)
+    }
+
+    fn missing3(&self, func: &str) -> FmiError {
+        FmiError::MissingFunction {
+            path: self.fmu.path.clone(),
+            lib: self.fmu.md.model_identifier.clone(),
+            func: func.into(),
+        }
+    }
+
+    /// Reads one variable of any type but Clock.
+    pub fn get_value(&mut self, vr: u32, ty: VarType) -> Result<Value, FmiError> {
+        macro_rules! get3 {
+            ($f:expr, $name:literal, $zero:expr, $wrap:expr) => {{
+                let f = $f.ok_or_else(|| self.missing3($name))?;
+                let mut v = $zero;
+                // SAFETY: comp is live; one value reference and one value.
+                let s = unsafe { f(self.comp, &vr, 1, &mut v, 1) };
+                self.check($name, s)?;
+                #[allow(clippy::redundant_closure_call)]
+                Ok($wrap(v))
+            }};
+        }
+        let text = |p: *const c_char| {
+            if p.is_null() {
+                String::new()
+            } else {
+                // SAFETY: non-null: the FMU's NUL-terminated string, valid until its next call.
+                unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+            }
         };
-        match ty {
-            VarType::Real => self.set_real(name, text.parse().map_err(|_| bad())?),
-            VarType::Integer => self.set_integer(name, text.parse().map_err(|_| bad())?),
-            VarType::Boolean => self.set_boolean(name, matches!(text, "true" | "1")),
-            VarType::Other => Err(FmiError::Other(format!(
-                "{}.{name}: only Real, Integer and Boolean can be set",
-                self.name
-            ))),
+        match (self.fmu.api, ty) {
+            (_, VarType::Real) => {
+                let mut v = [0.0];
+                self.get_reals(&[vr], &mut v)?;
+                Ok(Value::F64(v[0]))
+            }
+            (Api::V2(f), VarType::Integer | VarType::Enumeration) => {
+                let mut v: c_int = 0;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.get_integer)(self.comp, &vr, 1, &mut v) };
+                self.check("fmi2GetInteger", s)?;
+                Ok(Value::I64(v.into()))
+            }
+            (Api::V2(f), VarType::Boolean) => {
+                let mut v: c_int = 0;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.get_boolean)(self.comp, &vr, 1, &mut v) };
+                self.check("fmi2GetBoolean", s)?;
+                Ok(Value::Bool(v != 0))
+            }
+            (Api::V2(f), VarType::String) => {
+                let mut p: *const c_char = std::ptr::null();
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.get_string)(self.comp, &vr, 1, &mut p) };
+                self.check("fmi2GetString", s)?;
+                Ok(Value::Str(text(p)))
+            }
+            (Api::V3(f), VarType::Integer) => {
+                let mut v = 0i32;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.get_i32)(self.comp, &vr, 1, &mut v, 1) };
+                self.check("fmi3GetInt32", s)?;
+                Ok(Value::I64(v.into()))
+            }
+            (Api::V3(f), VarType::Boolean) => {
+                let mut v = false;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.get_bool)(self.comp, &vr, 1, &mut v, 1) };
+                self.check("fmi3GetBoolean", s)?;
+                Ok(Value::Bool(v))
+            }
+            (Api::V3(f), VarType::Float32) => {
+                get3!(f.more.get_f32, "fmi3GetFloat32", 0f32, |v: f32| Value::F64(
+                    v.into()
+                ))
+            }
+            (Api::V3(f), VarType::Int8) => {
+                get3!(f.more.get_i8, "fmi3GetInt8", 0i8, |v: i8| Value::I64(
+                    v.into()
+                ))
+            }
+            (Api::V3(f), VarType::UInt8) => {
+                get3!(f.more.get_u8, "fmi3GetUInt8", 0u8, |v: u8| Value::I64(
+                    v.into()
+                ))
+            }
+            (Api::V3(f), VarType::Int16) => {
+                get3!(f.more.get_i16, "fmi3GetInt16", 0i16, |v: i16| Value::I64(
+                    v.into()
+                ))
+            }
+            (Api::V3(f), VarType::UInt16) => {
+                get3!(f.more.get_u16, "fmi3GetUInt16", 0u16, |v: u16| Value::I64(
+                    v.into()
+                ))
+            }
+            (Api::V3(f), VarType::UInt32) => {
+                get3!(f.more.get_u32, "fmi3GetUInt32", 0u32, |v: u32| Value::I64(
+                    v.into()
+                ))
+            }
+            (Api::V3(f), VarType::Int64 | VarType::Enumeration) => {
+                get3!(f.more.get_i64, "fmi3GetInt64", 0i64, Value::I64)
+            }
+            (Api::V3(f), VarType::UInt64) => {
+                get3!(f.more.get_u64, "fmi3GetUInt64", 0u64, Value::U64)
+            }
+            (Api::V3(f), VarType::String) => get3!(
+                f.more.get_string,
+                "fmi3GetString",
+                std::ptr::null::<c_char>(),
+                |p: *const c_char| Value::Str(text(p))
+            ),
+            (Api::V3(f), VarType::Binary) => {
+                let g = f
+                    .more
+                    .get_binary
+                    .ok_or_else(|| self.missing3("fmi3GetBinary"))?;
+                let (mut n, mut p) = (0usize, std::ptr::null::<u8>());
+                // SAFETY: comp is live; one value reference, one size and one pointer.
+                let s = unsafe { g(self.comp, &vr, 1, &mut n, &mut p, 1) };
+                self.check("fmi3GetBinary", s)?;
+                Ok(Value::Bin(if p.is_null() || n == 0 {
+                    Vec::new()
+                } else {
+                    // SAFETY: the FMU hands out n bytes at p, valid until its next call.
+                    unsafe { std::slice::from_raw_parts(p, n) }.to_vec()
+                }))
+            }
+            _ => Err(self.unsupported(vr, ty)),
+        }
+    }
+
+    fn unsupported(&self, vr: u32, ty: VarType) -> FmiError {
+        let name = self
+            .fmu
+            .md
+            .variables
+            .iter()
+            .find(|v| v.vr == vr && v.ty == ty)
+            .map_or_else(|| format!("valueReference {vr}"), |v| v.name.clone());
+        FmiError::Other(format!(
+            "{}.{name}: {} variables are out of scope for this master",
+            self.name,
+            ty.fmi_name(self.fmu.md.version)
+        ))
+    }
+
+    /// Writes one variable of any type but Clock; the value is converted to the variable's type
+    /// (an error names the variable when it does not fit).
+    pub fn set_value(&mut self, vr: u32, ty: VarType, v: &Value) -> Result<(), FmiError> {
+        let v = v.to_type(ty).map_err(|msg| {
+            let name = self
+                .fmu
+                .md
+                .variables
+                .iter()
+                .find(|x| x.vr == vr && x.ty == ty)
+                .map_or_else(|| format!("valueReference {vr}"), |x| x.name.clone());
+            FmiError::Other(format!(
+                "{}.{name} ({}): {msg}",
+                self.name,
+                ty.fmi_name(self.fmu.md.version)
+            ))
+        })?;
+        macro_rules! set3 {
+            ($f:expr, $name:literal, $t:ty) => {{
+                let f = $f.ok_or_else(|| self.missing3($name))?;
+                let x: $t = match &v {
+                    Value::I64(i) => *i as $t,
+                    Value::U64(u) => *u as $t,
+                    Value::F64(x) => *x as $t,
+                    _ => return Err(self.unsupported(vr, ty)),
+                };
+                // SAFETY: comp is live; one value reference and one value.
+                let s = unsafe { f(self.comp, &vr, 1, &x, 1) };
+                self.check($name, s)
+            }};
+        }
+        let cstr = |s: &str| {
+            CString::new(s)
+                .map_err(|_| FmiError::Other(format!("{}: a String value contains NUL", self.name)))
+        };
+        match (self.fmu.api, &v) {
+            (_, Value::F64(x)) if ty == VarType::Real => self.set_reals(&[vr], &[*x]),
+            (Api::V2(f), Value::I64(i)) => {
+                let x = *i as c_int;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.set_integer)(self.comp, &vr, 1, &x) };
+                self.check("fmi2SetInteger", s)
+            }
+            (Api::V2(f), Value::Bool(b)) => {
+                let x = *b as c_int;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.set_boolean)(self.comp, &vr, 1, &x) };
+                self.check("fmi2SetBoolean", s)
+            }
+            (Api::V2(f), Value::Str(t)) => {
+                let c = cstr(t)?;
+                let p = c.as_ptr();
+                // SAFETY: comp is live; one NUL-terminated string alive for the call.
+                let s = unsafe { (f.set_string)(self.comp, &vr, 1, &p) };
+                self.check("fmi2SetString", s)
+            }
+            (Api::V3(f), Value::I64(i)) if ty == VarType::Integer => {
+                let x = *i as i32;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.set_i32)(self.comp, &vr, 1, &x, 1) };
+                self.check("fmi3SetInt32", s)
+            }
+            (Api::V3(f), Value::Bool(b)) => {
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.set_bool)(self.comp, &vr, 1, b, 1) };
+                self.check("fmi3SetBoolean", s)
+            }
+            (Api::V3(f), Value::Str(t)) => {
+                let c = cstr(t)?;
+                let p = c.as_ptr();
+                let g = f
+                    .more
+                    .set_string
+                    .ok_or_else(|| self.missing3("fmi3SetString"))?;
+                // SAFETY: comp is live; one NUL-terminated string alive for the call.
+                let s = unsafe { g(self.comp, &vr, 1, &p, 1) };
+                self.check("fmi3SetString", s)
+            }
+            (Api::V3(f), Value::Bin(b)) => {
+                let g = f
+                    .more
+                    .set_binary
+                    .ok_or_else(|| self.missing3("fmi3SetBinary"))?;
+                let (n, p) = (b.len(), b.as_ptr());
+                // SAFETY: comp is live; one size and one pointer to n bytes alive for the call.
+                let s = unsafe { g(self.comp, &vr, 1, &n, &p, 1) };
+                self.check("fmi3SetBinary", s)
+            }
+            (Api::V3(f), _) => match ty {
+                VarType::Float32 => set3!(f.more.set_f32, "fmi3SetFloat32", f32),
+                VarType::Int8 => set3!(f.more.set_i8, "fmi3SetInt8", i8),
+                VarType::UInt8 => set3!(f.more.set_u8, "fmi3SetUInt8", u8),
+                VarType::Int16 => set3!(f.more.set_i16, "fmi3SetInt16", i16),
+                VarType::UInt16 => set3!(f.more.set_u16, "fmi3SetUInt16", u16),
+                VarType::UInt32 => set3!(f.more.set_u32, "fmi3SetUInt32", u32),
+                VarType::Int64 | VarType::Enumeration => {
+                    set3!(f.more.set_i64, "fmi3SetInt64", i64)
+                }
+                VarType::UInt64 => set3!(f.more.set_u64, "fmi3SetUInt64", u64),
+                _ => Err(self.unsupported(vr, ty)),
+            },
+            _ => Err(self.unsupported(vr, ty)),
         }
     }
 }
 
 impl Drop for Instance {
+    /// Tears down as the state allows: fmi2Terminate / fmi3Terminate only from step mode (FMI 2
+    /// allows it only there; our own FMI 3 FMU, like the standard's state machine, refuses it
+    /// in initialization), FreeInstance unless a call returned Fatal.
     fn drop(&mut self) {
-        // SAFETY: comp is live and is freed exactly once, here; the library is still loaded
+        // SAFETY: comp is live and is freed at most once, here; the library is still loaded
         // because self.fmu keeps it.
         unsafe {
-            match self.fmu.api {
-                Api::V2(f) => {
-                    // FMI 2 allows fmi2Terminate only from step mode (slaveInitialized).
-                    if self.phase == Phase::Step {
+            match (self.fmu.api, self.phase) {
+                (_, Phase::Fatal) => {}
+                (Api::V2(f), p) => {
+                    if p == Phase::Step {
                         (f.terminate)(self.comp);
                     }
                     (f.free)(self.comp);
                 }
-                Api::V3(f) => {
-                    if self.phase == Phase::Step || self.phase == Phase::Initialization {
+                (Api::V3(f), p) => {
+                    if p == Phase::Step {
                         (f.terminate)(self.comp);
                     }
                     (f.free)(self.comp);
