@@ -112,6 +112,8 @@ pub struct Instance {
     log: LogFn,
     logging_on: bool,
     categories: [bool; 3],
+    /// A communication step longer than the controller's Ts has been warned about.
+    long_step_warned: bool,
 }
 
 impl std::fmt::Debug for Instance {
@@ -157,6 +159,7 @@ impl Instance {
             log,
             logging_on,
             categories: [true; 3],
+            long_step_warned: false,
         }
     }
 
@@ -183,6 +186,13 @@ impl Instance {
                 LOG_CATEGORIES[0].0,
                 &format!("{func}: {msg}"),
             );
+        }
+    }
+
+    /// Logs a warning (like errors, even with debug logging off).
+    pub fn log_warning(&self, msg: &str) {
+        if self.categories[1] {
+            (self.log)(Severity::Warning, LOG_CATEGORIES[1].0, msg);
         }
     }
 
@@ -298,8 +308,10 @@ impl Instance {
         let v = &vars[i];
         if v.ty != ty {
             return Err(format!(
-                "{} (vr {vr}) is of type {:?}, not {ty:?}",
-                v.name, v.ty
+                "{} (vr {vr}) is of type {}, not {}",
+                v.name,
+                v.ty.name(crate::vars::BUILT_FMI),
+                ty.name(crate::vars::BUILT_FMI)
             ));
         }
         Ok((i, v))
@@ -422,8 +434,19 @@ impl Instance {
                 Model::MAX_SAMPLES_PER_STEP
             ));
         }
+        // The controller samples every Ts inside a longer step, on measurements held over
+        // it: a loop closed through a master at that step is not the sampled loop and may
+        // diverge (fmpy's simulate_ssp steps stop/100 by default). Said once per instance.
+        let long = matches!(m, Model::Controller(_)) && n > 1.0 + 1e-9;
+        let ts = 1.0 / m.samples_in(1.0);
         m.do_step(&mut self.s.vals, t, h);
         self.s.time = t + h;
+        if long && !self.long_step_warned {
+            self.long_step_warned = true;
+            self.log_warning(&format!(
+                "doStep: communicationStepSize = {h} s is longer than the controller's sample period Ts = {ts} s; it samples {n:.1} times on measurements held over the step, so a closed loop at this step is not the sampled loop and may diverge: use a step of at most Ts"
+            ));
+        }
         Ok(())
     }
 

@@ -79,6 +79,26 @@ pub enum Ty {
     Boolean,
 }
 
+impl Ty {
+    /// The standard's name of the type in messages: FMI 3 says Float64 and Int32.
+    pub fn name(self, fmi: Fmi) -> &'static str {
+        match (self, fmi) {
+            (Ty::Real, Fmi::V2) => "Real",
+            (Ty::Real, Fmi::V3) => "Float64",
+            (Ty::Integer, Fmi::V2) => "Integer",
+            (Ty::Integer, Fmi::V3) => "Int32",
+            (Ty::Boolean, _) => "Boolean",
+        }
+    }
+}
+
+/// The standard this build exports (the `fmi3` feature, else FMI 2), for messages.
+pub const BUILT_FMI: Fmi = if cfg!(feature = "fmi3") {
+    Fmi::V3
+} else {
+    Fmi::V2
+};
+
 /// Causality.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Causality {
@@ -839,6 +859,29 @@ pub const LOG_CATEGORIES: [(&str, &str); 3] = [
     ),
 ];
 
+/// The inputs an output depends on directly (within the same instant, without a step): none
+/// for either model. The controller's outputs change only at its samples inside doStep, the
+/// plant's are functions of its state; so every output and initial unknown declares
+/// `dependencies=""` (without the attribute, FMI 2 would mean "depends on every input", a
+/// direct feedthrough that makes controller + plant an algebraic loop).
+pub fn direct_inputs(_kind: Kind, _output: &Var) -> &'static [&'static Var] {
+    &[]
+}
+
+/// The `dependencies` attribute of `output`: FMI 2 lists 1-based indices, FMI 3 value
+/// references.
+fn dependencies(kind: Kind, fmi: Fmi, output: &Var) -> String {
+    let vars = kind.vars();
+    let list: Vec<String> = direct_inputs(kind, output)
+        .iter()
+        .map(|d| match fmi {
+            Fmi::V2 => (vars.iter().position(|v| v.vr == d.vr).unwrap_or(0) + 1).to_string(),
+            Fmi::V3 => d.vr.to_string(),
+        })
+        .collect();
+    list.join(" ")
+}
+
 fn body(kind: Kind, fmi: Fmi, token: &str) -> String {
     let mut x = String::new();
     let id = kind.id();
@@ -955,22 +998,29 @@ fn body(kind: Kind, fmi: Fmi, token: &str) -> String {
         .collect();
     match fmi {
         Fmi::V2 => {
-            x.push_str("    <Outputs>\n");
-            for (i, _) in &outputs {
-                let _ = writeln!(x, r#"      <Unknown index="{}"/>"#, i + 1);
+            for list in ["Outputs", "InitialUnknowns"] {
+                let _ = writeln!(x, "    <{list}>");
+                for (i, v) in &outputs {
+                    let d = dependencies(kind, fmi, v);
+                    let _ = writeln!(
+                        x,
+                        r#"      <Unknown index="{}" dependencies="{d}"/>"#,
+                        i + 1
+                    );
+                }
+                let _ = writeln!(x, "    </{list}>");
             }
-            x.push_str("    </Outputs>\n    <InitialUnknowns>\n");
-            for (i, _) in &outputs {
-                let _ = writeln!(x, r#"      <Unknown index="{}"/>"#, i + 1);
-            }
-            x.push_str("    </InitialUnknowns>\n");
         }
         Fmi::V3 => {
-            for (_, v) in &outputs {
-                let _ = writeln!(x, r#"    <Output valueReference="{}"/>"#, v.vr);
-            }
-            for (_, v) in &outputs {
-                let _ = writeln!(x, r#"    <InitialUnknown valueReference="{}"/>"#, v.vr);
+            for tag in ["Output", "InitialUnknown"] {
+                for (_, v) in &outputs {
+                    let d = dependencies(kind, fmi, v);
+                    let _ = writeln!(
+                        x,
+                        r#"    <{tag} valueReference="{}" dependencies="{d}"/>"#,
+                        v.vr
+                    );
+                }
             }
         }
     }

@@ -732,9 +732,15 @@ fn cosim_inputs(s: &str) -> Result<crate::fmi::master::Inputs, crate::fmi::FmiEr
             msg: format!("line {}: t = '{}' is not a finite number", i + 1, v[0]),
         })?);
     }
+    // An integer beyond 2^53 is not exact as f64: such a table stays text too, so that Int64 and
+    // UInt64 inputs get their exact values.
+    let exact = |x: &str| {
+        x.parse::<i128>()
+            .map_or(true, |i| i.unsigned_abs() <= 1 << 53)
+    };
     if cells
         .iter()
-        .all(|(_, v)| v[1..].iter().all(|x| number(x).is_some()))
+        .all(|(_, v)| v[1..].iter().all(|x| number(x).is_some() && exact(x)))
     {
         let rows = cells
             .iter()

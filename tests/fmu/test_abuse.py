@@ -157,6 +157,38 @@ def test_set_fixed_parameter_in_step_mode(unpack, version):
         s.free()
 
 
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_type_mismatch_names_the_standards_types(unpack, version):
+    """FMI 3 messages say Float64 and Int32, FMI 2 ones Real and Integer."""
+    s = unpack(version, "TwoRotorController").started()
+    try:
+        vr = [s.u.vr("filter")]  # an Integer / Int32 parameter
+        if s.u.fmi3:
+            expect_error(s.fmu.setFloat64, vr, [1.0], what="setFloat64 on an Int32")
+        else:
+            expect_error(s.fmu.setReal, vr, [1.0], what="setReal on an Integer")
+        text = " ".join(m[2] for m in s.log)
+        want = "of type Int32, not Float64" if s.u.fmi3 else "of type Integer, not Real"
+        assert want in text, text
+    finally:
+        s.free()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_step_longer_than_ts_is_warned_once_naming_ts(unpack, version):
+    s = unpack(version, "TwoRotorController").started()
+    try:
+        s.step(0.0, TS)  # one sample: no warning
+        assert [m for m in s.log if m[0] == 1] == []
+        for k in range(3):
+            s.step(TS + 0.1 * k, 0.1)
+        warnings = [m[2] for m in s.log if m[0] == 1]  # fmi2Warning / fmi3Warning
+        assert len(warnings) == 1, warnings
+        assert f"Ts = {TS} s" in warnings[0] and "0.1 s" in warnings[0], warnings
+    finally:
+        s.free()
+
+
 @pytest.mark.parametrize("version,model", BOTH, ids=IDS)
 def test_unknown_value_reference(unpack, version, model):
     s = unpack(version, model).started()

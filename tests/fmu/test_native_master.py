@@ -6,6 +6,7 @@ controller gets theta_ref(t_k) and the plant's current y_a, y_g and steps; the p
 the controller's new u_R, u_L and steps; one row of every output after each communication point
 and one at t = 0."""
 
+import math
 import os
 import shutil
 import subprocess
@@ -36,29 +37,38 @@ def step_ref(amplitude: float, t_step: float = 1.0):
     return lambda t: amplitude if t >= t_step - 1e-12 else 0.0
 
 
-def n_steps(stop: float, h: float = TS) -> int:
-    return int(round(stop / h))  # as `tworotor cosim`: (stop / step).round()
+def n_steps(stop: float, h: float = TS) -> list:
+    """The communication points of `tworotor cosim --stop stop --step h` (as fmpy's
+    simulate_fmu): k*h while before stop (math.isclose counts as reaching it), then stop."""
+    pts = [0.0]
+    k = 0
+    while not (pts[-1] >= stop or math.isclose(pts[-1], stop)):
+        nxt = (k + 1) * h
+        pts.append(stop if nxt > stop and not math.isclose(nxt, stop) else nxt)
+        k += 1
+    return pts
 
 
-def fmpy_master(ctrl, plant, n: int, h: float, ref) -> np.ndarray:
+def fmpy_master(ctrl, plant, points: list, h: float, ref) -> np.ndarray:
     """Gauss-Seidel over fmuhelpers.Slave instances; rows of COLUMNS."""
     c_in = ctrl.vrs(("theta_ref", "y_a", "y_g"))
     c_out = ctrl.vrs(CTRL_OUT)
     p_in = plant.vrs(PLANT_IN)
     p_out = plant.vrs(PLANT_OUT)
-    rows = np.empty((n + 1, len(COLUMNS)))
+    rows = np.empty((len(points), len(COLUMNS)))
     yc = list(ctrl.get_reals(c_out))
     yp = list(plant.get_reals(p_out))
     rows[0] = [0.0, *yc, *yp]
-    for k in range(n):
-        t = k * h
+    for k in range(len(points) - 1):
+        t = points[k]
+        hk = points[k + 1] - t
         ctrl.set_reals(c_in, [ref(t), yp[2], yp[3]])
-        ctrl.step(t, h)
+        ctrl.step(t, hk)
         yc = list(ctrl.get_reals(c_out))
         plant.set_reals(p_in, [yc[1], yc[2]])  # u_R, u_L
-        plant.step(t, h)
+        plant.step(t, hk)
         yp = list(plant.get_reals(p_out))
-        rows[k + 1] = [(k + 1) * h, *yc, *yp]
+        rows[k + 1] = [points[k + 1], *yc, *yp]
     return rows
 
 

@@ -6,6 +6,7 @@ import re
 import subprocess
 import sys
 import zipfile
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import fmpy
@@ -138,3 +139,38 @@ def test_exported_symbols_are_exactly_the_standard_ones(artifacts, tmp_path, ver
     # no fmi* symbol of any other kind either (data, weak, indirect)
     other_fmi = {(k, n) for k, n in syms if n.startswith("fmi") and k != "T"}
     assert other_fmi == set(), sorted(other_fmi)
+
+
+@pytest.mark.parametrize("version,model", CASES, ids=IDS)
+def test_outputs_declare_and_have_no_direct_feedthrough(artifacts, unpack, version, model):
+    """Every output and initial unknown declares dependencies="" (generated from the variable
+    table), and that is the truth: setting each input, with no step, moves no output."""
+    with zipfile.ZipFile(artifacts[(version, model)]) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    ms = root.find("ModelStructure")
+    tags = ["Outputs/Unknown", "InitialUnknowns/Unknown"] if version == "fmi2" \
+        else ["Output", "InitialUnknown"]
+    n_out = sum(1 for v in unpack(version, model).md.modelVariables if v.causality == "output")
+    for tag in tags:
+        unknowns = ms.findall(tag)
+        assert len(unknowns) == n_out, tag
+        assert all(u.get("dependencies") == "" for u in unknowns), \
+            [ET.tostring(u) for u in unknowns]
+    u = unpack(version, model)
+    s = u.started()
+    try:
+        outs = [v.name for v in u.md.modelVariables if v.causality == "output"]
+        ins = [v for v in u.md.modelVariables if v.causality == "input"]
+        assert ins and outs
+        s.step(0.0, 0.0243)
+        before = s.get(*outs)
+        for v in ins:
+            lo = float(v.min) if v.min is not None else -1.0
+            hi = float(v.max) if v.max is not None else 1.0
+            s.set(**{v.name: lo + 0.37 * (hi - lo)})
+            assert s.get(*outs) == before, f"setting {v.name} moved an output without a step"
+        if model == "TwoRotorController":  # (the plant's lagged thrust needs longer)
+            s.step(0.0243, 0.0243)
+            assert s.get(*outs) != before, "the inputs changed nothing even after a step"
+    finally:
+        s.free()
