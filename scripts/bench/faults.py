@@ -10,7 +10,8 @@ import statistics
 import subprocess
 import sys
 
-TESTS = ["server_faults", "serial_rig", "server_serial", "server_load"]
+# (test binary, name filters): the fault modules of the one server binary, and the serial rig.
+TESTS = [("server", ["faults::", "serial::", "load::"]), ("serial_rig", [])]
 UNITS = {"ns": 1e-6, "µs": 1e-3, "us": 1e-3, "ms": 1.0, "s": 1e3}
 
 # (label, regex on a printed line, group with the figure, unit group or fixed unit, bound)
@@ -50,15 +51,16 @@ COUNTS = [
 
 
 def run_once() -> str:
-    cmd = ["cargo", "test", "--release", "-q"]
-    for t in TESTS:
-        cmd += ["--test", t]
-    cmd += ["--", "--nocapture", "--test-threads=1"]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode != 0:
-        sys.stderr.write(p.stdout[-4000:] + p.stderr[-4000:])
-        sys.exit(f"faults: the fault tests failed (exit {p.returncode})")
-    return p.stdout + "\n" + p.stderr
+    out = ""
+    for test, filters in TESTS:
+        cmd = ["cargo", "test", "--release", "-q", "--test", test, "--", "--nocapture",
+               "--test-threads=1", *filters]
+        p = subprocess.run(cmd, check=False, capture_output=True, text=True)
+        if p.returncode != 0:
+            sys.stderr.write(p.stdout[-4000:] + p.stderr[-4000:])
+            sys.exit(f"faults: the fault tests failed (exit {p.returncode})")
+        out += p.stdout + "\n" + p.stderr + "\n"
+    return out
 
 
 def main() -> None:
@@ -81,7 +83,8 @@ def main() -> None:
                 m = re.search(rx, line)
                 if m:
                     counts[label].append(int(m.group(1)))
-    cmd = "cargo test --release --test " + " --test ".join(TESTS) + " -- --nocapture --test-threads=1"
+    cmd = "` and `".join(f"cargo test --release --test {t} -- --nocapture --test-threads=1"
+                         + "".join(" " + f for f in fs) for t, fs in TESTS)
     lines = [f"Command: `python3 scripts/bench/faults.py --runs {a.runs}` (runs `{cmd}` {a.runs} times; "
              "every test asserts its bound, so a figure here is from a passing run).", "",
              "| fault | median | worst | runs | bound the test asserts |", "|---|---|---|---|---|"]

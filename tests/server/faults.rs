@@ -6,24 +6,16 @@
 //! The controlling client is this test binary re-executed as a child process (`child_client`,
 //! ignored in normal runs), so that it can really be killed.
 
-mod server_common;
+use crate::support::*;
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use tonic::Request;
 use tworotor::server::pb;
 use tworotor::server::{ServeOptions, start};
 
 const TS: f64 = 0.0243;
 const LEASE_MS: u64 = 300;
-
-fn with_lease<T>(msg: T, lease: &str) -> Request<T> {
-    let mut r = Request::new(msg);
-    r.metadata_mut()
-        .insert("tworotor-lease", lease.parse().expect("ascii"));
-    r
-}
 
 /// Run only as a child: holds the lease, arms, heartbeats every 50 ms, prints ARMED.
 #[test]
@@ -35,31 +27,9 @@ fn child_client() {
     let rt = tokio::runtime::Runtime::new().expect("runtime");
     rt.block_on(async move {
         let url = format!("http://{addr}");
-        let mut s = pb::session_client::SessionClient::connect(url)
-            .await
-            .expect("connect");
-        let lease = s
-            .acquire_control(pb::AcquireControlRequest {
-                client_name: "child".into(),
-                takeover: false,
-            })
-            .await
-            .expect("lease")
-            .into_inner();
-        let id = lease.lease_id.clone();
-        let hid = id.clone();
-        let iv = tokio::time::interval(Duration::from_millis(50));
-        let beats = tokio_stream::StreamExt::map(
-            tokio_stream::wrappers::IntervalStream::new(iv),
-            move |_| pb::HeartbeatRequest {
-                lease_id: hid.clone(),
-            },
-        );
-        let mut hs = s.clone();
-        tokio::spawn(async move {
-            let mut r = hs.heartbeat(beats).await.expect("heartbeat").into_inner();
-            while let Ok(Some(_)) = r.message().await {}
-        });
+        let ch = connect(&url).await;
+        let mut s = SessionClient::new(ch.clone());
+        let (id, _, _hb) = acquire_on(&ch, "child").await;
         // Let the estimator settle, then arm.
         loop {
             tokio::time::sleep(Duration::from_millis(100)).await;
@@ -80,7 +50,7 @@ fn spawn_child(addr: &str) -> Child {
         .args([
             "--ignored",
             "--exact",
-            "child_client",
+            "faults::child_client",
             "--nocapture",
             "--test-threads",
             "1",
@@ -203,6 +173,7 @@ async fn fault_case(stop_signal: &str) -> Duration {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn killed_or_frozen_client_motors_safe_within_lease_plus_two_periods() {
+    let _serial = exclusive().await;
     let bound = Duration::from_millis(LEASE_MS) + Duration::from_secs_f64(2.0 * TS);
     for sig in ["-KILL", "-STOP"] {
         let dt = fault_case(sig).await;
@@ -222,6 +193,7 @@ async fn killed_or_frozen_client_motors_safe_within_lease_plus_two_periods() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn emergency_stop_makes_motors_safe_within_one_period() {
+    let _serial = exclusive().await;
     let running = start(ServeOptions {
         listen: "127.0.0.1:0".parse().expect("addr"),
         ..Default::default()
@@ -314,7 +286,7 @@ async fn emergency_stop_makes_motors_safe_within_one_period() {
 }
 
 fn serve_process(dir: &std::path::Path) -> (Child, String) {
-    server_common::serve_process(&[
+    crate::support::serve_process(&[
         std::ffi::OsStr::new("--time-scale"),
         std::ffi::OsStr::new("5"),
         std::ffi::OsStr::new("--record"),
@@ -339,6 +311,7 @@ fn assert_no_gaps(samples: &[pb::TelemetrySample]) {
 
 #[test]
 fn sigterm_stops_gracefully_and_finishes_the_recording() {
+    let _serial = exclusive_blocking();
     let dir = std::env::temp_dir().join(format!("tworotor-term-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let (mut c, _addr) = serve_process(&dir);
@@ -376,6 +349,7 @@ fn sigterm_stops_gracefully_and_finishes_the_recording() {
 
 #[test]
 fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
+    let _serial = exclusive_blocking();
     let dir = std::env::temp_dir().join(format!("tworotor-kill-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let (mut c, _addr) = serve_process(&dir);
@@ -416,7 +390,8 @@ fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
 /// stall rule is what acts.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() {
-    let (mut c, addr) = server_common::serve_process(&[
+    let _serial = exclusive().await;
+    let (mut c, addr) = crate::support::serve_process(&[
         "--ts",
         "0.01",
         "--lease-timeout-ms",
@@ -424,18 +399,9 @@ async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() 
         "--max-stall-periods",
         "10",
     ]);
-    let ch = server_common::connect(&format!("http://{addr}")).await;
-    let mut s = pb::session_client::SessionClient::new(ch.clone());
-    let id = s
-        .acquire_control(pb::AcquireControlRequest {
-            client_name: "stall".into(),
-            takeover: false,
-        })
-        .await
-        .expect("acquire")
-        .into_inner()
-        .lease_id;
-    let hb = server_common::Heartbeat::spawn(ch.clone(), id.clone(), Duration::from_millis(40));
+    let ch = crate::support::connect(&format!("http://{addr}")).await;
+    let mut s = SessionClient::new(ch.clone());
+    let (id, _, hb) = acquire_on(&ch, "stall").await;
     let t0 = Instant::now();
     loop {
         match s.arm(with_lease(pb::Empty {}, &id)).await {

@@ -1,9 +1,7 @@
 //! Every RPC of the control service, its success path and its documented errors: the lease,
 //! arming, the e-stop, setpoints, sequences, filter, gains, motors and telemetry.
 
-mod server_common;
-
-use server_common::*;
+use crate::support::*;
 use std::time::{Duration, Instant};
 use tonic::{Code, Request};
 use tworotor::server::pb;
@@ -45,7 +43,7 @@ fn unit<T>(r: Result<T, tonic::Status>) -> Result<(), tonic::Status> {
 
 fn req<T>(msg: T, lease: Option<&str>) -> Request<T> {
     match lease {
-        Some(l) => meta(msg, l),
+        Some(l) => with_lease(msg, l),
         None => Request::new(msg),
     }
 }
@@ -60,6 +58,7 @@ const MOTOR_TEST: i32 = pb::SafetyState::MotorTest as i32;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn session_acquire_takeover_arm_release() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let st = status(&srv).await;
     assert_eq!(st.lease_holder, "");
@@ -86,7 +85,7 @@ async fn session_acquire_takeover_arm_release() {
     assert_eq!(armed.safety, ARMED);
     assert_eq!(armed.lease_holder, "alice");
     expect_err(
-        srv.session().arm(meta(pb::Empty {}, &a_id)).await,
+        srv.session().arm(with_lease(pb::Empty {}, &a_id)).await,
         Code::FailedPrecondition,
         &["arm refused", "Armed"],
     );
@@ -102,7 +101,7 @@ async fn session_acquire_takeover_arm_release() {
     let b_hb = Heartbeat::spawn(ch_b.clone(), b.lease_id.clone(), Duration::from_millis(40));
     assert_eq!(status(&srv).await.lease_holder, "bob");
     expect_err(
-        srv.session().disarm(meta(pb::Empty {}, &a_id)).await,
+        srv.session().disarm(with_lease(pb::Empty {}, &a_id)).await,
         Code::Aborted,
         &["taken over by 'bob'"],
     );
@@ -116,7 +115,7 @@ async fn session_acquire_takeover_arm_release() {
 
     // Bob is in charge now.
     let st = sb
-        .disarm(meta(pb::Empty {}, &b.lease_id))
+        .disarm(with_lease(pb::Empty {}, &b.lease_id))
         .await
         .expect("disarm")
         .into_inner();
@@ -141,7 +140,7 @@ async fn session_acquire_takeover_arm_release() {
     assert_eq!(st.safety, DISARMED, "released: disarmed first");
     assert_eq!(st.lease_holder, "");
     expect_err(
-        sb.arm(meta(pb::Empty {}, &b.lease_id)).await,
+        sb.arm(with_lease(pb::Empty {}, &b.lease_id)).await,
         Code::Aborted,
         &["released"],
     );
@@ -171,6 +170,7 @@ async fn session_acquire_takeover_arm_release() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn lease_expiry_aborts_old_holder() {
+    let _serial = shared().await;
     let mut o = opts(10.0);
     o.lease_timeout = Duration::from_millis(150);
     let srv = Srv::start(o).await;
@@ -186,7 +186,9 @@ async fn lease_expiry_aborts_old_holder() {
     let st = status(&srv).await;
     assert_eq!(st.lease_holder, "", "expired lease is not reported as held");
     expect_err(
-        srv.session().arm(meta(pb::Empty {}, &lease.lease_id)).await,
+        srv.session()
+            .arm(with_lease(pb::Empty {}, &lease.lease_id))
+            .await,
         Code::Aborted,
         &["expired"],
     );
@@ -206,7 +208,9 @@ async fn lease_expiry_aborts_old_holder() {
     // Someone else may take it without takeover; the old one stays ABORTED.
     let (id2, _hb2) = acquire(&srv, "erin").await;
     expect_err(
-        srv.session().arm(meta(pb::Empty {}, &lease.lease_id)).await,
+        srv.session()
+            .arm(with_lease(pb::Empty {}, &lease.lease_id))
+            .await,
         Code::Aborted,
         &["expired"],
     );
@@ -216,13 +220,14 @@ async fn lease_expiry_aborts_old_holder() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn lease_loss_while_armed_goes_safe() {
+    let _serial = shared().await;
     let mut o = opts(10.0);
     o.lease_timeout = Duration::from_millis(200);
     let srv = Srv::start(o).await;
     let (id, hb) = acquire(&srv, "frank").await;
     arm(&srv, &id).await;
     srv.attitude()
-        .set_setpoint(meta(sp(5.0, 0), &id))
+        .set_setpoint(with_lease(sp(5.0, 0), &id))
         .await
         .expect("setpoint");
     let mut tel = subscribe(srv.new_channel().await, 0.0).await;
@@ -275,7 +280,7 @@ async fn lease_loss_while_armed_goes_safe() {
         assert!(s.seq > first.seq);
     }
     expect_err(
-        srv.session().arm(meta(pb::Empty {}, &id)).await,
+        srv.session().arm(with_lease(pb::Empty {}, &id)).await,
         Code::Aborted,
         &["expired"],
     );
@@ -287,11 +292,12 @@ async fn lease_loss_while_armed_goes_safe() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn estop_latches_goes_safe_and_only_holder_clears() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let (id, _hb) = acquire(&srv, "gina").await;
     arm(&srv, &id).await;
     srv.attitude()
-        .set_setpoint(meta(sp(5.0, 0), &id))
+        .set_setpoint(with_lease(sp(5.0, 0), &id))
         .await
         .expect("setpoint");
     let mut tel = subscribe(srv.new_channel().await, 0.0).await;
@@ -330,17 +336,21 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
 
     // While latched: no arm, no motor test, no setpoint.
     expect_err(
-        srv.session().arm(meta(pb::Empty {}, &id)).await,
+        srv.session().arm(with_lease(pb::Empty {}, &id)).await,
         Code::FailedPrecondition,
         &["emergency stop"],
     );
     expect_err(
-        srv.motors().enter_test_mode(meta(pb::Empty {}, &id)).await,
+        srv.motors()
+            .enter_test_mode(with_lease(pb::Empty {}, &id))
+            .await,
         Code::FailedPrecondition,
         &["emergency stop"],
     );
     expect_err(
-        srv.attitude().set_setpoint(meta(sp(0.0, 0), &id)).await,
+        srv.attitude()
+            .set_setpoint(with_lease(sp(0.0, 0), &id))
+            .await,
         Code::FailedPrecondition,
         &["setpoint refused"],
     );
@@ -352,7 +362,7 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
     );
     expect_err(
         observer
-            .clear_emergency_stop(meta(pb::Empty {}, "00000000deadbeef00000077"))
+            .clear_emergency_stop(with_lease(pb::Empty {}, "00000000deadbeef00000077"))
             .await,
         Code::PermissionDenied,
         &["tworotor-lease"],
@@ -360,7 +370,7 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
     assert!(status(&srv).await.estop_latched);
     let st = srv
         .session()
-        .clear_emergency_stop(meta(pb::Empty {}, &id))
+        .clear_emergency_stop(with_lease(pb::Empty {}, &id))
         .await
         .expect("clear")
         .into_inner();
@@ -372,7 +382,7 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
     );
     expect_err(
         srv.session()
-            .clear_emergency_stop(meta(pb::Empty {}, &id))
+            .clear_emergency_stop(with_lease(pb::Empty {}, &id))
             .await,
         Code::FailedPrecondition,
         &["no emergency stop"],
@@ -382,7 +392,7 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
 
     // An e-stop while disarmed latches too, with a default reason.
     srv.session()
-        .disarm(meta(pb::Empty {}, &id))
+        .disarm(with_lease(pb::Empty {}, &id))
         .await
         .expect("disarm");
     observer
@@ -398,6 +408,7 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
 /// The Status answered by EmergencyStop describes the rig after the stop.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn estop_reply_reports_the_latched_stop() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(1.0)).await;
     let st = srv
         .session()
@@ -418,38 +429,39 @@ async fn estop_reply_reports_the_latched_stop() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn setpoint_envelope_and_ttl() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let (id, _hb) = acquire(&srv, "hank").await;
     let mut att = srv.attitude();
     expect_err(
-        att.set_setpoint(meta(sp(5.0, 0), &id)).await,
+        att.set_setpoint(with_lease(sp(5.0, 0), &id)).await,
         Code::FailedPrecondition,
         &["setpoint refused", "Disarmed"],
     );
     arm(&srv, &id).await;
     for v in [30.5, -30.01, 45.0, 1e9] {
         expect_err(
-            att.set_setpoint(meta(sp(v, 0), &id)).await,
+            att.set_setpoint(with_lease(sp(v, 0), &id)).await,
             Code::InvalidArgument,
             &["theta_ref_deg", "envelope", "30"],
         );
     }
     expect_err(
-        att.set_setpoint(meta(sp(5.0, 3_600_001), &id)).await,
+        att.set_setpoint(with_lease(sp(5.0, 3_600_001), &id)).await,
         Code::InvalidArgument,
         &["ttl_ms"],
     );
     // The edge of the envelope is allowed.
-    att.set_setpoint(meta(sp(-30.0, 0), &id))
+    att.set_setpoint(with_lease(sp(-30.0, 0), &id))
         .await
         .expect("edge");
-    att.set_setpoint(meta(sp(2.0, 0), &id))
+    att.set_setpoint(with_lease(sp(2.0, 0), &id))
         .await
         .expect("2 deg");
 
     let mut tel = subscribe(srv.new_channel().await, 0.0).await;
     wait_sample(&mut tel, 50, "theta_ref 2", |s| s.theta_ref_deg == 2.0).await;
-    att.set_setpoint(meta(sp(10.0, 400), &id))
+    att.set_setpoint(with_lease(sp(10.0, 400), &id))
         .await
         .expect("ttl setpoint");
     let t0 = Instant::now();
@@ -486,6 +498,7 @@ async fn setpoint_envelope_and_ttl() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn custom_envelope_applies_to_setpoints_and_sequences() {
+    let _serial = shared().await;
     let mut o = opts(10.0);
     o.envelope_deg = 20.0;
     let srv = Srv::start(o).await;
@@ -494,17 +507,20 @@ async fn custom_envelope_applies_to_setpoints_and_sequences() {
     arm(&srv, &id).await;
     let mut att = srv.attitude();
     expect_err(
-        att.set_setpoint(meta(sp(25.0, 0), &id)).await,
+        att.set_setpoint(with_lease(sp(25.0, 0), &id)).await,
         Code::InvalidArgument,
         &["theta_ref_deg", "envelope", "20"],
     );
-    att.set_setpoint(meta(sp(20.0, 0), &id))
+    att.set_setpoint(with_lease(sp(20.0, 0), &id))
         .await
         .expect("edge");
     expect_err(
         unit(
-            att.run_sequence(meta(seq(vec![step(5.0, 1.0), step(-21.0, 1.0)], 0.0), &id))
-                .await,
+            att.run_sequence(with_lease(
+                seq(vec![step(5.0, 1.0), step(-21.0, 1.0)], 0.0),
+                &id,
+            ))
+            .await,
         ),
         Code::InvalidArgument,
         &["steps[1].theta_ref_deg", "envelope", "20"],
@@ -515,6 +531,7 @@ async fn custom_envelope_applies_to_setpoints_and_sequences() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sequence_progress_matches_core_simulation() {
+    let _serial = shared().await;
     use tworotor::core::scenario::Scenario;
     use tworotor::core::sim::{SimConfig, scenario_metrics, simulate};
 
@@ -523,7 +540,7 @@ async fn sequence_progress_matches_core_simulation() {
     let mut att = srv.attitude();
     expect_err(
         unit(
-            att.run_sequence(meta(seq(vec![step(10.0, 4.0)], 0.0), &id))
+            att.run_sequence(with_lease(seq(vec![step(10.0, 4.0)], 0.0), &id))
                 .await,
         ),
         Code::FailedPrecondition,
@@ -533,7 +550,10 @@ async fn sequence_progress_matches_core_simulation() {
     // Let the loop hold 0 deg for ~1 s of rig time, like the simulation before its step.
     tokio::time::sleep(Duration::from_millis(60)).await;
     let mut stream = att
-        .run_sequence(meta(seq(vec![step(10.0, 4.0), step(0.0, 4.0)], 0.0), &id))
+        .run_sequence(with_lease(
+            seq(vec![step(10.0, 4.0), step(0.0, 4.0)], 0.0),
+            &id,
+        ))
         .await
         .expect("sequence")
         .into_inner();
@@ -621,7 +641,7 @@ async fn sequence_progress_matches_core_simulation() {
     assert!(!st.sequence_running);
     assert_eq!(st.theta_ref_deg, 0.0);
     // The rig is free for setpoints again.
-    att.set_setpoint(meta(sp(1.0, 0), &id))
+    att.set_setpoint(with_lease(sp(1.0, 0), &id))
         .await
         .expect("setpoint after the sequence");
     srv.stop().await;
@@ -629,18 +649,19 @@ async fn sequence_progress_matches_core_simulation() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let (id, _hb) = acquire(&srv, "kim").await;
     let mut att = srv.attitude();
     // Argument errors are checked before the state.
     expect_err(
-        unit(att.run_sequence(meta(seq(vec![], 0.0), &id)).await),
+        unit(att.run_sequence(with_lease(seq(vec![], 0.0), &id)).await),
         Code::InvalidArgument,
         &["steps"],
     );
     expect_err(
         unit(
-            att.run_sequence(meta(seq(vec![step(1.0, 0.0)], 0.0), &id))
+            att.run_sequence(with_lease(seq(vec![step(1.0, 0.0)], 0.0), &id))
                 .await,
         ),
         Code::InvalidArgument,
@@ -648,7 +669,7 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
     );
     expect_err(
         unit(
-            att.run_sequence(meta(seq(vec![step(1.0, 1.0)], -1.0), &id))
+            att.run_sequence(with_lease(seq(vec![step(1.0, 1.0)], -1.0), &id))
                 .await,
         ),
         Code::InvalidArgument,
@@ -656,7 +677,7 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
     );
     arm(&srv, &id).await;
     let mut stream = att
-        .run_sequence(meta(seq(vec![step(5.0, 100.0)], 0.0), &id))
+        .run_sequence(with_lease(seq(vec![step(5.0, 100.0)], 0.0), &id))
         .await
         .expect("sequence")
         .into_inner();
@@ -666,13 +687,13 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
     }
     assert!(status(&srv).await.sequence_running);
     expect_err(
-        att.set_setpoint(meta(sp(1.0, 0), &id)).await,
+        att.set_setpoint(with_lease(sp(1.0, 0), &id)).await,
         Code::FailedPrecondition,
         &["sequence is running"],
     );
     expect_err(
         unit(
-            att.run_sequence(meta(seq(vec![step(1.0, 1.0)], 0.0), &id))
+            att.run_sequence(with_lease(seq(vec![step(1.0, 1.0)], 0.0), &id))
                 .await,
         ),
         Code::FailedPrecondition,
@@ -683,7 +704,7 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
         Code::PermissionDenied,
         &["tworotor-lease"],
     );
-    att.cancel_sequence(meta(pb::Empty {}, &id))
+    att.cancel_sequence(with_lease(pb::Empty {}, &id))
         .await
         .expect("cancel");
     let mut done = false;
@@ -707,7 +728,7 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
 
     // The paper's sequence ignores `steps`; disarming ends it with done.
     let mut stream = att
-        .run_sequence(meta(
+        .run_sequence(with_lease(
             pb::SequenceRequest {
                 paper: true,
                 steps: vec![],
@@ -721,7 +742,7 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
     let m = next(&mut stream, D2).await;
     assert_eq!(m.theta_ref_deg, 0.0, "paper sequence starts at 0 deg");
     srv.session()
-        .disarm(meta(pb::Empty {}, &id))
+        .disarm(with_lease(pb::Empty {}, &id))
         .await
         .expect("disarm");
     let mut done = false;
@@ -738,12 +759,13 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sequence_cut_by_another_clients_estop_ends_aborted_naming_it() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(5.0)).await;
     let (id, _hb) = acquire(&srv, "ada").await;
     arm(&srv, &id).await;
     let mut stream = srv
         .attitude()
-        .run_sequence(meta(seq(vec![step(5.0, 100.0)], 0.0), &id))
+        .run_sequence(with_lease(seq(vec![step(5.0, 100.0)], 0.0), &id))
         .await
         .expect("sequence")
         .into_inner();
@@ -781,6 +803,7 @@ async fn sequence_cut_by_another_clients_estop_ends_aborted_naming_it() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn estimator_get_and_set_filter() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(5.0)).await;
     let mut est = srv.estimator();
     let f = est
@@ -807,7 +830,7 @@ async fn estimator_get_and_set_filter() {
         &["tworotor-lease"],
     );
     let r = est
-        .set_filter(meta(kf, &id))
+        .set_filter(with_lease(kf, &id))
         .await
         .expect("set")
         .into_inner();
@@ -816,7 +839,7 @@ async fn estimator_get_and_set_filter() {
     assert_eq!(r.a_c, Some(5.3), "unset fields keep their defaults");
     // The new filter must settle before arming.
     expect_err(
-        srv.session().arm(meta(pb::Empty {}, &id)).await,
+        srv.session().arm(with_lease(pb::Empty {}, &id)).await,
         Code::FailedPrecondition,
         &["settled"],
     );
@@ -834,7 +857,7 @@ async fn estimator_get_and_set_filter() {
     arm(&srv, &id).await;
     // Switching while armed stays armed.
     let r = est
-        .set_filter(meta(
+        .set_filter(with_lease(
             pb::FilterConfig {
                 kind: pb::FilterKind::BiasKalman as i32,
                 q_bias: Some(0.05),
@@ -897,7 +920,7 @@ async fn estimator_get_and_set_filter() {
         ),
     ] {
         expect_err(
-            est.set_filter(meta(cfg, &id)).await,
+            est.set_filter(with_lease(cfg, &id)).await,
             Code::InvalidArgument,
             &[field],
         );
@@ -921,6 +944,7 @@ async fn estimator_get_and_set_filter() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn controller_gains_and_design() {
+    let _serial = shared().await;
     use tworotor::core::cra::{Mode, design};
     use tworotor::core::plant::RigParams;
 
@@ -944,7 +968,7 @@ async fn controller_gains_and_design() {
     );
     arm(&srv, &id).await;
     let r = c
-        .set_gains(meta(want, &id))
+        .set_gains(with_lease(want, &id))
         .await
         .expect("set")
         .into_inner();
@@ -974,7 +998,7 @@ async fn controller_gains_and_design() {
         (pb::Gains { kd: -0.1, ..want }, "kd"),
     ] {
         expect_err(
-            c.set_gains(meta(g, &id)).await,
+            c.set_gains(with_lease(g, &id)).await,
             Code::InvalidArgument,
             &[field],
         );
@@ -1025,7 +1049,7 @@ async fn controller_gains_and_design() {
         &["tworotor-lease"],
     );
     let r = c
-        .design_gains(meta(apply, &id))
+        .design_gains(with_lease(apply, &id))
         .await
         .expect("apply")
         .into_inner();
@@ -1107,6 +1131,7 @@ fn thrust(motor: pb::Motor, base: f64, step: f64, dur: f64) -> pb::ThrustTestReq
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn motors_test_mode_pwm_and_thrust_test() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let mut m = srv.motors();
     let ms = m
@@ -1131,38 +1156,38 @@ async fn motors_test_mode_pwm_and_thrust_test() {
         &["tworotor-lease"],
     );
     expect_err(
-        m.set_motor_pwm(meta(pwm(pb::Motor::Right, 20.0, 1000), &id))
+        m.set_motor_pwm(with_lease(pwm(pb::Motor::Right, 20.0, 1000), &id))
             .await,
         Code::FailedPrecondition,
         &["MotorTest"],
     );
     expect_err(
         unit(
-            m.run_thrust_test(meta(thrust(pb::Motor::Right, 30.0, 10.0, 1.0), &id))
+            m.run_thrust_test(with_lease(thrust(pb::Motor::Right, 30.0, 10.0, 1.0), &id))
                 .await,
         ),
         Code::FailedPrecondition,
         &["MotorTest"],
     );
     expect_err(
-        m.exit_test_mode(meta(pb::Empty {}, &id)).await,
+        m.exit_test_mode(with_lease(pb::Empty {}, &id)).await,
         Code::FailedPrecondition,
         &["not in motor test"],
     );
     // No motor test while armed.
     arm(&srv, &id).await;
     expect_err(
-        m.enter_test_mode(meta(pb::Empty {}, &id)).await,
+        m.enter_test_mode(with_lease(pb::Empty {}, &id)).await,
         Code::FailedPrecondition,
         &["motor test refused", "Armed"],
     );
     srv.session()
-        .disarm(meta(pb::Empty {}, &id))
+        .disarm(with_lease(pb::Empty {}, &id))
         .await
         .expect("disarm");
 
     let ms = m
-        .enter_test_mode(meta(pb::Empty {}, &id))
+        .enter_test_mode(with_lease(pb::Empty {}, &id))
         .await
         .expect("enter")
         .into_inner();
@@ -1173,7 +1198,7 @@ async fn motors_test_mode_pwm_and_thrust_test() {
     );
     assert_eq!(status(&srv).await.safety, MOTOR_TEST);
     expect_err(
-        srv.session().arm(meta(pb::Empty {}, &id)).await,
+        srv.session().arm(with_lease(pb::Empty {}, &id)).await,
         Code::FailedPrecondition,
         &["MotorTest"],
     );
@@ -1186,7 +1211,7 @@ async fn motors_test_mode_pwm_and_thrust_test() {
         (pwm(pb::Motor::Right, 20.0, 10_001), vec!["ttl_ms"]),
     ] {
         expect_err(
-            m.set_motor_pwm(meta(r, &id)).await,
+            m.set_motor_pwm(with_lease(r, &id)).await,
             Code::InvalidArgument,
             &parts,
         );
@@ -1197,7 +1222,7 @@ async fn motors_test_mode_pwm_and_thrust_test() {
     let s = next(&mut tel, D2).await;
     assert_eq!((s.safety, s.u_r, s.u_l), (MOTOR_TEST, 0.0, 0.0));
     let ms = m
-        .set_motor_pwm(meta(pwm(pb::Motor::Right, 20.0, 5000), &id))
+        .set_motor_pwm(with_lease(pwm(pb::Motor::Right, 20.0, 5000), &id))
         .await
         .expect("pwm")
         .into_inner();
@@ -1232,7 +1257,7 @@ async fn motors_test_mode_pwm_and_thrust_test() {
 
     // The TTL (wall clock) brings the target back to the safe PWM.
     let t0 = Instant::now();
-    m.set_motor_pwm(meta(pwm(pb::Motor::Left, 10.0, 200), &id))
+    m.set_motor_pwm(with_lease(pwm(pb::Motor::Left, 10.0, 200), &id))
         .await
         .expect("pwm left");
     let mut left_back = None;
@@ -1265,13 +1290,13 @@ async fn motors_test_mode_pwm_and_thrust_test() {
         (thrust(pb::Motor::Right, 30.0, 10.0, 61.0), "duration_s"),
     ] {
         expect_err(
-            unit(m.run_thrust_test(meta(r, &id)).await),
+            unit(m.run_thrust_test(with_lease(r, &id)).await),
             Code::InvalidArgument,
             &[field],
         );
     }
     let mut st = m
-        .run_thrust_test(meta(thrust(pb::Motor::Left, 30.0, 10.0, 1.0), &id))
+        .run_thrust_test(with_lease(thrust(pb::Motor::Left, 30.0, 10.0, 1.0), &id))
         .await
         .expect("thrust")
         .into_inner();
@@ -1283,7 +1308,7 @@ async fn motors_test_mode_pwm_and_thrust_test() {
     {
         if samples.len() == 3 {
             expect_err(
-                m.set_motor_pwm(meta(pwm(pb::Motor::Right, 5.0, 100), &id))
+                m.set_motor_pwm(with_lease(pwm(pb::Motor::Right, 5.0, 100), &id))
                     .await,
                 Code::FailedPrecondition,
                 &["thrust test is running"],
@@ -1320,13 +1345,13 @@ async fn motors_test_mode_pwm_and_thrust_test() {
     );
 
     let ms = m
-        .exit_test_mode(meta(pb::Empty {}, &id))
+        .exit_test_mode(with_lease(pb::Empty {}, &id))
         .await
         .expect("exit")
         .into_inner();
     assert_eq!(ms.safety, DISARMED);
     expect_err(
-        m.exit_test_mode(meta(pb::Empty {}, &id)).await,
+        m.exit_test_mode(with_lease(pb::Empty {}, &id)).await,
         Code::FailedPrecondition,
         &["not in motor test"],
     );
@@ -1338,6 +1363,7 @@ async fn motors_test_mode_pwm_and_thrust_test() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn telemetry_every_sample_and_decimated() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let mut tel = subscribe(srv.new_channel().await, 0.0).await;
     let mut prev: Option<pb::TelemetrySample> = None;
@@ -1395,6 +1421,7 @@ async fn telemetry_every_sample_and_decimated() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn lease_calls_are_denied_without_or_with_a_wrong_lease() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let (id, _hb) = acquire(&srv, "olga").await;
     let bogus = "00000000deadbeef00000099";
@@ -1525,6 +1552,7 @@ async fn lease_calls_are_denied_without_or_with_a_wrong_lease() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn nan_and_inf_are_invalid_in_every_float_field() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let (id, _hb) = acquire(&srv, "pia").await;
     let ia = Code::InvalidArgument;
@@ -1546,13 +1574,13 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
     for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         // Attitude
         expect_err(
-            a.set_setpoint(meta(sp(v, 0), &id)).await,
+            a.set_setpoint(with_lease(sp(v, 0), &id)).await,
             ia,
             &["theta_ref_deg"],
         );
         expect_err(
             unit(
-                a.run_sequence(meta(seq(vec![step(v, 1.0)], 0.0), &id))
+                a.run_sequence(with_lease(seq(vec![step(v, 1.0)], 0.0), &id))
                     .await,
             ),
             ia,
@@ -1560,15 +1588,18 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
         );
         expect_err(
             unit(
-                a.run_sequence(meta(seq(vec![step(1.0, 1.0), step(2.0, v)], 0.0), &id))
-                    .await,
+                a.run_sequence(with_lease(
+                    seq(vec![step(1.0, 1.0), step(2.0, v)], 0.0),
+                    &id,
+                ))
+                .await,
             ),
             ia,
             &["steps[1].hold_s"],
         );
         expect_err(
             unit(
-                a.run_sequence(meta(seq(vec![step(1.0, 1.0)], v), &id))
+                a.run_sequence(with_lease(seq(vec![step(1.0, 1.0)], v), &id))
                     .await,
             ),
             ia,
@@ -1613,27 +1644,30 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
             ),
         ];
         for (f, field) in cases {
-            expect_err(e.set_filter(meta(f, &id)).await, ia, &[field]);
+            expect_err(e.set_filter(with_lease(f, &id)).await, ia, &[field]);
         }
         // Controller
         expect_err(
-            c.set_gains(meta(pb::Gains { kd: v, ..g0 }, &id)).await,
+            c.set_gains(with_lease(pb::Gains { kd: v, ..g0 }, &id))
+                .await,
             ia,
             &["kd"],
         );
         expect_err(
-            c.set_gains(meta(pb::Gains { kp: v, ..g0 }, &id)).await,
+            c.set_gains(with_lease(pb::Gains { kp: v, ..g0 }, &id))
+                .await,
             ia,
             &["kp"],
         );
         expect_err(
-            c.set_gains(meta(pb::Gains { ki: v, ..g0 }, &id)).await,
+            c.set_gains(with_lease(pb::Gains { ki: v, ..g0 }, &id))
+                .await,
             ia,
             &["ki"],
         );
         for apply in [false, true] {
             expect_err(
-                c.design_gains(meta(
+                c.design_gains(with_lease(
                     pb::DesignRequest {
                         alpha1: v,
                         tau: None,
@@ -1647,7 +1681,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
                 &["alpha1"],
             );
             expect_err(
-                c.design_gains(meta(
+                c.design_gains(with_lease(
                     pb::DesignRequest {
                         alpha1: 2.5,
                         tau: Some(v),
@@ -1663,14 +1697,14 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
         }
         // Motors
         expect_err(
-            m.set_motor_pwm(meta(pwm(pb::Motor::Right, v, 100), &id))
+            m.set_motor_pwm(with_lease(pwm(pb::Motor::Right, v, 100), &id))
                 .await,
             ia,
             &["pwm"],
         );
         expect_err(
             unit(
-                m.run_thrust_test(meta(thrust(pb::Motor::Right, v, 1.0, 1.0), &id))
+                m.run_thrust_test(with_lease(thrust(pb::Motor::Right, v, 1.0, 1.0), &id))
                     .await,
             ),
             ia,
@@ -1678,7 +1712,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
         );
         expect_err(
             unit(
-                m.run_thrust_test(meta(thrust(pb::Motor::Right, 10.0, v, 1.0), &id))
+                m.run_thrust_test(with_lease(thrust(pb::Motor::Right, 10.0, v, 1.0), &id))
                     .await,
             ),
             ia,
@@ -1686,7 +1720,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
         );
         expect_err(
             unit(
-                m.run_thrust_test(meta(thrust(pb::Motor::Right, 10.0, 1.0, v), &id))
+                m.run_thrust_test(with_lease(thrust(pb::Motor::Right, 10.0, 1.0, v), &id))
                     .await,
             ),
             ia,
@@ -1703,7 +1737,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
     arm(&srv, &id).await;
     for v in [f64::NAN, f64::INFINITY] {
         expect_err(
-            a.set_setpoint(meta(sp(v, 500), &id)).await,
+            a.set_setpoint(with_lease(sp(v, 500), &id)).await,
             ia,
             &["theta_ref_deg"],
         );
@@ -1715,15 +1749,15 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
         "{st:?}"
     );
     srv.session()
-        .disarm(meta(pb::Empty {}, &id))
+        .disarm(with_lease(pb::Empty {}, &id))
         .await
         .expect("disarm");
-    m.enter_test_mode(meta(pb::Empty {}, &id))
+    m.enter_test_mode(with_lease(pb::Empty {}, &id))
         .await
         .expect("test mode");
     for v in [f64::NAN, f64::NEG_INFINITY] {
         expect_err(
-            m.set_motor_pwm(meta(pwm(pb::Motor::Left, v, 100), &id))
+            m.set_motor_pwm(with_lease(pwm(pb::Motor::Left, v, 100), &id))
                 .await,
             ia,
             &["pwm"],
@@ -1738,7 +1772,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
         (ms.motors[0].pwm_target, ms.motors[1].pwm_target),
         (0.0, 0.0)
     );
-    m.exit_test_mode(meta(pb::Empty {}, &id))
+    m.exit_test_mode(with_lease(pb::Empty {}, &id))
         .await
         .expect("exit");
 
@@ -1768,7 +1802,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
     );
     assert!(s2.theta_deg.is_finite() && s2.theta_hat_deg.is_finite());
     arm(&srv, &id).await;
-    a.set_setpoint(meta(sp(3.0, 0), &id))
+    a.set_setpoint(with_lease(sp(3.0, 0), &id))
         .await
         .expect("setpoint");
     let mut tel = subscribe(srv.new_channel().await, 0.0).await;
@@ -1781,6 +1815,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
 /// non-finite value in the request: it must be refused, not stored and echoed back.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn nan_in_filter_fields_the_kind_does_not_use_is_invalid() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(10.0)).await;
     let (id, _hb) = acquire(&srv, "quinn").await;
     let mut e = srv.estimator();
@@ -1828,7 +1863,7 @@ async fn nan_in_filter_fields_the_kind_does_not_use_is_invalid() {
             ),
         ];
         for (f, field) in cases {
-            match e.set_filter(meta(f, &id)).await {
+            match e.set_filter(with_lease(f, &id)).await {
                 Err(s) if s.code() == Code::InvalidArgument && s.message().contains(field) => {}
                 other => accepted.push(format!("{field} = {v}: {other:?}")),
             }

@@ -2,9 +2,7 @@
 //! flying a step, link faults reported through status and telemetry with the motors safe, arming
 //! refused while the link is down, reconnection, and the emulator's watchdog when the host dies.
 
-mod server_common;
-
-use server_common::*;
+use crate::support::*;
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -132,6 +130,7 @@ fn serial_opts(link: &Path, cal: &Path) -> tworotor::server::ServeOptions {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn serve_on_the_emulator_calibrate_fly_fault_reconnect() {
+    let _serial = exclusive().await;
     let dir = TempDir::new("serial-serve");
     // The emulated hardware's true offsets differ from the nominal file the server starts with.
     let mut truth = Calibration::default();
@@ -154,7 +153,7 @@ async fn serve_on_the_emulator_calibrate_fly_fault_reconnect() {
     // Calibration at standstill finds the hardware's offsets and writes them back.
     let c = srv
         .session()
-        .calibrate(meta(
+        .calibrate(with_lease(
             pb::CalibrateRequest {
                 duration_s: 6.0,
                 write: true,
@@ -180,11 +179,11 @@ async fn serve_on_the_emulator_calibrate_fly_fault_reconnect() {
     arm(&srv, &lease).await;
     let e = srv
         .session()
-        .calibrate(meta(pb::CalibrateRequest::default(), &lease))
+        .calibrate(with_lease(pb::CalibrateRequest::default(), &lease))
         .await;
     expect_err(e, Code::FailedPrecondition, &["Disarmed"]);
     srv.attitude()
-        .set_setpoint(meta(
+        .set_setpoint(with_lease(
             pb::SetpointRequest {
                 theta_ref_deg: 10.0,
                 ttl_ms: 0,
@@ -251,7 +250,7 @@ async fn serve_on_the_emulator_calibrate_fly_fault_reconnect() {
     .await;
     assert_eq!(s.safety, pb::SafetyState::Disarmed as i32);
     assert!(s.latched_cause.contains("serial"), "{}", s.latched_cause);
-    let e = srv.session().arm(meta(pb::Empty {}, &lease)).await;
+    let e = srv.session().arm(with_lease(pb::Empty {}, &lease)).await;
     expect_err(e, Code::Unavailable, &["link"]);
     let s = wait_status(&srv, Duration::from_secs(6), "link back", |s| {
         s.link
@@ -278,6 +277,7 @@ async fn serve_on_the_emulator_calibrate_fly_fault_reconnect() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn killing_the_server_trips_the_emulator_watchdog() {
+    let _serial = exclusive().await;
     let dir = TempDir::new("serial-kill");
     let (emu, link) = Emu::spawn(&dir.0, None);
     // The default link: 100 ms watchdog per PWM frame.
@@ -288,20 +288,11 @@ async fn killing_the_server_trips_the_emulator_watchdog() {
         format!("serial:{}", link.display()),
     ]);
     let ch = connect(&format!("http://{addr}")).await;
-    let mut session = pb::session_client::SessionClient::new(ch.clone());
-    let lease = session
-        .acquire_control(pb::AcquireControlRequest {
-            client_name: "kill-test".into(),
-            takeover: false,
-        })
-        .await
-        .expect("lease")
-        .into_inner()
-        .lease_id;
-    let _hb = Heartbeat::spawn(ch.clone(), lease.clone(), Duration::from_millis(40));
+    let mut session = SessionClient::new(ch.clone());
+    let (lease, _, _hb) = acquire_on(&ch, "kill-test").await;
     let t_end = Instant::now() + Duration::from_secs(5);
     loop {
-        match session.arm(meta(pb::Empty {}, &lease)).await {
+        match session.arm(with_lease(pb::Empty {}, &lease)).await {
             Ok(_) => break,
             Err(e) => {
                 assert!(Instant::now() < t_end, "never armed: {e:?}");

@@ -2,19 +2,12 @@
 //! native importer, and the closed loop tracks a setpoint as on the simulated rig.
 //! Needs `cargo fmu` first (scripts/test.sh runs it before the tests).
 
+use crate::support::*;
 use std::path::PathBuf;
 use std::time::Duration;
-use tonic::Request;
 use tworotor::rig::FmuMapping;
 use tworotor::server::pb;
-use tworotor::server::{RigSpec, ServeOptions, start};
-
-fn with_lease<T>(msg: T, lease: &str) -> Request<T> {
-    let mut r = Request::new(msg);
-    r.metadata_mut()
-        .insert("tworotor-lease", lease.parse().expect("ascii"));
-    r
-}
+use tworotor::server::{RigSpec, ServeOptions};
 
 fn plant(version: &str) -> PathBuf {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -29,39 +22,25 @@ fn plant(version: &str) -> PathBuf {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_loop_flies_the_plant_fmu() {
+    let _serial = shared().await;
     for version in ["fmi2", "fmi3"] {
-        let opts = ServeOptions {
-            listen: "127.0.0.1:0".parse().expect("addr"),
+        let srv = Srv::start(ServeOptions {
             rig: RigSpec::Fmu(plant(version), FmuMapping::default()),
-            time_scale: 20.0,
             lease_timeout: Duration::from_secs(5),
-            ..Default::default()
-        };
-        let running = start(opts).await.expect("start");
-        let url = format!("http://{}", running.addr);
-        let mut s = pb::session_client::SessionClient::connect(url.clone())
-            .await
-            .expect("connect");
+            ..opts(20.0)
+        })
+        .await;
+        let mut s = srv.session();
         let status = s
             .get_status(pb::Empty {})
             .await
             .expect("status")
             .into_inner();
         assert!(status.rig.starts_with("fmu:"), "{}", status.rig);
-        let id = s
-            .acquire_control(pb::AcquireControlRequest {
-                client_name: "t".into(),
-                takeover: false,
-            })
-            .await
-            .expect("lease")
-            .into_inner()
-            .lease_id;
+        let (id, hb) = acquire(&srv, "t").await;
         tokio::time::sleep(Duration::from_millis(200)).await;
         s.arm(with_lease(pb::Empty {}, &id)).await.expect("arm");
-        let mut att = pb::attitude_client::AttitudeClient::connect(url.clone())
-            .await
-            .expect("connect");
+        let mut att = srv.attitude();
         att.set_setpoint(with_lease(
             pb::SetpointRequest {
                 theta_ref_deg: 10.0,
@@ -73,9 +52,7 @@ async fn the_loop_flies_the_plant_fmu() {
         .expect("setpoint");
         // 15 s of rig time at 20x: the paper's gains have a slow pole pair (about 0.2 rad/s), so
         // the bar overshoots towards ~14 deg and comes back above 8 deg.
-        let mut tel = pb::telemetry_client::TelemetryClient::connect(url)
-            .await
-            .expect("connect");
+        let mut tel = srv.telemetry();
         let mut st = tel
             .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
             .await
@@ -105,9 +82,7 @@ async fn the_loop_flies_the_plant_fmu() {
             }
         }
         assert!(peak > 11.0 && peak < 16.0, "{version}: peak {peak}");
-        running
-            .shutdown(Duration::from_secs(2))
-            .await
-            .expect("shutdown");
+        drop(hb);
+        srv.stop().await;
     }
 }

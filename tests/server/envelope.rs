@@ -1,47 +1,25 @@
 //! The envelope holds while flying: an armed bar that swings more than 15 deg beyond the
 //! envelope disarms with the cause latched, and the motors go to their safe PWM.
 
+use crate::support::*;
 use std::time::Duration;
-use tonic::Request;
+use tworotor::server::ServeOptions;
 use tworotor::server::pb;
-use tworotor::server::{ServeOptions, start};
-
-fn with_lease<T>(msg: T, lease: &str) -> Request<T> {
-    let mut r = Request::new(msg);
-    r.metadata_mut()
-        .insert("tworotor-lease", lease.parse().expect("ascii"));
-    r
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn leaving_the_envelope_while_armed_disarms() {
-    let running = start(ServeOptions {
-        listen: "127.0.0.1:0".parse().expect("addr"),
-        time_scale: 10.0,
+    let _serial = shared().await;
+    let srv = Srv::start(ServeOptions {
         lease_timeout: Duration::from_secs(10),
-        ..Default::default()
+        ..opts(10.0)
     })
-    .await
-    .expect("start");
-    let url = format!("http://{}", running.addr);
-    let mut s = pb::session_client::SessionClient::connect(url.clone())
-        .await
-        .expect("connect");
-    let id = s
-        .acquire_control(pb::AcquireControlRequest {
-            client_name: "t".into(),
-            takeover: false,
-        })
-        .await
-        .expect("lease")
-        .into_inner()
-        .lease_id;
+    .await;
+    let (id, hb) = acquire(&srv, "t").await;
+    let mut s = srv.session();
     tokio::time::sleep(Duration::from_millis(200)).await;
     // Badly damped gains: a 30 deg step overshoots far beyond 30 + 15 deg (the core predicts a
     // peak above 100 deg for these).
-    let mut ctl = pb::controller_client::ControllerClient::connect(url.clone())
-        .await
-        .expect("connect");
+    let mut ctl = srv.controller();
     ctl.set_gains(with_lease(
         pb::Gains {
             kd: 0.05,
@@ -54,17 +32,13 @@ async fn leaving_the_envelope_while_armed_disarms() {
     .await
     .expect("gains");
     s.arm(with_lease(pb::Empty {}, &id)).await.expect("arm");
-    let mut tel = pb::telemetry_client::TelemetryClient::connect(url.clone())
-        .await
-        .expect("connect");
+    let mut tel = srv.telemetry();
     let mut st = tel
         .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
         .await
         .expect("sub")
         .into_inner();
-    let mut att = pb::attitude_client::AttitudeClient::connect(url)
-        .await
-        .expect("connect");
+    let mut att = srv.attitude();
     att.set_setpoint(with_lease(
         pb::SetpointRequest {
             theta_ref_deg: 30.0,
@@ -111,8 +85,6 @@ async fn leaving_the_envelope_while_armed_disarms() {
         .await
         .expect_err("refused");
     assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{}", e.message());
-    running
-        .shutdown(Duration::from_secs(2))
-        .await
-        .expect("shutdown");
+    drop(hb);
+    srv.stop().await;
 }

@@ -1,6 +1,6 @@
-//! Shared helpers of the server integration tests: an in-process server on 127.0.0.1:0, clients,
-//! lease metadata, a heartbeat task that can be stopped, bounded stream reads.
-#![allow(dead_code)]
+//! Shared support of the server test binary, each helper written once: an in-process server on
+//! 127.0.0.1:0, connect, clients, lease metadata (`with_lease`), acquire with a heartbeat task
+//! that can be stopped, bounded stream reads, and the lock that runs timing tests alone.
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -21,6 +21,29 @@ pub use pb::telemetry_client::TelemetryClient;
 
 /// The paper's control period (s), the server's default.
 pub const TS: f64 = tworotor::core::TS_PAPER;
+
+/// The tests of one binary run in parallel threads (the former per-file binaries ran one after
+/// another). The timing-sensitive tests (fault timing, hostile load, the serial rig, telemetry
+/// timing) take this lock exclusively, so they run one at a time and with no other server test
+/// beside them loading the two cores; every other test takes it shared and runs in parallel.
+/// A tokio lock, so it may be held across `.await`; it does not poison, so one failed test
+/// does not fail the rest.
+static SERIAL: tokio::sync::RwLock<()> = tokio::sync::RwLock::const_new(());
+
+/// Runs a timing-sensitive test alone (see [`SERIAL`]).
+pub async fn exclusive() -> tokio::sync::RwLockWriteGuard<'static, ()> {
+    SERIAL.write().await
+}
+
+/// [`exclusive`] for a test without a runtime.
+pub fn exclusive_blocking() -> tokio::sync::RwLockWriteGuard<'static, ()> {
+    SERIAL.blocking_write()
+}
+
+/// Runs a test beside the other non-timing tests, never beside a timing-sensitive one.
+pub async fn shared() -> tokio::sync::RwLockReadGuard<'static, ()> {
+    SERIAL.read().await
+}
 
 /// Default options for a test server: loopback, ephemeral port, faster than real time.
 pub fn opts(time_scale: f64) -> ServeOptions {
@@ -118,7 +141,7 @@ pub async fn connect(url: &str) -> Channel {
 }
 
 /// A request carrying the lease in the `tworotor-lease` metadata.
-pub fn meta<T>(msg: T, lease: &str) -> Request<T> {
+pub fn with_lease<T>(msg: T, lease: &str) -> Request<T> {
     let mut r = Request::new(msg);
     r.metadata_mut()
         .insert("tworotor-lease", lease.parse().expect("ascii lease"));
@@ -257,27 +280,33 @@ impl Drop for Heartbeat {
     }
 }
 
-/// Acquires the lease as `name` and keeps it alive with heartbeats every 40 ms.
-pub async fn acquire(srv: &Srv, name: &str) -> (String, Heartbeat) {
-    let lease = srv
-        .session()
-        .acquire_control(pb::AcquireControlRequest {
+/// Acquires the lease as `name` on `ch` (no takeover) and keeps it alive with heartbeats every
+/// 40 ms; returns the lease id, its timeout (ms) and the heartbeat.
+pub async fn acquire_on(ch: &Channel, name: &str) -> (String, u32, Heartbeat) {
+    let lease = within(
+        Duration::from_secs(3),
+        "AcquireControl",
+        SessionClient::new(ch.clone()).acquire_control(pb::AcquireControlRequest {
             client_name: name.into(),
             takeover: false,
-        })
-        .await
-        .expect("acquire")
-        .into_inner();
-    assert_eq!(
-        lease.lease_timeout_ms as u128,
-        srv.opts.lease_timeout.as_millis()
-    );
+        }),
+    )
+    .await
+    .expect("acquire")
+    .into_inner();
     let hb = Heartbeat::spawn(
-        srv.ch.clone(),
+        ch.clone(),
         lease.lease_id.clone(),
         Duration::from_millis(40),
     );
-    (lease.lease_id, hb)
+    (lease.lease_id, lease.lease_timeout_ms, hb)
+}
+
+/// [`acquire_on`] the test server's channel, checking the lease timeout it reports.
+pub async fn acquire(srv: &Srv, name: &str) -> (String, Heartbeat) {
+    let (id, timeout_ms, hb) = acquire_on(&srv.ch, name).await;
+    assert_eq!(timeout_ms as u128, srv.opts.lease_timeout.as_millis());
+    (id, hb)
 }
 
 pub async fn status(srv: &Srv) -> pb::Status {
@@ -315,7 +344,7 @@ pub async fn wait_status(
 pub async fn arm(srv: &Srv, lease: &str) -> pb::Status {
     let t0 = Instant::now();
     loop {
-        match srv.session().arm(meta(pb::Empty {}, lease)).await {
+        match srv.session().arm(with_lease(pb::Empty {}, lease)).await {
             Ok(r) => {
                 let s = r.into_inner();
                 assert_eq!(s.safety, pb::SafetyState::Armed as i32, "{s:?}");

@@ -1,8 +1,6 @@
 //! Telemetry fan-out under a slow subscriber, and the MCAP recording.
 
-mod server_common;
-
-use server_common::*;
+use crate::support::*;
 use std::time::{Duration, Instant};
 use tonic::transport::Endpoint;
 use tworotor::server::pb;
@@ -35,6 +33,7 @@ fn check_gaps(v: &[pb::TelemetrySample]) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn slow_subscriber_loses_samples_without_slowing_the_loop_or_others() {
+    let _serial = exclusive().await;
     let srv = Srv::start(opts(20.0)).await;
     // The slow subscriber has a small HTTP/2 stream window so that back-pressure reaches the
     // server within the test's time. (Its connection window stays large: with a small one, the
@@ -126,6 +125,7 @@ async fn slow_subscriber_loses_samples_without_slowing_the_loop_or_others() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn recording_has_every_sample_and_exports_csv() {
+    let _serial = exclusive().await;
     use tworotor::server::record;
 
     let wall = || {
@@ -152,7 +152,7 @@ async fn recording_has_every_sample_and_exports_csv() {
     let (id, _hb) = acquire(&srv, "rec").await;
     arm(&srv, &id).await;
     srv.attitude()
-        .set_setpoint(meta(
+        .set_setpoint(with_lease(
             pb::SetpointRequest {
                 theta_ref_deg: 5.0,
                 ttl_ms: 0,

@@ -1,9 +1,7 @@
 //! Bearer tokens, health without a token, TLS (and client certificates), and the refusal to
 //! listen beyond loopback without protection.
 
-mod server_common;
-
-use server_common::*;
+use crate::support::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
@@ -19,6 +17,7 @@ const TOKEN: &str = "s3cret-T0ken";
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bearer_token_is_required_except_for_health() {
+    let _serial = shared().await;
     let mut o = opts(10.0);
     o.token = Some(TOKEN.into());
     let srv = Srv::start(o).await;
@@ -148,7 +147,7 @@ async fn bearer_token_is_required_except_for_health() {
         .await;
     assert!(st.is_ok(), "{st:?}");
     let clear = s
-        .clear_emergency_stop(bearer(meta(pb::Empty {}, &lease.lease_id), TOKEN))
+        .clear_emergency_stop(bearer(with_lease(pb::Empty {}, &lease.lease_id), TOKEN))
         .await
         .expect("clear with token and lease")
         .into_inner();
@@ -187,6 +186,7 @@ async fn bearer_token_is_required_except_for_health() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn health_without_a_token_configured() {
+    let _serial = shared().await;
     let srv = Srv::start(opts(5.0)).await;
     let mut h = HealthClient::new(srv.ch.clone());
     let r = h
@@ -361,6 +361,7 @@ async fn try_status(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tls_with_a_self_signed_ca() {
+    let _serial = shared().await;
     let p = pki();
     let ca = Certificate::from_pem(std::fs::read(&p.ca).expect("ca"));
     let mut o = opts(5.0);
@@ -407,6 +408,7 @@ async fn tls_with_a_self_signed_ca() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tls_with_client_certificates_and_token() {
+    let _serial = shared().await;
     let p = pki();
     let ca_pem = std::fs::read(&p.ca).expect("ca");
     let ca = Certificate::from_pem(&ca_pem);
@@ -465,6 +467,7 @@ fn any_opts(addr: &str) -> ServeOptions {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn non_loopback_needs_token_and_tls_or_insecure() {
+    let _serial = shared().await;
     for addr in ["0.0.0.0:0", "[::]:0"] {
         let e = start(any_opts(addr))
             .await
@@ -526,6 +529,7 @@ async fn non_loopback_needs_token_and_tls_or_insecure() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn start_rejects_bad_options_naming_the_flag() {
+    let _serial = shared().await;
     let base = opts(5.0);
     let cases: Vec<(ServeOptions, &str)> = vec![
         (

@@ -4,9 +4,7 @@
 //! its period: no overrun, no missed periods, and its lateness stays near the idle baseline
 //! measured in the same run. Bounded: 3 s of load.
 
-mod server_common;
-
-use server_common::*;
+use crate::support::*;
 use std::time::{Duration, Instant};
 use tonic::Code;
 use tworotor::server::pb;
@@ -36,6 +34,7 @@ fn pct(v: &[f64], p: f64) -> f64 {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn hostile_requests_do_not_disturb_the_loop() {
+    let _serial = exclusive().await;
     let srv = Srv::start(opts(1.0)).await;
     let (lease, _hb) = acquire(&srv, "pilot").await;
     arm(&srv, &lease).await;
@@ -74,7 +73,7 @@ async fn hostile_requests_do_not_disturb_the_loop() {
                     1 => (
                         Code::PermissionDenied,
                         session
-                            .disarm(meta(pb::Empty {}, "forged-lease"))
+                            .disarm(with_lease(pb::Empty {}, "forged-lease"))
                             .await
                             .map(|_| ()),
                     ),
@@ -82,7 +81,7 @@ async fn hostile_requests_do_not_disturb_the_loop() {
                     // unauthorized client learns nothing about validation.
                     2 => (
                         Code::PermissionDenied,
-                        att.set_setpoint(meta(
+                        att.set_setpoint(with_lease(
                             pb::SetpointRequest {
                                 theta_ref_deg: f64::NAN,
                                 ttl_ms: 0,
@@ -95,7 +94,7 @@ async fn hostile_requests_do_not_disturb_the_loop() {
                     // An invalid filter.
                     3 => (
                         Code::PermissionDenied,
-                        est.set_filter(meta(
+                        est.set_filter(with_lease(
                             pb::FilterConfig {
                                 kind: pb::FilterKind::Complementary as i32,
                                 a_c: Some(f64::INFINITY),
@@ -109,7 +108,7 @@ async fn hostile_requests_do_not_disturb_the_loop() {
                     // Negative and NaN gains.
                     4 => (
                         Code::PermissionDenied,
-                        ctl.set_gains(meta(
+                        ctl.set_gains(with_lease(
                             pb::Gains {
                                 kp: -1.0,
                                 ki: f64::NAN,

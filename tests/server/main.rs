@@ -1,0 +1,13 @@
+//! The one server integration-test binary (`cargo test --test server`): one module per concern,
+//! all on the shared helpers of `support` (server start, connect, lease, heartbeat, stream reads).
+
+mod envelope;
+mod faults;
+mod fmu_rig;
+mod load;
+mod rpc;
+mod security;
+mod serial;
+mod smoke;
+mod support;
+mod telemetry;
