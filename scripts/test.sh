@@ -34,7 +34,7 @@ cargo fmu --platforms "$FMU_PLATFORMS"
 
 # --- Firmware (issue 13) ---------------------------------------------------------------------
 # The firmware images (rustup targets installed by the script) and qemu-system-arm, for
-# tests/firmware_qemu.rs, which `cargo test` below runs: the compiled Cortex-M firmware under QEMU.
+# tests/server/firmware_qemu.rs, which `cargo test` below runs: the compiled Cortex-M firmware under QEMU.
 source scripts/lib/need.sh
 need_apt qemu-system-arm qemu-system-arm
 bash scripts/firmware.sh build

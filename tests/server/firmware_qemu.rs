@@ -5,9 +5,7 @@
 //! are refused and counted by the firmware; a firmware panic leaves both ESC outputs off.
 //! Needs `bash scripts/firmware.sh build` and qemu-system-arm first (scripts/test.sh does both).
 
-mod server_common;
-
-use server_common::*;
+use crate::support::*;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
@@ -231,6 +229,7 @@ fn sensor(f: &[Frame<McuMsg>]) -> wire::SensorFrame {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
+    let _serial = exclusive().await;
     let dir = TempDir::new("firmware-qemu");
     let link = dir.0.join("ttyQEMU");
     let mut q = Qemu::spawn(&link);
