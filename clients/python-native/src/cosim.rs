@@ -174,7 +174,7 @@ pub fn cosim<'py>(
             "stop = {stop} and step = {step}: both must be positive"
         )));
     }
-    let n = (stop / step).round();
+    let n = (stop / step).ceil();
     if n > 1e8 {
         return Err(PyValueError::new_err(format!(
             "stop / step = {n:.3e} communication points: at most 1e8"
@@ -195,12 +195,13 @@ pub fn cosim<'py>(
             names.extend(m.output_names());
             let width = names.len();
             let mut data = Vec::with_capacity((n as usize + 1) * width);
-            m.run(
+            // Exactly to `stop` (a shorter last step off the grid), as `tworotor cosim` runs.
+            m.run_until(
                 &inputs,
                 0.0,
+                stop,
                 step,
-                n as u64,
-                |t, v| {
+                |t, v, _| {
                     data.push(t);
                     data.extend_from_slice(v);
                     Ok(())
