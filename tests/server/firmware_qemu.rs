@@ -246,7 +246,14 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
         .arg(&link)
         .arg("--calibration")
         .arg(&cal)
-        .args(["--init", "--write", "--reply-timeout-ms", "200", "--watchdog-ms", "400"])
+        .args([
+            "--init",
+            "--write",
+            "--reply-timeout-ms",
+            "200",
+            "--watchdog-ms",
+            "400",
+        ])
         .status()
         .expect("calibrate");
     assert!(st.success(), "calibrate failed");

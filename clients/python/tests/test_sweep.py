@@ -277,7 +277,9 @@ def test_theta_trajectory_matches_tworotor_cosim(tmp_path, params):
         sets += ["--set", f"{inst_var}={value}"]
     subprocess.run(
         [str(BIN), "cosim", "--controller", str(FMU_DIR / sweep.CONTROLLER_FILE),
-         "--plant", str(FMU_DIR / sweep.PLANT_FILE), "--scenario", "step:15", "--stop", "10",
+         "--plant", str(FMU_DIR / sweep.PLANT_FILE), "--scenario", "step:15",
+         # the sweep runs round(10 / Ts) = 412 whole periods; cosim ends exactly at --stop
+         "--stop", repr(412 * sweep.DEFAULT_TS),
          "--out", str(csv), "--quiet", *sets],
         check=True, capture_output=True, text=True,
     )
