@@ -128,7 +128,7 @@ async fn fly_paper(srv: &Srv, lease: &str) -> Vec<pb::StepSummary> {
     arm(srv, lease).await;
     let mut s = srv
         .attitude()
-        .run_sequence(meta(
+        .run_sequence(with_lease(
             pb::SequenceRequest {
                 paper: true,
                 steps: vec![],
@@ -360,7 +360,7 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     let _hb = Heartbeat::spawn(ch.clone(), lease.clone(), Duration::from_millis(40));
     let t_end = Instant::now() + Duration::from_secs(15);
     loop {
-        match session.arm(meta(pb::Empty {}, &lease)).await {
+        match session.arm(with_lease(pb::Empty {}, &lease)).await {
             Ok(_) => break,
             Err(e) => {
                 assert!(Instant::now() < t_end, "never armed: {e:?}");
