@@ -14,7 +14,7 @@ import type { Message } from "@bufbuild/protobuf";
  * Describes the file tworotor/v1/telemetry.proto.
  */
 export const file_tworotor_v1_telemetry: GenFile = /*@__PURE__*/
-  fileDesc("Cht0d29yb3Rvci92MS90ZWxlbWV0cnkucHJvdG8SC3R3b3JvdG9yLnYxIiMKEFN1YnNjcmliZVJlcXVlc3QSDwoHcmF0ZV9oehgBIAEoASKeAwoPVGVsZW1ldHJ5U2FtcGxlEgsKA3RfcxgBIAEoARILCgNzZXEYAiABKAQSFQoNdGhldGFfcmVmX2RlZxgDIAEoARIRCgl0aGV0YV9kZWcYBCABKAESFQoNdGhldGFfaGF0X2RlZxgFIAEoARIPCgd5X2FfZGVnGAYgASgBEg8KB3lfZ19kcHMYByABKAESCQoBdRgIIAEoARILCgN1X3IYCSABKAESCwoDdV9sGAogASgBEicKBmZpbHRlchgLIAEoDjIXLnR3b3JvdG9yLnYxLkZpbHRlcktpbmQSKAoGc2FmZXR5GAwgASgOMhgudHdvcm90b3IudjEuU2FmZXR5U3RhdGUSFAoMbG9vcF93b3JrX3VzGA0gASgBEhQKDGxvb3BfbGF0ZV91cxgOIAEoARIPCgdkcm9wcGVkGA8gASgEEhQKDGJpYXNfaGF0X2RwcxgQIAEoARIZChF3YWxsX3RpbWVfdW5peF9ucxgRIAEoBBITCgtyaWdfaGVhbHRoeRgSIAEoCBITCgtsaW5rX3J0dF91cxgTIAEoATJXCglUZWxlbWV0cnkSSgoJU3Vic2NyaWJlEh0udHdvcm90b3IudjEuU3Vic2NyaWJlUmVxdWVzdBocLnR3b3JvdG9yLnYxLlRlbGVtZXRyeVNhbXBsZTABYgZwcm90bzM", [file_tworotor_v1_common]);
+  fileDesc("Cht0d29yb3Rvci92MS90ZWxlbWV0cnkucHJvdG8SC3R3b3JvdG9yLnYxIiMKEFN1YnNjcmliZVJlcXVlc3QSDwoHcmF0ZV9oehgBIAEoASK0AwoPVGVsZW1ldHJ5U2FtcGxlEgsKA3RfcxgBIAEoARILCgNzZXEYAiABKAQSFQoNdGhldGFfcmVmX2RlZxgDIAEoARIRCgl0aGV0YV9kZWcYBCABKAESFQoNdGhldGFfaGF0X2RlZxgFIAEoARIPCgd5X2FfZGVnGAYgASgBEg8KB3lfZ19kcHMYByABKAESCQoBdRgIIAEoARILCgN1X3IYCSABKAESCwoDdV9sGAogASgBEicKBmZpbHRlchgLIAEoDjIXLnR3b3JvdG9yLnYxLkZpbHRlcktpbmQSKAoGc2FmZXR5GAwgASgOMhgudHdvcm90b3IudjEuU2FmZXR5U3RhdGUSFAoMbG9vcF93b3JrX3VzGA0gASgBEhQKDGxvb3BfbGF0ZV91cxgOIAEoARIPCgdkcm9wcGVkGA8gASgEEhQKDGJpYXNfaGF0X2RwcxgQIAEoARIZChF3YWxsX3RpbWVfdW5peF9ucxgRIAEoBBITCgtyaWdfaGVhbHRoeRgSIAEoCBITCgtsaW5rX3J0dF91cxgTIAEoARIUCgxsYXRlX3BlcmlvZHMYFCABKAQyVwoJVGVsZW1ldHJ5EkoKCVN1YnNjcmliZRIdLnR3b3JvdG9yLnYxLlN1YnNjcmliZVJlcXVlc3QaHC50d29yb3Rvci52MS5UZWxlbWV0cnlTYW1wbGUwAWIGcHJvdG8z", [file_tworotor_v1_common]);
 
 /**
  * @generated from message tworotor.v1.SubscribeRequest
@@ -143,6 +143,13 @@ export type TelemetrySample = Message<"tworotor.v1.TelemetrySample"> & {
    * @generated from field: double link_rtt_us = 19;
    */
   linkRttUs: number;
+
+  /**
+   * Periods so far that started a whole period or more late (as Status.late_periods).
+   *
+   * @generated from field: uint64 late_periods = 20;
+   */
+  latePeriods: bigint;
 };
 
 /**
