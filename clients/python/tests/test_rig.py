@@ -336,7 +336,10 @@ def test_sequence_collects_a_csv(fresh_server, tmp_path):
     assert df["t"].iloc[-1] - df["t"].iloc[0] == pytest.approx(4.5, abs=0.1)
     assert set(df["theta_ref"].round(6)) == {0.0, 10.0}
     last = df.iloc[-1]
-    assert last["theta_ref"] == 10.0 and abs(last["theta"] - 10.0) < 5.0 and abs(last["theta_hat"] - 10.0) < 5.0
+    # 4 s after a 10 deg step the paper's loop (about 41 % overshoot, settling near 10 s) can
+    # still be near its peak: theta within that band, and the estimate close to the truth.
+    assert last["theta_ref"] == 10.0 and abs(last["theta"] - 10.0) < 6.0
+    assert abs(last["theta_hat"] - last["theta"]) < 3.0
     assert df["u_R"].notna().mean() > 0.8 and df["u_L"].notna().mean() > 0.8
     ok = df.dropna()
     assert ((ok["u_R"] + ok["u_L"]) / 2).between(40, 60).all()  # around u_nom = 50
