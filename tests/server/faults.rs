@@ -111,14 +111,7 @@ async fn fault_case(stop_signal: &str) -> Duration {
     };
     let running = start(opts).await.expect("start");
     let addr = running.addr.to_string();
-    let mut tel = pb::telemetry_client::TelemetryClient::connect(format!("http://{addr}"))
-        .await
-        .expect("connect");
-    let mut stream = tel
-        .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
-        .await
-        .expect("subscribe")
-        .into_inner();
+    let mut stream = subscribe(connect(&format!("http://{addr}")).await, 0.0).await;
     let mut child = spawn_child(&addr);
     // Drain telemetry up to now, and make sure the rig is armed.
     let mut armed = false;
@@ -201,14 +194,7 @@ async fn emergency_stop_makes_motors_safe_within_one_period() {
     .await
     .expect("start");
     let addr = running.addr.to_string();
-    let mut tel = pb::telemetry_client::TelemetryClient::connect(format!("http://{addr}"))
-        .await
-        .expect("connect");
-    let mut stream = tel
-        .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
-        .await
-        .expect("subscribe")
-        .into_inner();
+    let mut stream = subscribe(connect(&format!("http://{addr}")).await, 0.0).await;
     let mut child = spawn_child(&addr);
     for _ in 0..200 {
         let s = stream.message().await.expect("stream").expect("sample");
