@@ -59,7 +59,10 @@ async fn lateness(url: &str, secs: f64) -> Vec<f64> {
         .await
         .expect("connect");
     let mut s = t
-        .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+        .subscribe(pb::SubscribeRequest {
+            rate_hz: 0.0,
+            max_lag_ms: None,
+        })
         .await
         .expect("sub")
         .into_inner();
@@ -156,7 +159,10 @@ async fn run(ts: f64) -> (String, String) {
                 .await
                 .expect("connect");
             let mut s = t
-                .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+                .subscribe(pb::SubscribeRequest {
+                    rate_hz: 0.0,
+                    max_lag_ms: None,
+                })
                 .await
                 .expect("sub")
                 .into_inner();

@@ -258,6 +258,10 @@ pub fn seeds() -> Vec<Vec<u8>> {
             write: true,
         }
         .encode_to_vec(),
-        pb::SubscribeRequest { rate_hz: 50.0 }.encode_to_vec(),
+        pb::SubscribeRequest {
+            rate_hz: 50.0,
+            max_lag_ms: None,
+        }
+        .encode_to_vec(),
     ]
 }

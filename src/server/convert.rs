@@ -31,6 +31,22 @@ pub fn rate(name: &str, v: f64) -> Result<f64, ServerError> {
     Ok(v)
 }
 
+/// The default lag bound of a telemetry subscription (ms), when the request leaves it unset.
+pub const DEFAULT_MAX_LAG_MS: u32 = 250;
+/// The largest lag bound a subscription may ask for (ms).
+pub const MAX_MAX_LAG_MS: u32 = 600_000;
+
+/// A subscription's `max_lag_ms` as nanoseconds: unset gives the default, 0 no time bound.
+pub fn max_lag_ns(v: Option<u32>) -> Result<Option<u64>, ServerError> {
+    match v.unwrap_or(DEFAULT_MAX_LAG_MS) {
+        0 => Ok(None),
+        ms if ms <= MAX_MAX_LAG_MS => Ok(Some(u64::from(ms) * 1_000_000)),
+        ms => Err(ServerError::InvalidArgument(format!(
+            "max_lag_ms = {ms}: must be at most {MAX_MAX_LAG_MS} (0: no time bound)"
+        ))),
+    }
+}
+
 /// Every how many loop periods a stream at `rate` Hz sends, for a loop at `loop_rate` Hz.
 pub fn decimation(rate: f64, loop_rate: f64) -> u64 {
     if rate <= 0.0 || rate >= loop_rate {

@@ -34,7 +34,10 @@ async fn leaving_the_envelope_while_armed_disarms() {
     s.arm(with_lease(pb::Empty {}, &id)).await.expect("arm");
     let mut tel = srv.telemetry();
     let mut st = tel
-        .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+        .subscribe(pb::SubscribeRequest {
+            rate_hz: 0.0,
+            max_lag_ms: None,
+        })
         .await
         .expect("sub")
         .into_inner();

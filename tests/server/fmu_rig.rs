@@ -54,7 +54,10 @@ async fn the_loop_flies_the_plant_fmu() {
         // the bar overshoots towards ~14 deg and comes back above 8 deg.
         let mut tel = srv.telemetry();
         let mut st = tel
-            .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+            .subscribe(pb::SubscribeRequest {
+                rate_hz: 0.0,
+                max_lag_ms: None,
+            })
             .await
             .expect("sub")
             .into_inner();

@@ -1406,7 +1406,10 @@ async fn telemetry_every_sample_and_decimated() {
         expect_err(
             unit(
                 srv.telemetry()
-                    .subscribe(pb::SubscribeRequest { rate_hz: r })
+                    .subscribe(pb::SubscribeRequest {
+                        rate_hz: r,
+                        max_lag_ms: None,
+                    })
                     .await,
             ),
             Code::InvalidArgument,
@@ -1728,7 +1731,13 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
         );
         // Telemetry
         expect_err(
-            unit(t.subscribe(pb::SubscribeRequest { rate_hz: v }).await),
+            unit(
+                t.subscribe(pb::SubscribeRequest {
+                    rate_hz: v,
+                    max_lag_ms: None,
+                })
+                .await,
+            ),
             ia,
             &["rate_hz"],
         );

@@ -68,7 +68,10 @@ async fn bearer_token_is_required_except_for_health() {
     );
     expect_err(
         srv.telemetry()
-            .subscribe(pb::SubscribeRequest { rate_hz: 0.0 })
+            .subscribe(pb::SubscribeRequest {
+                rate_hz: 0.0,
+                max_lag_ms: None,
+            })
             .await
             .map(|_| ()),
         Code::Unauthenticated,
@@ -130,7 +133,10 @@ async fn bearer_token_is_required_except_for_health() {
     let mut tel = srv
         .telemetry()
         .subscribe(bearer(
-            tonic::Request::new(pb::SubscribeRequest { rate_hz: 0.0 }),
+            tonic::Request::new(pb::SubscribeRequest {
+                rate_hz: 0.0,
+                max_lag_ms: None,
+            }),
             TOKEN,
         ))
         .await

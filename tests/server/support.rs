@@ -367,7 +367,10 @@ pub async fn subscribe(ch: Channel, rate_hz: f64) -> Streaming<pb::TelemetrySamp
     within(
         Duration::from_secs(3),
         "subscribe",
-        TelemetryClient::new(ch).subscribe(pb::SubscribeRequest { rate_hz }),
+        TelemetryClient::new(ch).subscribe(pb::SubscribeRequest {
+            rate_hz,
+            max_lag_ms: None,
+        }),
     )
     .await
     .expect("subscribe")

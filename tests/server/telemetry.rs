@@ -123,6 +123,142 @@ async fn slow_subscriber_loses_samples_without_slowing_the_loop_or_others() {
     srv.stop().await;
 }
 
+/// The wall clock now (ns since the Unix epoch), as the samples' `wall_time_unix_ns`.
+fn wall_now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .expect("clock after 1970")
+        .as_nanos() as u64
+}
+
+/// A subscriber on its own connection with a small HTTP/2 stream window (`window` bytes), so
+/// that what the client library may buffer unseen by the server is known.
+async fn small_window_subscriber(
+    srv: &Srv,
+    window: u32,
+    max_lag_ms: Option<u32>,
+) -> tonic::Streaming<pb::TelemetrySample> {
+    let ch = within(
+        D2,
+        "connect",
+        Endpoint::from_shared(srv.url.clone())
+            .expect("url")
+            .initial_stream_window_size(window)
+            .connect(),
+    )
+    .await
+    .expect("connect");
+    within(
+        D2,
+        "subscribe",
+        pb::telemetry_client::TelemetryClient::new(ch).subscribe(pb::SubscribeRequest {
+            rate_hz: 0.0,
+            max_lag_ms,
+        }),
+    )
+    .await
+    .expect("subscribe")
+    .into_inner()
+}
+
+/// Reads for `d` after a stall; each sample with its age (ms) when it was read.
+async fn read_for(
+    s: &mut tonic::Streaming<pb::TelemetrySample>,
+    d: Duration,
+) -> Vec<(pb::TelemetrySample, f64)> {
+    let t0 = Instant::now();
+    let mut v = Vec::new();
+    while t0.elapsed() < d {
+        let x = next(s, D2).await;
+        let age = wall_now_ns().saturating_sub(x.wall_time_unix_ns) as f64 / 1e6;
+        v.push((x, age));
+    }
+    v
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stalled_subscriber_resumes_at_live_data_within_its_lag_bound() {
+    let _serial = exclusive().await;
+    let srv = Srv::start(opts(10.0)).await;
+    const WINDOW: u32 = 8 * 1024;
+    const MAX_LAG_MS: u32 = 100;
+    let mut sub = small_window_subscriber(&srv, WINDOW, Some(MAX_LAG_MS)).await;
+    let first = next(&mut sub, D2).await;
+    // What may sit beyond the server's sight: the stream window's worth of samples (5 bytes
+    // of gRPC framing each), one in the server's slot, one being decoded.
+    let per_sample = prost::Message::encoded_len(&first) + 5;
+    let unseen = WINDOW as usize / per_sample + 2;
+    let st0 = status(&srv).await;
+    tokio::time::sleep(Duration::from_millis(2000)).await; // the reader stalls
+    let st1 = status(&srv).await;
+    let got = read_for(&mut sub, Duration::from_millis(1000)).await;
+    let samples: Vec<_> = got.iter().map(|(x, _)| *x).collect();
+    check_gaps(&samples);
+
+    // At most what was already on its way is stale; then the reader is live.
+    let stale = got
+        .iter()
+        .filter(|(_, age)| *age > 2.0 * MAX_LAG_MS as f64)
+        .count();
+    assert!(
+        stale <= unseen,
+        "{stale} samples over {} ms old after the stall, but at most {unseen} ({WINDOW} B window \
+         / {per_sample} B + 2) can have been on their way; the server held the rest back",
+        2 * MAX_LAG_MS
+    );
+    let tail = &got[got.len() * 3 / 4..];
+    let worst = tail.iter().map(|(_, a)| *a).fold(0.0, f64::max);
+    assert!(
+        worst < 2.0 * MAX_LAG_MS as f64,
+        "live again: the last quarter's oldest was {worst:.0} ms"
+    );
+    // The stall's samples were skipped and counted: about the stall less what was on its way.
+    let stalled = (st1.seq - st0.seq) as usize;
+    let lost = (samples.last().expect("samples").dropped - first.dropped) as usize;
+    assert!(
+        lost + unseen + 2 * srv.wall_rate() as usize / 10 >= stalled,
+        "dropped grew by {lost} over a stall of {stalled} periods"
+    );
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_subscription_without_a_lag_bound_gets_every_sample_after_a_stall() {
+    let _serial = exclusive().await;
+    let srv = Srv::start(opts(10.0)).await;
+    let mut sub = small_window_subscriber(&srv, 8 * 1024, Some(0)).await;
+    let first = next(&mut sub, D2).await;
+    // A 1 s stall is about 410 periods, well inside the server's ring of 4,096.
+    tokio::time::sleep(Duration::from_millis(1000)).await;
+    let got = read_for(&mut sub, Duration::from_millis(1500)).await;
+    let mut samples = vec![first];
+    samples.extend(got.into_iter().map(|(x, _)| x));
+    for w in samples.windows(2) {
+        assert_eq!(w[1].seq, w[0].seq + 1, "no bound: no gaps");
+    }
+    assert_eq!(samples.last().expect("samples").dropped, 0);
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lag_bound_out_of_range_is_refused_naming_the_field() {
+    let _shared = shared().await;
+    let srv = Srv::start(opts(10.0)).await;
+    let r = srv
+        .telemetry()
+        .subscribe(pb::SubscribeRequest {
+            rate_hz: 0.0,
+            max_lag_ms: Some(600_001),
+        })
+        .await;
+    expect_err(
+        r,
+        tonic::Code::InvalidArgument,
+        &["max_lag_ms = 600001", "at most 600000"],
+    );
+    srv.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn recording_has_every_sample_and_exports_csv() {
     let _serial = exclusive().await;

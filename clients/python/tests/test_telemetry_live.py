@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import time
 
+import grpc
 import pytest
 from conftest import Server
 
 from tworotor_client import Rig
+from tworotor_client._pb.tworotor.v1 import telemetry_pb2, telemetry_pb2_grpc
 
 TS = 0.0243  # the loop period (s); at time scale 1 rig time is wall-clock time
 
@@ -88,3 +90,58 @@ def test_bad_bounds_are_refused(server):
             obs.telemetry(0, max_lag_s=0)
         with pytest.raises(ValueError, match="buffer_samples"):
             obs.telemetry(0, buffer_samples=0)
+
+
+# A raw grpcio reader (no drainer). With grpcio's defaults its BDP probe grows the HTTP/2
+# window until the whole backlog sits in grpcio's buffers, out of the server's sight; with the
+# probe off and a small look-ahead window, what it can buffer is bounded, and the server's own
+# bound (`SubscribeRequest.max_lag_ms`, 250 ms unset) does the rest.
+LOOKAHEAD = 2048
+SMALL_WINDOW = [("grpc.http2.bdp_probe", 0), ("grpc.http2.lookahead_bytes", LOOKAHEAD)]
+
+
+def raw_read(addr, stall_s, sleep_s, read_s, max_lag_ms=None):
+    """Subscribes on a fresh raw channel, stalls, then reads for read_s sleeping sleep_s per
+    sample; returns (first sample, [(sample, age_s)], samples grpcio can hold)."""
+    ch = grpc.insecure_channel(addr, options=SMALL_WINDOW)
+    try:
+        req = telemetry_pb2.SubscribeRequest(rate_hz=0.0)
+        if max_lag_ms is not None:
+            req.max_lag_ms = max_lag_ms
+        call = telemetry_pb2_grpc.TelemetryStub(ch).Subscribe(req, timeout=stall_s + read_s + 10)
+        it = iter(call)
+        first = next(it)
+        # grpcio may hold a window in its transport and one in the call: twice the look-ahead.
+        held = 2 * LOOKAHEAD // (first.ByteSize() + 5) + 2
+        time.sleep(stall_s)
+        got, t0 = [], time.monotonic()
+        for m in it:
+            got.append((m, time.time() - m.wall_time_unix_ns / 1e9))
+            time.sleep(sleep_s)
+            if time.monotonic() - t0 > read_s:
+                break
+        call.cancel()
+        return first, got, held
+    finally:
+        ch.close()
+
+
+def test_a_raw_grpcio_reader_resumes_at_live_data_after_a_stall(realtime_server):
+    first, got, held = raw_read(realtime_server.addr, stall_s=3.0, sleep_s=0.0, read_s=2.0)
+    stale = sum(1 for _, age in got if age > 0.5)
+    # Before the server bounded the lag, its queue of 256 samples came on top of grpcio's.
+    assert stale <= held, (stale, held)
+    assert max(age for _, age in got[-20:]) < 0.25 + 0.2
+    seqs = [first.seq] + [m.seq for m, _ in got]
+    gaps = sum(b - a - 1 for a, b in zip(seqs, seqs[1:]))
+    assert gaps == got[-1][0].dropped - first.dropped  # every skipped sample is counted
+    assert gaps >= 3.0 / TS - held - 10, (gaps, held)
+
+
+def test_a_raw_grpcio_reader_that_sleeps_per_sample_stays_a_bounded_time_behind(realtime_server):
+    first, got, held = raw_read(realtime_server.addr, stall_s=0.0, sleep_s=0.05, read_s=5.0)
+    late = [age for _, age in got[len(got) // 2 :]]
+    # What grpcio holds is read at 20 samples/s, plus the server's 250 ms bound.
+    bound = held * 0.05 + 0.25 + 0.2
+    assert max(late) < bound, (max(late), bound)
+    assert got[-1][0].dropped - first.dropped > 40  # about half of 41/s over 5 s is skipped

@@ -556,11 +556,16 @@ class Rig:
         consumer more than ``max_lag_s`` (wall-clock seconds; None: no time bound) or
         ``buffer_samples`` samples behind loses the oldest samples, counted in ``missed``
         (``dropped`` counts what the server dropped). So a slow consumer sees live data and a
-        stalled one does not grow memory. On UNAVAILABLE it resubscribes with backoff, at most
+        stalled one does not grow memory. The server applies the same bound to what it sends
+        (``SubscribeRequest.max_lag_ms``). On UNAVAILABLE it resubscribes with backoff, at most
         ``read_retries`` times in a row (``dropped`` counts per subscription)."""
-        req = telemetry_pb2.SubscribeRequest(rate_hz=float(rate_hz))
 
         def subscribe(timeout: Optional[float]) -> Any:
+            # Called once TelemetryStream has checked max_lag_s. The server holds back samples
+            # older than the same bound (0: none), so that what it sends after a stall is
+            # live; the drainer bounds what grpcio buffered past it.
+            lag_ms = 0 if max_lag_s is None else max(1, min(600_000, round(max_lag_s * 1000)))
+            req = telemetry_pb2.SubscribeRequest(rate_hz=float(rate_hz), max_lag_ms=lag_ms)
             return self._telemetry.Subscribe(req, metadata=self._metadata(), timeout=timeout)
 
         return TelemetryStream(

@@ -164,7 +164,8 @@ fn set_realtime_priority() -> bool {
     unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
 }
 
-fn wall_ns() -> u64 {
+/// The wall clock now, in ns since the Unix epoch (what `Sample::wall_ns` holds).
+pub(crate) fn wall_ns() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64)

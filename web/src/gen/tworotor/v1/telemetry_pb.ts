@@ -14,7 +14,7 @@ import type { Message } from "@bufbuild/protobuf";
  * Describes the file tworotor/v1/telemetry.proto.
  */
 export const file_tworotor_v1_telemetry: GenFile = /*@__PURE__*/
-  fileDesc("Cht0d29yb3Rvci92MS90ZWxlbWV0cnkucHJvdG8SC3R3b3JvdG9yLnYxIiMKEFN1YnNjcmliZVJlcXVlc3QSDwoHcmF0ZV9oehgBIAEoASK0AwoPVGVsZW1ldHJ5U2FtcGxlEgsKA3RfcxgBIAEoARILCgNzZXEYAiABKAQSFQoNdGhldGFfcmVmX2RlZxgDIAEoARIRCgl0aGV0YV9kZWcYBCABKAESFQoNdGhldGFfaGF0X2RlZxgFIAEoARIPCgd5X2FfZGVnGAYgASgBEg8KB3lfZ19kcHMYByABKAESCQoBdRgIIAEoARILCgN1X3IYCSABKAESCwoDdV9sGAogASgBEicKBmZpbHRlchgLIAEoDjIXLnR3b3JvdG9yLnYxLkZpbHRlcktpbmQSKAoGc2FmZXR5GAwgASgOMhgudHdvcm90b3IudjEuU2FmZXR5U3RhdGUSFAoMbG9vcF93b3JrX3VzGA0gASgBEhQKDGxvb3BfbGF0ZV91cxgOIAEoARIPCgdkcm9wcGVkGA8gASgEEhQKDGJpYXNfaGF0X2RwcxgQIAEoARIZChF3YWxsX3RpbWVfdW5peF9ucxgRIAEoBBITCgtyaWdfaGVhbHRoeRgSIAEoCBITCgtsaW5rX3J0dF91cxgTIAEoARIUCgxsYXRlX3BlcmlvZHMYFCABKAQyVwoJVGVsZW1ldHJ5EkoKCVN1YnNjcmliZRIdLnR3b3JvdG9yLnYxLlN1YnNjcmliZVJlcXVlc3QaHC50d29yb3Rvci52MS5UZWxlbWV0cnlTYW1wbGUwAWIGcHJvdG8z", [file_tworotor_v1_common]);
+  fileDesc("Cht0d29yb3Rvci92MS90ZWxlbWV0cnkucHJvdG8SC3R3b3JvdG9yLnYxIksKEFN1YnNjcmliZVJlcXVlc3QSDwoHcmF0ZV9oehgBIAEoARIXCgptYXhfbGFnX21zGAIgASgNSACIAQFCDQoLX21heF9sYWdfbXMitAMKD1RlbGVtZXRyeVNhbXBsZRILCgN0X3MYASABKAESCwoDc2VxGAIgASgEEhUKDXRoZXRhX3JlZl9kZWcYAyABKAESEQoJdGhldGFfZGVnGAQgASgBEhUKDXRoZXRhX2hhdF9kZWcYBSABKAESDwoHeV9hX2RlZxgGIAEoARIPCgd5X2dfZHBzGAcgASgBEgkKAXUYCCABKAESCwoDdV9yGAkgASgBEgsKA3VfbBgKIAEoARInCgZmaWx0ZXIYCyABKA4yFy50d29yb3Rvci52MS5GaWx0ZXJLaW5kEigKBnNhZmV0eRgMIAEoDjIYLnR3b3JvdG9yLnYxLlNhZmV0eVN0YXRlEhQKDGxvb3Bfd29ya191cxgNIAEoARIUCgxsb29wX2xhdGVfdXMYDiABKAESDwoHZHJvcHBlZBgPIAEoBBIUCgxiaWFzX2hhdF9kcHMYECABKAESGQoRd2FsbF90aW1lX3VuaXhfbnMYESABKAQSEwoLcmlnX2hlYWx0aHkYEiABKAgSEwoLbGlua19ydHRfdXMYEyABKAESFAoMbGF0ZV9wZXJpb2RzGBQgASgEMlcKCVRlbGVtZXRyeRJKCglTdWJzY3JpYmUSHS50d29yb3Rvci52MS5TdWJzY3JpYmVSZXF1ZXN0GhwudHdvcm90b3IudjEuVGVsZW1ldHJ5U2FtcGxlMAFiBnByb3RvMw", [file_tworotor_v1_common]);
 
 /**
  * @generated from message tworotor.v1.SubscribeRequest
@@ -24,6 +24,18 @@ export type SubscribeRequest = Message<"tworotor.v1.SubscribeRequest"> & {
    * @generated from field: double rate_hz = 1;
    */
   rateHz: number;
+
+  /**
+   * How far behind the loop (wall-clock milliseconds) a sample may be when the stream can take
+   * it: older samples are skipped and counted in `dropped`, so a slow or stalled subscriber
+   * resumes at live data. Unset: 250 ms. 0: no time bound (only the server's ring of 4,096
+   * periods). At most 600,000. What HTTP/2 flow control and the client library buffer after
+   * the server has sent a sample is out of the server's sight: the Python client's
+   * `Rig.telemetry(max_lag_s=...)` bounds that part too.
+   *
+   * @generated from field: optional uint32 max_lag_ms = 2;
+   */
+  maxLagMs?: number | undefined;
 };
 
 /**

@@ -6,10 +6,12 @@ from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 DESCRIPTOR: _descriptor.FileDescriptor
 
 class SubscribeRequest(_message.Message):
-    __slots__ = ("rate_hz",)
+    __slots__ = ("rate_hz", "max_lag_ms")
     RATE_HZ_FIELD_NUMBER: _ClassVar[int]
+    MAX_LAG_MS_FIELD_NUMBER: _ClassVar[int]
     rate_hz: float
-    def __init__(self, rate_hz: _Optional[float] = ...) -> None: ...
+    max_lag_ms: int
+    def __init__(self, rate_hz: _Optional[float] = ..., max_lag_ms: _Optional[int] = ...) -> None: ...
 
 class TelemetrySample(_message.Message):
     __slots__ = ("t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l", "filter", "safety", "loop_work_us", "loop_late_us", "dropped", "bias_hat_dps", "wall_time_unix_ns", "rig_healthy", "link_rtt_us", "late_periods")
