@@ -1,7 +1,8 @@
 //! Service benchmarks against a `tworotor serve` process on 127.0.0.1, all figures from one run:
 //! unary round trip of SetSetpoint against the empty health Check on the same server, loop
 //! lateness (p50/p99/max) idle and with 64 telemetry subscribers at loop rate, fan-out drops,
-//! and the server's RSS, at Ts = 24.3 ms and at 1 kHz. Run: `cargo bench --bench service`.
+//! the server's RSS, and the e-stop round trip on fresh tonic channels, at Ts = 24.3 ms and at
+//! 1 kHz. Run: `cargo bench --bench service`.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -76,7 +77,33 @@ async fn lateness(url: &str, secs: f64) -> Vec<f64> {
     v
 }
 
-async fn run(ts: f64) -> (String, String) {
+/// E-stop round trips on fresh tonic channels: each try connects, opens the connection with a
+/// GetStatus, then times the EmergencyStop (the second call), as the grpcio test does (ms).
+async fn estop_fresh(url: &str, tries: usize) -> Vec<f64> {
+    let mut v = Vec::with_capacity(tries);
+    for k in 0..tries {
+        let ch = tonic::transport::Endpoint::from_shared(url.to_string())
+            .expect("url")
+            .connect()
+            .await
+            .expect("channel");
+        let mut s = pb::session_client::SessionClient::new(ch);
+        s.get_status(pb::Empty {}).await.expect("status");
+        let t = Instant::now();
+        let st = s
+            .emergency_stop(pb::EmergencyStopRequest {
+                reason: format!("try {k}"),
+            })
+            .await
+            .expect("e-stop")
+            .into_inner();
+        v.push(t.elapsed().as_secs_f64() * 1e3);
+        assert!(st.estop_latched, "the e-stop latched");
+    }
+    v
+}
+
+async fn run(ts: f64) -> (String, String, String) {
     let (mut child, addr) = serve(ts);
     let url = format!("http://{addr}");
     let mut session = pb::session_client::SessionClient::connect(url.clone())
@@ -203,9 +230,20 @@ async fn run(ts: f64) -> (String, String) {
         rss_load as f64 / 1024.0,
     );
     println!("{loop_row}");
+    // Last, since it latches the e-stop.
+    let mut es = estop_fresh(&url, 60).await;
+    let over = es.iter().filter(|&&x| x > 30.0).count();
+    let estop_row = format!(
+        "| {:.1} ms | {:.2} ms | {:.2} ms | {over} of {} |",
+        ts * 1e3,
+        pct(&mut es, 0.5),
+        pct(&mut es, 0.99),
+        es.len()
+    );
+    println!("{estop_row}");
     let _ = child.kill();
     let _ = child.wait();
-    (rtt_row, loop_row)
+    (rtt_row, loop_row, estop_row)
 }
 
 fn main() {
@@ -223,8 +261,10 @@ fn main() {
             let md = format!(
                 "Command: `cargo bench --bench service` (a `tworotor serve` process on 127.0.0.1, the bench as its client; 2,000 interleaved round trips; 5 s windows of loop samples; 64 subscribers at loop rate for 6 s).\n\n\
                  | Ts | unary RTT p50 / p99: SetSetpoint | empty RPC (health Check) | ratio p50 |\n|---|---|---|---|\n{}\n{}\n\n\
-                 | Ts | loop lateness p50 / p99 / max, idle | with 64 subscribers at loop rate | fan-out | server RSS idle / 64 subscribers |\n|---|---|---|---|---|\n{}\n{}\n",
-                a.0, b.0, a.1, b.1
+                 | Ts | loop lateness p50 / p99 / max, idle | with 64 subscribers at loop rate | fan-out | server RSS idle / 64 subscribers |\n|---|---|---|---|---|\n{}\n{}\n\n\
+                 E-stop round trip on fresh tonic channels (60 tries; each a new connection, a GetStatus, then the timed EmergencyStop):\n\n\
+                 | Ts | p50 | p99 | replies over 30 ms |\n|---|---|---|---|\n{}\n{}\n",
+                a.0, b.0, a.1, b.1, a.2, b.2
             );
             std::fs::write(&path, md).expect("write BENCH_MD");
         }

@@ -405,6 +405,11 @@ fn an_mcu_reset_behind_an_open_port_is_recovered_by_a_new_handshake() {
         );
         let _ = rig.command(30.0, 30.0);
     }
+    // The emulator publishes its state after it has answered: wait for it, bounded.
+    let t_end = Instant::now() + Duration::from_secs(1);
+    while emu.outputs().1.is_none() && Instant::now() < t_end {
+        std::thread::sleep(Duration::from_millis(5));
+    }
     assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::Disarmed)));
     assert!(
         emu.events()

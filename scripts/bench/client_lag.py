@@ -1,5 +1,6 @@
 """Telemetry lag of a slow Python reader: a plain grpcio iterator against the client's
-TelemetryStream (drainer thread, max_lag_s = 0.25 s), both reading every loop sample of a
+TelemetryStream (drainer thread, max_lag_s = 0.25 s) and a plain iterator on a channel with a
+small HTTP/2 window, all reading every loop sample of a
 `tworotor serve --time-scale 1` (41 samples/s) and sleeping the same time per sample.
 
     .venv/bin/python scripts/bench/client_lag.py --out target/bench/client_lag.md [--seconds 10]
@@ -15,17 +16,25 @@ import sys
 import time
 from pathlib import Path
 
+import grpc
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "clients" / "python" / "tests"))
 
 from conftest import Server  # noqa: E402
 from tworotor_client import Rig  # noqa: E402
 from tworotor_client._convert import to_dict  # noqa: E402
-from tworotor_client._pb.tworotor.v1 import telemetry_pb2  # noqa: E402
+from tworotor_client._pb.tworotor.v1 import telemetry_pb2, telemetry_pb2_grpc  # noqa: E402
 
 
-def plain(rig: Rig, seconds: float):
-    call = rig._telemetry.Subscribe(telemetry_pb2.SubscribeRequest(rate_hz=0.0), timeout=seconds + 5)
+def plain(rig: Rig, seconds: float, small_window: bool = False):
+    """A raw grpcio iterator on the Rig's channel, or on its own channel with grpcio's BDP probe
+    off and a 2 KiB look-ahead window (what grpcio can buffer past the server is then bounded)."""
+    stub = rig._telemetry
+    if small_window:
+        ch = grpc.insecure_channel(rig.addr, options=[("grpc.http2.bdp_probe", 0), ("grpc.http2.lookahead_bytes", 2048)])
+        stub = telemetry_pb2_grpc.TelemetryStub(ch)
+    call = stub.Subscribe(telemetry_pb2.SubscribeRequest(rate_hz=0.0), timeout=seconds + 5)
     end = time.monotonic() + seconds
     try:
         for msg in call:
@@ -40,7 +49,10 @@ def plain(rig: Rig, seconds: float):
 
 def measure(addr: str, mode: str, sleep_s: float, seconds: float):
     with Rig(addr, control=False) as obs, Rig(addr, control=False) as clock:
-        it = plain(obs, seconds) if mode == "plain" else obs.telemetry(0, seconds=seconds, max_lag_s=0.25)
+        if mode == "stream":
+            it = obs.telemetry(0, seconds=seconds, max_lag_s=0.25)
+        else:
+            it = plain(obs, seconds, small_window=mode == "small")
         lags, first, last = [], None, None
         for s in it:
             lags.append(clock.status()["time_s"] - s["t_s"])
@@ -67,13 +79,17 @@ def main() -> None:
     rows = []
     try:
         for sleep_s in (0.05, 0.01):
-            for mode in ("plain", "stream"):
+            for mode in ("plain", "small", "stream"):
                 r = measure(s.addr, mode, sleep_s, a.seconds)
                 rows.append((mode, sleep_s, r))
                 print(mode, sleep_s, r, file=sys.stderr)
     finally:
         s.stop()
-    name = {"plain": "plain grpcio iterator", "stream": "`Rig.telemetry()` (max_lag_s 0.25)"}
+    name = {
+        "plain": "plain grpcio iterator",
+        "small": "plain grpcio iterator, BDP probe off, 2 KiB look-ahead",
+        "stream": "`Rig.telemetry()` (max_lag_s 0.25)",
+    }
     out = [
         f"Command: `.venv/bin/python scripts/bench/client_lag.py --seconds {a.seconds:g}` "
         f"(every loop sample of `serve --time-scale 1`, 41 samples/s, for {a.seconds:g} s each).",

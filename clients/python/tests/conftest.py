@@ -20,7 +20,8 @@ LISTEN_RE = re.compile(r"listening on (\S+):(\d+)")
 class Server:
     def __init__(self, *extra: str, time_scale: float = 10.0):
         if not SERVER_BIN.exists():
-            pytest.skip(f"server binary {SERVER_BIN} not built (cargo build --release)")
+            # The test command builds it first: a missing binary is a failure, not a skip.
+            pytest.fail(f"server binary {SERVER_BIN} not built (run `cargo build --release`)")
         cmd = [str(SERVER_BIN), "serve", "--listen", "127.0.0.1:0", "--time-scale", str(time_scale), *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         line = ""

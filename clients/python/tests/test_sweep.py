@@ -35,11 +35,20 @@ from tworotor_client import sweep  # noqa: E402
 FMU_DIR = Path(os.environ.get("TWOROTOR_FMU_DIR", REPO / "target" / "fmu" / "fmi2"))
 BIN = Path(os.environ.get("TWOROTOR_BIN", REPO / "target" / "release" / "tworotor"))
 
-pytestmark = pytest.mark.skipif(
-    not (FMU_DIR / sweep.CONTROLLER_FILE).is_file() or not (FMU_DIR / sweep.PLANT_FILE).is_file(),
-    reason=f"FMI 2.0 FMUs not built in {FMU_DIR}",
-)
-needs_bin = pytest.mark.skipif(not BIN.is_file(), reason=f"no tworotor binary at {BIN}")
+
+
+@pytest.fixture(autouse=True)
+def _fmus_built():
+    """The test command builds the FMUs first: a missing one is a failure, not a skip."""
+    missing = [str(p) for p in (FMU_DIR / sweep.CONTROLLER_FILE, FMU_DIR / sweep.PLANT_FILE) if not p.is_file()]
+    if missing:
+        pytest.fail(f"FMI 2.0 FMUs not built: {', '.join(missing)} (run `cargo fmu`)")
+
+
+@pytest.fixture
+def needs_bin():
+    if not BIN.is_file():
+        pytest.fail(f"no tworotor binary at {BIN} (run `cargo build --release`)")
 
 # 5 x 4 = 20 points.
 GRID = {
@@ -237,7 +246,7 @@ def test_resume_refuses_a_file_of_another_sweep(tmp_path):
 # Cross-checks against the Rust side
 
 
-@needs_bin
+@pytest.mark.usefixtures("needs_bin")
 def test_overshoot_matches_core_simulate_at_paper_gains():
     out = subprocess.run(
         [str(BIN), "simulate", "--scenario", "step:15", "--no-noise", "--json"],
@@ -255,7 +264,7 @@ def test_overshoot_matches_core_simulate_at_paper_gains():
         assert abs(p["settling"] - core["settling_time"]) < 0.5
 
 
-@needs_bin
+@pytest.mark.usefixtures("needs_bin")
 def test_paper_steps_reports_the_first_step():
     out = subprocess.run(
         [str(BIN), "simulate", "--scenario", "paper-steps", "--no-noise", "--json"],
@@ -267,7 +276,7 @@ def test_paper_steps_reports_the_first_step():
     assert abs(p["overshoot"] - first["overshoot_pct"]) < 1.5, (p, first)
 
 
-@needs_bin
+@pytest.mark.usefixtures("needs_bin")
 @pytest.mark.parametrize("params", [{}, {"kp": 0.5, "a_c": 4.0, "plant.viscous": 0.3}])
 def test_theta_trajectory_matches_tworotor_cosim(tmp_path, params):
     csv = tmp_path / "run.csv"
