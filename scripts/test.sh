@@ -66,6 +66,10 @@ fi
 .venv/bin/python -m pytest -q clients/python-native/tests
 # --- end of the native Python module ---------------------------------------------------------
 # Two suites with their own conftest modules: two pytest runs.
+# --- The SSP in outside masters (issue 12, item 10): tests/fmu/test_ssp_masters.py, in the
+# tests/fmu run here, loads target/fmu/TwoRotorLoop.ssp in fmpy, libcosim (libcosimpy) and Ecos
+# (ecospy, with the tbb wheel's libtbb), all pinned in tests/fmu/requirements.txt and installed
+# by the one pip resolution above; each master in its own process (about 2 s in all).
 .venv/bin/python -m pytest -q tests/fmu
 .venv/bin/python -m pytest -q clients/python/tests
 

@@ -4,10 +4,11 @@
 //! platforms; by default every platform whose toolchain is present, naming each one left out and
 //! what it needs.
 
+use std::fmt::Write as _;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
-use tworotor_fmu::vars::{Fmi, Kind, documentation, model_description};
+use tworotor_fmu::vars::{Causality, Fmi, Kind, Var, documentation, model_description};
 
 const USAGE: &str = "usage: cargo fmu [--platforms LIST]
   LIST: comma-separated platforms out of x86_64-linux (FMI 2: linux64), x86_64-windows
@@ -318,65 +319,131 @@ fn zip(path: &Path, files: &[(String, Vec<u8>)]) -> Result<(), String> {
     Ok(())
 }
 
+/// The SSP's component name of a model.
+fn instance(kind: Kind) -> &'static str {
+    match kind {
+        Kind::Controller => "controller",
+        Kind::Plant => "plant",
+    }
+}
+
+/// The loop's connections, from the variable tables: every output of one model feeds the input
+/// of the same name of the other (u_R, u_L: controller to plant; y_a, y_g: plant to controller).
+fn loop_connections() -> Vec<(Kind, &'static Var, Kind, &'static Var)> {
+    let mut out = Vec::new();
+    for from in Kind::ALL {
+        for o in from
+            .vars()
+            .iter()
+            .filter(|v| v.causality == Causality::Output)
+        {
+            for to in Kind::ALL.into_iter().filter(|&k| k != from) {
+                if let Some(i) = to
+                    .vars()
+                    .iter()
+                    .find(|v| v.causality == Causality::Input && v.name == o.name)
+                {
+                    out.push((from, o, to, i));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The controller's sample period: the start value of its `Ts` parameter.
+fn controller_ts() -> f64 {
+    Kind::Controller
+        .vars()
+        .iter()
+        .find(|v| v.name == "Ts")
+        .and_then(|v| v.start)
+        .expect("the controller's table has Ts with a start value")
+}
+
+/// Stop time of the SSP's default experiment (s): the step response of `tworotor simulate
+/// --scenario step:X` settles within it.
+const SSP_STOP: f64 = 10.0;
+
+/// SystemStructure.ssd: the controller and plant FMUs and the four connections that close the
+/// loop, in the form that fmpy (`fmpy.ssp.simulate_ssp`, which validates against the SSP 1.0
+/// schema), libcosim (libcosimpy) and Ecos (ecospy) all load:
+/// - every Connection names both its startElement and its endElement: libcosim's and Ecos's
+///   SSP parsers look both up among the components and refuse a connection to or from a
+///   system-level connector (libcosim: `No such node (<xmlattr>.startElement)`; Ecos: `No
+///   element named:`). So the SSD has no system-level connectors: the outputs are read per
+///   component (plant.theta, controller.theta_hat, controller.u) in every master;
+/// - a component declares as connectors its outputs and only its connected inputs: fmpy's
+///   simulate_ssp fails on a declared input (or system output) without a connection, so the
+///   controller's theta_ref is set through each master's API (its FMU start value is 0);
+/// - the default experiment carries the OSP annotation with the fixed step Ts: libcosim takes
+///   its algorithm from it (without one, `cosim_ssp_execution_create` crashes).
 fn ssd() -> String {
-    let conn = |c: &str, kind: &str| {
-        format!(r#"          <ssd:Connector name="{c}" kind="{kind}"><ssc:Real/></ssd:Connector>"#)
-    };
     let mut s = String::from(
         r#"<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="TwoRotorLoop">
+<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations" version="1.0" name="TwoRotorLoop">
   <ssd:System name="TwoRotorLoop" description="TwoRotorController and TwoRotorPlant in a closed loop (the paper's Fig. 4)">
-    <ssd:Connectors>
-      <ssd:Connector name="theta_ref" kind="input"><ssc:Real/></ssd:Connector>
-    </ssd:Connectors>
     <ssd:Elements>
-      <ssd:Component name="controller" type="application/x-fmu-sharedlibrary" source="resources/TwoRotorController.fmu">
-        <ssd:Connectors>
 "#,
     );
-    for (c, k) in [
-        ("theta_ref", "input"),
-        ("y_a", "input"),
-        ("y_g", "input"),
-        ("u_R", "output"),
-        ("u_L", "output"),
-        ("theta_hat", "output"),
-    ] {
-        s.push_str(&conn(c, k));
-        s.push('\n');
+    let conns = loop_connections();
+    for kind in Kind::ALL {
+        let _ = writeln!(
+            s,
+            r#"      <ssd:Component name="{}" type="application/x-fmu-sharedlibrary" source="resources/{}.fmu">
+        <ssd:Connectors>"#,
+            instance(kind),
+            kind.id()
+        );
+        let connected_input = |v: &Var| {
+            conns
+                .iter()
+                .any(|&(_, _, to, i)| to == kind && i.name == v.name)
+        };
+        for v in kind.vars().iter().filter(|v| {
+            v.causality == Causality::Output
+                || (v.causality == Causality::Input && connected_input(v))
+        }) {
+            let k = if v.causality == Causality::Input {
+                "input"
+            } else {
+                "output"
+            };
+            let _ = writeln!(
+                s,
+                r#"          <ssd:Connector name="{}" kind="{k}"><ssc:{}/></ssd:Connector>"#,
+                v.name,
+                v.ty.name(Fmi::V2)
+            );
+        }
+        s.push_str("        </ssd:Connectors>\n      </ssd:Component>\n");
     }
-    s.push_str(
-        r#"        </ssd:Connectors>
-      </ssd:Component>
-      <ssd:Component name="plant" type="application/x-fmu-sharedlibrary" source="resources/TwoRotorPlant.fmu">
-        <ssd:Connectors>
+    s.push_str("    </ssd:Elements>\n    <ssd:Connections>\n");
+    for (from, o, to, i) in &conns {
+        let _ = writeln!(
+            s,
+            r#"      <ssd:Connection startElement="{}" startConnector="{}" endElement="{}" endConnector="{}"/>"#,
+            instance(*from),
+            o.name,
+            instance(*to),
+            i.name
+        );
+    }
+    let _ = write!(
+        s,
+        r#"    </ssd:Connections>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="{SSP_STOP:?}">
+    <ssd:Annotations>
+      <ssc:Annotation type="com.opensimulationplatform">
+        <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{:?}"/></osp:Algorithm>
+      </ssc:Annotation>
+    </ssd:Annotations>
+  </ssd:DefaultExperiment>
+</ssd:SystemStructureDescription>
 "#,
+        controller_ts()
     );
-    for (c, k) in [
-        ("u_R", "input"),
-        ("u_L", "input"),
-        ("theta", "output"),
-        ("y_a", "output"),
-        ("y_g", "output"),
-    ] {
-        s.push_str(&conn(c, k));
-        s.push('\n');
-    }
-    s.push_str("        </ssd:Connectors>\n      </ssd:Component>\n    </ssd:Elements>\n    <ssd:Connections>\n");
-    // The system's own input drives the reference.
-    s.push_str("      <ssd:Connection startConnector=\"theta_ref\" endElement=\"controller\" endConnector=\"theta_ref\"/>\n");
-    for (a, ac, b, bc) in [
-        ("controller", "u_R", "plant", "u_R"),
-        ("controller", "u_L", "plant", "u_L"),
-        ("plant", "y_a", "controller", "y_a"),
-        ("plant", "y_g", "controller", "y_g"),
-    ] {
-        s.push_str(&format!(
-            r#"      <ssd:Connection startElement="{a}" startConnector="{ac}" endElement="{b}" endConnector="{bc}"/>
-"#
-        ));
-    }
-    s.push_str("    </ssd:Connections>\n  </ssd:System>\n  <ssd:DefaultExperiment startTime=\"0\" stopTime=\"10\"/>\n</ssd:SystemStructureDescription>\n");
     s
 }
 
@@ -586,6 +653,39 @@ mod tests {
         assert!(aarch64.missing(&tools).is_empty());
         let x86 = platform_named("x86_64-linux").expect("known");
         assert_eq!(x86.missing(&tools).len(), 2);
+    }
+
+    #[test]
+    fn the_ssd_closes_the_loop_by_name_with_component_connections_only() {
+        let names: Vec<(&str, &str, &str)> = loop_connections()
+            .iter()
+            .map(|&(from, o, to, i)| {
+                assert_eq!(o.name, i.name);
+                (instance(from), o.name, instance(to))
+            })
+            .collect();
+        assert_eq!(
+            names,
+            [
+                ("controller", "u_R", "plant"),
+                ("controller", "u_L", "plant"),
+                ("plant", "y_a", "controller"),
+                ("plant", "y_g", "controller"),
+            ]
+        );
+        let s = ssd();
+        // every connection names both elements; no system-level connector or connection
+        assert_eq!(s.matches("<ssd:Connection ").count(), 4);
+        assert_eq!(s.matches(" startElement=").count(), 4);
+        assert_eq!(s.matches(" endElement=").count(), 4);
+        assert_eq!(
+            s.matches("<ssd:Connectors>").count(),
+            2,
+            "only the components'"
+        );
+        // theta_ref is unconnected, so not a connector (fmpy needs every input connected)
+        assert!(!s.contains("\"theta_ref\""), "{s}");
+        assert!(s.contains(r#"<osp:FixedStepAlgorithm baseStepSize="0.0243"/>"#));
     }
 
     #[test]
