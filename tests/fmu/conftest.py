@@ -27,6 +27,7 @@ PLATFORMS = {
     "fmi3": (("x86_64-linux", "so"), ("x86_64-windows", "dll"), ("aarch64-linux", "so")),
 }
 SSP = FMU_DIR / "TwoRotorLoop.ssp"
+SSP_IO = FMU_DIR / "TwoRotorLoopIO.ssp"  # the same loop with system-level input and outputs
 CLI = ROOT / "target" / "release" / "tworotor"
 TS = 0.0243
 
@@ -46,7 +47,7 @@ def root() -> Path:
 @pytest.fixture(scope="session")
 def artifacts() -> dict:
     """Builds whatever is missing, once per session; returns the artifact paths."""
-    missing = [p for p in ALL_FMUS + [SSP] if not p.is_file()]
+    missing = [p for p in ALL_FMUS + [SSP, SSP_IO] if not p.is_file()]
     no_build = os.environ.get("TWOROTOR_FMU_NO_BUILD") == "1"
     if missing:
         if no_build:
@@ -56,10 +57,11 @@ def artifacts() -> dict:
         if no_build:
             pytest.fail(f"missing {CLI} (TWOROTOR_FMU_NO_BUILD=1)")
         subprocess.run(["cargo", "build", "--release", "-q"], cwd=ROOT, check=True)
-    still = [p for p in ALL_FMUS + [SSP, CLI] if not p.is_file()]
+    still = [p for p in ALL_FMUS + [SSP, SSP_IO, CLI] if not p.is_file()]
     assert not still, f"still missing after the build: {still}"
     paths = {(v, m): fmu_path(v, m) for v in VERSIONS for m in MODELS}
     paths["ssp"] = SSP
+    paths["ssp_io"] = SSP_IO
     paths["cli"] = CLI
     return paths
 

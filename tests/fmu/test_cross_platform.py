@@ -182,8 +182,9 @@ def test_fmus_carry_every_platform(artifacts, version):
         assert binaries == want, (model, sorted(binaries))
 
 
-def test_ssp_carries_the_same_fmus(artifacts):
-    with zipfile.ZipFile(artifacts["ssp"]) as z:
+@pytest.mark.parametrize("ssp", ["ssp", "ssp_io"])
+def test_ssp_carries_the_same_fmus(artifacts, ssp):
+    with zipfile.ZipFile(artifacts[ssp]) as z:
         for model in MODELS:
             inside = z.read(f"resources/{model}.fmu")
             assert inside == artifacts[("fmi2", model)].read_bytes(), model

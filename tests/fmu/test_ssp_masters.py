@@ -1,6 +1,8 @@
 """The shipped SSP (target/fmu/TwoRotorLoop.ssp, as `cargo fmu` writes it) run by three outside
 masters, fmpy's `simulate_ssp`, libcosim (libcosimpy) and Ecos (ecospy), each in its own process
 (ssp_masters.py), and by `tworotor cosim`; every run against `tworotor simulate --no-noise`.
+Then TwoRotorLoopIO.ssp, the same loop with a system input and system outputs, which libcosim
+and Ecos refuse: in fmpy, as an fmutool container, and in `tworotor cosim`.
 
 The experiment is the SSD's default one (stop 10 s, fixed step Ts from its OSP annotation) with
 the controller's theta_ref = 10 deg from t = 0: the step of `--scenario step:10`, whose core run
@@ -140,46 +142,75 @@ def test_the_ssd_is_the_form_every_master_loads(artifacts, tmp_path):
     assert root.find("ssd:DefaultExperiment", ns).get("stopTime") == "10.0"
 
 
-def test_system_level_outputs_are_what_libcosim_and_ecos_refuse(artifacts, tmp_path):
-    """Why the SSD has no system-level connectors: the standard form of theta, theta_hat and u as
-    system outputs (system Connectors of kind output, each fed by a Connection without
-    endElement) runs in fmpy, which then reports them as system columns, but libcosim and Ecos
-    refuse it (their parsers look up both ends of every connection among the components).
-    Should a later libcosimpy or ecospy accept it, this fails: then ship the system outputs."""
-    root, ns = _ssd(artifacts["ssp"])
-    q = "{%s}" % ns["ssd"]
-    ssc = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
-    system = root.find("ssd:System", ns)
-    outs = (("plant", "theta"), ("controller", "theta_hat"), ("controller", "u"))
-    connectors = ET.Element(q + "Connectors")
-    for _, name in outs:
-        ET.SubElement(ET.SubElement(connectors, q + "Connector", name=name, kind="output"), ssc + "Real")
-    system.insert(0, connectors)
-    for comp, name in outs:
-        ET.SubElement(system.find("ssd:Connections", ns), q + "Connection", startElement=comp,
-                      startConnector=name, endConnector=name)
-    # libcosim and Ecos match the prefixes literally: write ssd:, ssc:, osp: as the SSD has them
-    for prefix, uri in (("ssd", ns["ssd"]), ("ssc", ssc[1:-1]),
-                        ("osp", "http://opensimulationplatform.com/SSP/OSPAnnotations")):
-        ET.register_namespace(prefix, uri)
-    variant = tmp_path / "WithSystemOutputs.ssp"
-    with zipfile.ZipFile(artifacts["ssp"]) as src, zipfile.ZipFile(variant, "w") as dst:
-        for n in src.namelist():
-            dst.writestr(n, ET.tostring(root) if n == "SystemStructure.ssd" else src.read(n))
-    res = simulate_ssp(str(variant), stop_time=1.0, step_size=TS,
-                       parameter_set=_theta_ref_set(STEP))
-    assert {"theta", "theta_hat", "u"} <= set(res.dtype.names)
-    assert np.array_equal(res["theta"], res["plant.theta"]) and res["theta"].max() > 0.5
-    for master, says in (("libcosim", "No such node (<xmlattr>.endElement)"), ("ecos", "No element named")):
-        p = subprocess.run([sys.executable, str(HERE / "ssp_masters.py"), master, str(variant),
-                            str(STEP)], capture_output=True, text=True, timeout=120)
+# --- TwoRotorLoopIO.ssp: the system-level form ------------------------------------------------
+
+def test_system_level_form_is_what_libcosim_and_ecos_refuse(artifacts):
+    """Why TwoRotorLoop.ssp has no system-level connectors: the standard form of theta_ref as a
+    system input and theta, theta_hat, u as system outputs (Connections without startElement or
+    endElement) is refused by both (their parsers look up both ends of every connection among
+    the components). Should a later libcosimpy or ecospy accept it, this fails: then one SSP in
+    the system-level form can serve every master."""
+    for master, says in (("libcosim", "No such node (<xmlattr>.startElement)"),
+                         ("ecos", "No element named")):
+        p = subprocess.run([sys.executable, str(HERE / "ssp_masters.py"), master,
+                            str(artifacts["ssp_io"]), str(STEP)],
+                           capture_output=True, text=True, timeout=120)
         assert p.returncode != 0 and says in p.stderr, (master, p.returncode, p.stderr[-2000:])
 
 
-def _theta_ref_set(value):
-    from types import SimpleNamespace
+def test_fmpy_runs_the_system_level_form_one_sample_later(artifacts, runs):
+    """simulate_ssp drives the system input theta_ref (10 from t = 0) and reports the system
+    outputs. A system input reaches the controller through a connection, one Jacobi round later
+    than theta_ref set at instantiation, and the loop is at rest until then: the run is the
+    TwoRotorLoop.ssp run one step later, to rounding."""
+    res = simulate_ssp(str(artifacts["ssp_io"]), start_time=0.0, stop_time=10.0, step_size=TS,
+                       input={"theta_ref": lambda t: STEP})
+    for col, comp in (("theta", "plant.theta"), ("theta_hat", "controller.theta_hat"),
+                      ("u", "controller.u")):
+        assert np.array_equal(res[col], res[comp]), col  # the system output is its component's
+        assert res[col][0] == 0.0
+        err = np.abs(res[col][1:] - runs["fmpy"][col][:-1]).max()
+        assert err <= 1e-9, f"{col}: {err:.3e}"
 
-    return SimpleNamespace(parameters=[SimpleNamespace(name="controller.theta_ref", value=value)])
+
+def test_an_fmutool_container_of_the_system_level_form(artifacts, runs, tmp_path):
+    """fmutool's `fmucontainer` builds one FMU of the SSP whose interface is the system's:
+    input theta_ref, outputs theta, theta_hat, u. Run by fmpy with theta_ref = 10 from t = 0,
+    it is the same Jacobi loop (fmutool's default, parallel mode): at t_(j+1) the theta of the
+    masters' row j, to rounding (fmpy ends this run with a shorter step at exactly 10 s, where
+    the masters take a whole one to 10.0116 s: that last row is left out)."""
+    import shutil
+
+    from fmpy import simulate_fmu
+
+    shutil.copy(artifacts["ssp_io"], tmp_path)
+    p = subprocess.run([str(Path(sys.executable).with_name("fmucontainer")), "-container",
+                        f"TwoRotorLoopIO.ssp:{TS}", "-fmu-directory", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    fmu = tmp_path / "TwoRotorLoopIO.fmu"
+    assert p.returncode == 0 and fmu.is_file(), p.stdout[-2000:] + p.stderr[-2000:]
+    md = read_model_description(str(fmu))
+    ports = {v.name: v.causality for v in md.modelVariables if v.causality in ("input", "output")}
+    assert ports == {"theta_ref": "input", "theta": "output", "theta_hat": "output", "u": "output"}
+    inp = np.array([(0.0, STEP), (10.0, STEP)], dtype=[("time", float), ("theta_ref", float)])
+    res = simulate_fmu(str(fmu), start_time=0.0, stop_time=10.0, step_size=TS, output_interval=TS,
+                       input=inp)
+    n = len(runs["fmpy"]["theta"]) - 1  # the masters' rows up to t = 9.9873
+    assert res.size == n + 2 and res["time"][-1] == 10.0 and res["theta"][0] == 0.0
+    for col in ("theta", "theta_hat", "u"):
+        err = np.abs(res[col][1 : n + 1] - runs["fmpy"][col][:n]).max()
+        assert err <= 1e-9, f"container {col}: {err:.3e}"
+
+
+def test_tworotor_cosim_drives_the_system_input(artifacts, tworotor, tmp_path):
+    """`tworotor cosim` feeds a scenario's reference to the system input theta_ref: the run is
+    the same, byte for byte, as the component form's, where it drives the unconnected input."""
+    out = {}
+    for key in ("ssp", "ssp_io"):
+        out[key] = tmp_path / f"{key}.csv"
+        tworotor("cosim", str(artifacts[key]), "--scenario", f"step:{STEP:g}", "--stop", "10",
+                 "--out", str(out[key]), "--quiet")
+    assert out["ssp"].read_bytes() == out["ssp_io"].read_bytes()
 
 
 def test_simulate_ssp_default_step_warns_once_naming_ts(artifacts, capfd):

@@ -1,8 +1,9 @@
 //! `cargo fmu`: builds the FMU binary once per FMI version and platform and packs
 //! target/fmu/fmi2/{TwoRotorController,TwoRotorPlant}.fmu, the same under target/fmu/fmi3/, and
-//! target/fmu/TwoRotorLoop.ssp (the two FMI 2 FMUs in a closed loop). `--platforms LIST` picks the
-//! platforms; by default every platform whose toolchain is present, naming each one left out and
-//! what it needs.
+//! target/fmu/TwoRotorLoop.ssp (the two FMI 2 FMUs in a closed loop, in the form fmpy, libcosim
+//! and Ecos all load) and target/fmu/TwoRotorLoopIO.ssp (the same with the system-level input
+//! and outputs, which libcosim and Ecos refuse). `--platforms LIST` picks the platforms; by
+//! default every platform whose toolchain is present, naming each one left out and what it needs.
 
 use std::fmt::Write as _;
 use std::io::Write;
@@ -365,28 +366,83 @@ fn controller_ts() -> f64 {
 /// --scenario step:X` settles within it.
 const SSP_STOP: f64 = 10.0;
 
+/// The loop's outputs that the system-level form exposes as system outputs.
+const SYSTEM_OUTPUTS: [(Kind, &str); 3] = [
+    (Kind::Plant, "theta"),
+    (Kind::Controller, "theta_hat"),
+    (Kind::Controller, "u"),
+];
+
+/// The variable `name` of `kind`'s table.
+fn var(kind: Kind, name: &str) -> &'static Var {
+    kind.vars()
+        .iter()
+        .find(|v| v.name == name)
+        .unwrap_or_else(|| panic!("{} has no variable {name}", kind.id()))
+}
+
+/// The two forms of the SSD, one SSP each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Ssd {
+    /// TwoRotorLoop.ssp, the form fmpy (`fmpy.ssp.simulate_ssp`, which validates against the
+    /// SSP 1.0 schema), libcosim (libcosimpy) and Ecos (ecospy) all load:
+    /// - every Connection names both its startElement and its endElement: libcosim's and
+    ///   Ecos's SSP parsers look both up among the components and refuse a connection to or
+    ///   from a system-level connector (libcosim: `No such node (<xmlattr>.startElement)`;
+    ///   Ecos: `No element named:`). So there is no system-level connector: the outputs are
+    ///   read per component (plant.theta, controller.theta_hat, controller.u);
+    /// - a component declares as connectors its outputs and only its connected inputs: fmpy's
+    ///   simulate_ssp fails on a declared input (or system output) without a connection, so the
+    ///   controller's theta_ref is set through each master's API (its FMU start value is 0).
+    Components,
+    /// TwoRotorLoopIO.ssp, the SSP standard's system-level form: the unconnected inputs
+    /// (theta_ref) are system inputs and SYSTEM_OUTPUTS system outputs, connected to and from the
+    /// components by Connections without endElement or startElement. fmpy runs it (and drives
+    /// theta_ref through `input=`), an fmutool container built from it has that input and those
+    /// outputs, `tworotor cosim` drives theta_ref from a scenario; libcosim and Ecos refuse it.
+    SystemIo,
+}
+
 /// SystemStructure.ssd: the controller and plant FMUs and the four connections that close the
-/// loop, in the form that fmpy (`fmpy.ssp.simulate_ssp`, which validates against the SSP 1.0
-/// schema), libcosim (libcosimpy) and Ecos (ecospy) all load:
-/// - every Connection names both its startElement and its endElement: libcosim's and Ecos's
-///   SSP parsers look both up among the components and refuse a connection to or from a
-///   system-level connector (libcosim: `No such node (<xmlattr>.startElement)`; Ecos: `No
-///   element named:`). So the SSD has no system-level connectors: the outputs are read per
-///   component (plant.theta, controller.theta_hat, controller.u) in every master;
-/// - a component declares as connectors its outputs and only its connected inputs: fmpy's
-///   simulate_ssp fails on a declared input (or system output) without a connection, so the
-///   controller's theta_ref is set through each master's API (its FMU start value is 0);
-/// - the default experiment carries the OSP annotation with the fixed step Ts: libcosim takes
-///   its algorithm from it (without one, `cosim_ssp_execution_create` crashes).
-fn ssd() -> String {
+/// loop (and, in the system-level form, the system's inputs and outputs). The default
+/// experiment carries the OSP annotation with the fixed step Ts: libcosim takes its algorithm
+/// from it (without one, `cosim_ssp_execution_create` crashes).
+fn ssd(form: Ssd) -> String {
+    let conns = loop_connections();
+    let connected = |kind: Kind, v: &Var| {
+        conns
+            .iter()
+            .any(|&(_, _, to, i)| to == kind && i.name == v.name)
+    };
+    // (kind, input) of every input no other component feeds
+    let loose: Vec<(Kind, &Var)> = Kind::ALL
+        .into_iter()
+        .flat_map(|k| k.vars().iter().map(move |v| (k, v)))
+        .filter(|&(k, v)| v.causality == Causality::Input && !connected(k, v))
+        .collect();
+    let connector = |name: &str, kind: &str, v: &Var, indent: &str| {
+        format!(
+            r#"{indent}<ssd:Connector name="{name}" kind="{kind}"><ssc:{}/></ssd:Connector>"#,
+            v.ty.name(Fmi::V2)
+        )
+    };
     let mut s = String::from(
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations" version="1.0" name="TwoRotorLoop">
   <ssd:System name="TwoRotorLoop" description="TwoRotorController and TwoRotorPlant in a closed loop (the paper's Fig. 4)">
-    <ssd:Elements>
 "#,
     );
-    let conns = loop_connections();
+    if form == Ssd::SystemIo {
+        s.push_str("    <ssd:Connectors>\n");
+        for (_, v) in &loose {
+            let _ = writeln!(s, "{}", connector(v.name, "input", v, "      "));
+        }
+        for (k, name) in SYSTEM_OUTPUTS {
+            let _ = writeln!(s, "{}", connector(name, "output", var(k, name), "      "));
+        }
+        s.push_str("    </ssd:Connectors>\n");
+    }
+    s.push_str("    <ssd:Elements>\n");
     for kind in Kind::ALL {
         let _ = writeln!(
             s,
@@ -395,26 +451,15 @@ fn ssd() -> String {
             instance(kind),
             kind.id()
         );
-        let connected_input = |v: &Var| {
-            conns
-                .iter()
-                .any(|&(_, _, to, i)| to == kind && i.name == v.name)
-        };
-        for v in kind.vars().iter().filter(|v| {
-            v.causality == Causality::Output
-                || (v.causality == Causality::Input && connected_input(v))
-        }) {
-            let k = if v.causality == Causality::Input {
-                "input"
-            } else {
-                "output"
+        for v in kind.vars() {
+            let declared = match v.causality {
+                Causality::Output => Some("output"),
+                Causality::Input if connected(kind, v) || form == Ssd::SystemIo => Some("input"),
+                _ => None,
             };
-            let _ = writeln!(
-                s,
-                r#"          <ssd:Connector name="{}" kind="{k}"><ssc:{}/></ssd:Connector>"#,
-                v.name,
-                v.ty.name(Fmi::V2)
-            );
+            if let Some(k) = declared {
+                let _ = writeln!(s, "{}", connector(v.name, k, v, "          "));
+            }
         }
         s.push_str("        </ssd:Connectors>\n      </ssd:Component>\n");
     }
@@ -428,6 +473,23 @@ fn ssd() -> String {
             instance(*to),
             i.name
         );
+    }
+    if form == Ssd::SystemIo {
+        for (k, v) in &loose {
+            let _ = writeln!(
+                s,
+                r#"      <ssd:Connection startConnector="{n}" endElement="{}" endConnector="{n}"/>"#,
+                instance(*k),
+                n = v.name
+            );
+        }
+        for (k, name) in SYSTEM_OUTPUTS {
+            let _ = writeln!(
+                s,
+                r#"      <ssd:Connection startElement="{}" startConnector="{name}" endConnector="{name}"/>"#,
+                instance(k)
+            );
+        }
     }
     let _ = write!(
         s,
@@ -496,11 +558,16 @@ fn run(requested: Option<&str>) -> Result<(), String> {
             }
         }
     }
-    let mut files = vec![("SystemStructure.ssd".to_string(), ssd().into_bytes())];
-    files.extend(fmi2_fmus);
-    let ssp = out.join("TwoRotorLoop.ssp");
-    zip(&ssp, &files)?;
-    println!("{}", ssp.display());
+    for (form, name) in [
+        (Ssd::Components, "TwoRotorLoop.ssp"),
+        (Ssd::SystemIo, "TwoRotorLoopIO.ssp"),
+    ] {
+        let mut files = vec![("SystemStructure.ssd".to_string(), ssd(form).into_bytes())];
+        files.extend(fmi2_fmus.iter().cloned());
+        let ssp = out.join(name);
+        zip(&ssp, &files)?;
+        println!("{}", ssp.display());
+    }
     Ok(())
 }
 
@@ -673,7 +740,7 @@ mod tests {
                 ("plant", "y_g", "controller"),
             ]
         );
-        let s = ssd();
+        let s = ssd(Ssd::Components);
         // every connection names both elements; no system-level connector or connection
         assert_eq!(s.matches("<ssd:Connection ").count(), 4);
         assert_eq!(s.matches(" startElement=").count(), 4);
@@ -686,6 +753,24 @@ mod tests {
         // theta_ref is unconnected, so not a connector (fmpy needs every input connected)
         assert!(!s.contains("\"theta_ref\""), "{s}");
         assert!(s.contains(r#"<osp:FixedStepAlgorithm baseStepSize="0.0243"/>"#));
+    }
+
+    #[test]
+    fn the_system_level_form_adds_theta_ref_in_and_the_system_outputs() {
+        let s = ssd(Ssd::SystemIo);
+        assert_eq!(s.matches("<ssd:Connection ").count(), 4 + 1 + 3);
+        assert!(s.contains(r#"<ssd:Connection startConnector="theta_ref" endElement="controller" endConnector="theta_ref"/>"#), "{s}");
+        for (k, name) in SYSTEM_OUTPUTS {
+            assert_eq!(var(k, name).causality, Causality::Output, "{name}");
+            assert!(s.contains(&format!(
+                r#"<ssd:Connection startElement="{}" startConnector="{name}" endConnector="{name}"/>"#,
+                instance(k)
+            )));
+            assert!(s.contains(&format!(
+                r#"      <ssd:Connector name="{name}" kind="output">"#
+            )));
+        }
+        assert!(s.contains(r#"      <ssd:Connector name="theta_ref" kind="input">"#));
     }
 
     #[test]
