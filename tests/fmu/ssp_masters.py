@@ -1,12 +1,14 @@
 """Runs the shipped SSP's closed loop in one outside master and prints the trajectory as JSON:
-`python ssp_masters.py MASTER SSP THETA_REF`, MASTER one of fmpy, libcosim, ecos.
+`python ssp_masters.py MASTER SSP THETA_REF`, MASTER one of fmpy, libcosim, ecos (and
+fmpy-default-step: simulate_ssp with its own default step, theta_ref left at 0).
 
 Each master loads the SSP file as `cargo fmu` wrote it and takes its stop time and step from the
 SSD's DefaultExperiment (libcosim: by itself, from the OSP annotation; Ecos and fmpy: their APIs
 take the step, read here from the same element). The one thing set through the master's API is
 the controller's reference input theta_ref (start value THETA_REF from t = 0): the SSD cannot
 carry a system-level input that libcosim and Ecos accept. Printed: {"t": [...], "theta": [...],
-"theta_hat": [...], "u": [...]} at the communication points after each step, and "step".
+"theta_hat": [...], "u": [...]} at the communication points after each step, and "step", as
+the last line of stdout (fmpy's default logger prints the FMUs' messages before it).
 
 A separate process per master: libcosim and Ecos each bundle their own FMI Library, and a
 crash in one (libcosim segfaults on an SSD without an algorithm) must fail a test, not pytest.
@@ -46,6 +48,14 @@ def run_fmpy(ssp, stop, step, ref):
     for col, (comp, var) in COLUMNS.items():
         out[col] = [float(x) for x in res[f"{comp}.{var}"]]
     return out
+
+
+def run_fmpy_default_step(ssp, stop, step, ref):
+    """simulate_ssp as a user calls it first: the stop time only, its default step stop/100."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    res = simulate_ssp(ssp, stop_time=stop)
+    return {"t": [float(t) for t in res["time"]], "theta": [float(x) for x in res["plant.theta"]]}
 
 
 def run_libcosim(ssp, stop, step, ref):
@@ -108,7 +118,8 @@ def run_ecos(ssp, stop, step, ref):
 def main():
     master, ssp, ref = sys.argv[1], sys.argv[2], float(sys.argv[3])
     stop, step = default_experiment(ssp)
-    run = {"fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos}[master]
+    run = {"fmpy": run_fmpy, "fmpy-default-step": run_fmpy_default_step,
+           "libcosim": run_libcosim, "ecos": run_ecos}[master]
     out = run(ssp, stop, step, ref)
     out["step"] = step
     sys.stdout.write("\n" + json.dumps(out) + "\n")

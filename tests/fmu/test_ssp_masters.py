@@ -38,16 +38,22 @@ def core(core_run):
     return c, k0
 
 
+def run_master(master, ssp):
+    """The run of ssp_masters.py in a fresh process: (dict of arrays, its stdout)."""
+    p = subprocess.run([sys.executable, str(HERE / "ssp_masters.py"), master, str(ssp), str(STEP)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, f"{master} failed on {ssp} (exit {p.returncode}): {p.stderr[-3000:]}"
+    d = json.loads(p.stdout.strip().splitlines()[-1])
+    return {k: np.asarray(v) if isinstance(v, list) else v for k, v in d.items()}, p.stdout
+
+
 @pytest.fixture(scope="module")
 def runs(artifacts):
-    """master -> its run (dict of arrays), each from a fresh process, loading the SSP as shipped."""
+    """master -> its run (dict of arrays, and "stdout"), loading the SSP as shipped."""
     out = {}
     for m in MASTERS:
-        p = subprocess.run([sys.executable, str(HERE / "ssp_masters.py"), m, str(artifacts["ssp"]),
-                            str(STEP)], capture_output=True, text=True, timeout=120)
-        assert p.returncode == 0, f"{m} failed on the shipped SSP (exit {p.returncode}): {p.stderr[-3000:]}"
-        d = json.loads(p.stdout.strip().splitlines()[-1])
-        out[m] = {k: np.asarray(v) if isinstance(v, list) else v for k, v in d.items()}
+        out[m], stdout = run_master(m, artifacts["ssp"])
+        out[m]["stdout"] = stdout
     return out
 
 
@@ -213,15 +219,17 @@ def test_tworotor_cosim_drives_the_system_input(artifacts, tworotor, tmp_path):
     assert out["ssp"].read_bytes() == out["ssp_io"].read_bytes()
 
 
-def test_simulate_ssp_default_step_warns_once_naming_ts(artifacts, capfd):
+def test_simulate_ssp_default_step_warns_once_naming_ts(artifacts, runs):
     """Item 11: fmpy's simulate_ssp steps stop/100 by default (0.1 s for the SSP's 10 s), four
     controller samples per step: the controller says so once, as a Warning naming Ts, through
-    fmpy's default logger (stdout); at a step of Ts it says nothing."""
-    res = simulate_ssp(str(artifacts["ssp"]), stop_time=10.0)
-    assert res.size == 101 and res["time"][1] == pytest.approx(0.1)
-    text = capfd.readouterr().out
+    fmpy's default logger (stdout; a fresh process, since fmpy routes every FMU 2 message of a
+    process through the last logger registered, which other tests here replace); at a step of
+    Ts it says nothing."""
+    run, text = run_master("fmpy-default-step", artifacts["ssp"])
+    # while time < stop, time += 0.1: the float sum stays below 10 once more, so 101 rows
+    assert len(run["t"]) == 101 and run["t"][1] == pytest.approx(0.1)
     warned = [line for line in text.splitlines() if "longer than the controller's sample period" in line]
     assert len(warned) == 1, text[-2000:]
-    assert "[WARNING]" in warned[0] and f"Ts = {TS} s" in warned[0] and "= 0.1 s" in warned[0]
-    simulate_ssp(str(artifacts["ssp"]), stop_time=1.0, step_size=TS)
-    assert "sample period" not in capfd.readouterr().out
+    assert warned[0].startswith("[WARNING]"), warned
+    assert f"Ts = {TS} s" in warned[0] and "communicationStepSize = 0.1 s" in warned[0], warned
+    assert "sample period" not in runs["fmpy"]["stdout"]
