@@ -87,8 +87,8 @@ def test_each_master_runs_the_shipped_ssp_like_the_core(runs, core, master):
     # the paper's ~41 % and a settled loop: not a run that did nothing or diverged
     assert 38.0 < overshoot_pct(theta) < 43.0
     assert abs(r["theta"][-40:].mean() - STEP) < 1.5
-    # the other two outputs of the loop, at the same tolerance scaled to their own size: the
-    # estimate follows theta (one sample behind in a Jacobi loop), u is the command
+    # the loop's other outputs: the estimate reads the plant one more sample late in a Jacobi
+    # loop, so twice the tolerance (measured: 0.22 deg); the first command is the core's
     assert np.abs(r["theta_hat"][:rows] - c["theta_hat"][k0 + 1 : k0 + 1 + rows]).max() <= 2 * tol
     assert r["u"][0] == pytest.approx(c["u"][k0], abs=1e-9)  # the first command: same sample, same maths
 
