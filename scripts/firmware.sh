@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The firmware images (firmware/, docs/firmware.md):
-#   bash scripts/firmware.sh build        build every image (installs the rustup targets)
+#   bash scripts/firmware.sh build        build every image (installs the rustup targets); the
+#                                         RP2040's UF2 is target/firmware-rp2040/.../release/
+#                                         tworotor-firmware-rp2040.uf2
 #   bash scripts/firmware.sh qemu LINK    run the QEMU image: its link UART on a pty, LINK a
 #                                         symlink to it; its console UART on this script's stdin
 #                                         and stdout (`stats`, `panic`); runs until killed
@@ -10,6 +12,7 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 source "$root/scripts/lib/need.sh"
 
 QEMU_ELF="$root/target/firmware-qemu/thumbv7m-none-eabi/release/tworotor-firmware-qemu"
+RP2040_ELF="$root/target/firmware-rp2040/thumbv6m-none-eabi/release/tworotor-firmware-rp2040"
 
 build_qemu() {
   need_target thumbv7m-none-eabi
@@ -20,6 +23,8 @@ build_rp2040() {
   if [ -d "$root/firmware/rp2040" ]; then
     need_target thumbv6m-none-eabi
     (cd "$root/firmware/rp2040" && CARGO_TARGET_DIR="$root/target/firmware-rp2040" cargo build --release --locked)
+    # The UF2 for the Pico's BOOTSEL drive, checked as the boot ROM would take it.
+    python3 "$root/scripts/uf2.py" "$RP2040_ELF" "$RP2040_ELF.uf2"
   fi
 }
 

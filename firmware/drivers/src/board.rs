@@ -6,6 +6,8 @@
 //! A failed IMU read is reported to the host as readings at the end of their range, which sets
 //! `ACCEL_RANGE` and `GYRO_RANGE` in that sensor frame: the host treats both as a link fault and
 //! disarms (docs/hardware-protocol.md §8 has no other bit for it). The board counts the failures.
+//! An IMU that failed its `init` (or a read) is initialized again before the next sample, so a
+//! part that was unplugged or browned out comes back configured, never asleep.
 
 use crate::encoder::EncoderCounter;
 use crate::esc::Esc;
@@ -111,12 +113,14 @@ pub struct RigBoard<I, P, E, C> {
     tx_len: usize,
     counters: BoardCounters,
     last_imu_error: Option<mpu6050::Error>,
+    imu_ready: bool,
 }
 
 impl<I: I2c, P: SetDutyCycle, E: EncoderCounter, C: Monotonic> RigBoard<I, P, E, C> {
-    /// The ESCs (right, left) must already be at their off pulse (`Esc::new` does that).
+    /// The ESCs (right, left) must already be at their off pulse (`Esc::new` does that). The IMU
+    /// is initialized here; if that fails, `imu_error` says why and the first sample retries.
     pub fn new(imu: Mpu6050<I>, esc: [Esc<P>; 2], encoder: E, clock: C, axes: Axes) -> Self {
-        RigBoard {
+        let mut b = RigBoard {
             imu,
             esc,
             encoder,
@@ -126,7 +130,28 @@ impl<I: I2c, P: SetDutyCycle, E: EncoderCounter, C: Monotonic> RigBoard<I, P, E,
             tx_len: 0,
             counters: BoardCounters::default(),
             last_imu_error: None,
+            imu_ready: false,
+        };
+        b.init_imu();
+        b
+    }
+
+    fn init_imu(&mut self) {
+        match self.imu.init() {
+            Ok(()) => self.imu_ready = true,
+            Err(e) => {
+                self.imu_ready = false;
+                self.last_imu_error = Some(e);
+            }
         }
+    }
+
+    fn read_imu(&mut self) -> Result<Reading, mpu6050::Error> {
+        if !self.imu_ready {
+            self.imu.init()?;
+            self.imu_ready = true;
+        }
+        self.imu.read().inspect_err(|_| self.imu_ready = false)
     }
 
     /// Moves up to `out.len()` pending bytes to `out`; returns how many.
@@ -136,6 +161,16 @@ impl<I: I2c, P: SetDutyCycle, E: EncoderCounter, C: Monotonic> RigBoard<I, P, E,
         self.tx.copy_within(n..self.tx_len, 0);
         self.tx_len -= n;
         n
+    }
+
+    /// Bytes waiting for the transport.
+    pub fn pending_tx(&self) -> usize {
+        self.tx_len
+    }
+
+    /// Drops the pending bytes (the transport could not send them; the host sees a gap).
+    pub fn clear_tx(&mut self) {
+        self.tx_len = 0;
     }
 
     pub fn counters(&self) -> BoardCounters {
@@ -169,7 +204,7 @@ impl<I: I2c, P: SetDutyCycle, E: EncoderCounter, C: Monotonic> Hardware for RigB
 
     fn sample(&mut self) -> RawSample {
         let encoder = self.encoder.count();
-        match self.imu.read() {
+        match self.read_imu() {
             Ok(r) => {
                 self.last_imu_error = None;
                 let (accel_x, accel_z, gyro) = self.axes.map(&r);
@@ -247,8 +282,7 @@ mod tests {
             0x00, 0x78, 0xff, 0xf9, 0x3e, 0x80, 0x00, 0x00, 0x00, 0x05, 0xfe, 0xd4, 0x00, 0x09,
         ];
         bus.regs[0x3b..0x49].copy_from_slice(&burst);
-        let mut imu = Mpu6050::new(bus, Config::default());
-        imu.init().expect("init");
+        let imu = Mpu6050::new(bus, Config::default());
         let esc = || Esc::new(FakePwm::new(2499), EscConfig::default(), 2500).expect("esc");
         let mut enc = Quadrature::new(false, false);
         for (a, b) in [(true, false), (true, true), (false, true)] {
@@ -365,6 +399,42 @@ mod tests {
         );
         assert_eq!(sensor(&frames(&mut b)[0]).faults, 0);
         assert_eq!(b.imu_error(), None);
+        // It was initialized again before that read: WHO_AM_I and the four writes once more.
+        assert_eq!(b.imu.bus_mut().writes.len(), 8);
+    }
+
+    #[test]
+    fn an_imu_that_fails_init_is_a_range_fault_until_it_answers() {
+        let mut bus = FakeMpu::new(0x68);
+        bus.regs[0x75] = 0x00;
+        let esc = || Esc::new(FakePwm::new(2499), EscConfig::default(), 2500).expect("esc");
+        let mut b: Board = RigBoard::new(
+            Mpu6050::new(bus, Config::default()),
+            [esc(), esc()],
+            Quadrature::new(false, false),
+            Clock(0),
+            Axes::default(),
+        );
+        assert_eq!(
+            b.imu_error(),
+            Some(mpu6050::Error::WrongWhoAmI {
+                address: 0x68,
+                got: 0
+            })
+        );
+        let s = b.sample();
+        assert_eq!(s.range_faults(), fault::ACCEL_RANGE | fault::GYRO_RANGE);
+        assert!(
+            b.imu.bus_mut().writes.is_empty(),
+            "a foreign part is not written"
+        );
+        // The part answers now: the next sample configures it, then reads it.
+        b.imu.bus_mut().regs[0x75] = 0x68;
+        b.imu.bus_mut().regs[0x3b + 4] = 0x40;
+        let s = b.sample();
+        assert_eq!((s.accel_z, s.range_faults()), (16384, 0));
+        assert_eq!(b.imu.bus_mut().regs[0x6b], 0x01, "awake");
+        assert_eq!(b.counters().imu_errors, 1);
     }
 
     #[test]
@@ -378,7 +448,11 @@ mod tests {
         let mut out = [0u8; 100];
         assert_eq!(b.drain_tx(&mut out), 100);
         assert_eq!(b.drain_tx(&mut out), 100);
+        assert_eq!(b.pending_tx(), 34);
         assert_eq!(b.drain_tx(&mut out), 34);
+        assert_eq!(b.drain_tx(&mut out), 0);
+        b.send(&[2u8; 39], Outgoing::Sensor);
+        b.clear_tx();
         assert_eq!(b.drain_tx(&mut out), 0);
     }
 
