@@ -3,7 +3,9 @@
 `qemu-system-arm -icount shift=0` (one instruction = 1 ns of virtual time, so the 12 MHz SysTick
 counts 12 per 1000 instructions), says Hello, arms, sends 200 Pwm frames and prints the console's
 `stats` line, whose worst_period_cycles is the longest handling of one received byte in SysTick
-ticks (the byte that ends a Pwm frame: decode, apply, plant step, sample, encode, send).
+ticks (the byte that ends a Pwm frame: decode, apply, plant step, sample, encode, send), and
+worst_link_cycles the same without the simulated plant's step (the work of a board with a real
+rig, less its sensor bus).
 Run from the repository root after `bash scripts/firmware.sh build`."""
 import os, re, subprocess, time, tty, zlib
 elf="target/firmware-qemu/thumbv7m-none-eabi/release/tworotor-firmware-qemu"
@@ -44,3 +46,7 @@ m = re.search(r"worst_period_cycles=(\d+)", out.decode())
 if m:
     ticks = int(m.group(1))
     print(f"worst period: {ticks} SysTick ticks = {ticks / 12:.1f} us virtual = {ticks * 1000 // 12} instructions")
+m = re.search(r"worst_link_cycles=(\d+)", out.decode())
+if m:
+    ticks = int(m.group(1))
+    print(f"worst period without the plant: {ticks} SysTick ticks = {ticks * 1000 // 12} instructions")

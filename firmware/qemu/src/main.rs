@@ -1,7 +1,8 @@
 //! The QEMU board (`qemu-system-arm -machine lm3s6965evb`): the firmware core with the rig
 //! simulated on the MCU. UART0 is the host link (docs/hardware-protocol.md), UART1 a console
-//! that logs the link's events and answers two commands: `stats` (the firmware's counters and
-//! the longest period's work in SysTick cycles) and `panic` (a deliberate panic, to test that the
+//! that logs the link's events and answers two commands: `stats` (the firmware's counters, the
+//! longest period's work in SysTick cycles, and the longest without the simulated plant, the work
+//! a board with a real rig does) and `panic` (a deliberate panic, to test that the
 //! panic handler leaves both ESC outputs at motors-off).
 #![no_std]
 #![no_main]
@@ -109,6 +110,8 @@ fn motors_off() {
 
 struct Board {
     rig: SimRig,
+    /// SysTick cycles spent in the simulated plant since the counter was last cleared.
+    plant_cycles: u64,
 }
 
 impl Hardware for Board {
@@ -130,7 +133,9 @@ impl Hardware for Board {
     }
 
     fn period(&mut self, right: u16, left: u16) {
+        let t0 = cycles();
         self.rig.step(right, left);
+        self.plant_cycles += cycles() - t0;
     }
 
     fn event(&mut self, e: LinkEvent) {
@@ -156,10 +161,10 @@ impl Hardware for Board {
     }
 }
 
-fn stats(c: &Counters, worst: u64) {
+fn stats(c: &Counters, worst: u64, worst_link: u64) {
     let _ = writeln!(
         console(),
-        "stats frames={} corrupt={} seq_gaps={} not_armed={} clamped={} watchdog_trips={} before_hello={} esc={},{} worst_period_cycles={worst}",
+        "stats frames={} corrupt={} seq_gaps={} not_armed={} clamped={} watchdog_trips={} before_hello={} esc={},{} worst_period_cycles={worst} worst_link_cycles={worst_link}",
         c.frames,
         c.corrupt,
         c.seq_gaps,
@@ -189,6 +194,7 @@ fn main() -> ! {
 
     let mut board = Board {
         rig: SimRig::new(SimParams::default()),
+        plant_cycles: 0,
     };
     let mut link = Link::new(LinkConfig {
         firmware: FirmwareName::truncated("tworotor-fw qemu-lm3s6965 0.1"),
@@ -203,19 +209,23 @@ fn main() -> ! {
     let mut line = [0u8; 16];
     let mut line_len = 0;
     let mut worst = 0u64;
+    let mut worst_link = 0u64;
     loop {
         while let Some(b) = UART0.read() {
+            board.plant_cycles = 0;
             let t0 = cycles();
             link.on_bytes(&[b], &mut board);
             // The byte that ends a Pwm frame carries the period's work: decode, apply, plant,
             // sample, encode and send.
-            worst = worst.max(cycles() - t0);
+            let work = cycles() - t0;
+            worst = worst.max(work);
+            worst_link = worst_link.max(work - board.plant_cycles);
         }
         link.poll(&mut board);
         while let Some(b) = UART1.read() {
             if b == b'\n' || b == b'\r' {
                 match &line[..line_len] {
-                    b"stats" => stats(&link.counters(), worst),
+                    b"stats" => stats(&link.counters(), worst, worst_link),
                     b"panic" => panic!("deliberate panic from the console"),
                     _ => {}
                 }
