@@ -35,6 +35,8 @@ cargo fmu --platforms "$FMU_PLATFORMS"
 # --- Firmware (issue 13) ---------------------------------------------------------------------
 # The firmware images (rustup targets installed by the script) and qemu-system-arm, for
 # tests/server/firmware_qemu.rs, which `cargo test` below runs: the compiled Cortex-M firmware under QEMU.
+# The RP2040 image is built here too, and its UF2 written and checked (scripts/uf2.py: boot2 CRC,
+# vector table); its drivers' host tests (firmware/drivers) run in `cargo test --workspace`.
 source scripts/lib/need.sh
 need_apt qemu-system-arm qemu-system-arm
 bash scripts/firmware.sh build
