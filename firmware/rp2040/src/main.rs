@@ -1,12 +1,13 @@
 //! The Raspberry Pi Pico board (RP2040, embassy-rp): the firmware core's link over USB CDC-ACM,
 //! the two ESCs on PWM slice 1 (GP2 right, GP3 left; 400 Hz, 1000-2000 µs), the MPU-6050 on I2C0
-//! (GP4 SDA, GP5 SCL, 400 kHz), the pivot encoder on GP14 (A) and GP15 (B) by GPIO edge
-//! interrupts, and the status LED on GP25. The drivers and the `Hardware` are firmware/drivers';
+//! (GP4 SDA, GP5 SCL, 400 kHz), the pivot encoder on GP14 (A) and GP15 (B) through a PIO state
+//! machine that queues every change of the two channels, and the status LED on GP25. The drivers and the `Hardware` are firmware/drivers';
 //! this file only wires them to the chip (docs/firmware.md has the wiring table).
 //!
 //! Four futures share one executor: the USB device, the link (packets in, the core, frames out),
 //! the watchdog tick (the core's deadline check, the LED and the RP2040's own watchdog every
-//! 1 ms, independent of USB, so a host that vanished mid-write still trips it) and the encoder.
+//! 1 ms, independent of USB, so a host that vanished mid-write still trips it) and the encoder
+//! (the PIO's states through firmware/drivers' Gray-code decoder).
 //! The panic handler puts both ESCs on the motors-off pulse before it halts.
 #![no_std]
 #![no_main]
@@ -15,10 +16,10 @@ use core::cell::{Cell, RefCell};
 use core::sync::atomic::{AtomicU16, Ordering};
 use embassy_executor::Spawner;
 use embassy_futures::join::join4;
-use embassy_futures::select::select;
-use embassy_rp::gpio::{Input, Level, Output, Pull};
+use embassy_rp::gpio::{Level, Output, Pull};
 use embassy_rp::i2c::{self, I2c};
-use embassy_rp::peripherals::USB;
+use embassy_rp::peripherals::{PIO0, USB};
+use embassy_rp::pio::{self as rp_pio, FifoJoin, Pio, ShiftDirection};
 use embassy_rp::pwm::{self, Pwm};
 use embassy_rp::usb::{Driver, InterruptHandler};
 use embassy_rp::watchdog::Watchdog;
@@ -32,6 +33,7 @@ use tworotor_wire::FirmwareName;
 
 bind_interrupts!(struct Irqs {
     USBCTRL_IRQ => InterruptHandler<USB>;
+    PIO0_IRQ_0 => rp_pio::InterruptHandler<PIO0>;
 });
 
 /// The ESCs' PWM slice (GP2 is its channel A, GP3 its channel B).
@@ -103,9 +105,47 @@ async fn main(_spawner: Spawner) {
     i2c_config.scl_pullup = false;
     let bus = I2c::new_blocking(p.I2C0, p.PIN_5, p.PIN_4, i2c_config);
 
-    let enc_a = Input::new(p.PIN_14, Pull::Up);
-    let enc_b = Input::new(p.PIN_15, Pull::Up);
-    let encoder = Cell::new(Quadrature::new(enc_a.is_high(), enc_b.is_high()));
+    // The encoder: PIO0's state machine 0 samples A and B at 1 MHz and pushes each new (B, A)
+    // state to its 8-word RX FIFO (it stalls while the FIFO is full, and samples again once
+    // drained), the first word being the state at start. The FIFO carries 8 changes over the
+    // times the executor is busy (the 0.4 ms IMU burst).
+    let Pio {
+        mut common,
+        sm0: mut enc_sm,
+        ..
+    } = Pio::new(p.PIO0, Irqs);
+    let mut enc_a = common.make_pio_pin(p.PIN_14);
+    let mut enc_b = common.make_pio_pin(p.PIN_15);
+    enc_a.set_pull(Pull::Up);
+    enc_b.set_pull(Pull::Up);
+    enc_sm.set_pin_dirs(rp_pio::Direction::In, &[&enc_a, &enc_b]);
+    let program = pio::pio_asm!(
+        "    in pins, 2",
+        "    mov x, isr",
+        "    push block",
+        "sample:",
+        "    mov isr, null",
+        "    in pins, 2",
+        "    mov y, isr",
+        "    jmp x!=y changed",
+        "    jmp sample",
+        "changed:",
+        "    mov x, y",
+        "    push block",
+        "    jmp sample",
+    );
+    let loaded = common.load_program(&program.program);
+    let mut enc_cfg = rp_pio::Config::default();
+    enc_cfg.set_in_pins(&[&enc_a, &enc_b]);
+    enc_cfg.fifo_join = FifoJoin::RxOnly;
+    enc_cfg.shift_in.direction = ShiftDirection::Left;
+    enc_cfg.clock_divider =
+        embassy_rp::pio_programs::clock_divider::calculate_pio_clock_divider(1_000_000);
+    enc_cfg.use_program(&loaded, &[]);
+    enc_sm.set_config(&enc_cfg);
+    enc_sm.set_enable(true);
+    // Replaced by the PIO's first word (the state at start, count 0).
+    let encoder = Cell::new(Quadrature::new(false, false));
 
     let board = RefCell::new(RigBoard::new(
         Mpu6050::new(bus, IMU),
@@ -204,11 +244,14 @@ async fn main(_spawner: Spawner) {
     };
 
     let quadrature = async {
-        let (mut a, mut b) = (enc_a, enc_b);
+        // Bit 0 is A (the IN base pin), bit 1 is B.
+        let ab = |v: u32| (v & 1 != 0, v & 2 != 0);
+        let (a, b) = ab(enc_sm.rx().wait_pull().await);
+        encoder.set(Quadrature::new(a, b));
         loop {
-            select(a.wait_for_any_edge(), b.wait_for_any_edge()).await;
+            let (a, b) = ab(enc_sm.rx().wait_pull().await);
             let mut q = encoder.get();
-            q.update(a.is_high(), b.is_high());
+            q.update(a, b);
             encoder.set(q);
         }
     };
