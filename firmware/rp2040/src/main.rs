@@ -27,6 +27,7 @@ use embassy_rp::{bind_interrupts, pac};
 use embassy_time::{Duration, Instant, Ticker, with_timeout};
 use embassy_usb::class::cdc_acm::{CdcAcmClass, State};
 use tworotor_drivers::mpu6050::{self, Mpu6050};
+use tworotor_drivers::quadrature_pio;
 use tworotor_drivers::{Axes, Esc, EscConfig, LedState, Monotonic, PwmSlice, Quadrature, RigBoard};
 use tworotor_firmware::{Link, LinkConfig};
 use tworotor_wire::FirmwareName;
@@ -119,22 +120,20 @@ async fn main(_spawner: Spawner) {
     enc_a.set_pull(Pull::Up);
     enc_b.set_pull(Pull::Up);
     enc_sm.set_pin_dirs(rp_pio::Direction::In, &[&enc_a, &enc_b]);
-    let program = pio::pio_asm!(
-        "    in pins, 2",
-        "    mov x, isr",
-        "    push block",
-        "sample:",
-        "    mov isr, null",
-        "    in pins, 2",
-        "    mov y, isr",
-        "    jmp x!=y changed",
-        "    jmp sample",
-        "changed:",
-        "    mov x, y",
-        "    push block",
-        "    jmp sample",
-    );
-    let loaded = common.load_program(&program.program);
+    // firmware/drivers' words, the ones its host tests run through a PIO interpreter.
+    let mut code = arrayvec::ArrayVec::<u16, 32>::new();
+    code.extend(quadrature_pio::PROGRAM);
+    let program = pio::Program {
+        code,
+        origin: None,
+        wrap: pio::Wrap {
+            source: quadrature_pio::WRAP_SOURCE,
+            target: quadrature_pio::WRAP_TARGET,
+        },
+        side_set: pio::SideSet::default(),
+        version: pio::PioVersion::V0,
+    };
+    let loaded = common.load_program(&program);
     let mut enc_cfg = rp_pio::Config::default();
     enc_cfg.set_in_pins(&[&enc_a, &enc_b]);
     enc_cfg.fifo_join = FifoJoin::RxOnly;
