@@ -90,8 +90,9 @@ pub struct Config {
 }
 
 impl Default for Config {
-    /// 0x68, DLPF_CFG 3 (44 Hz accel / 42 Hz gyro: below the 41 Hz control rate's Nyquist band
-    /// edge it keeps the noise the estimator models), ±250 deg/s, ±2 g.
+    /// 0x68, DLPF_CFG 3 (44 Hz accel / 42 Hz gyro bandwidth, 4.8 ms delay: it cuts the rotors'
+    /// vibration, at 100 Hz and more, before the 41 Hz sampling folds it onto the bar's motion of
+    /// a few Hz, for little phase lag in the loop), ±250 deg/s, ±2 g.
     fn default() -> Config {
         Config {
             address: Address::Ad0Low,
