@@ -433,3 +433,105 @@ fn inconsistent_link_timing_is_refused() {
         assert!(e.to_string().contains("watchdog"), "{e}");
     }
 }
+
+#[test]
+fn one_corrupt_frame_counts_once_and_the_next_frame_is_good() {
+    let _g = one_at_a_time();
+    let (emu, mut rig) = armed_rig("corrupt-once");
+    emu.inject(Fault::Corrupt(1));
+    let (e, _) = run_until_fault(&mut rig, Duration::from_secs(2)).expect("fault");
+    assert!(e.to_string().contains("corrupt frame"), "{e}");
+    assert!(!e.to_string().contains("sequence gap"), "{e}");
+    // The corrupt frame took its sequence number with it: the next frame is no gap.
+    rig.halt().expect("halt");
+    for k in 0..20 {
+        rig.command(0.0, 0.0).expect("command");
+        if let Err(e) = rig.read() {
+            panic!("period {k} after the corrupt frame: {e}");
+        }
+    }
+    let st = rig.stats();
+    assert_eq!((st.corrupt, st.frames_lost), (1, 0), "{st:?}");
+    drop(rig);
+    emu.stop();
+}
+
+#[test]
+fn a_pwm_the_mcu_did_not_drive_is_a_fault_that_names_not_armed() {
+    let _g = one_at_a_time();
+    let (emu, link) = emulator("not-armed", 5);
+    let mut rig = open(&link, test_link());
+    rig.read().expect("the handshake's frame");
+    // The Arm frame is lost on the way: the host believes the MCU armed, the MCU is not.
+    emu.inject(Fault::Lose(1));
+    emu.wait_event("fault injected: Lose", Duration::from_secs(2))
+        .expect("injected");
+    rig.arm().expect("arm");
+    rig.command(30.0, 30.0).expect("command");
+    let e = rig.read().expect_err("the MCU ignored the PWM frame");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("NOT_ARMED") && msg.contains("Disarmed"),
+        "{msg}"
+    );
+    assert_eq!(rig.stats().not_armed, 1, "{:?}", rig.stats());
+    assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::Disarmed)));
+    // The host no longer believes it armed: its next frames ask for nothing, and are answered.
+    rig.command(30.0, 30.0).expect("command");
+    rig.read().expect("read");
+    assert_eq!(rig.stats().not_armed, 1);
+    drop(rig);
+    emu.stop();
+}
+
+#[test]
+fn link_latency_and_jitter_come_from_the_mcu_clock() {
+    let _g = one_at_a_time();
+    let (emu, link) = emulator("timing", 9);
+    let mut rig = open(&link, test_link());
+    // The host sends irregularly, sleeping 5, 25 and 45 ms in turn: the MCU's samples follow
+    // the host's sends, so the MCU's period is the host's and the link adds little jitter of
+    // its own, far less than the host's 40 ms spread.
+    let mut sends: Vec<Instant> = Vec::new();
+    let exchange = |rig: &mut SerialRig, sends: &mut Vec<Instant>, k: usize| {
+        rig.read().expect("read");
+        sends.push(Instant::now());
+        rig.command(0.0, 0.0).expect("command");
+        std::thread::sleep(Duration::from_millis([5, 25, 45][k % 3]));
+    };
+    for k in 0..30 {
+        exchange(&mut rig, &mut sends, k);
+    }
+    rig.read().expect("read");
+    let st = rig.stats();
+    eprintln!("timing without delay: {st:?}");
+    let mut host: Vec<f64> = sends
+        .windows(2)
+        .map(|w| (w[1] - w[0]).as_secs_f64() * 1e6)
+        .collect();
+    host.sort_by(f64::total_cmp);
+    let host_p50 = host[host.len() / 2];
+    assert!(
+        (st.mcu_period_us - host_p50).abs() < 2_000.0,
+        "MCU period {} us against the host's {host_p50} us: {st:?}",
+        st.mcu_period_us
+    );
+    assert!(st.mcu_period_jitter_us < 15_000.0, "{st:?}");
+    assert!(st.uplink_us >= 0.0 && st.downlink_us >= 0.0, "{st:?}");
+    // 30 ms more on the MCU's transmitter: the downlink estimate takes it, the uplink does not
+    // (the window's fastest frames are from before the delay).
+    emu.inject(Fault::Delay(Duration::from_millis(30)));
+    emu.wait_event("fault injected: Delay", Duration::from_secs(2))
+        .expect("injected");
+    for k in 0..40 {
+        exchange(&mut rig, &mut sends, k);
+    }
+    rig.read().expect("read");
+    let d = rig.stats();
+    eprintln!("timing with 30 ms downlink delay: {d:?}");
+    let (dd, du) = (d.downlink_us - st.downlink_us, d.uplink_us - st.uplink_us);
+    assert!(dd > 25_000.0 && dd < 40_000.0, "downlink +{dd} us: {d:?}");
+    assert!(du.abs() < 5_000.0, "uplink moved by {du} us: {d:?}");
+    drop(rig);
+    emu.stop();
+}

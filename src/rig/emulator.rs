@@ -73,6 +73,9 @@ pub enum Fault {
     Corrupt(u32),
     /// The next n sensor frames are not sent (the sequence numbers still advance: a gap).
     Drop(u32),
+    /// The next n frames from the host are lost on the way: the firmware never sees them
+    /// (counted by their delimiters; injected while the host is between frames).
+    Lose(u32),
     /// Every frame to the host is held this long before it is sent (0 clears).
     Delay(Duration),
     /// The transmitter sends nothing for this long (the MCU keeps running, watchdog included).
@@ -88,7 +91,7 @@ pub enum Fault {
 }
 
 impl Fault {
-    /// Parses one command: `corrupt N`, `drop N`, `delay MS`, `silence MS`, `disconnect MS`,
+    /// Parses one command: `corrupt N`, `drop N`, `lose N`, `delay MS`, `silence MS`, `disconnect MS`,
     /// `stuck gyro|accel`, `unstick`, `reset`.
     pub fn parse(s: &str) -> Result<Fault, String> {
         let mut w = s.split_whitespace();
@@ -102,6 +105,7 @@ impl Fault {
         let f = match cmd {
             "corrupt" => Fault::Corrupt(num("a frame count")?.min(u64::from(u32::MAX)) as u32),
             "drop" => Fault::Drop(num("a frame count")?.min(u64::from(u32::MAX)) as u32),
+            "lose" => Fault::Lose(num("a frame count")?.min(u64::from(u32::MAX)) as u32),
             "delay" => Fault::Delay(Duration::from_millis(num("milliseconds")?)),
             "silence" => Fault::Silence(Duration::from_millis(num("milliseconds")?)),
             "disconnect" => Fault::Disconnect(Duration::from_millis(num("milliseconds")?)),
@@ -114,7 +118,7 @@ impl Fault {
             "reset" => Fault::Reset,
             _ => {
                 return Err(format!(
-                    "fault '{s}': unknown (corrupt N, drop N, delay MS, silence MS, disconnect MS, stuck gyro|accel, unstick, reset)"
+                    "fault '{s}': unknown (corrupt N, drop N, lose N, delay MS, silence MS, disconnect MS, stuck gyro|accel, unstick, reset)"
                 ));
             }
         };
@@ -299,6 +303,8 @@ struct Periph {
     last_raw: Option<(i16, i16, i16)>,
     corrupt: u32,
     drop: u32,
+    /// Host frames still to lose (`Fault::Lose`).
+    lose: u32,
     delay: Duration,
     silent_until: Option<Instant>,
     outbox: VecDeque<(Instant, Vec<u8>)>,
@@ -325,6 +331,7 @@ impl Mcu {
             last_raw: None,
             corrupt: 0,
             drop: 0,
+            lose: 0,
             delay: Duration::ZERO,
             silent_until: None,
             outbox: VecDeque::new(),
@@ -401,7 +408,8 @@ impl Mcu {
                 None => 0,
             };
             if n > 0 {
-                self.link.on_bytes(&buf[..n], &mut self.p);
+                let kept = self.p.lose_host_frames(&buf[..n]);
+                self.link.on_bytes(&kept, &mut self.p);
                 self.publish();
             }
         }
@@ -472,6 +480,7 @@ impl Mcu {
         match f {
             Fault::Corrupt(n) => p.corrupt += n,
             Fault::Drop(n) => p.drop += n,
+            Fault::Lose(n) => p.lose += n,
             Fault::Delay(d) => p.delay = d,
             Fault::Silence(d) => p.silent_until = Some(now + d),
             Fault::Disconnect(d) => {
@@ -510,6 +519,21 @@ impl Periph {
                 what,
             });
         }
+    }
+
+    /// The bytes from the host that survive a `Fault::Lose`: whole frames, up to and including
+    /// their delimiter, are taken out while frames are still to lose.
+    fn lose_host_frames(&mut self, bytes: &[u8]) -> Vec<u8> {
+        let mut kept = Vec::with_capacity(bytes.len());
+        for &b in bytes {
+            if self.lose == 0 {
+                kept.push(b);
+            } else if b == 0 {
+                self.lose -= 1;
+                self.log("host frame lost on the way".into());
+            }
+        }
+        kept
     }
 
     fn flush_outbox(&mut self, now: Instant) {

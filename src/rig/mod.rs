@@ -2,11 +2,13 @@
 //!
 //! A rig is read once per period (sensors at t_k) and then commanded (the PWM pair held until the
 //! next period). Three rigs implement it: the built-in simulation, a plant FMU, and the hardware
-//! over its serial link (`serial`, with its wire protocol in `wire`, calibration in `calib`, and
-//! the firmware emulator in `emulator` on a pseudo-terminal from `pty`).
+//! over its serial link (`serial`, with its wire protocol in `wire`, its timing in `link_timing`,
+//! calibration in `calib`, and the firmware emulator in `emulator` on a pseudo-terminal from
+//! `pty`).
 
 pub mod calib;
 pub mod emulator;
+pub mod link_timing;
 pub mod pty;
 pub mod serial;
 pub mod spec;
@@ -14,6 +16,7 @@ pub mod wire;
 
 pub use spec::{RigSpec, SIM_RIG, open};
 
+use crate::core::controller::Limits;
 use crate::core::plant::RigParams;
 use crate::core::sensors::SensorParams;
 use crate::core::{ConfigError, sim};
@@ -88,6 +91,16 @@ pub trait Rig: Send {
     fn pwm_range(&self) -> (f64, f64);
     /// The operating point u_nom.
     fn u_nom(&self) -> f64;
+    /// The controller's PWM limits for this rig: its operating point and its PWM range. The loop
+    /// builds its control law with these, so a calibrated u_nom is the one the motors fly at.
+    fn limits(&self) -> Limits {
+        let (u_min, u_max) = self.pwm_range();
+        Limits {
+            u_nom: self.u_nom(),
+            u_min,
+            u_max,
+        }
+    }
 }
 
 /// The core's plant and sensors as a rig, advanced one period per command.

@@ -10,6 +10,7 @@
 //! `halt`, i.e. send `Disarm`).
 
 use super::calib::Calibration;
+use super::link_timing::LinkTiming;
 use super::wire::{self, Deframer, Frame, HostMsg, McuMsg, MotorState, SensorFrame, fault};
 use super::{Rig, RigError, RigReading};
 use std::io::{Read, Write};
@@ -71,6 +72,16 @@ pub struct LinkStats {
     /// Median and maximum round trip over the last 256 (us).
     pub rtt_p50_us: f64,
     pub rtt_max_us: f64,
+    /// One-way latency estimates over the last 256 (us, medians): host send to the MCU's sample
+    /// (`mcu_time_us`), and that sample to host receipt (see `link_timing` for the estimate).
+    pub uplink_us: f64,
+    pub downlink_us: f64,
+    /// The MCU's sample period (median of successive `mcu_time_us` differences, us) and its
+    /// jitter against the host's send times (largest difference over the last 256, us).
+    pub mcu_period_us: f64,
+    pub mcu_period_jitter_us: f64,
+    /// Sensor frames with `NOT_ARMED`: the MCU ignored a PWM frame with non-zero duties.
+    pub not_armed: u64,
     /// The MCU's state in its last sensor frame.
     pub mcu_state: Option<MotorState>,
     /// The firmware's self-description from its Hello.
@@ -89,7 +100,10 @@ struct LinkState {
     /// Faults seen by the reader, reported by the next `read`.
     faults: Vec<String>,
     pending: Option<(u16, Instant)>,
-    rtts: std::collections::VecDeque<f64>,
+    /// Corrupt frames since the last good one: each took a sequence number with it, so the next
+    /// good frame's gap is theirs, not a loss.
+    corrupt_unpaired: u64,
+    timing: LinkTiming,
     stats: LinkStats,
 }
 
@@ -327,21 +341,27 @@ impl SerialRig {
         if s.faults & fault::GYRO_RANGE != 0 {
             bad.push("gyro at the end of its range".to_string());
         }
-        if self.armed {
-            let answered_after_arm = match self.arm_seq {
-                Some(a) => s.ack.wrapping_sub(a) < 0x8000,
-                None => true,
-            };
-            if answered_after_arm {
-                self.arm_seq = None;
-                if s.state != MotorState::Armed {
-                    self.armed = false;
-                    bad.push(if s.faults & fault::WATCHDOG != 0 {
-                        "the MCU watchdog cut the motors (it heard no PWM frame in time)".into()
-                    } else {
-                        format!("the MCU is {:?}, not armed", s.state)
-                    });
-                }
+        // The host sends non-zero duties only while it believes the MCU armed, so a NOT_ARMED
+        // frame (the MCU drove nothing of them) always answers a PWM sent after the Arm, and its
+        // state is not Armed: it is reported here, by name.
+        let answered_after_arm = match self.arm_seq {
+            Some(a) => s.ack.wrapping_sub(a) < 0x8000,
+            None => true,
+        };
+        if self.armed && answered_after_arm {
+            self.arm_seq = None;
+            if s.state != MotorState::Armed {
+                self.armed = false;
+                bad.push(if s.faults & fault::WATCHDOG != 0 {
+                    "the MCU watchdog cut the motors (it heard no PWM frame in time)".into()
+                } else if s.faults & fault::NOT_ARMED != 0 {
+                    format!(
+                        "the MCU is {:?}, not armed: it ignored the PWM frame's duties (NOT_ARMED)",
+                        s.state
+                    )
+                } else {
+                    format!("the MCU is {:?}, not armed", s.state)
+                });
             }
         }
         // A live sensor never repeats its raw value for long while the rig flies: its ADC noise
@@ -582,6 +602,8 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
             g.latest = None;
             g.pending = None;
             g.faults.clear();
+            g.corrupt_unpaired = 0;
+            g.timing.new_session();
             g.stats.connected = true;
             g.stats.firmware = firmware;
             g.stats.down_cause.clear();
@@ -636,13 +658,17 @@ fn on_frame(g: &mut LinkState, f: Result<Frame<McuMsg>, wire::FrameError>, rx_ne
     match f {
         Err(e) => {
             g.stats.corrupt += 1;
+            g.corrupt_unpaired += 1;
             g.faults.push(format!("corrupt frame from the MCU ({e})"));
         }
         Ok(f) => {
             g.stats.frames_rx += 1;
-            if f.seq != *rx_next {
-                let lost = f.seq.wrapping_sub(*rx_next);
-                g.stats.frames_lost += u64::from(lost);
+            let gap = u64::from(f.seq.wrapping_sub(*rx_next));
+            // The corrupt frames since the last good one had their sequence numbers: a frame
+            // is counted once, as corrupt, and only what they leave unexplained is lost.
+            let lost = gap.saturating_sub(std::mem::take(&mut g.corrupt_unpaired));
+            if lost > 0 {
+                g.stats.frames_lost += lost;
                 g.faults.push(format!(
                     "sequence gap: expected frame {}, got {} ({lost} lost)",
                     *rx_next, f.seq
@@ -657,16 +683,18 @@ fn on_frame(g: &mut LinkState, f: Result<Frame<McuMsg>, wire::FrameError>, rx_ne
                     if let Some((seq, sent)) = g.pending
                         && s.ack == seq
                     {
-                        let us = sent.elapsed().as_secs_f64() * 1e6;
-                        g.stats.rtt_last_us = us;
-                        if g.rtts.len() == 256 {
-                            g.rtts.pop_front();
-                        }
-                        g.rtts.push_back(us);
-                        let mut v: Vec<f64> = g.rtts.iter().copied().collect();
-                        v.sort_by(f64::total_cmp);
-                        g.stats.rtt_p50_us = v[v.len() / 2];
-                        g.stats.rtt_max_us = v[v.len() - 1];
+                        let t = g.timing.record(sent, Instant::now(), s.mcu_time_us);
+                        let st = &mut g.stats;
+                        st.rtt_last_us = t.rtt_last_us;
+                        st.rtt_p50_us = t.rtt_p50_us;
+                        st.rtt_max_us = t.rtt_max_us;
+                        st.uplink_us = t.uplink_us;
+                        st.downlink_us = t.downlink_us;
+                        st.mcu_period_us = t.mcu_period_us;
+                        st.mcu_period_jitter_us = t.mcu_period_jitter_us;
+                    }
+                    if s.faults & fault::NOT_ARMED != 0 {
+                        g.stats.not_armed += 1;
                     }
                     g.stats.mcu_state = Some(s.state);
                     g.latest = Some(s);

@@ -326,3 +326,96 @@ async fn killing_the_server_trips_the_emulator_watchdog() {
     assert!(dt <= 100.0 + 250.0, "watchdog too late: {dt} ms");
     drop(emu);
 }
+
+/// A calibration whose motors differ from the core's defaults (0..100 around 50).
+fn off_centre_calibration(dir: &Path) -> PathBuf {
+    let mut c = Calibration::default();
+    c.motors.pwm_min = 10.0;
+    c.motors.pwm_max = 90.0;
+    c.motors.u_nom = 42.0;
+    let p = dir.join("rig.toml");
+    c.save(&p).expect("cal");
+    p
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_controller_flies_at_the_calibrated_u_nom() {
+    let _serial = exclusive().await;
+    let dir = TempDir::new("serial-unom");
+    let cal = off_centre_calibration(&dir.0);
+    // The emulated hardware maps duties back onto the same PWM range.
+    let (emu, link) = Emu::spawn(&dir.0, Some(&cal));
+    let srv = Srv::start(serial_opts(&link, &cal)).await;
+    wait_status(&srv, Duration::from_secs(5), "link up", |s| {
+        s.link.as_ref().is_some_and(|l| l.connected) && s.rig_healthy
+    })
+    .await;
+    let (lease, _hb) = acquire(&srv, "unom-test").await;
+    let mut tel = subscribe(srv.new_channel().await, 0.0).await;
+    arm(&srv, &lease).await;
+    // u_R = u_nom + u and u_L = u_nom - u: their mean is the operating point, whatever the
+    // error, as long as neither motor is at its limit (|u| < 32 here).
+    for _ in 0..20 {
+        let s = wait_sample(&mut tel, 200, "an armed sample", |s| {
+            s.safety == pb::SafetyState::Armed as i32
+        })
+        .await;
+        let mean = (s.u_r + s.u_l) / 2.0;
+        assert!(s.u.abs() < 32.0, "{s:?}");
+        assert!(
+            (mean - 42.0).abs() < 1e-9,
+            "motors around {mean}, not 42: {s:?}"
+        );
+        assert!((s.u_r - 42.0 - s.u).abs() < 1e-9, "{s:?}");
+    }
+    srv.stop().await;
+    drop(emu);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fault_while_disarmed_is_latched_until_the_next_arm_and_counted_once() {
+    let _serial = exclusive().await;
+    let dir = TempDir::new("serial-latch");
+    let cal = dir.0.join("rig.toml");
+    Calibration::default().save(&cal).expect("cal");
+    let (emu, link) = Emu::spawn(&dir.0, None);
+    let srv = Srv::start(serial_opts(&link, &cal)).await;
+    wait_status(&srv, Duration::from_secs(5), "link up", |s| {
+        s.link.as_ref().is_some_and(|l| l.connected) && s.rig_healthy
+    })
+    .await;
+    let (lease, _hb) = acquire(&srv, "latch-test").await;
+    let s = status(&srv).await;
+    assert_eq!(s.safety, pb::SafetyState::Disarmed as i32);
+    assert!(s.latched_cause.is_empty(), "{s:?}");
+    emu.inject("corrupt 1");
+    let s = wait_status(&srv, Duration::from_secs(3), "the fault latched", |s| {
+        !s.latched_cause.is_empty()
+    })
+    .await;
+    assert!(
+        s.latched_cause.contains("corrupt frame"),
+        "{}",
+        s.latched_cause
+    );
+    // Still there many periods later, with the link healthy again and the rig still disarmed.
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    let s = wait_status(&srv, Duration::from_secs(3), "healthy again", |s| {
+        s.rig_healthy
+    })
+    .await;
+    assert_eq!(s.safety, pb::SafetyState::Disarmed as i32);
+    assert!(
+        s.latched_cause.contains("corrupt frame"),
+        "{}",
+        s.latched_cause
+    );
+    // One corrupt frame counts once: as corrupt, not also as a lost frame.
+    let l = s.link.expect("link");
+    assert_eq!((l.corrupt_frames, l.frames_lost), (1, 0), "{l:?}");
+    // Arming clears it, as it clears every latched cause.
+    let s = arm(&srv, &lease).await;
+    assert!(s.latched_cause.is_empty(), "{s:?}");
+    srv.stop().await;
+    drop(emu);
+}

@@ -269,6 +269,16 @@ impl Loop {
         self.motors.end_thrust();
     }
 
+    /// A rig fault (a failed read, command, arm or halt): disarms a driving rig with the cause
+    /// latched, and latches it too when the motors were off already.
+    pub(super) fn rig_fault(&mut self, cause: String) {
+        if self.safe.safety.driving() {
+            self.fail_safe(cause);
+        } else {
+            self.safe.latch_idle(&cause);
+        }
+    }
+
     /// Disarms from a driving state with `cause` latched, ending the runs.
     pub(super) fn fail_safe(&mut self, cause: String) {
         if self.safe.fail_safe(cause) {

@@ -9,8 +9,9 @@
 //! Safety rules (`rules`), checked every period: an armed rig (or one in motor test) whose lease
 //! has expired, whose link fails, whose loop overran five periods in a row, or whose period
 //! started more than `--max-stall-periods` periods late (a stalled host) goes to the safe state
-//! (motors at their safe PWM), disarms, and latches the cause. An emergency stop does the
-//! same and latches until the lease holder clears it while disarmed.
+//! (motors at their safe PWM), disarms, and latches the cause. A rig fault while the motors are
+//! off is latched too (`rules::SafetyState::latch_idle`), so the operator sees it. An emergency
+//! stop does the same and latches until the lease holder clears it while disarmed.
 //!
 //! One file per concern: `cmd` (the commands and what they answer), `commands` (the loop's side
 //! of each), `rules`, `sequence` (the reference), `motor_test`, `calibration`, `status`; this
@@ -186,7 +187,7 @@ impl Loop {
         if let Err(e) = r {
             self.health.healthy = false;
             if driving {
-                self.fail_safe(e.to_string());
+                self.rig_fault(e.to_string());
                 self.health.rig_armed = false;
                 let _ = self.rig.halt();
             } else {
@@ -255,7 +256,7 @@ impl Loop {
                 Err(e) => {
                     self.health.healthy = false;
                     self.health.fault = e.to_string();
-                    self.fail_safe(e.to_string());
+                    self.rig_fault(e.to_string());
                     (f64::NAN, f64::NAN, f64::NAN)
                 }
             };
@@ -284,7 +285,7 @@ impl Loop {
             }
             if let Err(e) = self.rig.command(pwm[0], pwm[1]) {
                 self.health.healthy = false;
-                self.fail_safe(e.to_string());
+                self.rig_fault(e.to_string());
             }
             // The link's measurements, read once per period (sample and status share them).
             self.health.link = self.rig.diagnostics().link;
@@ -347,9 +348,12 @@ impl Loop {
 pub fn spawn(
     cfg: LoopConfig,
     rig: Box<dyn Rig>,
-    law: LawConfig,
+    mut law: LawConfig,
     recorder: Option<mpsc::Sender<Sample>>,
 ) -> Result<LoopHandle, crate::core::ConfigError> {
+    // The rig's operating point and PWM range, not the core's defaults: a rig calibrated at
+    // u_nom = 42 flies at 42.
+    law.controller.limits = rig.limits();
     let law = ControlLaw::new(law)?;
     let (tx, rx) = mpsc::sync_channel(256);
     let (telemetry, _) = broadcast::channel(4096);

@@ -27,6 +27,16 @@ impl SafetyState {
             false
         }
     }
+
+    /// A rig fault while the motors are already off: latched as the cause (with the state it
+    /// came in), so that the operator sees it although nothing had to be disarmed, unless a
+    /// cause is latched already (the first one since the last arm is kept, as for a fail-safe).
+    /// Cleared, like every latched cause, by the next arm or motor test.
+    pub fn latch_idle(&mut self, cause: &str) {
+        if !self.safety.driving() && self.cause.is_empty() {
+            self.cause = format!("{cause} (while {:?})", self.safety);
+        }
+    }
 }
 
 /// A setpoint needs an armed rig and no sequence (which owns the reference).
