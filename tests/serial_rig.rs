@@ -535,3 +535,49 @@ fn link_latency_and_jitter_come_from_the_mcu_clock() {
     drop(rig);
     emu.stop();
 }
+
+#[test]
+fn calibrate_level_sets_the_encoder_offset_over_the_link() {
+    let _g = one_at_a_time();
+    // The emulated encoder reads 250 counts with the bar level (it was reset elsewhere).
+    let mut hw = Calibration::default();
+    hw.encoder.offset = 250.0;
+    let link = link_path("level");
+    let emu = Emulator::start(EmulatorConfig {
+        link: link.clone(),
+        hardware: hw,
+        seed: 4,
+        ..Default::default()
+    })
+    .expect("emulator");
+    let file = std::env::temp_dir().join(format!("tworotor-level-{}.toml", std::process::id()));
+    let _ = std::fs::remove_file(&file);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .arg("calibrate")
+        .arg("--device")
+        .arg(&link)
+        .arg("--calibration")
+        .arg(&file)
+        .args(["--init", "--write", "--level", "--seconds", "0.5"])
+        .output()
+        .expect("run calibrate");
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(said.contains("encoder offset 0.00 -> 250.00"), "{said}");
+    let cal = Calibration::load(&file).expect("written");
+    let _ = std::fs::remove_file(&file);
+    // At rest with the motors off the emulated bar stays at 0: every frame read 250 counts.
+    assert_eq!(cal.encoder.offset, 250.0);
+    let mut rig = SerialRig::open(&link, cal, test_link(), Duration::from_secs(3)).expect("open");
+    assert_eq!(rig.read().expect("read").theta, 0.0);
+    drop(rig);
+    let mut nominal = open(&link, test_link());
+    let th = nominal.read().expect("read").theta;
+    assert!((th - 250.0 * 360.0 / 4096.0).abs() < 1e-9, "{th}");
+    drop(nominal);
+    emu.stop();
+}

@@ -117,6 +117,10 @@ pub struct CalibrateArgs {
     /// Create the calibration file from the nominal one if it does not exist.
     #[arg(long)]
     pub init: bool,
+    /// The bar is held level during the calibration: also set the encoder offset, so that this
+    /// position reads theta = 0 (without it, the encoder's offset is kept).
+    #[arg(long)]
+    pub level: bool,
     /// How long to wait for the MCU's answer to each PWM frame (ms, 1 to 10000; raise it for a
     /// slow link such as the QEMU board on a loaded host).
     #[arg(long, default_value_t = 50)]
@@ -154,6 +158,9 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
     let link_err = |e: RigError| CliError::Link(e.to_string());
     let mut rig = SerialRig::open(&a.device, old, cfg, Duration::from_secs(3)).map_err(link_err)?;
     let mut run = Standstill::new((a.seconds / cfg.ts).ceil() as usize);
+    if a.level {
+        run = run.level_encoder();
+    }
     let period = Duration::from_secs_f64(cfg.ts);
     let mut next = Instant::now();
     while !run.done() {
@@ -168,14 +175,16 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
         .finish(&old)
         .map_err(|e| CliError::Link(e.to_string()))?;
     say!(
-        "calibrated from {} frames: gyro offset {:.2} -> {:.2} counts, accelerometer offset x {:.2} -> {:.2}, z {:.2} -> {:.2}",
+        "calibrated from {} frames: gyro offset {:.2} -> {:.2} counts, accelerometer offset x {:.2} -> {:.2}, z {:.2} -> {:.2}, encoder offset {:.2} -> {:.2}",
         run.len(),
         old.gyro.offset,
         new.gyro.offset,
         old.accelerometer.offset_x,
         new.accelerometer.offset_x,
         old.accelerometer.offset_z,
-        new.accelerometer.offset_z
+        new.accelerometer.offset_z,
+        old.encoder.offset,
+        new.encoder.offset
     );
     if a.write {
         new.save(&a.calibration)

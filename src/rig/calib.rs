@@ -4,12 +4,14 @@
 //! - Inclination: y_a = atan2((x - offset_x) / scale_x, (z - offset_z) / scale_z), in degrees,
 //!   from the two accelerometer axes (x along the bar, z normal to it; scales in counts per g).
 //! - Gyro: y_g = (raw - offset) · scale, scale in (deg/s) per count.
-//! - Encoder: theta = sign · counts · 360 / counts_per_rev.
+//! - Encoder: theta = sign · (counts - offset) · 360 / counts_per_rev, offset being the count with
+//!   the bar level.
 //! - Motors: the host's PWM range and operating point; the wire carries duties (see `wire`).
 //!
 //! [`Calibration::standstill`] estimates the offsets from samples taken at rest: the gyro offset
 //! is the mean raw rate; the accelerometer offsets are what remains after the encoder angle's
-//! ideal reading is taken off each axis.
+//! ideal reading is taken off each axis. [`Calibration::standstill_level`] does the same with the
+//! bar held level, after taking the mean count as the encoder offset.
 
 use super::wire::SensorFrame;
 use crate::core::plant::RigParams;
@@ -53,6 +55,10 @@ pub struct Encoder {
     pub counts_per_rev: u32,
     /// +1 or -1: the direction in which theta grows.
     pub sign: i8,
+    /// Counts with the bar level (theta = 0): the encoder counts from wherever the bar was at
+    /// MCU reset. 0 (the default, for files without it): the bar was level then.
+    #[serde(default)]
+    pub offset: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -85,6 +91,7 @@ impl Default for Calibration {
             encoder: Encoder {
                 counts_per_rev: 4096,
                 sign: 1,
+                offset: 0.0,
             },
             motors: Motors {
                 pwm_min: p.pwm_min,
@@ -142,6 +149,14 @@ impl Calibration {
                 "encoder.counts_per_rev = 0: must be positive".into(),
             ));
         }
+        let o = self.encoder.offset;
+        if !o.is_finite() || o.abs() > f64::from(i32::MAX) {
+            return bad(
+                "encoder.offset",
+                o,
+                "must be finite and within the 32-bit count range",
+            );
+        }
         if self.encoder.sign != 1 && self.encoder.sign != -1 {
             return Err(CalibrationError::Invalid(format!(
                 "encoder.sign = {}: must be 1 or -1",
@@ -186,7 +201,8 @@ impl Calibration {
         let body = toml::to_string(self).unwrap_or_default();
         format!(
             "# tworotor rig calibration: raw MCU readings to units (see docs/hardware-protocol.md).\n\
-             # inclination = atan2((x - offset_x)/scale_x, (z - offset_z)/scale_z); gyro = (raw - offset)*scale deg/s\n\n{body}"
+             # inclination = atan2((x - offset_x)/scale_x, (z - offset_z)/scale_z); gyro = (raw - offset)*scale deg/s\n\
+             # theta = sign*(counts - offset)*360/counts_per_rev deg (encoder offset: the counts with the bar level)\n\n{body}"
         )
     }
 
@@ -217,7 +233,7 @@ impl Calibration {
 
     /// Angle (deg) from encoder counts.
     pub fn angle(&self, counts: i32) -> f64 {
-        f64::from(self.encoder.sign) * f64::from(counts) * 360.0
+        f64::from(self.encoder.sign) * (f64::from(counts) - self.encoder.offset) * 360.0
             / f64::from(self.encoder.counts_per_rev)
     }
 
@@ -239,9 +255,9 @@ impl Calibration {
         let x = clamp16(a.offset_x + a.scale_x * r.sin(), fault::ACCEL_RANGE);
         let z = clamp16(a.offset_z + a.scale_z * r.cos(), fault::ACCEL_RANGE);
         let g = clamp16(self.gyro.offset + y_g / self.gyro.scale, fault::GYRO_RANGE);
+        let e = &self.encoder;
         let counts =
-            (theta * f64::from(self.encoder.counts_per_rev) / 360.0 / f64::from(self.encoder.sign))
-                .round();
+            (e.offset + theta * f64::from(e.counts_per_rev) / 360.0 / f64::from(e.sign)).round();
         let counts = if counts.is_finite() {
             counts.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
         } else {
@@ -252,23 +268,9 @@ impl Calibration {
 
     /// New offsets from sensor frames taken at standstill, keeping the scales. Needs at least 10
     /// frames; refuses a bar that moved (encoder spread over 2 counts). The encoder is taken as
-    /// the truth, so its zero (where it was at MCU reset) must be the level bar.
+    /// the truth, so its offset must be right (see [`Calibration::standstill_level`]).
     pub fn standstill(&self, frames: &[SensorFrame]) -> Result<Calibration, CalibrationError> {
-        if frames.len() < 10 {
-            return Err(CalibrationError::Invalid(format!(
-                "standstill calibration needs at least 10 sensor frames, got {}",
-                frames.len()
-            )));
-        }
-        let (lo, hi) = frames.iter().fold((i32::MAX, i32::MIN), |(lo, hi), f| {
-            (lo.min(f.encoder), hi.max(f.encoder))
-        });
-        if hi.saturating_sub(lo) > 2 {
-            return Err(CalibrationError::Invalid(format!(
-                "the bar moved during the standstill calibration (encoder spread {} counts)",
-                hi.saturating_sub(lo)
-            )));
-        }
+        check_standstill(frames)?;
         let n = frames.len() as f64;
         let a = &self.accelerometer;
         let mut sx = 0.0;
@@ -287,6 +289,39 @@ impl Calibration {
         c.validate()?;
         Ok(c)
     }
+
+    /// [`Calibration::standstill`] with the bar held level: the mean encoder count becomes the
+    /// encoder offset (theta = 0 there), then the other offsets are fitted against it.
+    pub fn standstill_level(
+        &self,
+        frames: &[SensorFrame],
+    ) -> Result<Calibration, CalibrationError> {
+        check_standstill(frames)?;
+        let mut c = *self;
+        c.encoder.offset =
+            frames.iter().map(|f| f64::from(f.encoder)).sum::<f64>() / frames.len() as f64;
+        c.standstill(frames)
+    }
+}
+
+/// Enough frames, and a bar that did not move while they were taken.
+fn check_standstill(frames: &[SensorFrame]) -> Result<(), CalibrationError> {
+    if frames.len() < 10 {
+        return Err(CalibrationError::Invalid(format!(
+            "standstill calibration needs at least 10 sensor frames, got {}",
+            frames.len()
+        )));
+    }
+    let (lo, hi) = frames.iter().fold((i32::MAX, i32::MIN), |(lo, hi), f| {
+        (lo.min(f.encoder), hi.max(f.encoder))
+    });
+    if hi.saturating_sub(lo) > 2 {
+        return Err(CalibrationError::Invalid(format!(
+            "the bar moved during the standstill calibration (encoder spread {} counts)",
+            hi.saturating_sub(lo)
+        )));
+    }
+    Ok(())
 }
 
 /// A standstill calibration in progress: the raw frames of successive periods (motors off),
@@ -295,6 +330,8 @@ impl Calibration {
 pub struct Standstill {
     want: usize,
     frames: Vec<SensorFrame>,
+    /// The bar is held level: the fit sets the encoder offset too.
+    level: bool,
 }
 
 impl Standstill {
@@ -304,7 +341,15 @@ impl Standstill {
         Standstill {
             want,
             frames: Vec::with_capacity(want),
+            level: false,
         }
+    }
+
+    /// The bar is held level during this calibration: [`Standstill::finish`] also sets the
+    /// encoder offset ([`Calibration::standstill_level`]).
+    pub fn level_encoder(mut self) -> Self {
+        self.level = true;
+        self
     }
 
     /// Takes this period's raw frame (a rig without raw readings gives none); true once enough
@@ -333,7 +378,11 @@ impl Standstill {
 
     /// The new calibration: `old` with the offsets fitted to the frames.
     pub fn finish(&self, old: &Calibration) -> Result<Calibration, CalibrationError> {
-        old.standstill(&self.frames)
+        if self.level {
+            old.standstill_level(&self.frames)
+        } else {
+            old.standstill(&self.frames)
+        }
     }
 }
 
@@ -415,5 +464,87 @@ mod tests {
         frames[5].encoder += 10;
         assert!(Calibration::default().standstill(&frames).is_err());
         assert!(Calibration::default().standstill(&frames[..3]).is_err());
+    }
+
+    #[test]
+    fn the_encoder_offset_is_the_level_bar() {
+        // A rig file with the encoder's level position at 100 counts, counting the other way.
+        let mut c = Calibration::default();
+        c.encoder.sign = -1;
+        c.encoder.offset = 100.0;
+        let text = c.to_toml();
+        assert!(text.contains("offset = 100.0"), "{text}");
+        let c = Calibration::from_toml(&text, "enc.toml").expect("parse");
+        assert_eq!(c.angle(100), 0.0);
+        // 1024 counts are a quarter turn: below the offset is +90 deg with sign -1.
+        assert_eq!(c.angle(100 - 1024), 90.0);
+        assert_eq!(c.angle(100 + 512), -45.0);
+        let (_, _, _, n, _) = c.raw_of(0.0, 0.0, -45.0);
+        assert_eq!(n, 612);
+        // A file without the key (written before it existed) is level at 0 counts, as before.
+        let nominal = Calibration::default().to_toml();
+        let at = nominal.find("[encoder]").expect("encoder table");
+        let without = format!(
+            "{}{}",
+            &nominal[..at],
+            nominal[at..].replacen("offset = 0.0\n", "", 1)
+        );
+        assert!(!without[at..].contains("offset"), "{without}");
+        let old = Calibration::from_toml(&without, "old.toml").expect("old");
+        assert_eq!(old.angle(1024), 90.0);
+        // Bad values are refused by name.
+        for bad in ["nan", "inf", "3e12"] {
+            let t = text.replace("offset = 100.0", &format!("offset = {bad}"));
+            let e = Calibration::from_toml(&t, "bad.toml").expect_err(bad);
+            assert!(e.to_string().contains("encoder.offset"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn standstill_with_the_bar_level_sets_the_encoder_offset() {
+        // The encoder read 357 counts when the bar was level (it was not level at MCU reset).
+        let mut truth = Calibration::default();
+        truth.encoder.offset = 357.0;
+        truth.accelerometer.offset_x = -41.0;
+        let frames: Vec<SensorFrame> = (0..50)
+            .map(|k| {
+                let d = f64::from(k * 7 % 5 - 2);
+                let (x, z, g, n, _) = truth.raw_of(d * 0.05, d * 0.05, 0.0);
+                SensorFrame {
+                    ack: 0,
+                    mcu_time_us: 0,
+                    accel_x: x,
+                    accel_z: z,
+                    gyro: g,
+                    encoder: n + (k % 2),
+                    motor_r: 0,
+                    motor_l: 0,
+                    state: MotorState::Disarmed,
+                    faults: 0,
+                }
+            })
+            .collect();
+        let mut run = Standstill::new(50).level_encoder();
+        for f in &frames {
+            run.push(Some(*f));
+        }
+        let c = run.finish(&Calibration::default()).expect("cal");
+        // The mean of 357 and 358, alternately.
+        assert!(
+            (c.encoder.offset - 357.5).abs() < 1e-9,
+            "{}",
+            c.encoder.offset
+        );
+        assert!((c.accelerometer.offset_x + 41.0).abs() < 1.5, "{c:?}");
+        assert!(c.angle(357).abs() < 0.05);
+        // Without the flag the encoder keeps its zero, and the bar reads 31 deg.
+        let plain = Standstill::new(50);
+        let mut plain = plain;
+        for f in &frames {
+            plain.push(Some(*f));
+        }
+        let p = plain.finish(&Calibration::default()).expect("cal");
+        assert_eq!(p.encoder.offset, 0.0);
+        assert!((p.angle(357) - 31.4).abs() < 0.1, "{}", p.angle(357));
     }
 }

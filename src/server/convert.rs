@@ -220,6 +220,11 @@ pub fn link_pb(l: crate::rig::serial::LinkStats) -> pb::LinkStatus {
         rtt_max_us: l.rtt_max_us,
         mcu_state: l.mcu_state.map(|m| format!("{m:?}")).unwrap_or_default(),
         firmware: l.firmware,
+        uplink_latency_us: l.uplink_us,
+        downlink_latency_us: l.downlink_us,
+        mcu_period_us: l.mcu_period_us,
+        mcu_period_jitter_us: l.mcu_period_jitter_us,
+        not_armed_frames: l.not_armed,
     }
 }
 

@@ -368,6 +368,22 @@ async fn the_controller_flies_at_the_calibrated_u_nom() {
         );
         assert!((s.u_r - 42.0 - s.u).abs() < 1e-9, "{s:?}");
     }
+    // Status.link's timing from the MCU's clock: the MCU samples once per loop period (24.3 ms
+    // of rig time at time scale 2: 12.15 ms of wall time), and the one-way estimates split the
+    // round trip.
+    let l = status(&srv).await.link.expect("link");
+    eprintln!("link timing: {l:?}");
+    assert!((l.mcu_period_us - 12_150.0).abs() < 2_000.0, "{l:?}");
+    assert!(l.mcu_period_jitter_us.is_finite() && l.mcu_period_jitter_us >= 0.0);
+    assert!(
+        l.uplink_latency_us > 0.0 && l.downlink_latency_us > 0.0,
+        "{l:?}"
+    );
+    assert!(
+        l.uplink_latency_us + l.downlink_latency_us < 2.0 * l.rtt_p50_us + 1_000.0,
+        "{l:?}"
+    );
+    assert_eq!(l.not_armed_frames, 0);
     srv.stop().await;
     drop(emu);
 }

@@ -138,6 +138,9 @@ function showStatus(st: Status): void {
     ? `${l.connected ? "up" : `down (${l.downCause})`}, RTT ${l.rttLastUs.toFixed(0)} us ` +
       `(median ${l.rttP50Us.toFixed(0)}, max ${l.rttMaxUs.toFixed(0)}), frames tx ${l.framesTx} ` +
       `rx ${l.framesRx} lost ${l.framesLost}, corrupt ${l.corruptFrames}, timeouts ${l.timeouts}, ` +
+      `not armed ${l.notArmedFrames}, latency up ${l.uplinkLatencyUs.toFixed(0)} ` +
+      `down ${l.downlinkLatencyUs.toFixed(0)} us, MCU period ${l.mcuPeriodUs.toFixed(0)} us ` +
+      `(jitter ${l.mcuPeriodJitterUs.toFixed(0)}), ` +
       `reconnects ${l.reconnects}, MCU ${l.mcuState || "?"} ${l.firmware}`
     : "no serial link (simulated rig)";
 }

@@ -34,7 +34,7 @@ class CalibrateReply(_message.Message):
     def __init__(self, frames: _Optional[int] = ..., gyro_offset: _Optional[float] = ..., accel_offset_x: _Optional[float] = ..., accel_offset_z: _Optional[float] = ..., old_gyro_offset: _Optional[float] = ..., old_accel_offset_x: _Optional[float] = ..., old_accel_offset_z: _Optional[float] = ..., written_to: _Optional[str] = ...) -> None: ...
 
 class LinkStatus(_message.Message):
-    __slots__ = ("connected", "down_cause", "reconnects", "frames_tx", "frames_rx", "frames_lost", "corrupt_frames", "timeouts", "rtt_last_us", "rtt_p50_us", "rtt_max_us", "mcu_state", "firmware")
+    __slots__ = ("connected", "down_cause", "reconnects", "frames_tx", "frames_rx", "frames_lost", "corrupt_frames", "timeouts", "rtt_last_us", "rtt_p50_us", "rtt_max_us", "mcu_state", "firmware", "uplink_latency_us", "downlink_latency_us", "mcu_period_us", "mcu_period_jitter_us", "not_armed_frames")
     CONNECTED_FIELD_NUMBER: _ClassVar[int]
     DOWN_CAUSE_FIELD_NUMBER: _ClassVar[int]
     RECONNECTS_FIELD_NUMBER: _ClassVar[int]
@@ -48,6 +48,11 @@ class LinkStatus(_message.Message):
     RTT_MAX_US_FIELD_NUMBER: _ClassVar[int]
     MCU_STATE_FIELD_NUMBER: _ClassVar[int]
     FIRMWARE_FIELD_NUMBER: _ClassVar[int]
+    UPLINK_LATENCY_US_FIELD_NUMBER: _ClassVar[int]
+    DOWNLINK_LATENCY_US_FIELD_NUMBER: _ClassVar[int]
+    MCU_PERIOD_US_FIELD_NUMBER: _ClassVar[int]
+    MCU_PERIOD_JITTER_US_FIELD_NUMBER: _ClassVar[int]
+    NOT_ARMED_FRAMES_FIELD_NUMBER: _ClassVar[int]
     connected: bool
     down_cause: str
     reconnects: int
@@ -61,7 +66,12 @@ class LinkStatus(_message.Message):
     rtt_max_us: float
     mcu_state: str
     firmware: str
-    def __init__(self, connected: bool = ..., down_cause: _Optional[str] = ..., reconnects: _Optional[int] = ..., frames_tx: _Optional[int] = ..., frames_rx: _Optional[int] = ..., frames_lost: _Optional[int] = ..., corrupt_frames: _Optional[int] = ..., timeouts: _Optional[int] = ..., rtt_last_us: _Optional[float] = ..., rtt_p50_us: _Optional[float] = ..., rtt_max_us: _Optional[float] = ..., mcu_state: _Optional[str] = ..., firmware: _Optional[str] = ...) -> None: ...
+    uplink_latency_us: float
+    downlink_latency_us: float
+    mcu_period_us: float
+    mcu_period_jitter_us: float
+    not_armed_frames: int
+    def __init__(self, connected: bool = ..., down_cause: _Optional[str] = ..., reconnects: _Optional[int] = ..., frames_tx: _Optional[int] = ..., frames_rx: _Optional[int] = ..., frames_lost: _Optional[int] = ..., corrupt_frames: _Optional[int] = ..., timeouts: _Optional[int] = ..., rtt_last_us: _Optional[float] = ..., rtt_p50_us: _Optional[float] = ..., rtt_max_us: _Optional[float] = ..., mcu_state: _Optional[str] = ..., firmware: _Optional[str] = ..., uplink_latency_us: _Optional[float] = ..., downlink_latency_us: _Optional[float] = ..., mcu_period_us: _Optional[float] = ..., mcu_period_jitter_us: _Optional[float] = ..., not_armed_frames: _Optional[int] = ...) -> None: ...
 
 class AcquireControlRequest(_message.Message):
     __slots__ = ("client_name", "takeover")
