@@ -23,7 +23,7 @@ pub struct EmulatorArgs {
     /// The emulated hardware's true constants (TOML calibration format); default: nominal.
     #[arg(long)]
     pub hardware: Option<PathBuf>,
-    /// Fault command file: append lines such as `corrupt 3`, `drop 2`, `delay 40`,
+    /// Fault command file: append lines such as `corrupt 3`, `drop 2`, `lose 1`, `delay 40`,
     /// `silence 500`, `disconnect 300`, `stuck gyro`, `unstick`.
     #[arg(long)]
     pub control: Option<PathBuf>,

@@ -637,3 +637,24 @@ impl Hardware for Periph {
         );
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fault_commands_parse_and_errors_name_the_command() {
+        assert_eq!(Fault::parse("lose 2"), Ok(Fault::Lose(2)));
+        assert_eq!(Fault::parse("corrupt 1"), Ok(Fault::Corrupt(1)));
+        assert_eq!(
+            Fault::parse_scheduled("lose 1@0.5"),
+            Ok((0.5, Fault::Lose(1)))
+        );
+        let e = Fault::parse("lose").expect_err("no count");
+        assert!(e.contains("lose needs a frame count"), "{e}");
+        let e = Fault::parse("lose -1").expect_err("negative");
+        assert!(e.contains("non-negative"), "{e}");
+        let e = Fault::parse("misplace 1").expect_err("unknown");
+        assert!(e.contains("lose N"), "{e}");
+    }
+}

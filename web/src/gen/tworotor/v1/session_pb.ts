@@ -354,7 +354,8 @@ export type Status = Message<"tworotor.v1.Status"> & {
 
   /**
    * Why the rig last left ARMED or MOTOR_TEST by itself (lease expired, e-stop, link fault,
-   * overruns, ...); empty if it never did. Latched until the next arm.
+   * overruns, ...), or the first rig fault while the motors were off (ending "(while
+   * Disarmed)"); empty if none. Latched until the next arm or motor test.
    *
    * @generated from field: string latched_cause = 2;
    */
