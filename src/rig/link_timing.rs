@@ -1,6 +1,7 @@
 //! The serial link's timing, from the host's clock and the MCU's (`SensorFrame::mcu_time_us`):
 //! the round trip, an estimate of each one-way latency, and the MCU's sample period and its
-//! jitter, over the last [`WINDOW`] answered PWM frames.
+//! jitter, over the last [`WINDOW`] answered PWM frames of the session (a handshake starts the
+//! window again).
 //!
 //! For answered PWM frame k, sent at host time s_k, sampled on the MCU at m_k (its
 //! `mcu_time_us`, unwrapped) and received at host time r_k:
@@ -68,9 +69,11 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 impl LinkTiming {
-    /// A new session (handshake): the MCU's clock is not compared across it.
+    /// A new session (handshake): the window starts again, since an MCU that reset restarted
+    /// its clock (and the clock offset with it).
     pub fn new_session(&mut self) {
         self.prev = None;
+        self.window.clear();
     }
 
     /// Records a PWM frame sent at `sent`, answered by a sensor frame stamped `mcu_time_us`
@@ -163,5 +166,17 @@ mod tests {
         let s = t.record(sent, sent + Duration::from_micros(4_300 + 20_300), m);
         assert!((s.mcu_period_jitter_us - 4_000.0).abs() < 1e-3, "{s:?}");
         assert!((s.rtt_last_us - 24_600.0).abs() < 1e-3, "{s:?}");
+        // A new session with the MCU's clock restarted near 0: no interval across it, and the
+        // estimates come from the new session's frames alone.
+        t.new_session();
+        let sent = t0 + Duration::from_micros(160 * 10_000);
+        let s = t.record(sent, sent + Duration::from_micros(800), 1_000);
+        assert!((s.uplink_us - 400.0).abs() < 1e-3, "{s:?}");
+        assert!((s.rtt_max_us - 800.0).abs() < 1e-3, "{s:?}");
+        assert_eq!(
+            (s.mcu_period_us, s.mcu_period_jitter_us),
+            (0.0, 0.0),
+            "{s:?}"
+        );
     }
 }

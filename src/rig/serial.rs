@@ -72,8 +72,8 @@ pub struct LinkStats {
     /// Median and maximum round trip over the last 256 (us).
     pub rtt_p50_us: f64,
     pub rtt_max_us: f64,
-    /// One-way latency estimates over the last 256 (us, medians): host send to the MCU's sample
-    /// (`mcu_time_us`), and that sample to host receipt (see `link_timing` for the estimate).
+    /// One-way latency estimates over the last 256 of the session (us, medians): host send to
+    /// the MCU's sample (`mcu_time_us`), and that sample to host receipt (see `link_timing`).
     pub uplink_us: f64,
     pub downlink_us: f64,
     /// The MCU's sample period (median of successive `mcu_time_us` differences, us) and its

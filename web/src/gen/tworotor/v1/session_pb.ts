@@ -174,7 +174,8 @@ export type LinkStatus = Message<"tworotor.v1.LinkStatus"> & {
   firmware: string;
 
   /**
-   * From the MCU's clock (SensorFrame.mcu_time_us), over the same 256 frames (us):
+   * From the MCU's clock (SensorFrame.mcu_time_us), over the last 256 frames since the
+   * handshake (us):
    * one-way latency estimates, medians: a PWM frame's send to the MCU's sample that answers it
    * (uplink), and that sample to its receipt by the host (downlink). The clock offset is taken
    * to make the window's fastest frames as long up as down (the NTP assumption).
