@@ -14,7 +14,7 @@ import type { Message } from "@bufbuild/protobuf";
  * Describes the file tworotor/v1/session.proto.
  */
 export const file_tworotor_v1_session: GenFile = /*@__PURE__*/
-  fileDesc("Chl0d29yb3Rvci92MS9zZXNzaW9uLnByb3RvEgt0d29yb3Rvci52MSI1ChBDYWxpYnJhdGVSZXF1ZXN0EhIKCmR1cmF0aW9uX3MYASABKAESDQoFd3JpdGUYAiABKAgiygEKDkNhbGlicmF0ZVJlcGx5Eg4KBmZyYW1lcxgBIAEoDRITCgtneXJvX29mZnNldBgCIAEoARIWCg5hY2NlbF9vZmZzZXRfeBgDIAEoARIWCg5hY2NlbF9vZmZzZXRfehgEIAEoARIXCg9vbGRfZ3lyb19vZmZzZXQYBSABKAESGgoSb2xkX2FjY2VsX29mZnNldF94GAYgASgBEhoKEm9sZF9hY2NlbF9vZmZzZXRfehgHIAEoARISCgp3cml0dGVuX3RvGAggASgJIo4CCgpMaW5rU3RhdHVzEhEKCWNvbm5lY3RlZBgBIAEoCBISCgpkb3duX2NhdXNlGAIgASgJEhIKCnJlY29ubmVjdHMYAyABKAQSEQoJZnJhbWVzX3R4GAQgASgEEhEKCWZyYW1lc19yeBgFIAEoBBITCgtmcmFtZXNfbG9zdBgGIAEoBBIWCg5jb3JydXB0X2ZyYW1lcxgHIAEoBBIQCgh0aW1lb3V0cxgIIAEoBBITCgtydHRfbGFzdF91cxgJIAEoARISCgpydHRfcDUwX3VzGAogASgBEhIKCnJ0dF9tYXhfdXMYCyABKAESEQoJbWN1X3N0YXRlGAwgASgJEhAKCGZpcm13YXJlGA0gASgJIj4KFUFjcXVpcmVDb250cm9sUmVxdWVzdBITCgtjbGllbnRfbmFtZRgBIAEoCRIQCgh0YWtlb3ZlchgCIAEoCCIzCgVMZWFzZRIQCghsZWFzZV9pZBgBIAEoCRIYChBsZWFzZV90aW1lb3V0X21zGAIgASgNIikKFVJlbGVhc2VDb250cm9sUmVxdWVzdBIQCghsZWFzZV9pZBgBIAEoCSIkChBIZWFydGJlYXRSZXF1ZXN0EhAKCGxlYXNlX2lkGAEgASgJIjIKC0xlYXNlU3RhdHVzEg0KBXZhbGlkGAEgASgIEhQKDHJlbWFpbmluZ19tcxgCIAEoDSImChRFbWVyZ2VuY3lTdG9wUmVxdWVzdBIOCgZyZWFzb24YASABKAkiuQMKBlN0YXR1cxIoCgZzYWZldHkYASABKA4yGC50d29yb3Rvci52MS5TYWZldHlTdGF0ZRIVCg1sYXRjaGVkX2NhdXNlGAIgASgJEhUKDWVzdG9wX2xhdGNoZWQYAyABKAgSFAoMbGVhc2VfaG9sZGVyGAQgASgJEhMKC3JpZ19oZWFsdGh5GAUgASgIEgsKA3JpZxgGIAEoCRIOCgZ0aW1lX3MYByABKAESCwoDc2VxGAggASgEEhUKDXRoZXRhX3JlZl9kZWcYCSABKAESEQoJdGhldGFfZGVnGAogASgBEhUKDXRoZXRhX2hhdF9kZWcYCyABKAESGQoRZXN0aW1hdG9yX3NldHRsZWQYDCABKAgSFQoNbG9vcF9wZXJpb2RfcxgNIAEoARIQCghvdmVycnVucxgOIAEoBBIYChBzZXF1ZW5jZV9ydW5uaW5nGA8gASgIEhQKDGVudmVsb3BlX2RlZxgQIAEoARIQCghyZWFsdGltZRgRIAEoCBIlCgRsaW5rGBIgASgLMhcudHdvcm90b3IudjEuTGlua1N0YXR1cxIUCgxsYXRlX3BlcmlvZHMYEyABKAQy0QQKB1Nlc3Npb24SSAoOQWNxdWlyZUNvbnRyb2wSIi50d29yb3Rvci52MS5BY3F1aXJlQ29udHJvbFJlcXVlc3QaEi50d29yb3Rvci52MS5MZWFzZRJICg5SZWxlYXNlQ29udHJvbBIiLnR3b3JvdG9yLnYxLlJlbGVhc2VDb250cm9sUmVxdWVzdBoSLnR3b3JvdG9yLnYxLkVtcHR5EkgKCUhlYXJ0YmVhdBIdLnR3b3JvdG9yLnYxLkhlYXJ0YmVhdFJlcXVlc3QaGC50d29yb3Rvci52MS5MZWFzZVN0YXR1cygBMAESNAoJR2V0U3RhdHVzEhIudHdvcm90b3IudjEuRW1wdHkaEy50d29yb3Rvci52MS5TdGF0dXMSLgoDQXJtEhIudHdvcm90b3IudjEuRW1wdHkaEy50d29yb3Rvci52MS5TdGF0dXMSMQoGRGlzYXJtEhIudHdvcm90b3IudjEuRW1wdHkaEy50d29yb3Rvci52MS5TdGF0dXMSRwoNRW1lcmdlbmN5U3RvcBIhLnR3b3JvdG9yLnYxLkVtZXJnZW5jeVN0b3BSZXF1ZXN0GhMudHdvcm90b3IudjEuU3RhdHVzEj0KEkNsZWFyRW1lcmdlbmN5U3RvcBISLnR3b3JvdG9yLnYxLkVtcHR5GhMudHdvcm90b3IudjEuU3RhdHVzEkcKCUNhbGlicmF0ZRIdLnR3b3JvdG9yLnYxLkNhbGlicmF0ZVJlcXVlc3QaGy50d29yb3Rvci52MS5DYWxpYnJhdGVSZXBseWIGcHJvdG8z", [file_tworotor_v1_common]);
+  fileDesc("Chl0d29yb3Rvci92MS9zZXNzaW9uLnByb3RvEgt0d29yb3Rvci52MSI1ChBDYWxpYnJhdGVSZXF1ZXN0EhIKCmR1cmF0aW9uX3MYASABKAESDQoFd3JpdGUYAiABKAgiygEKDkNhbGlicmF0ZVJlcGx5Eg4KBmZyYW1lcxgBIAEoDRITCgtneXJvX29mZnNldBgCIAEoARIWCg5hY2NlbF9vZmZzZXRfeBgDIAEoARIWCg5hY2NlbF9vZmZzZXRfehgEIAEoARIXCg9vbGRfZ3lyb19vZmZzZXQYBSABKAESGgoSb2xkX2FjY2VsX29mZnNldF94GAYgASgBEhoKEm9sZF9hY2NlbF9vZmZzZXRfehgHIAEoARISCgp3cml0dGVuX3RvGAggASgJIpUDCgpMaW5rU3RhdHVzEhEKCWNvbm5lY3RlZBgBIAEoCBISCgpkb3duX2NhdXNlGAIgASgJEhIKCnJlY29ubmVjdHMYAyABKAQSEQoJZnJhbWVzX3R4GAQgASgEEhEKCWZyYW1lc19yeBgFIAEoBBITCgtmcmFtZXNfbG9zdBgGIAEoBBIWCg5jb3JydXB0X2ZyYW1lcxgHIAEoBBIQCgh0aW1lb3V0cxgIIAEoBBITCgtydHRfbGFzdF91cxgJIAEoARISCgpydHRfcDUwX3VzGAogASgBEhIKCnJ0dF9tYXhfdXMYCyABKAESEQoJbWN1X3N0YXRlGAwgASgJEhAKCGZpcm13YXJlGA0gASgJEhkKEXVwbGlua19sYXRlbmN5X3VzGA4gASgBEhsKE2Rvd25saW5rX2xhdGVuY3lfdXMYDyABKAESFQoNbWN1X3BlcmlvZF91cxgQIAEoARIcChRtY3VfcGVyaW9kX2ppdHRlcl91cxgRIAEoARIYChBub3RfYXJtZWRfZnJhbWVzGBIgASgEIj4KFUFjcXVpcmVDb250cm9sUmVxdWVzdBITCgtjbGllbnRfbmFtZRgBIAEoCRIQCgh0YWtlb3ZlchgCIAEoCCIzCgVMZWFzZRIQCghsZWFzZV9pZBgBIAEoCRIYChBsZWFzZV90aW1lb3V0X21zGAIgASgNIikKFVJlbGVhc2VDb250cm9sUmVxdWVzdBIQCghsZWFzZV9pZBgBIAEoCSIkChBIZWFydGJlYXRSZXF1ZXN0EhAKCGxlYXNlX2lkGAEgASgJIjIKC0xlYXNlU3RhdHVzEg0KBXZhbGlkGAEgASgIEhQKDHJlbWFpbmluZ19tcxgCIAEoDSImChRFbWVyZ2VuY3lTdG9wUmVxdWVzdBIOCgZyZWFzb24YASABKAkiuQMKBlN0YXR1cxIoCgZzYWZldHkYASABKA4yGC50d29yb3Rvci52MS5TYWZldHlTdGF0ZRIVCg1sYXRjaGVkX2NhdXNlGAIgASgJEhUKDWVzdG9wX2xhdGNoZWQYAyABKAgSFAoMbGVhc2VfaG9sZGVyGAQgASgJEhMKC3JpZ19oZWFsdGh5GAUgASgIEgsKA3JpZxgGIAEoCRIOCgZ0aW1lX3MYByABKAESCwoDc2VxGAggASgEEhUKDXRoZXRhX3JlZl9kZWcYCSABKAESEQoJdGhldGFfZGVnGAogASgBEhUKDXRoZXRhX2hhdF9kZWcYCyABKAESGQoRZXN0aW1hdG9yX3NldHRsZWQYDCABKAgSFQoNbG9vcF9wZXJpb2RfcxgNIAEoARIQCghvdmVycnVucxgOIAEoBBIYChBzZXF1ZW5jZV9ydW5uaW5nGA8gASgIEhQKDGVudmVsb3BlX2RlZxgQIAEoARIQCghyZWFsdGltZRgRIAEoCBIlCgRsaW5rGBIgASgLMhcudHdvcm90b3IudjEuTGlua1N0YXR1cxIUCgxsYXRlX3BlcmlvZHMYEyABKAQy0QQKB1Nlc3Npb24SSAoOQWNxdWlyZUNvbnRyb2wSIi50d29yb3Rvci52MS5BY3F1aXJlQ29udHJvbFJlcXVlc3QaEi50d29yb3Rvci52MS5MZWFzZRJICg5SZWxlYXNlQ29udHJvbBIiLnR3b3JvdG9yLnYxLlJlbGVhc2VDb250cm9sUmVxdWVzdBoSLnR3b3JvdG9yLnYxLkVtcHR5EkgKCUhlYXJ0YmVhdBIdLnR3b3JvdG9yLnYxLkhlYXJ0YmVhdFJlcXVlc3QaGC50d29yb3Rvci52MS5MZWFzZVN0YXR1cygBMAESNAoJR2V0U3RhdHVzEhIudHdvcm90b3IudjEuRW1wdHkaEy50d29yb3Rvci52MS5TdGF0dXMSLgoDQXJtEhIudHdvcm90b3IudjEuRW1wdHkaEy50d29yb3Rvci52MS5TdGF0dXMSMQoGRGlzYXJtEhIudHdvcm90b3IudjEuRW1wdHkaEy50d29yb3Rvci52MS5TdGF0dXMSRwoNRW1lcmdlbmN5U3RvcBIhLnR3b3JvdG9yLnYxLkVtZXJnZW5jeVN0b3BSZXF1ZXN0GhMudHdvcm90b3IudjEuU3RhdHVzEj0KEkNsZWFyRW1lcmdlbmN5U3RvcBISLnR3b3JvdG9yLnYxLkVtcHR5GhMudHdvcm90b3IudjEuU3RhdHVzEkcKCUNhbGlicmF0ZRIdLnR3b3JvdG9yLnYxLkNhbGlicmF0ZVJlcXVlc3QaGy50d29yb3Rvci52MS5DYWxpYnJhdGVSZXBseWIGcHJvdG8z", [file_tworotor_v1_common]);
 
 /**
  * @generated from message tworotor.v1.CalibrateRequest
@@ -172,6 +172,46 @@ export type LinkStatus = Message<"tworotor.v1.LinkStatus"> & {
    * @generated from field: string firmware = 13;
    */
   firmware: string;
+
+  /**
+   * From the MCU's clock (SensorFrame.mcu_time_us), over the last 256 frames since the
+   * handshake (us):
+   * one-way latency estimates, medians: a PWM frame's send to the MCU's sample that answers it
+   * (uplink), and that sample to its receipt by the host (downlink). The clock offset is taken
+   * to make the window's fastest frames as long up as down (the NTP assumption).
+   *
+   * @generated from field: double uplink_latency_us = 14;
+   */
+  uplinkLatencyUs: number;
+
+  /**
+   * @generated from field: double downlink_latency_us = 15;
+   */
+  downlinkLatencyUs: number;
+
+  /**
+   * The MCU's sample period: the median difference of successive mcu_time_us.
+   *
+   * @generated from field: double mcu_period_us = 16;
+   */
+  mcuPeriodUs: number;
+
+  /**
+   * The link's jitter on it: the largest difference between an MCU sample interval and the
+   * host's send interval of the two PWM frames it answers (the host loop's own lateness is
+   * not in it; late_periods counts that).
+   *
+   * @generated from field: double mcu_period_jitter_us = 17;
+   */
+  mcuPeriodJitterUs: number;
+
+  /**
+   * Sensor frames flagged NOT_ARMED: the MCU ignored a PWM frame's non-zero duties because it
+   * was not armed (the host reports each as a link fault naming NOT_ARMED).
+   *
+   * @generated from field: uint64 not_armed_frames = 18;
+   */
+  notArmedFrames: bigint;
 };
 
 /**
@@ -315,7 +355,8 @@ export type Status = Message<"tworotor.v1.Status"> & {
 
   /**
    * Why the rig last left ARMED or MOTOR_TEST by itself (lease expired, e-stop, link fault,
-   * overruns, ...); empty if it never did. Latched until the next arm.
+   * overruns, ...), or the first rig fault while the motors were off (ending "(while
+   * Disarmed)"); empty if none. Latched until the next arm or motor test.
    *
    * @generated from field: string latched_cause = 2;
    */
