@@ -312,6 +312,50 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
     }
 }
 
+#[test]
+fn serve_on_a_missing_serial_device_says_so_at_once() {
+    // The server still starts (the link retries, for a board that is plugged in later), but its
+    // first lines name the device and the cause instead of retrying in silence.
+    let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--rig",
+            "serial:/nonexistent/ttyACM9",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run tworotor serve");
+    let err = c.stderr.take().expect("stderr");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let t_end = std::time::Instant::now() + std::time::Duration::from_secs(15);
+    let mut seen = Vec::new();
+    let found = loop {
+        match rx.recv_timeout(std::time::Duration::from_millis(200)) {
+            Ok(l) if l.contains("no link after") => break Some(l),
+            Ok(l) => seen.push(l),
+            Err(_) if std::time::Instant::now() > t_end => break None,
+            Err(_) => {}
+        }
+    };
+    let _ = c.kill();
+    let _ = c.wait();
+    let line = found.unwrap_or_else(|| panic!("no warning within 15 s; stderr: {seen:?}"));
+    for part in ["/nonexistent/ttyACM9", "cannot open", "Arm is refused"] {
+        assert!(line.contains(part), "{part:?} missing from: {line}");
+    }
+}
+
 /// Runs tworotor, killing it (and failing) if it has not exited within `d`.
 fn bounded(args: &[&str], d: std::time::Duration) -> Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))

@@ -8,6 +8,9 @@ use crate::core::sensors::SensorParams;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// How long `serve` waits for a serial rig's first handshake before it starts anyway.
+const FIRST_HANDSHAKE_WAIT: Duration = Duration::from_secs(2);
+
 /// Which rig to drive.
 #[derive(Debug, Clone)]
 pub enum RigSpec {
@@ -82,10 +85,25 @@ pub fn open(spec: &RigSpec, ts: f64, seed: u64) -> Result<Box<dyn Rig>, String> 
             let link = LinkConfig { ts, ..*link };
             // The link keeps retrying in the background: the server starts even if the rig is
             // not connected yet (status says why), and arming waits for a healthy link.
-            Box::new(
-                SerialRig::open(device, cal, link, Duration::from_secs(2))
-                    .map_err(|e| e.to_string())?,
-            )
+            let rig = SerialRig::open(device, cal, link, FIRST_HANDSHAKE_WAIT)
+                .map_err(|e| e.to_string())?;
+            let st = rig.stats();
+            if !st.connected {
+                // Say so at once, naming the device and why: a server that only retries in
+                // silence looks healthy to an operator who mistyped the device.
+                tracing::warn!(
+                    "serial rig {}: no link after {} s ({}); retrying every {} ms, and Arm is refused until the link is up",
+                    device.display(),
+                    FIRST_HANDSHAKE_WAIT.as_secs(),
+                    if st.down_cause.is_empty() {
+                        "no answer to Hello"
+                    } else {
+                        &st.down_cause
+                    },
+                    crate::rig::serial::RECONNECT_EVERY.as_millis()
+                );
+            }
+            Box::new(rig)
         }
     })
 }
