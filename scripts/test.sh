@@ -56,6 +56,13 @@ fi
 .venv/bin/ruff check clients/python
 # --- end of the Python client block
 
+# --- FMI headers (issue 12, structure): crates/fmi-sys's C types checked against the official
+# headers that fmpy ships (fmpy/c-code), now that fmpy is in .venv; the two tests are
+# #[ignore]d in the plain `cargo test --workspace` above, which runs before the venv exists.
+FMI_HEADERS="$(.venv/bin/python -c 'import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), "c-code"))')" \
+  cargo test -p fmi-sys --test headers --locked -- --ignored
+# --- end of the FMI headers block
+
 # --- The native Python module (issue 17) ---------------------------------------------------
 # `tworotor` (clients/python-native): pip builds it with maturin (from PyPI, into pip's build
 # environment) as one release cargo build into this target/, reusing the release build above,

@@ -16,171 +16,12 @@
 use crate::cabi::{self, arr, arr_mut, string};
 use crate::instance::{Instance, LogFn, Refused, Severity};
 use crate::vars::{Fmi, Kind, Ty, token};
-use std::ffi::{CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-pub type fmi2Component = *mut c_void;
-pub type fmi2ComponentEnvironment = *mut c_void;
-pub type fmi2FMUstate = *mut c_void;
-pub type fmi2ValueReference = c_uint;
-pub type fmi2Real = f64;
-pub type fmi2Integer = c_int;
-pub type fmi2Boolean = c_int;
-pub type fmi2Char = c_char;
-pub type fmi2String = *const fmi2Char;
-pub type fmi2Byte = c_char;
-pub type fmi2Status = c_int;
-pub type fmi2Type = c_int;
-pub type fmi2StatusKind = c_int;
-
-pub const fmi2OK: fmi2Status = 0;
-pub const fmi2Warning: fmi2Status = 1;
-pub const fmi2Discard: fmi2Status = 2;
-pub const fmi2Error: fmi2Status = 3;
-pub const fmi2Fatal: fmi2Status = 4;
-const fmi2CoSimulation: fmi2Type = 1;
-const fmi2DoStepStatus: fmi2StatusKind = 0;
-const fmi2LastSuccessfulTime: fmi2StatusKind = 2;
-const fmi2Terminated: fmi2StatusKind = 3;
-
-pub type fmi2CallbackLogger = Option<
-    unsafe extern "C" fn(
-        fmi2ComponentEnvironment,
-        fmi2String,
-        fmi2Status,
-        fmi2String,
-        fmi2String,
-        ...
-    ),
->;
-
-#[repr(C)]
-#[derive(Debug)]
-pub struct fmi2CallbackFunctions {
-    pub logger: fmi2CallbackLogger,
-    pub allocateMemory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
-    pub freeMemory: Option<unsafe extern "C" fn(*mut c_void)>,
-    pub stepFinished: Option<unsafe extern "C" fn(fmi2ComponentEnvironment, fmi2Status)>,
-    pub componentEnvironment: fmi2ComponentEnvironment,
-}
-
-// The header's function types (fmi2FunctionTypes.h).
-pub type fmi2GetTypesPlatformTYPE = unsafe extern "C" fn() -> *const c_char;
-pub type fmi2GetVersionTYPE = unsafe extern "C" fn() -> *const c_char;
-pub type fmi2SetDebugLoggingTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2Boolean, usize, *const fmi2String) -> fmi2Status;
-pub type fmi2InstantiateTYPE = unsafe extern "C" fn(
-    fmi2String,
-    fmi2Type,
-    fmi2String,
-    fmi2String,
-    *const fmi2CallbackFunctions,
-    fmi2Boolean,
-    fmi2Boolean,
-) -> fmi2Component;
-pub type fmi2FreeInstanceTYPE = unsafe extern "C" fn(fmi2Component);
-pub type fmi2SetupExperimentTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    fmi2Boolean,
-    fmi2Real,
-    fmi2Real,
-    fmi2Boolean,
-    fmi2Real,
-) -> fmi2Status;
-pub type fmi2ComponentTYPE = unsafe extern "C" fn(fmi2Component) -> fmi2Status;
-pub type fmi2GetRealTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *mut fmi2Real,
-) -> fmi2Status;
-pub type fmi2GetIntegerTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *mut fmi2Integer,
-) -> fmi2Status;
-pub type fmi2GetBooleanTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *mut fmi2Boolean,
-) -> fmi2Status;
-pub type fmi2GetStringTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *mut fmi2String,
-) -> fmi2Status;
-pub type fmi2SetRealTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *const fmi2Real,
-) -> fmi2Status;
-pub type fmi2SetIntegerTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *const fmi2Integer,
-) -> fmi2Status;
-pub type fmi2SetBooleanTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *const fmi2Boolean,
-) -> fmi2Status;
-pub type fmi2SetStringTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *const fmi2String,
-) -> fmi2Status;
-pub type fmi2GetFMUstateTYPE = unsafe extern "C" fn(fmi2Component, *mut fmi2FMUstate) -> fmi2Status;
-pub type fmi2SetFMUstateTYPE = unsafe extern "C" fn(fmi2Component, fmi2FMUstate) -> fmi2Status;
-pub type fmi2FreeFMUstateTYPE =
-    unsafe extern "C" fn(fmi2Component, *mut fmi2FMUstate) -> fmi2Status;
-pub type fmi2SerializedFMUstateSizeTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut usize) -> fmi2Status;
-pub type fmi2SerializeFMUstateTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut fmi2Byte, usize) -> fmi2Status;
-pub type fmi2DeSerializeFMUstateTYPE =
-    unsafe extern "C" fn(fmi2Component, *const fmi2Byte, usize, *mut fmi2FMUstate) -> fmi2Status;
-pub type fmi2GetDirectionalDerivativeTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *const fmi2ValueReference,
-    usize,
-    *const fmi2Real,
-    *mut fmi2Real,
-) -> fmi2Status;
-pub type fmi2SetRealInputDerivativesTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *const fmi2Integer,
-    *const fmi2Real,
-) -> fmi2Status;
-pub type fmi2GetRealOutputDerivativesTYPE = unsafe extern "C" fn(
-    fmi2Component,
-    *const fmi2ValueReference,
-    usize,
-    *const fmi2Integer,
-    *mut fmi2Real,
-) -> fmi2Status;
-pub type fmi2DoStepTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean) -> fmi2Status;
-pub type fmi2GetStatusTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2StatusKind, *mut fmi2Status) -> fmi2Status;
-pub type fmi2GetRealStatusTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2StatusKind, *mut fmi2Real) -> fmi2Status;
-pub type fmi2GetIntegerStatusTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2StatusKind, *mut fmi2Integer) -> fmi2Status;
-pub type fmi2GetBooleanStatusTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2StatusKind, *mut fmi2Boolean) -> fmi2Status;
-pub type fmi2GetStringStatusTYPE =
-    unsafe extern "C" fn(fmi2Component, fmi2StatusKind, *mut fmi2String) -> fmi2Status;
+// The standard's types, enums and function types (checked against the official headers in
+// crates/fmi-sys/tests/headers.rs), re-exported for the C-level tests and the fuzz target.
+pub use fmi_sys::fmi2::*;
 
 /// Runs `f` on the instance behind `c`, catching panics; maps the outcome to a status.
 fn run(
@@ -725,17 +566,17 @@ pub unsafe extern "C" fn fmi2GetStringStatus(
     run(c, "fmi2GetStringStatus", |_| Ok(fmi2Discard))
 }
 
-// Each export has its header type (a mismatch fails to compile).
+// Each export has its header type from fmi-sys (a mismatch fails to compile).
 const _: fmi2GetTypesPlatformTYPE = fmi2GetTypesPlatform;
 const _: fmi2GetVersionTYPE = fmi2GetVersion;
 const _: fmi2SetDebugLoggingTYPE = fmi2SetDebugLogging;
 const _: fmi2InstantiateTYPE = fmi2Instantiate;
 const _: fmi2FreeInstanceTYPE = fmi2FreeInstance;
 const _: fmi2SetupExperimentTYPE = fmi2SetupExperiment;
-const _: fmi2ComponentTYPE = fmi2EnterInitializationMode;
-const _: fmi2ComponentTYPE = fmi2ExitInitializationMode;
-const _: fmi2ComponentTYPE = fmi2Terminate;
-const _: fmi2ComponentTYPE = fmi2Reset;
+const _: fmi2EnterInitializationModeTYPE = fmi2EnterInitializationMode;
+const _: fmi2ExitInitializationModeTYPE = fmi2ExitInitializationMode;
+const _: fmi2TerminateTYPE = fmi2Terminate;
+const _: fmi2ResetTYPE = fmi2Reset;
 const _: fmi2GetRealTYPE = fmi2GetReal;
 const _: fmi2GetIntegerTYPE = fmi2GetInteger;
 const _: fmi2GetBooleanTYPE = fmi2GetBoolean;
@@ -754,7 +595,7 @@ const _: fmi2GetDirectionalDerivativeTYPE = fmi2GetDirectionalDerivative;
 const _: fmi2SetRealInputDerivativesTYPE = fmi2SetRealInputDerivatives;
 const _: fmi2GetRealOutputDerivativesTYPE = fmi2GetRealOutputDerivatives;
 const _: fmi2DoStepTYPE = fmi2DoStep;
-const _: fmi2ComponentTYPE = fmi2CancelStep;
+const _: fmi2CancelStepTYPE = fmi2CancelStep;
 const _: fmi2GetStatusTYPE = fmi2GetStatus;
 const _: fmi2GetRealStatusTYPE = fmi2GetRealStatus;
 const _: fmi2GetIntegerStatusTYPE = fmi2GetIntegerStatus;

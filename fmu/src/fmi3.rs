@@ -15,55 +15,12 @@
 use crate::cabi::{self, arr, arr_mut, string};
 use crate::instance::{Instance, LogFn, Refused, Severity};
 use crate::vars::{Fmi, Kind, Ty, token};
-use std::ffi::{CString, c_char, c_int, c_void};
+use std::ffi::{CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-pub type fmi3Instance = *mut c_void;
-pub type fmi3InstanceEnvironment = *mut c_void;
-pub type fmi3FMUState = *mut c_void;
-pub type fmi3ValueReference = u32;
-pub type fmi3Float32 = f32;
-pub type fmi3Float64 = f64;
-pub type fmi3Int8 = i8;
-pub type fmi3UInt8 = u8;
-pub type fmi3Int16 = i16;
-pub type fmi3UInt16 = u16;
-pub type fmi3Int32 = i32;
-pub type fmi3UInt32 = u32;
-pub type fmi3Int64 = i64;
-pub type fmi3UInt64 = u64;
-pub type fmi3Boolean = bool;
-pub type fmi3Char = c_char;
-pub type fmi3String = *const fmi3Char;
-pub type fmi3Byte = u8;
-pub type fmi3Binary = *const fmi3Byte;
-pub type fmi3Clock = bool;
-pub type fmi3Status = c_int;
-pub type fmi3DependencyKind = c_int;
-pub type fmi3IntervalQualifier = c_int;
-
-pub const fmi3OK: fmi3Status = 0;
-pub const fmi3Warning: fmi3Status = 1;
-pub const fmi3Error: fmi3Status = 3;
-pub const fmi3Fatal: fmi3Status = 4;
-
-pub type fmi3LogMessageCallback =
-    Option<unsafe extern "C" fn(fmi3InstanceEnvironment, fmi3Status, fmi3String, fmi3String)>;
-pub type fmi3ClockUpdateCallback = Option<unsafe extern "C" fn(fmi3InstanceEnvironment)>;
-pub type fmi3IntermediateUpdateCallback = Option<
-    unsafe extern "C" fn(
-        fmi3InstanceEnvironment,
-        fmi3Float64,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Float64,
-    ),
->;
-pub type fmi3LockPreemptionCallback = Option<unsafe extern "C" fn()>;
-pub type fmi3UnlockPreemptionCallback = Option<unsafe extern "C" fn()>;
+// The standard's types, enums and function types (checked against the official headers in
+// crates/fmi-sys/tests/headers.rs).
+pub use fmi_sys::fmi3::*;
 
 fn run(
     c: fmi3Instance,
@@ -902,283 +859,79 @@ pub unsafe extern "C" fn fmi3ActivateModelPartition(
     unsupported(c, "fmi3ActivateModelPartition", "scheduled execution")
 }
 
-/// Header types (fmi3FunctionTypes.h), checked against the exports at compile time.
-mod types {
-    use super::*;
-    pub type GetVersion = unsafe extern "C" fn() -> *const c_char;
-    pub type SetDebugLogging =
-        unsafe extern "C" fn(fmi3Instance, fmi3Boolean, usize, *const fmi3String) -> fmi3Status;
-    pub type InstantiateModelExchange = unsafe extern "C" fn(
-        fmi3String,
-        fmi3String,
-        fmi3String,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3InstanceEnvironment,
-        fmi3LogMessageCallback,
-    ) -> fmi3Instance;
-    pub type InstantiateCoSimulation = unsafe extern "C" fn(
-        fmi3String,
-        fmi3String,
-        fmi3String,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3Boolean,
-        *const fmi3ValueReference,
-        usize,
-        fmi3InstanceEnvironment,
-        fmi3LogMessageCallback,
-        fmi3IntermediateUpdateCallback,
-    ) -> fmi3Instance;
-    pub type InstantiateScheduledExecution = unsafe extern "C" fn(
-        fmi3String,
-        fmi3String,
-        fmi3String,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3InstanceEnvironment,
-        fmi3LogMessageCallback,
-        fmi3ClockUpdateCallback,
-        fmi3LockPreemptionCallback,
-        fmi3UnlockPreemptionCallback,
-    ) -> fmi3Instance;
-    pub type FreeInstance = unsafe extern "C" fn(fmi3Instance);
-    pub type EnterInitializationMode = unsafe extern "C" fn(
-        fmi3Instance,
-        fmi3Boolean,
-        fmi3Float64,
-        fmi3Float64,
-        fmi3Boolean,
-        fmi3Float64,
-    ) -> fmi3Status;
-    pub type Plain = unsafe extern "C" fn(fmi3Instance) -> fmi3Status;
-    pub type Get<T> = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *mut T,
-        usize,
-    ) -> fmi3Status;
-    pub type Set<T> = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *const T,
-        usize,
-    ) -> fmi3Status;
-    pub type GetBinary = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *mut usize,
-        *mut fmi3Binary,
-        usize,
-    ) -> fmi3Status;
-    pub type SetBinary = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *const usize,
-        *const fmi3Binary,
-        usize,
-    ) -> fmi3Status;
-    pub type GetClock = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *mut fmi3Clock,
-    ) -> fmi3Status;
-    pub type SetClock = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *const fmi3Clock,
-    ) -> fmi3Status;
-    pub type GetNumberOfVariableDependencies =
-        unsafe extern "C" fn(fmi3Instance, fmi3ValueReference, *mut usize) -> fmi3Status;
-    pub type GetVariableDependencies = unsafe extern "C" fn(
-        fmi3Instance,
-        fmi3ValueReference,
-        *mut usize,
-        *mut fmi3ValueReference,
-        *mut usize,
-        *mut fmi3DependencyKind,
-        usize,
-    ) -> fmi3Status;
-    pub type GetFMUState = unsafe extern "C" fn(fmi3Instance, *mut fmi3FMUState) -> fmi3Status;
-    pub type SetFMUState = unsafe extern "C" fn(fmi3Instance, fmi3FMUState) -> fmi3Status;
-    pub type SerializedFMUStateSize =
-        unsafe extern "C" fn(fmi3Instance, fmi3FMUState, *mut usize) -> fmi3Status;
-    pub type SerializeFMUState =
-        unsafe extern "C" fn(fmi3Instance, fmi3FMUState, *mut fmi3Byte, usize) -> fmi3Status;
-    pub type DeserializeFMUState =
-        unsafe extern "C" fn(fmi3Instance, *const fmi3Byte, usize, *mut fmi3FMUState) -> fmi3Status;
-    pub type Derivative = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *const fmi3ValueReference,
-        usize,
-        *const fmi3Float64,
-        usize,
-        *mut fmi3Float64,
-        usize,
-    ) -> fmi3Status;
-    pub type GetIntervalDecimal = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *mut fmi3Float64,
-        *mut fmi3IntervalQualifier,
-    ) -> fmi3Status;
-    pub type GetIntervalFraction = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *mut fmi3UInt64,
-        *mut fmi3UInt64,
-        *mut fmi3IntervalQualifier,
-    ) -> fmi3Status;
-    pub type GetShiftDecimal = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *mut fmi3Float64,
-    ) -> fmi3Status;
-    pub type GetShiftFraction = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *mut fmi3UInt64,
-        *mut fmi3UInt64,
-    ) -> fmi3Status;
-    pub type SetIntervalDecimal = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *const fmi3Float64,
-    ) -> fmi3Status;
-    pub type SetIntervalFraction = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *const fmi3UInt64,
-        *const fmi3UInt64,
-    ) -> fmi3Status;
-    pub type UpdateDiscreteStates = unsafe extern "C" fn(
-        fmi3Instance,
-        *mut fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Float64,
-    ) -> fmi3Status;
-    pub type CompletedIntegratorStep = unsafe extern "C" fn(
-        fmi3Instance,
-        fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Boolean,
-    ) -> fmi3Status;
-    pub type SetTime = unsafe extern "C" fn(fmi3Instance, fmi3Float64) -> fmi3Status;
-    pub type StatesIn = unsafe extern "C" fn(fmi3Instance, *const fmi3Float64, usize) -> fmi3Status;
-    pub type StatesOut = unsafe extern "C" fn(fmi3Instance, *mut fmi3Float64, usize) -> fmi3Status;
-    pub type Count = unsafe extern "C" fn(fmi3Instance, *mut usize) -> fmi3Status;
-    pub type GetOutputDerivatives = unsafe extern "C" fn(
-        fmi3Instance,
-        *const fmi3ValueReference,
-        usize,
-        *const fmi3Int32,
-        *mut fmi3Float64,
-        usize,
-    ) -> fmi3Status;
-    pub type DoStep = unsafe extern "C" fn(
-        fmi3Instance,
-        fmi3Float64,
-        fmi3Float64,
-        fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Float64,
-    ) -> fmi3Status;
-    pub type ActivateModelPartition =
-        unsafe extern "C" fn(fmi3Instance, fmi3ValueReference, fmi3Float64) -> fmi3Status;
-}
-
-const _: types::GetVersion = fmi3GetVersion;
-const _: types::SetDebugLogging = fmi3SetDebugLogging;
-const _: types::InstantiateModelExchange = fmi3InstantiateModelExchange;
-const _: types::InstantiateCoSimulation = fmi3InstantiateCoSimulation;
-const _: types::InstantiateScheduledExecution = fmi3InstantiateScheduledExecution;
-const _: types::FreeInstance = fmi3FreeInstance;
-const _: types::EnterInitializationMode = fmi3EnterInitializationMode;
-const _: types::Plain = fmi3ExitInitializationMode;
-const _: types::Plain = fmi3EnterEventMode;
-const _: types::Plain = fmi3Terminate;
-const _: types::Plain = fmi3Reset;
-const _: types::Get<fmi3Float32> = fmi3GetFloat32;
-const _: types::Get<fmi3Float64> = fmi3GetFloat64;
-const _: types::Get<fmi3Int8> = fmi3GetInt8;
-const _: types::Get<fmi3UInt8> = fmi3GetUInt8;
-const _: types::Get<fmi3Int16> = fmi3GetInt16;
-const _: types::Get<fmi3UInt16> = fmi3GetUInt16;
-const _: types::Get<fmi3Int32> = fmi3GetInt32;
-const _: types::Get<fmi3UInt32> = fmi3GetUInt32;
-const _: types::Get<fmi3Int64> = fmi3GetInt64;
-const _: types::Get<fmi3UInt64> = fmi3GetUInt64;
-const _: types::Get<fmi3Boolean> = fmi3GetBoolean;
-const _: types::Get<fmi3String> = fmi3GetString;
-const _: types::GetBinary = fmi3GetBinary;
-const _: types::GetClock = fmi3GetClock;
-const _: types::Set<fmi3Float32> = fmi3SetFloat32;
-const _: types::Set<fmi3Float64> = fmi3SetFloat64;
-const _: types::Set<fmi3Int8> = fmi3SetInt8;
-const _: types::Set<fmi3UInt8> = fmi3SetUInt8;
-const _: types::Set<fmi3Int16> = fmi3SetInt16;
-const _: types::Set<fmi3UInt16> = fmi3SetUInt16;
-const _: types::Set<fmi3Int32> = fmi3SetInt32;
-const _: types::Set<fmi3UInt32> = fmi3SetUInt32;
-const _: types::Set<fmi3Int64> = fmi3SetInt64;
-const _: types::Set<fmi3UInt64> = fmi3SetUInt64;
-const _: types::Set<fmi3Boolean> = fmi3SetBoolean;
-const _: types::Set<fmi3String> = fmi3SetString;
-const _: types::SetBinary = fmi3SetBinary;
-const _: types::SetClock = fmi3SetClock;
-const _: types::GetNumberOfVariableDependencies = fmi3GetNumberOfVariableDependencies;
-const _: types::GetVariableDependencies = fmi3GetVariableDependencies;
-const _: types::GetFMUState = fmi3GetFMUState;
-const _: types::SetFMUState = fmi3SetFMUState;
-const _: types::GetFMUState = fmi3FreeFMUState;
-const _: types::SerializedFMUStateSize = fmi3SerializedFMUStateSize;
-const _: types::SerializeFMUState = fmi3SerializeFMUState;
-const _: types::DeserializeFMUState = fmi3DeserializeFMUState;
-const _: types::Derivative = fmi3GetDirectionalDerivative;
-const _: types::Derivative = fmi3GetAdjointDerivative;
-const _: types::Plain = fmi3EnterConfigurationMode;
-const _: types::Plain = fmi3ExitConfigurationMode;
-const _: types::GetIntervalDecimal = fmi3GetIntervalDecimal;
-const _: types::GetIntervalFraction = fmi3GetIntervalFraction;
-const _: types::GetShiftDecimal = fmi3GetShiftDecimal;
-const _: types::GetShiftFraction = fmi3GetShiftFraction;
-const _: types::SetIntervalDecimal = fmi3SetIntervalDecimal;
-const _: types::SetIntervalFraction = fmi3SetIntervalFraction;
-const _: types::SetIntervalDecimal = fmi3SetShiftDecimal;
-const _: types::SetIntervalFraction = fmi3SetShiftFraction;
-const _: types::Plain = fmi3EvaluateDiscreteStates;
-const _: types::UpdateDiscreteStates = fmi3UpdateDiscreteStates;
-const _: types::Plain = fmi3EnterContinuousTimeMode;
-const _: types::CompletedIntegratorStep = fmi3CompletedIntegratorStep;
-const _: types::SetTime = fmi3SetTime;
-const _: types::StatesIn = fmi3SetContinuousStates;
-const _: types::StatesOut = fmi3GetContinuousStateDerivatives;
-const _: types::StatesOut = fmi3GetEventIndicators;
-const _: types::StatesOut = fmi3GetContinuousStates;
-const _: types::StatesOut = fmi3GetNominalsOfContinuousStates;
-const _: types::Count = fmi3GetNumberOfEventIndicators;
-const _: types::Count = fmi3GetNumberOfContinuousStates;
-const _: types::Plain = fmi3EnterStepMode;
-const _: types::GetOutputDerivatives = fmi3GetOutputDerivatives;
-const _: types::DoStep = fmi3DoStep;
-const _: types::ActivateModelPartition = fmi3ActivateModelPartition;
+// Each export has its header type from fmi-sys (a mismatch fails to compile).
+const _: fmi3GetVersionTYPE = fmi3GetVersion;
+const _: fmi3SetDebugLoggingTYPE = fmi3SetDebugLogging;
+const _: fmi3InstantiateModelExchangeTYPE = fmi3InstantiateModelExchange;
+const _: fmi3InstantiateCoSimulationTYPE = fmi3InstantiateCoSimulation;
+const _: fmi3InstantiateScheduledExecutionTYPE = fmi3InstantiateScheduledExecution;
+const _: fmi3FreeInstanceTYPE = fmi3FreeInstance;
+const _: fmi3EnterInitializationModeTYPE = fmi3EnterInitializationMode;
+const _: fmi3ExitInitializationModeTYPE = fmi3ExitInitializationMode;
+const _: fmi3EnterEventModeTYPE = fmi3EnterEventMode;
+const _: fmi3TerminateTYPE = fmi3Terminate;
+const _: fmi3ResetTYPE = fmi3Reset;
+const _: fmi3GetFloat32TYPE = fmi3GetFloat32;
+const _: fmi3GetFloat64TYPE = fmi3GetFloat64;
+const _: fmi3GetInt8TYPE = fmi3GetInt8;
+const _: fmi3GetUInt8TYPE = fmi3GetUInt8;
+const _: fmi3GetInt16TYPE = fmi3GetInt16;
+const _: fmi3GetUInt16TYPE = fmi3GetUInt16;
+const _: fmi3GetInt32TYPE = fmi3GetInt32;
+const _: fmi3GetUInt32TYPE = fmi3GetUInt32;
+const _: fmi3GetInt64TYPE = fmi3GetInt64;
+const _: fmi3GetUInt64TYPE = fmi3GetUInt64;
+const _: fmi3GetBooleanTYPE = fmi3GetBoolean;
+const _: fmi3GetStringTYPE = fmi3GetString;
+const _: fmi3GetBinaryTYPE = fmi3GetBinary;
+const _: fmi3GetClockTYPE = fmi3GetClock;
+const _: fmi3SetFloat32TYPE = fmi3SetFloat32;
+const _: fmi3SetFloat64TYPE = fmi3SetFloat64;
+const _: fmi3SetInt8TYPE = fmi3SetInt8;
+const _: fmi3SetUInt8TYPE = fmi3SetUInt8;
+const _: fmi3SetInt16TYPE = fmi3SetInt16;
+const _: fmi3SetUInt16TYPE = fmi3SetUInt16;
+const _: fmi3SetInt32TYPE = fmi3SetInt32;
+const _: fmi3SetUInt32TYPE = fmi3SetUInt32;
+const _: fmi3SetInt64TYPE = fmi3SetInt64;
+const _: fmi3SetUInt64TYPE = fmi3SetUInt64;
+const _: fmi3SetBooleanTYPE = fmi3SetBoolean;
+const _: fmi3SetStringTYPE = fmi3SetString;
+const _: fmi3SetBinaryTYPE = fmi3SetBinary;
+const _: fmi3SetClockTYPE = fmi3SetClock;
+const _: fmi3GetNumberOfVariableDependenciesTYPE = fmi3GetNumberOfVariableDependencies;
+const _: fmi3GetVariableDependenciesTYPE = fmi3GetVariableDependencies;
+const _: fmi3GetFMUStateTYPE = fmi3GetFMUState;
+const _: fmi3SetFMUStateTYPE = fmi3SetFMUState;
+const _: fmi3FreeFMUStateTYPE = fmi3FreeFMUState;
+const _: fmi3SerializedFMUStateSizeTYPE = fmi3SerializedFMUStateSize;
+const _: fmi3SerializeFMUStateTYPE = fmi3SerializeFMUState;
+const _: fmi3DeserializeFMUStateTYPE = fmi3DeserializeFMUState;
+const _: fmi3GetDirectionalDerivativeTYPE = fmi3GetDirectionalDerivative;
+const _: fmi3GetAdjointDerivativeTYPE = fmi3GetAdjointDerivative;
+const _: fmi3EnterConfigurationModeTYPE = fmi3EnterConfigurationMode;
+const _: fmi3ExitConfigurationModeTYPE = fmi3ExitConfigurationMode;
+const _: fmi3GetIntervalDecimalTYPE = fmi3GetIntervalDecimal;
+const _: fmi3GetIntervalFractionTYPE = fmi3GetIntervalFraction;
+const _: fmi3GetShiftDecimalTYPE = fmi3GetShiftDecimal;
+const _: fmi3GetShiftFractionTYPE = fmi3GetShiftFraction;
+const _: fmi3SetIntervalDecimalTYPE = fmi3SetIntervalDecimal;
+const _: fmi3SetIntervalFractionTYPE = fmi3SetIntervalFraction;
+const _: fmi3SetShiftDecimalTYPE = fmi3SetShiftDecimal;
+const _: fmi3SetShiftFractionTYPE = fmi3SetShiftFraction;
+const _: fmi3EvaluateDiscreteStatesTYPE = fmi3EvaluateDiscreteStates;
+const _: fmi3UpdateDiscreteStatesTYPE = fmi3UpdateDiscreteStates;
+const _: fmi3EnterContinuousTimeModeTYPE = fmi3EnterContinuousTimeMode;
+const _: fmi3CompletedIntegratorStepTYPE = fmi3CompletedIntegratorStep;
+const _: fmi3SetTimeTYPE = fmi3SetTime;
+const _: fmi3SetContinuousStatesTYPE = fmi3SetContinuousStates;
+const _: fmi3GetContinuousStateDerivativesTYPE = fmi3GetContinuousStateDerivatives;
+const _: fmi3GetEventIndicatorsTYPE = fmi3GetEventIndicators;
+const _: fmi3GetContinuousStatesTYPE = fmi3GetContinuousStates;
+const _: fmi3GetNominalsOfContinuousStatesTYPE = fmi3GetNominalsOfContinuousStates;
+const _: fmi3GetNumberOfEventIndicatorsTYPE = fmi3GetNumberOfEventIndicators;
+const _: fmi3GetNumberOfContinuousStatesTYPE = fmi3GetNumberOfContinuousStates;
+const _: fmi3EnterStepModeTYPE = fmi3EnterStepMode;
+const _: fmi3GetOutputDerivativesTYPE = fmi3GetOutputDerivatives;
+const _: fmi3DoStepTYPE = fmi3DoStep;
+const _: fmi3ActivateModelPartitionTYPE = fmi3ActivateModelPartition;
