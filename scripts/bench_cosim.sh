@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# One hour of rig time (--stop 3600 at Ts = 0.0243 s: 148,148 communication steps) of the FMI 2
-# controller and plant, closed loop, scenario paper-steps:
-#   native: `tworotor cosim ... --out X.csv --quiet`, whole-process wall time, median of 3 runs;
+# One hour of rig time (--stop 3600 at Ts = 0.0243 s: 148,149 communication steps, the last
+# one 3.6 ms to end exactly at 3600 s) of the FMI 2 controller and plant, closed loop, paper-steps:
+#   native: `tworotor cosim ... --out X.csv --quiet`, whole-process wall time, median of RUNS runs;
 #   fmpy:   the same Gauss-Seidel loop in Python (tests/fmu/test_native_master.py fmpy_master,
 #           over fmuhelpers.Slave), writing the same CSV; one run of 3600 s, or, if a pilot says
 #           that would take more than MAX_PY seconds, a shorter run scaled per step (said so).
@@ -29,7 +29,12 @@ WORK="$(mktemp -d "${TMPDIR:-/tmp}/bench_cosim.XXXXXX")"
 trap 'rm -rf "$WORK"' EXIT
 
 now() { date +%s.%N; }
-steps() { "$PY" -c "print(int(round($1 / $TS)))"; }
+# The communication steps to `stop`: both masters end exactly at the stop time, with a shorter
+# last step when stop is not a multiple of the step (3600 s: 148,148 steps of Ts and one of
+# 3.6 ms); the fmpy master steps the same points (test_native_master.n_steps).
+steps() {
+    "$PY" -c "import math; n = round($1 / $TS); print(n if math.isclose(n * $TS, $1, rel_tol=1e-9) else math.ceil($1 / $TS))"
+}
 
 N="$(steps "$STOP")"
 echo "bench_cosim: FMI 2 controller + plant, paper-steps, stop $STOP s, step $TS s: $N steps"
@@ -61,15 +66,15 @@ root = Path(sys.argv[1])
 sys.path.insert(0, str(root / "tests" / "fmu"))
 import numpy as np
 from fmuhelpers import Unpacked
-from test_native_master import COLUMNS, fmpy_master, paper_steps
+from test_native_master import COLUMNS, fmpy_master, n_steps, paper_steps
 
 stop, h, out = float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-n = int(round(stop / h))
+points = n_steps(stop, h)
 ctrl_u = Unpacked(root / "target/fmu/fmi2/TwoRotorController.fmu")
 plant_u = Unpacked(root / "target/fmu/fmi2/TwoRotorPlant.fmu")
 ctrl, plant = ctrl_u.started("controller"), plant_u.started("plant")
 t0 = time.perf_counter()
-rows = fmpy_master(ctrl, plant, n, h, paper_steps)
+rows = fmpy_master(ctrl, plant, points, h, paper_steps)
 loop = time.perf_counter() - t0
 np.savetxt(out, rows, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.17g")
 ctrl.free(); plant.free()
@@ -129,7 +134,7 @@ print(f"ratio fmpy / native  : {pw_us / nat_us:.1f}x (whole process per step), "
 md = os.environ.get("BENCH_MD")
 if md:
     with open(md, "w") as f:
-        f.write(f"Command: `bash scripts/bench_cosim.sh` (one hour of rig time: {n:,} steps of 24.3 ms, FMI 2 "
+        f.write(f"Command: `bash scripts/bench_cosim.sh` (one hour of rig time: {n:,} communication steps of 24.3 ms, the last one shorter to end exactly at the stop time, FMI 2 "
                 "controller and plant, paper-steps; both masters write the same CSV, checked to agree "
                 f"to 1e-9).\n\n| master | wall time | per step |\n|---|---|---|\n"
                 f"| `tworotor cosim` (native, median of whole-process runs [{runs}] s) | {nat:.3f} s | {nat_us:.2f} us |\n"

@@ -125,3 +125,20 @@ impl Status {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn status_codes_follow_each_standards_enum() {
+        assert_eq!(Status::from_raw(Version::V2, 0), Some(Status::Ok));
+        assert_eq!(Status::from_raw(Version::V2, 2), Some(Status::Discard));
+        assert_eq!(Status::from_raw(Version::V2, 5), Some(Status::Pending));
+        assert_eq!(Status::from_raw(Version::V3, 4), Some(Status::Fatal));
+        // fmi3Status has no Pending, and neither standard has a negative code.
+        assert_eq!(Status::from_raw(Version::V3, 5), None);
+        assert_eq!(Status::from_raw(Version::V2, -1), None);
+        assert_eq!(Status::name(None), "an unknown status");
+    }
+}
