@@ -3,8 +3,9 @@
 //!
 //! Every function is a thin delegation into [`Instance`]: it checks its pointers, runs inside
 //! `catch_unwind`, and turns the outcome into an `fmi2Status` (a refused call logs why and
-//! returns fmi2Error; a caught panic returns fmi2Fatal). Types and signatures are those of the
-//! official headers, and each export is checked against its header type at compile time.
+//! returns fmi2Error; a caught panic returns fmi2Fatal). Types and signatures come from
+//! `fmi-sys` (checked there against the official headers), and each export is checked against
+//! its header type at compile time.
 #![allow(
     non_camel_case_types,
     non_snake_case,

@@ -3,7 +3,7 @@
 //! mode and the other optional parts answer fmi3Error with a log message that says so.
 //!
 //! As in `fmi2`: every function checks its pointers, runs inside `catch_unwind`, delegates to
-//! [`Instance`], and is checked against its header type at compile time.
+//! [`Instance`], and is checked against its header type (from `fmi-sys`) at compile time.
 #![allow(
     non_camel_case_types,
     non_snake_case,
