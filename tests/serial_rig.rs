@@ -462,6 +462,23 @@ fn one_corrupt_frame_counts_once_and_the_next_frame_is_good() {
 }
 
 #[test]
+fn reading_the_same_frame_again_is_not_a_stuck_sensor() {
+    let _g = one_at_a_time();
+    let (emu, mut rig) = armed_rig("reread");
+    // Without a PWM in between, `read` returns the latest frame again. Its checks ran when it
+    // came: repeating it must not count towards the stuck-sensor rule (25 frames in a row).
+    for k in 0..60 {
+        if let Err(e) = rig.read() {
+            panic!("read {k} of the same frame: {e}");
+        }
+    }
+    // Flying on afterwards is unaffected.
+    assert!(run_until_fault(&mut rig, Duration::from_millis(200)).is_none());
+    drop(rig);
+    emu.stop();
+}
+
+#[test]
 fn a_pwm_the_mcu_did_not_drive_is_a_fault_that_names_not_armed() {
     let _g = one_at_a_time();
     let (emu, link) = emulator("not-armed", 5);
@@ -516,12 +533,23 @@ fn link_latency_and_jitter_come_from_the_mcu_clock() {
         .collect();
     host.sort_by(f64::total_cmp);
     let host_p50 = host[host.len() / 2];
+    // Each MCU interval is within the measured jitter of its host interval, so their medians
+    // are too (order statistics of matched pairs); 2 ms more for the test's own send stamps,
+    // taken just before the rig's.
     assert!(
-        (st.mcu_period_us - host_p50).abs() < 2_000.0,
-        "MCU period {} us against the host's {host_p50} us: {st:?}",
-        st.mcu_period_us
+        (st.mcu_period_us - host_p50).abs() < 2_000.0 + st.mcu_period_jitter_us,
+        "MCU period {} us against the host's {host_p50} us (jitter {} us): {st:?}",
+        st.mcu_period_us,
+        st.mcu_period_jitter_us
     );
-    assert!(st.mcu_period_jitter_us < 15_000.0, "{st:?}");
+    // The host's own spread (about 40 ms) is not in the jitter: it stays well under half of
+    // it, measured in the same run (a loaded machine stretches both).
+    let spread = host[host.len() - 1] - host[0];
+    assert!(
+        st.mcu_period_jitter_us < spread / 2.0,
+        "jitter {} us against the host's spread {spread} us: {st:?}",
+        st.mcu_period_jitter_us
+    );
     assert!(st.uplink_us >= 0.0 && st.downlink_us >= 0.0, "{st:?}");
     // 30 ms more on the MCU's transmitter: the downlink estimate takes it, the uplink does not
     // (the window's fastest frames are from before the delay).

@@ -142,6 +142,8 @@ pub struct SerialRig {
     k: u64,
     stuck: [(i32, u32); 2],
     timeouts_in_row: u32,
+    /// The frame `read` last checked (handshake epoch, ack, MCU time).
+    last_checked: Option<(u64, u16, u32)>,
 }
 
 impl SerialRig {
@@ -191,6 +193,7 @@ impl SerialRig {
             k: 0,
             stuck: [(i32::MIN, 0); 2],
             timeouts_in_row: 0,
+            last_checked: None,
         };
         let t_end = Instant::now() + wait;
         let mut g = rig.shared.lock();
@@ -240,6 +243,10 @@ impl SerialRig {
                 self.path.display()
             )));
         };
+        // Stamped before the write: the MCU may answer before a preempted host thread gets
+        // back from it, and a send time after the MCU's sample would make the one-way latency
+        // estimates of `link_timing` negative.
+        let sent = Instant::now();
         if let Err(e) = port.write_all(&bytes).and_then(|()| port.flush()) {
             let cause = format!("write failed ({e}): disconnected");
             mark_down(&mut g, &cause);
@@ -253,7 +260,7 @@ impl SerialRig {
         g.tx_seq = seq.wrapping_add(1);
         g.stats.frames_tx += 1;
         if matches!(msg, HostMsg::Pwm { .. }) {
-            g.pending = Some((seq, Instant::now()));
+            g.pending = Some((seq, sent));
         }
         Ok(())
     }
@@ -419,7 +426,13 @@ impl Rig for SerialRig {
 
     fn read(&mut self) -> Result<RigReading, RigError> {
         let s = self.wait_frame()?;
-        self.check_frame(&s)?;
+        // Without a PWM in between, the latest frame comes again: its checks (the stuck-sensor
+        // count above all) ran when it came, once.
+        let id = (self.epoch, s.ack, s.mcu_time_us);
+        if self.last_checked != Some(id) {
+            self.last_checked = Some(id);
+            self.check_frame(&s)?;
+        }
         Ok(RigReading {
             t: self.k as f64 * self.cfg.ts,
             y_a: self.cal.inclination(s.accel_x, s.accel_z),
