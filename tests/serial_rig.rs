@@ -115,12 +115,12 @@ fn paper_steps_over_the_link_match_the_simulated_rig() {
     assert_eq!(stats.frames_lost, 0);
     assert_eq!(stats.corrupt, 0);
     assert!(
-        stats.rtt_p50_us > 0.0 && stats.rtt_p50_us < 20_000.0,
+        stats.timing.rtt_p50_us > 0.0 && stats.timing.rtt_p50_us < 20_000.0,
         "{stats:?}"
     );
     eprintln!(
         "serial vs sim over {n} periods: max |dtheta| {max_dev:.3} deg (peak {peak:.1} deg); rtt p50 {:.0} us",
-        stats.rtt_p50_us
+        stats.timing.rtt_p50_us
     );
 }
 
@@ -157,12 +157,28 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// The emulator's outputs once `ok` holds for them, waiting at most 1 s (it publishes them
+/// after it has answered the host, so a reply can come first); the last ones otherwise.
+fn outputs_when(
+    emu: &Emulator,
+    ok: impl Fn(&([u16; 2], Option<MotorState>)) -> bool,
+) -> ([u16; 2], Option<MotorState>) {
+    let t_end = Instant::now() + Duration::from_secs(1);
+    loop {
+        let o = emu.outputs();
+        if ok(&o) || Instant::now() >= t_end {
+            return o;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
 fn armed_rig(name: &str) -> (Emulator, SerialRig) {
     let (emu, link) = emulator(name, 3);
     let mut rig = open(&link, test_link());
     rig.arm().expect("arm");
     assert!(run_until_fault(&mut rig, Duration::from_millis(200)).is_none());
-    let (m, st) = emu.outputs();
+    let (m, st) = outputs_when(&emu, |o| o.1 == Some(MotorState::Armed) && o.0[0] > 0);
     assert_eq!(st, Some(MotorState::Armed));
     assert!(m[0] > 0, "motors driven before the fault: {m:?}");
     (emu, rig)
@@ -254,15 +270,24 @@ fn emulator_watchdog_cuts_the_motors_when_the_host_goes_silent() {
         dt + Duration::from_millis(10) >= w,
         "watchdog too early: {dt:?}"
     );
-    assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::WatchdogTripped)));
+    assert_eq!(
+        outputs_when(&emu, |o| *o == ([0, 0], Some(MotorState::WatchdogTripped))),
+        ([0, 0], Some(MotorState::WatchdogTripped))
+    );
     // The host sees it on its next exchange, and only an explicit arm drives again.
     let e = run_until_fault(&mut rig, Duration::from_secs(1)).expect("fault");
     assert!(e.0.to_string().contains("watchdog"), "{}", e.0);
     assert!(run_until_fault(&mut rig, Duration::from_millis(100)).is_none());
-    assert_eq!(emu.outputs().1, Some(MotorState::WatchdogTripped));
+    assert_eq!(
+        outputs_when(&emu, |o| o.1 == Some(MotorState::WatchdogTripped)).1,
+        Some(MotorState::WatchdogTripped)
+    );
     rig.arm().expect("arm");
     assert!(run_until_fault(&mut rig, Duration::from_millis(100)).is_none());
-    assert_eq!(emu.outputs().1, Some(MotorState::Armed));
+    assert_eq!(
+        outputs_when(&emu, |o| o.1 == Some(MotorState::Armed)).1,
+        Some(MotorState::Armed)
+    );
     drop(rig);
     emu.stop();
 }
@@ -294,12 +319,15 @@ fn disconnect_is_a_fault_and_the_link_comes_back_disarmed() {
     // Reconnected disarmed: PWM is refused until an explicit arm.
     rig.command(30.0, 30.0).expect("command");
     rig.read().expect("read");
-    assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::Disarmed)));
+    assert_eq!(
+        outputs_when(&emu, |o| o.1 == Some(MotorState::Disarmed)),
+        ([0, 0], Some(MotorState::Disarmed))
+    );
     rig.arm().expect("arm");
     rig.command(30.0, 30.0).expect("command");
     rig.read().expect("read");
-    assert_eq!(emu.outputs().1, Some(MotorState::Armed));
-    assert!(emu.outputs().0[0] > 0);
+    let o = outputs_when(&emu, |o| o.1 == Some(MotorState::Armed) && o.0[0] > 0);
+    assert!(o.1 == Some(MotorState::Armed) && o.0[0] > 0, "{o:?}");
     drop(rig);
     emu.stop();
 }
@@ -405,12 +433,10 @@ fn an_mcu_reset_behind_an_open_port_is_recovered_by_a_new_handshake() {
         );
         let _ = rig.command(30.0, 30.0);
     }
-    // The emulator publishes its state after it has answered: wait for it, bounded.
-    let t_end = Instant::now() + Duration::from_secs(1);
-    while emu.outputs().1.is_none() && Instant::now() < t_end {
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::Disarmed)));
+    assert_eq!(
+        outputs_when(&emu, |o| o.1.is_some()),
+        ([0, 0], Some(MotorState::Disarmed))
+    );
     assert!(
         emu.events()
             .iter()
@@ -497,7 +523,10 @@ fn a_pwm_the_mcu_did_not_drive_is_a_fault_that_names_not_armed() {
         "{msg}"
     );
     assert_eq!(rig.stats().not_armed, 1, "{:?}", rig.stats());
-    assert_eq!(emu.outputs(), ([0, 0], Some(MotorState::Disarmed)));
+    assert_eq!(
+        outputs_when(&emu, |o| o.1 == Some(MotorState::Disarmed)),
+        ([0, 0], Some(MotorState::Disarmed))
+    );
     // The host no longer believes it armed: its next frames ask for nothing, and are answered.
     rig.command(30.0, 30.0).expect("command");
     rig.read().expect("read");
@@ -537,20 +566,23 @@ fn link_latency_and_jitter_come_from_the_mcu_clock() {
     // are too (order statistics of matched pairs); 2 ms more for the test's own send stamps,
     // taken just before the rig's.
     assert!(
-        (st.mcu_period_us - host_p50).abs() < 2_000.0 + st.mcu_period_jitter_us,
+        (st.timing.mcu_period_us - host_p50).abs() < 2_000.0 + st.timing.mcu_period_jitter_us,
         "MCU period {} us against the host's {host_p50} us (jitter {} us): {st:?}",
-        st.mcu_period_us,
-        st.mcu_period_jitter_us
+        st.timing.mcu_period_us,
+        st.timing.mcu_period_jitter_us
     );
     // The host's own spread (about 40 ms) is not in the jitter: it stays well under half of
     // it, measured in the same run (a loaded machine stretches both).
     let spread = host[host.len() - 1] - host[0];
     assert!(
-        st.mcu_period_jitter_us < spread / 2.0,
+        st.timing.mcu_period_jitter_us < spread / 2.0,
         "jitter {} us against the host's spread {spread} us: {st:?}",
-        st.mcu_period_jitter_us
+        st.timing.mcu_period_jitter_us
     );
-    assert!(st.uplink_us >= 0.0 && st.downlink_us >= 0.0, "{st:?}");
+    assert!(
+        st.timing.uplink_us >= 0.0 && st.timing.downlink_us >= 0.0,
+        "{st:?}"
+    );
     // 30 ms more on the MCU's transmitter: the downlink estimate takes it, the uplink does not
     // (the window's fastest frames are from before the delay).
     emu.inject(Fault::Delay(Duration::from_millis(30)));
@@ -562,7 +594,10 @@ fn link_latency_and_jitter_come_from_the_mcu_clock() {
     rig.read().expect("read");
     let d = rig.stats();
     eprintln!("timing with 30 ms downlink delay: {d:?}");
-    let (dd, du) = (d.downlink_us - st.downlink_us, d.uplink_us - st.uplink_us);
+    let (dd, du) = (
+        d.timing.downlink_us - st.timing.downlink_us,
+        d.timing.uplink_us - st.timing.uplink_us,
+    );
     assert!(dd > 25_000.0 && dd < 40_000.0, "downlink +{dd} us: {d:?}");
     assert!(du.abs() < 5_000.0, "uplink moved by {du} us: {d:?}");
     drop(rig);

@@ -10,7 +10,7 @@
 //! `halt`, i.e. send `Disarm`).
 
 use super::calib::Calibration;
-use super::link_timing::LinkTiming;
+use super::link_timing::{LinkTiming, TimingStats};
 use super::wire::{self, Deframer, Frame, HostMsg, McuMsg, MotorState, SensorFrame, fault};
 use super::{Rig, RigError, RigReading};
 use std::io::{Read, Write};
@@ -67,19 +67,9 @@ pub struct LinkStats {
     pub corrupt: u64,
     /// PWM frames whose answer did not come within the reply timeout.
     pub timeouts: u64,
-    /// Round trip of the last PWM frame to its sensor frame (us).
-    pub rtt_last_us: f64,
-    /// Median and maximum round trip over the last 256 (us).
-    pub rtt_p50_us: f64,
-    pub rtt_max_us: f64,
-    /// One-way latency estimates over the last 256 of the session (us, medians): host send to
-    /// the MCU's sample (`mcu_time_us`), and that sample to host receipt (see `link_timing`).
-    pub uplink_us: f64,
-    pub downlink_us: f64,
-    /// The MCU's sample period (median of successive `mcu_time_us` differences, us) and its
-    /// jitter against the host's send times (largest difference over the last 256, us).
-    pub mcu_period_us: f64,
-    pub mcu_period_jitter_us: f64,
+    /// Round trip, one-way latency estimates and the MCU's period and jitter over the last
+    /// 256 exchanges of the session (see `link_timing`).
+    pub timing: TimingStats,
     /// Sensor frames with `NOT_ARMED`: the MCU ignored a PWM frame with non-zero duties.
     pub not_armed: u64,
     /// The MCU's state in its last sensor frame.
@@ -696,15 +686,7 @@ fn on_frame(g: &mut LinkState, f: Result<Frame<McuMsg>, wire::FrameError>, rx_ne
                     if let Some((seq, sent)) = g.pending
                         && s.ack == seq
                     {
-                        let t = g.timing.record(sent, Instant::now(), s.mcu_time_us);
-                        let st = &mut g.stats;
-                        st.rtt_last_us = t.rtt_last_us;
-                        st.rtt_p50_us = t.rtt_p50_us;
-                        st.rtt_max_us = t.rtt_max_us;
-                        st.uplink_us = t.uplink_us;
-                        st.downlink_us = t.downlink_us;
-                        st.mcu_period_us = t.mcu_period_us;
-                        st.mcu_period_jitter_us = t.mcu_period_jitter_us;
+                        g.stats.timing = g.timing.record(sent, Instant::now(), s.mcu_time_us);
                     }
                     if s.faults & fault::NOT_ARMED != 0 {
                         g.stats.not_armed += 1;

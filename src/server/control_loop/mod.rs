@@ -310,7 +310,11 @@ impl Loop {
                 late_us: late.as_secs_f64() * 1e6,
                 wall_ns: wall_ns(),
                 healthy: self.health.healthy,
-                link_rtt_us: self.health.link.as_ref().map_or(0.0, |l| l.rtt_last_us),
+                link_rtt_us: self
+                    .health
+                    .link
+                    .as_ref()
+                    .map_or(0.0, |l| l.timing.rtt_last_us),
             };
             self.motors.report(ThrustPoint {
                 t: t_rig,
