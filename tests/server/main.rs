@@ -6,6 +6,7 @@ mod faults;
 mod firmware_qemu;
 mod fmu_rig;
 mod load;
+mod loop_limits;
 mod rpc;
 mod security;
 mod serial;

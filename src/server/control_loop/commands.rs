@@ -125,7 +125,11 @@ impl Loop {
                 }
                 self.reply(r, res);
             }
-            Cmd::SetController(c, r) => {
+            Cmd::SetController(mut c, r) => {
+                // Gains and structure come from the client; the limits are the rig's (set at
+                // spawn), also when the request was built from a default before the first
+                // published status.
+                c.limits = self.law.config().controller.limits;
                 let res = self
                     .law
                     .set_controller(c)
