@@ -274,6 +274,15 @@ impl SerialRig {
             }
             if g.epoch != self.epoch {
                 // A new handshake: the MCU is disarmed; what was pending is gone.
+                if self.epoch != 0 && self.cal.encoder.offset != 0.0 {
+                    // An incremental encoder counts from where the bar was when the MCU
+                    // started: the calibrated offset holds only if that was its rest stop.
+                    tracing::warn!(
+                        "serial {}: new handshake (the MCU may have restarted): theta uses the calibrated encoder offset of {} counts, right only if the bar was on its rest stop when the MCU started; re-run `tworotor calibrate --level` if not",
+                        self.path.display(),
+                        self.cal.encoder.offset
+                    );
+                }
                 self.epoch = g.epoch;
                 self.armed = false;
                 self.arm_seq = None;

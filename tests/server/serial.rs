@@ -435,3 +435,62 @@ async fn a_fault_while_disarmed_is_latched_until_the_next_arm_and_counted_once()
     srv.stop().await;
     drop(emu);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_new_handshake_warns_that_the_encoder_offset_assumes_the_rest_stop() {
+    let _serial = exclusive().await;
+    let dir = TempDir::new("serial-reset-offset");
+    let mut c = Calibration::default();
+    c.encoder.offset = 250.0;
+    let cal = dir.0.join("rig.toml");
+    c.save(&cal).expect("cal");
+    let (emu, link) = Emu::spawn(&dir.0, None);
+    let mut srv = Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--rig"])
+        .arg(format!("serial:{}", link.display()))
+        .arg("--calibration")
+        .arg(&cal)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn serve");
+    let err = srv.stderr.take().expect("stderr");
+    let lines = Arc::new(Mutex::new(Vec::<String>::new()));
+    let sink = lines.clone();
+    std::thread::spawn(move || {
+        for l in BufReader::new(err).lines().map_while(Result::ok) {
+            sink.lock().expect("lines").push(l);
+        }
+    });
+    let warned = |lines: &Arc<Mutex<Vec<String>>>| {
+        lines
+            .lock()
+            .expect("lines")
+            .iter()
+            .find(|l| l.contains("new handshake"))
+            .cloned()
+    };
+    // The first handshake is the session the calibration was made for: no warning.
+    emu.wait_event("hello", 0.0, Duration::from_secs(10)).await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(warned(&lines), None);
+    emu.inject("reset");
+    let t_end = Instant::now() + Duration::from_secs(10);
+    let line = loop {
+        if let Some(l) = warned(&lines) {
+            break l;
+        }
+        assert!(
+            Instant::now() < t_end,
+            "no warning after the MCU reset: {:?}",
+            lines.lock().expect("lines")
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    for part in ["250 counts", "rest stop", "calibrate --level"] {
+        assert!(line.contains(part), "{part:?} missing from: {line}");
+    }
+    let _ = srv.kill();
+    let _ = srv.wait();
+    drop(emu);
+}
