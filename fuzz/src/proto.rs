@@ -42,6 +42,11 @@ pub fn run(data: &[u8]) {
     decode::<pb::EmergencyStopRequest>(data);
     decode::<pb::CalibrateRequest>(data);
     decode::<pb::SubscribeRequest>(data);
+    if let Some(m) = decode::<pb::FollowRequest>(data)
+        && let Some(s) = m.subscribe
+    {
+        let _ = convert::max_lag_ns(s.max_lag_ms);
+    }
     decode::<pb::TelemetrySample>(data);
     // Sensor and command values to drive the configured objects with: the input read again.
     let mut b = Bytes::new(data);

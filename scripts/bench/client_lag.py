@@ -47,10 +47,38 @@ def plain(rig: Rig, seconds: float, small_window: bool = False):
         call.cancel()
 
 
+def follow(rig: Rig, seconds: float):
+    """A raw grpcio Follow on the Rig's channel (grpcio's defaults): one credit per sample read."""
+    import queue
+
+    grants: "queue.Queue[int]" = queue.Queue()
+
+    def requests():
+        yield telemetry_pb2.FollowRequest(subscribe=telemetry_pb2.SubscribeRequest(rate_hz=0.0), credits=1)
+        while grants.get():
+            yield telemetry_pb2.FollowRequest(credits=1)
+
+    call = rig._telemetry.Follow(requests(), timeout=seconds + 5)
+    end = time.monotonic() + seconds
+    try:
+        for msg in call:
+            d = to_dict(msg)
+            d["missed"] = 0
+            yield d  # the consumer's sleep runs before the next credit is granted
+            grants.put(1)
+            if time.monotonic() >= end:
+                return
+    finally:
+        grants.put(0)
+        call.cancel()
+
+
 def measure(addr: str, mode: str, sleep_s: float, seconds: float):
     with Rig(addr, control=False) as obs, Rig(addr, control=False) as clock:
         if mode == "stream":
             it = obs.telemetry(0, seconds=seconds, max_lag_s=0.25)
+        elif mode == "follow":
+            it = follow(obs, seconds)
         else:
             it = plain(obs, seconds, small_window=mode == "small")
         lags, first, last = [], None, None
@@ -79,7 +107,7 @@ def main() -> None:
     rows = []
     try:
         for sleep_s in (0.05, 0.01):
-            for mode in ("plain", "small", "stream"):
+            for mode in ("plain", "small", "follow", "stream"):
                 r = measure(s.addr, mode, sleep_s, a.seconds)
                 rows.append((mode, sleep_s, r))
                 print(mode, sleep_s, r, file=sys.stderr)
@@ -88,6 +116,7 @@ def main() -> None:
     name = {
         "plain": "plain grpcio iterator",
         "small": "plain grpcio iterator, BDP probe off, 2 KiB look-ahead",
+        "follow": "plain grpcio `Follow`, one credit per sample (grpcio's defaults)",
         "stream": "`Rig.telemetry()` (max_lag_s 0.25)",
     }
     out = [

@@ -145,3 +145,81 @@ def test_a_raw_grpcio_reader_that_sleeps_per_sample_stays_a_bounded_time_behind(
     bound = held * 0.05 + 0.25 + 0.2
     assert max(late) < bound, (max(late), bound)
     assert got[-1][0].dropped - first.dropped > 40  # about half of 41/s over 5 s is skipped
+
+
+def follow(addr, max_lag_ms=None):
+    """A raw grpcio Follow on a channel with grpcio's default options: returns (call, grant),
+    grant() adding one credit (the reader calls it once per sample it has processed)."""
+    import queue
+
+    ch = grpc.insecure_channel(addr)
+    grants: "queue.Queue[int]" = queue.Queue()
+    sub = telemetry_pb2.SubscribeRequest(rate_hz=0.0)
+    if max_lag_ms is not None:
+        sub.max_lag_ms = max_lag_ms
+
+    def requests():
+        yield telemetry_pb2.FollowRequest(subscribe=sub, credits=1)
+        while True:
+            n = grants.get()
+            if n == 0:
+                return
+            yield telemetry_pb2.FollowRequest(credits=n)
+
+    call = telemetry_pb2_grpc.TelemetryStub(ch).Follow(requests(), timeout=30)
+
+    def close():
+        grants.put(0)
+        call.cancel()
+        ch.close()
+
+    return call, (lambda: grants.put(1)), close
+
+
+def test_follow_keeps_a_slow_default_grpcio_reader_live(realtime_server):
+    # Without credits, the same reader on Subscribe is seconds behind after 5 s and still
+    # losing ground (BENCHMARKS.md, "Python client telemetry: a slow reader").
+    call, grant, close = follow(realtime_server.addr)
+    try:
+        got, t0 = [], time.monotonic()
+        for m in call:
+            got.append((m, time.time() - m.wall_time_unix_ns / 1e9))
+            time.sleep(0.05)  # 20 samples/s read of 41 produced
+            grant()
+            if time.monotonic() - t0 > 5.0:
+                break
+    finally:
+        close()
+    late = [age for _, age in got[len(got) // 2 :]]
+    # Each sample is at most max_lag (250 ms) old when the credit for it arrives.
+    assert max(late) < 0.25 + 0.1, max(late)
+    seqs = [m.seq for m, _ in got]
+    gaps = sum(b - a - 1 for a, b in zip(seqs, seqs[1:]))
+    assert gaps == got[-1][0].dropped - got[0][0].dropped and gaps > 40
+
+
+def test_follow_after_a_stall_sends_a_live_sample(realtime_server):
+    call, grant, close = follow(realtime_server.addr, max_lag_ms=100)
+    try:
+        it = iter(call)
+        first = next(it)
+        time.sleep(3.0)  # stalled, no credit granted: the server sent nothing meanwhile
+        grant()
+        m = next(it)
+        age = time.time() - m.wall_time_unix_ns / 1e9
+        assert age < 0.1 + 0.1, age
+        assert m.seq - first.seq - 1 == m.dropped - first.dropped >= 3.0 / TS - 10
+    finally:
+        close()
+
+
+def test_follow_refuses_a_first_message_without_subscribe(realtime_server):
+    ch = grpc.insecure_channel(realtime_server.addr)
+    try:
+        call = telemetry_pb2_grpc.TelemetryStub(ch).Follow(iter([telemetry_pb2.FollowRequest(credits=1)]), timeout=5)
+        with pytest.raises(grpc.RpcError) as e:
+            next(iter(call))
+        assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+        assert "subscribe" in e.value.details()
+    finally:
+        ch.close()

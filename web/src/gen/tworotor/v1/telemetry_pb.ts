@@ -14,7 +14,33 @@ import type { Message } from "@bufbuild/protobuf";
  * Describes the file tworotor/v1/telemetry.proto.
  */
 export const file_tworotor_v1_telemetry: GenFile = /*@__PURE__*/
-  fileDesc("Cht0d29yb3Rvci92MS90ZWxlbWV0cnkucHJvdG8SC3R3b3JvdG9yLnYxIksKEFN1YnNjcmliZVJlcXVlc3QSDwoHcmF0ZV9oehgBIAEoARIXCgptYXhfbGFnX21zGAIgASgNSACIAQFCDQoLX21heF9sYWdfbXMitAMKD1RlbGVtZXRyeVNhbXBsZRILCgN0X3MYASABKAESCwoDc2VxGAIgASgEEhUKDXRoZXRhX3JlZl9kZWcYAyABKAESEQoJdGhldGFfZGVnGAQgASgBEhUKDXRoZXRhX2hhdF9kZWcYBSABKAESDwoHeV9hX2RlZxgGIAEoARIPCgd5X2dfZHBzGAcgASgBEgkKAXUYCCABKAESCwoDdV9yGAkgASgBEgsKA3VfbBgKIAEoARInCgZmaWx0ZXIYCyABKA4yFy50d29yb3Rvci52MS5GaWx0ZXJLaW5kEigKBnNhZmV0eRgMIAEoDjIYLnR3b3JvdG9yLnYxLlNhZmV0eVN0YXRlEhQKDGxvb3Bfd29ya191cxgNIAEoARIUCgxsb29wX2xhdGVfdXMYDiABKAESDwoHZHJvcHBlZBgPIAEoBBIUCgxiaWFzX2hhdF9kcHMYECABKAESGQoRd2FsbF90aW1lX3VuaXhfbnMYESABKAQSEwoLcmlnX2hlYWx0aHkYEiABKAgSEwoLbGlua19ydHRfdXMYEyABKAESFAoMbGF0ZV9wZXJpb2RzGBQgASgEMlcKCVRlbGVtZXRyeRJKCglTdWJzY3JpYmUSHS50d29yb3Rvci52MS5TdWJzY3JpYmVSZXF1ZXN0GhwudHdvcm90b3IudjEuVGVsZW1ldHJ5U2FtcGxlMAFiBnByb3RvMw", [file_tworotor_v1_common]);
+  fileDesc("Cht0d29yb3Rvci92MS90ZWxlbWV0cnkucHJvdG8SC3R3b3JvdG9yLnYxIlIKDUZvbGxvd1JlcXVlc3QSMAoJc3Vic2NyaWJlGAEgASgLMh0udHdvcm90b3IudjEuU3Vic2NyaWJlUmVxdWVzdBIPCgdjcmVkaXRzGAIgASgNIksKEFN1YnNjcmliZVJlcXVlc3QSDwoHcmF0ZV9oehgBIAEoARIXCgptYXhfbGFnX21zGAIgASgNSACIAQFCDQoLX21heF9sYWdfbXMitAMKD1RlbGVtZXRyeVNhbXBsZRILCgN0X3MYASABKAESCwoDc2VxGAIgASgEEhUKDXRoZXRhX3JlZl9kZWcYAyABKAESEQoJdGhldGFfZGVnGAQgASgBEhUKDXRoZXRhX2hhdF9kZWcYBSABKAESDwoHeV9hX2RlZxgGIAEoARIPCgd5X2dfZHBzGAcgASgBEgkKAXUYCCABKAESCwoDdV9yGAkgASgBEgsKA3VfbBgKIAEoARInCgZmaWx0ZXIYCyABKA4yFy50d29yb3Rvci52MS5GaWx0ZXJLaW5kEigKBnNhZmV0eRgMIAEoDjIYLnR3b3JvdG9yLnYxLlNhZmV0eVN0YXRlEhQKDGxvb3Bfd29ya191cxgNIAEoARIUCgxsb29wX2xhdGVfdXMYDiABKAESDwoHZHJvcHBlZBgPIAEoBBIUCgxiaWFzX2hhdF9kcHMYECABKAESGQoRd2FsbF90aW1lX3VuaXhfbnMYESABKAQSEwoLcmlnX2hlYWx0aHkYEiABKAgSEwoLbGlua19ydHRfdXMYEyABKAESFAoMbGF0ZV9wZXJpb2RzGBQgASgEMp8BCglUZWxlbWV0cnkSSgoJU3Vic2NyaWJlEh0udHdvcm90b3IudjEuU3Vic2NyaWJlUmVxdWVzdBocLnR3b3JvdG9yLnYxLlRlbGVtZXRyeVNhbXBsZTABEkYKBkZvbGxvdxIaLnR3b3JvdG9yLnYxLkZvbGxvd1JlcXVlc3QaHC50d29yb3Rvci52MS5UZWxlbWV0cnlTYW1wbGUoATABYgZwcm90bzM", [file_tworotor_v1_common]);
+
+/**
+ * @generated from message tworotor.v1.FollowRequest
+ */
+export type FollowRequest = Message<"tworotor.v1.FollowRequest"> & {
+  /**
+   * Required in the first message, refused in the later ones.
+   *
+   * @generated from field: tworotor.v1.SubscribeRequest subscribe = 1;
+   */
+  subscribe?: SubscribeRequest | undefined;
+
+  /**
+   * Samples the client is ready for (added to those it holds, up to 64).
+   *
+   * @generated from field: uint32 credits = 2;
+   */
+  credits: number;
+};
+
+/**
+ * Describes the message tworotor.v1.FollowRequest.
+ * Use `create(FollowRequestSchema)` to create a new message.
+ */
+export const FollowRequestSchema: GenMessage<FollowRequest> = /*@__PURE__*/
+  messageDesc(file_tworotor_v1_telemetry, 0);
 
 /**
  * @generated from message tworotor.v1.SubscribeRequest
@@ -27,11 +53,11 @@ export type SubscribeRequest = Message<"tworotor.v1.SubscribeRequest"> & {
 
   /**
    * How far behind the loop (wall-clock milliseconds) a sample may be when the stream can take
-   * it: older samples are skipped and counted in `dropped`, so a slow or stalled subscriber
-   * resumes at live data. Unset: 250 ms. 0: no time bound (only the server's ring of 4,096
-   * periods). At most 600,000. What HTTP/2 flow control and the client library buffer after
-   * the server has sent a sample is out of the server's sight: the Python client's
-   * `Rig.telemetry(max_lag_s=...)` bounds that part too.
+   * it: older samples are skipped and counted in `dropped`. Unset: 250 ms. 0: no time bound
+   * (only the server's ring of 4,096 periods). At most 600,000. What HTTP/2 flow control and
+   * the client library buffer after the server has sent a sample is out of the server's sight
+   * (with grpcio's defaults that is tens of seconds of samples): Follow bounds it for any
+   * client, and the Python client's `Rig.telemetry(max_lag_s=...)` drains it in a thread.
    *
    * @generated from field: optional uint32 max_lag_ms = 2;
    */
@@ -43,7 +69,7 @@ export type SubscribeRequest = Message<"tworotor.v1.SubscribeRequest"> & {
  * Use `create(SubscribeRequestSchema)` to create a new message.
  */
 export const SubscribeRequestSchema: GenMessage<SubscribeRequest> = /*@__PURE__*/
-  messageDesc(file_tworotor_v1_telemetry, 0);
+  messageDesc(file_tworotor_v1_telemetry, 1);
 
 /**
  * One loop period. Also the record format of --record (MCAP, protobuf encoding).
@@ -169,7 +195,7 @@ export type TelemetrySample = Message<"tworotor.v1.TelemetrySample"> & {
  * Use `create(TelemetrySampleSchema)` to create a new message.
  */
 export const TelemetrySampleSchema: GenMessage<TelemetrySample> = /*@__PURE__*/
-  messageDesc(file_tworotor_v1_telemetry, 1);
+  messageDesc(file_tworotor_v1_telemetry, 2);
 
 /**
  * @generated from service tworotor.v1.Telemetry
@@ -184,6 +210,22 @@ export const Telemetry: GenService<{
   subscribe: {
     methodKind: "server_streaming";
     input: typeof SubscribeRequestSchema;
+    output: typeof TelemetrySampleSchema;
+  },
+  /**
+   * Subscribe with flow control that no client buffer can defeat. The first message says what
+   * to stream (`subscribe`, required there); every message grants `credits`: samples the
+   * client is ready for. The server sends only against credits, and for each a sample at most
+   * max_lag_ms old (the ring's older ones are skipped). A reader that grants one credit per sample it has processed is so at
+   * most max_lag_ms (plus the sample it is processing) behind the loop, whatever HTTP/2 and
+   * its library buffer. Samples skipped meanwhile are counted in `dropped`. At most 64 credits
+   * are held; the stream ends when the client ends its side.
+   *
+   * @generated from rpc tworotor.v1.Telemetry.Follow
+   */
+  follow: {
+    methodKind: "bidi_streaming";
+    input: typeof FollowRequestSchema;
     output: typeof TelemetrySampleSchema;
   },
 }> = /*@__PURE__*/

@@ -15,17 +15,19 @@ _sym_db = _symbol_database.Default()
 from tworotor_client._pb.tworotor.v1 import common_pb2 as tworotor_dot_v1_dot_common__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1btworotor/v1/telemetry.proto\x12\x0btworotor.v1\x1a\x18tworotor/v1/common.proto\"K\n\x10SubscribeRequest\x12\x0f\n\x07rate_hz\x18\x01 \x01(\x01\x12\x17\n\nmax_lag_ms\x18\x02 \x01(\rH\x00\x88\x01\x01\x42\r\n\x0b_max_lag_ms\"\xb4\x03\n\x0fTelemetrySample\x12\x0b\n\x03t_s\x18\x01 \x01(\x01\x12\x0b\n\x03seq\x18\x02 \x01(\x04\x12\x15\n\rtheta_ref_deg\x18\x03 \x01(\x01\x12\x11\n\ttheta_deg\x18\x04 \x01(\x01\x12\x15\n\rtheta_hat_deg\x18\x05 \x01(\x01\x12\x0f\n\x07y_a_deg\x18\x06 \x01(\x01\x12\x0f\n\x07y_g_dps\x18\x07 \x01(\x01\x12\t\n\x01u\x18\x08 \x01(\x01\x12\x0b\n\x03u_r\x18\t \x01(\x01\x12\x0b\n\x03u_l\x18\n \x01(\x01\x12\'\n\x06\x66ilter\x18\x0b \x01(\x0e\x32\x17.tworotor.v1.FilterKind\x12(\n\x06safety\x18\x0c \x01(\x0e\x32\x18.tworotor.v1.SafetyState\x12\x14\n\x0cloop_work_us\x18\r \x01(\x01\x12\x14\n\x0cloop_late_us\x18\x0e \x01(\x01\x12\x0f\n\x07\x64ropped\x18\x0f \x01(\x04\x12\x14\n\x0c\x62ias_hat_dps\x18\x10 \x01(\x01\x12\x19\n\x11wall_time_unix_ns\x18\x11 \x01(\x04\x12\x13\n\x0brig_healthy\x18\x12 \x01(\x08\x12\x13\n\x0blink_rtt_us\x18\x13 \x01(\x01\x12\x14\n\x0clate_periods\x18\x14 \x01(\x04\x32W\n\tTelemetry\x12J\n\tSubscribe\x12\x1d.tworotor.v1.SubscribeRequest\x1a\x1c.tworotor.v1.TelemetrySample0\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1btworotor/v1/telemetry.proto\x12\x0btworotor.v1\x1a\x18tworotor/v1/common.proto\"R\n\rFollowRequest\x12\x30\n\tsubscribe\x18\x01 \x01(\x0b\x32\x1d.tworotor.v1.SubscribeRequest\x12\x0f\n\x07\x63redits\x18\x02 \x01(\r\"K\n\x10SubscribeRequest\x12\x0f\n\x07rate_hz\x18\x01 \x01(\x01\x12\x17\n\nmax_lag_ms\x18\x02 \x01(\rH\x00\x88\x01\x01\x42\r\n\x0b_max_lag_ms\"\xb4\x03\n\x0fTelemetrySample\x12\x0b\n\x03t_s\x18\x01 \x01(\x01\x12\x0b\n\x03seq\x18\x02 \x01(\x04\x12\x15\n\rtheta_ref_deg\x18\x03 \x01(\x01\x12\x11\n\ttheta_deg\x18\x04 \x01(\x01\x12\x15\n\rtheta_hat_deg\x18\x05 \x01(\x01\x12\x0f\n\x07y_a_deg\x18\x06 \x01(\x01\x12\x0f\n\x07y_g_dps\x18\x07 \x01(\x01\x12\t\n\x01u\x18\x08 \x01(\x01\x12\x0b\n\x03u_r\x18\t \x01(\x01\x12\x0b\n\x03u_l\x18\n \x01(\x01\x12\'\n\x06\x66ilter\x18\x0b \x01(\x0e\x32\x17.tworotor.v1.FilterKind\x12(\n\x06safety\x18\x0c \x01(\x0e\x32\x18.tworotor.v1.SafetyState\x12\x14\n\x0cloop_work_us\x18\r \x01(\x01\x12\x14\n\x0cloop_late_us\x18\x0e \x01(\x01\x12\x0f\n\x07\x64ropped\x18\x0f \x01(\x04\x12\x14\n\x0c\x62ias_hat_dps\x18\x10 \x01(\x01\x12\x19\n\x11wall_time_unix_ns\x18\x11 \x01(\x04\x12\x13\n\x0brig_healthy\x18\x12 \x01(\x08\x12\x13\n\x0blink_rtt_us\x18\x13 \x01(\x01\x12\x14\n\x0clate_periods\x18\x14 \x01(\x04\x32\x9f\x01\n\tTelemetry\x12J\n\tSubscribe\x12\x1d.tworotor.v1.SubscribeRequest\x1a\x1c.tworotor.v1.TelemetrySample0\x01\x12\x46\n\x06\x46ollow\x12\x1a.tworotor.v1.FollowRequest\x1a\x1c.tworotor.v1.TelemetrySample(\x01\x30\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'tworotor_client._pb.tworotor.v1.telemetry_pb2', _globals)
 if _descriptor._USE_C_DESCRIPTORS == False:
   DESCRIPTOR._options = None
-  _globals['_SUBSCRIBEREQUEST']._serialized_start=70
-  _globals['_SUBSCRIBEREQUEST']._serialized_end=145
-  _globals['_TELEMETRYSAMPLE']._serialized_start=148
-  _globals['_TELEMETRYSAMPLE']._serialized_end=584
-  _globals['_TELEMETRY']._serialized_start=586
-  _globals['_TELEMETRY']._serialized_end=673
+  _globals['_FOLLOWREQUEST']._serialized_start=70
+  _globals['_FOLLOWREQUEST']._serialized_end=152
+  _globals['_SUBSCRIBEREQUEST']._serialized_start=154
+  _globals['_SUBSCRIBEREQUEST']._serialized_end=229
+  _globals['_TELEMETRYSAMPLE']._serialized_start=232
+  _globals['_TELEMETRYSAMPLE']._serialized_end=668
+  _globals['_TELEMETRY']._serialized_start=671
+  _globals['_TELEMETRY']._serialized_end=830
 # @@protoc_insertion_point(module_scope)

@@ -1,9 +1,17 @@
 from tworotor_client._pb.tworotor.v1 import common_pb2 as _common_pb2
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
-from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
+from typing import ClassVar as _ClassVar, Mapping as _Mapping, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
+
+class FollowRequest(_message.Message):
+    __slots__ = ("subscribe", "credits")
+    SUBSCRIBE_FIELD_NUMBER: _ClassVar[int]
+    CREDITS_FIELD_NUMBER: _ClassVar[int]
+    subscribe: SubscribeRequest
+    credits: int
+    def __init__(self, subscribe: _Optional[_Union[SubscribeRequest, _Mapping]] = ..., credits: _Optional[int] = ...) -> None: ...
 
 class SubscribeRequest(_message.Message):
     __slots__ = ("rate_hz", "max_lag_ms")

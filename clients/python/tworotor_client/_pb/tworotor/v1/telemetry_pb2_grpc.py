@@ -19,6 +19,11 @@ class TelemetryStub(object):
                 request_serializer=tworotor_dot_v1_dot_telemetry__pb2.SubscribeRequest.SerializeToString,
                 response_deserializer=tworotor_dot_v1_dot_telemetry__pb2.TelemetrySample.FromString,
                 )
+        self.Follow = channel.stream_stream(
+                '/tworotor.v1.Telemetry/Follow',
+                request_serializer=tworotor_dot_v1_dot_telemetry__pb2.FollowRequest.SerializeToString,
+                response_deserializer=tworotor_dot_v1_dot_telemetry__pb2.TelemetrySample.FromString,
+                )
 
 
 class TelemetryServicer(object):
@@ -32,12 +37,30 @@ class TelemetryServicer(object):
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def Follow(self, request_iterator, context):
+        """Subscribe with flow control that no client buffer can defeat. The first message says what
+        to stream (`subscribe`, required there); every message grants `credits`: samples the
+        client is ready for. The server sends only against credits, and for each a sample at most
+        max_lag_ms old (the ring's older ones are skipped). A reader that grants one credit per sample it has processed is so at
+        most max_lag_ms (plus the sample it is processing) behind the loop, whatever HTTP/2 and
+        its library buffer. Samples skipped meanwhile are counted in `dropped`. At most 64 credits
+        are held; the stream ends when the client ends its side.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_TelemetryServicer_to_server(servicer, server):
     rpc_method_handlers = {
             'Subscribe': grpc.unary_stream_rpc_method_handler(
                     servicer.Subscribe,
                     request_deserializer=tworotor_dot_v1_dot_telemetry__pb2.SubscribeRequest.FromString,
+                    response_serializer=tworotor_dot_v1_dot_telemetry__pb2.TelemetrySample.SerializeToString,
+            ),
+            'Follow': grpc.stream_stream_rpc_method_handler(
+                    servicer.Follow,
+                    request_deserializer=tworotor_dot_v1_dot_telemetry__pb2.FollowRequest.FromString,
                     response_serializer=tworotor_dot_v1_dot_telemetry__pb2.TelemetrySample.SerializeToString,
             ),
     }
@@ -63,6 +86,23 @@ class Telemetry(object):
             metadata=None):
         return grpc.experimental.unary_stream(request, target, '/tworotor.v1.Telemetry/Subscribe',
             tworotor_dot_v1_dot_telemetry__pb2.SubscribeRequest.SerializeToString,
+            tworotor_dot_v1_dot_telemetry__pb2.TelemetrySample.FromString,
+            options, channel_credentials,
+            insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
+
+    @staticmethod
+    def Follow(request_iterator,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.stream_stream(request_iterator, target, '/tworotor.v1.Telemetry/Follow',
+            tworotor_dot_v1_dot_telemetry__pb2.FollowRequest.SerializeToString,
             tworotor_dot_v1_dot_telemetry__pb2.TelemetrySample.FromString,
             options, channel_credentials,
             insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
