@@ -249,8 +249,8 @@ fn simulate_writes_the_run_and_reports_step_metrics() {
     assert!(w["steps"][0]["overshoot_pct"].as_f64().expect("os") < os - 5.0);
 }
 
-/// The exit codes as a table: 2 for bad usage, 1 for a job that failed, whatever failed (the
-/// rig link, a file, binding the service).
+/// The exit codes as a table: 2 for bad usage (arguments, option values), 1 for a job that
+/// failed, whatever failed (the rig link, a file, binding the service, loading an FMU).
 #[test]
 fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
     let busy = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
@@ -259,6 +259,8 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
     let no_file = tmp("no-such.mcap").display().to_string();
     let csv = tmp("exit-codes.csv").display().to_string();
     let cal = tmp("exit-codes-cal.toml").display().to_string();
+    let no_fmu = tmp("no-such.fmu").display().to_string();
+    let cosim_csv = tmp("exit-codes-cosim.csv").display().to_string();
     let table: Vec<(Vec<&str>, i32, &str)> = vec![
         (vec!["frobnicate"], 2, "unrecognized subcommand"),
         (vec!["serve", "--ts", "5"], 2, "--ts 5"),
@@ -302,6 +304,28 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
             ],
             2,
             "--seconds 0",
+        ),
+        // Bad option values of design and simulate are usage errors.
+        (vec!["design", "--alpha1=-5"], 2, "-5"),
+        (vec!["design", "--tau=-1"], 2, "-1"),
+        (vec!["simulate", "--gains", "1,2"], 2, "gains '1,2'"),
+        // cosim: its arguments are usage, an FMU that cannot be loaded fails the job.
+        (
+            vec!["cosim", "--stop=-1", "--fmu", &no_fmu, "--out", &cosim_csv],
+            2,
+            "--stop -1",
+        ),
+        (
+            vec!["cosim", "--stop", "1", "--out", &cosim_csv],
+            2,
+            "give SYSTEM.ssp",
+        ),
+        (
+            vec![
+                "cosim", "--stop", "1", "--fmu", &no_fmu, "--out", &cosim_csv,
+            ],
+            1,
+            "no-such.fmu",
         ),
     ];
     for (args, code, needle) in table {

@@ -2,8 +2,9 @@
 //! service, report and co-simulation commands.
 //!
 //! Every error is one line on stderr naming the problem, and a non-zero exit decided by one
-//! [`CliError::exit_code`]: 1 for a failed job (including a rig link, a file, binding or
-//! shutting down the service), 2 for bad usage.
+//! [`CliError::exit_code`] from the error's type: 2 for bad usage (arguments and option values,
+//! [`ConfigError`] included), 1 for a failed job (a rig link, a file, binding or shutting down
+//! the service, an FMU that fails to load or to run).
 
 use crate::core::control::LawConfig;
 use crate::core::controller::{ControllerConfig, Gains, Limits, Structure};
@@ -45,15 +46,19 @@ pub enum CliError {
     /// The service could not start (bind, rig), run or shut down.
     #[error("{0}")]
     Serve(String),
+    /// A co-simulation failed: an FMU or SSP that cannot be loaded, an FMU call that failed, the
+    /// CSV that cannot be written. (Its bad arguments are `Usage`.)
+    #[error("{0}")]
+    Cosim(#[from] crate::fmi::FmiError),
 }
 
 impl CliError {
-    /// The process exit code: 2 for bad usage (arguments, option values), 1 for a job that
-    /// failed.
+    /// The process exit code: 2 for bad usage (arguments, option values: a `ConfigError` comes
+    /// from the options), 1 for a job that failed.
     pub fn exit_code(&self) -> i32 {
         match self {
-            CliError::Usage(_) => 2,
-            CliError::Config(_)
+            CliError::Usage(_) | CliError::Config(_) => 2,
+            CliError::Cosim(_)
             | CliError::Csv(_)
             | CliError::Report(_)
             | CliError::Identify(_)
@@ -140,16 +145,19 @@ struct CosimArgs {
     /// Gauss-Seidel order.
     #[arg(long = "fmu", value_name = "[NAME=]PATH", conflicts_with_all = ["system", "controller", "plant"])]
     fmu: Vec<String>,
-    /// Explicit connection FROM=TO (instance.variable), repeatable; default: outputs to inputs
-    /// of the same name.
+    /// Explicit connection FROM=TO (output instance.variable = input instance.variable),
+    /// repeatable. With --controller/--plant or --fmu the --connect list replaces the default
+    /// (every output to the inputs of the same name): give every connection; with an SSP it adds
+    /// to the SSP's own.
     #[arg(long = "connect", value_name = "FROM=TO")]
     connect: Vec<String>,
     /// Set a parameter before the run: instance.variable=value, repeatable.
     #[arg(long = "set", value_name = "INST.VAR=VALUE")]
     set: Vec<String>,
-    /// Reference: step:X, paper-steps, or a CSV with column t and input columns.
-    #[arg(long, default_value = "paper-steps")]
-    scenario: String,
+    /// Reference: step:X, paper-steps, or a CSV with column t and input columns [default:
+    /// paper-steps when an unconnected theta_ref input is there to drive].
+    #[arg(long)]
+    scenario: Option<String>,
     /// Stop time (s).
     #[arg(long)]
     stop: f64,
@@ -791,15 +799,24 @@ fn cosim_inputs(s: &str) -> Result<crate::fmi::master::Inputs, crate::fmi::FmiEr
     })
 }
 
-fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
+/// An error of a cosim argument (a bad value, a name the FMUs do not have) is bad usage; what
+/// an FMU or a file reports fails the job.
+fn cosim_arg(e: crate::fmi::FmiError) -> CliError {
+    use crate::fmi::FmiError;
+    match e {
+        FmiError::Other(_) | FmiError::UnknownVariable { .. } => CliError::Usage(e.to_string()),
+        e => CliError::Cosim(e),
+    }
+}
+
+fn run_cosim(a: &CosimArgs) -> Result<(), CliError> {
     use crate::fmi::{FmiError, Fmu, Instance, master};
     if !(a.stop.is_finite() && a.stop > 0.0 && a.step.is_finite() && a.step > 0.0) {
-        return Err(FmiError::Other(format!(
+        return Err(CliError::Usage(format!(
             "--stop {} and --step {} must be positive",
             a.stop, a.step
         )));
     }
-    let inputs = cosim_inputs(&a.scenario)?;
     let mut _fmus = Vec::new();
     let mut m = if let Some(sys) = &a.system {
         let s = master::load_ssp(sys)?;
@@ -829,7 +846,7 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
                 })
                 .collect(),
             _ => {
-                return Err(FmiError::Other(
+                return Err(CliError::Usage(
                     "give SYSTEM.ssp, both --controller and --plant, or --fmu [NAME=]PATH".into(),
                 ));
             }
@@ -853,7 +870,8 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
             comps.push(Instance::new(&f, name)?);
             _fmus.push(f);
         }
-        let mut m = master::Master::new(comps);
+        let mut m = master::Master::new(comps).map_err(cosim_arg)?;
+        // --connect replaces the connections by name (it adds to an SSP's own).
         if a.connect.is_empty() {
             m.connect_by_name()?;
         }
@@ -862,22 +880,58 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
     for c in &a.connect {
         let (f, t) = c
             .split_once('=')
-            .ok_or_else(|| FmiError::Other(format!("--connect {c}: expected FROM=TO")))?;
-        m.connect(f, t)?;
+            .ok_or_else(|| CliError::Usage(format!("--connect {c}: expected FROM=TO")))?;
+        m.connect(f, t).map_err(cosim_arg)?;
     }
-    m.drive_unconnected(&inputs)?;
+    // Without --scenario, paper-steps drives theta_ref where there is one to drive.
+    let scenario = match &a.scenario {
+        Some(s) => Some(s.as_str()),
+        None => {
+            let has_ref = m
+                .free_inputs(None)
+                .iter()
+                .any(|(n, _)| n.rsplit('.').next() == Some("theta_ref"))
+                || m.driven_signals().any(|s| s == "theta_ref");
+            has_ref.then_some("paper-steps")
+        }
+    };
+    let inputs = match scenario {
+        Some(s) => cosim_inputs(s).map_err(cosim_arg)?,
+        None => master::Inputs::Table {
+            names: Vec::new(),
+            rows: Vec::new(),
+        },
+    };
+    m.drive_unconnected(&inputs).map_err(|e| {
+        cosim_arg(FmiError::Other(format!(
+            "--scenario {}: {e}",
+            scenario.unwrap_or("")
+        )))
+    })?;
     m.check_inputs(&inputs).map_err(|msg| FmiError::File {
-        path: a.scenario.clone().into(),
+        path: a.scenario.clone().unwrap_or_default().into(),
         msg,
     })?;
+    let mut set = Vec::new();
     for s in &a.set {
         let (lhs, v) = s.split_once('=').ok_or_else(|| {
-            FmiError::Other(format!("--set {s}: expected instance.variable=value"))
+            CliError::Usage(format!("--set {s}: expected instance.variable=value"))
         })?;
         let (inst, var) = lhs.split_once('.').ok_or_else(|| {
-            FmiError::Other(format!("--set {s}: expected instance.variable=value"))
+            CliError::Usage(format!("--set {s}: expected instance.variable=value"))
         })?;
-        m.component_mut(inst)?.set_from_str(var, v)?;
+        m.component_mut(inst)
+            .map_err(cosim_arg)?
+            .set_from_str(var, v)
+            .map_err(cosim_arg)?;
+        set.push(lhs.to_string());
+    }
+    for (input, start) in m.free_inputs(Some(&inputs)) {
+        if !set.contains(&input) {
+            eprintln!(
+                "cosim: warning: input {input} is connected to nothing: it stays at its start value {start}"
+            );
+        }
     }
     for c in m.skipped_outputs() {
         eprintln!("cosim: {c} is a Clock; Clocks are out of scope for this master, not recorded");
@@ -908,7 +962,7 @@ fn run_cosim(a: &CosimArgs) -> Result<(), crate::fmi::FmiError> {
             );
         }
     }
-    written
+    Ok(written?)
 }
 
 fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
@@ -1064,9 +1118,7 @@ pub fn main() -> i32 {
         Cmd::Serve(a) => run_serve(a),
         Cmd::FirmwareEmulator(a) => hw::run_emulator(a),
         Cmd::Calibrate(a) => hw::run_calibrate(a),
-        Cmd::Cosim(a) => {
-            run_cosim(a).map_err(|e| CliError::Config(ConfigError::Invalid(e.to_string())))
-        }
+        Cmd::Cosim(a) => run_cosim(a),
         Cmd::Log(LogCmd::Export(a)) => crate::server::record::export_csv(&a.input, &a.csv)
             .map(|(n, complete)| {
                 eprintln!(

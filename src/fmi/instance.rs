@@ -71,6 +71,10 @@ pub struct Instance {
     // the Instance moves.
     #[allow(clippy::box_collection)]
     env: Box<String>,
+    /// FMI 2's callback struct, which the FMU may keep a pointer to: it lives as long as the
+    /// instance and drops after fmi2FreeInstance (leaked only when the instance cannot be
+    /// freed).
+    callbacks: Option<Box<fmi2CallbackFunctions>>,
     phase: Phase,
     time: f64,
 }
@@ -103,6 +107,10 @@ impl Instance {
         let cres = CString::new(res).map_err(|_| FmiError::Other("path contains NUL".into()))?;
         let env = Box::new(name.to_string());
         let envp = &*env as *const String as *mut c_void;
+        // loggingOn when the FMU's debug messages would be shown (RUST_LOG=debug): the FMU then
+        // sends them; otherwise it sends warnings and errors only.
+        let logging_on = tracing::enabled!(target: "fmu", tracing::Level::DEBUG);
+        let mut callbacks = None;
         let comp = match fmu.api {
             Api::V2(f) => {
                 // SAFETY: the shim is a valid logger; set_sink only stores a function pointer.
@@ -114,10 +122,10 @@ impl Instance {
                     stepFinished: None,
                     componentEnvironment: envp,
                 };
-                // SAFETY: valid NUL-terminated strings and a callback struct that the FMU may
-                // keep: FMI 2 lets it store the pointer, so it is leaked below for the
-                // instance's life.
-                let cb = Box::leak(Box::new(cb));
+                // FMI 2 lets the FMU store the pointer: boxed, kept in the Instance.
+                let cb: &fmi2CallbackFunctions = callbacks.insert(Box::new(cb));
+                // SAFETY: valid NUL-terminated strings and a callback struct that outlives the
+                // FMU's instance (it drops after fmi2FreeInstance, see Drop).
                 unsafe {
                     (f.instantiate)(
                         cname.as_ptr(),
@@ -126,7 +134,7 @@ impl Instance {
                         cres.as_ptr(),
                         cb,
                         fmi2False,
-                        fmi2False,
+                        if logging_on { fmi2True } else { fmi2False },
                     )
                 }
             }
@@ -138,7 +146,7 @@ impl Instance {
                         token.as_ptr(),
                         cres.as_ptr(),
                         false,
-                        false,
+                        logging_on,
                         false,
                         false,
                         std::ptr::null(),
@@ -171,6 +179,7 @@ impl Instance {
             comp,
             name: name.to_string(),
             env,
+            callbacks,
             phase: Phase::Instantiated,
             time: 0.0,
         })
@@ -701,20 +710,24 @@ impl Instance {
     /// Writes one variable of any type but Clock; the value is converted to the variable's type
     /// (an error names the variable when it does not fit).
     pub fn set_value(&mut self, vr: u32, ty: VarType, v: &Value) -> Result<(), FmiError> {
-        let v = v.to_type(ty).map_err(|msg| {
-            let name = self
-                .fmu
-                .md
-                .variables
-                .iter()
-                .find(|x| x.vr == vr && x.ty == ty)
-                .map_or_else(|| format!("valueReference {vr}"), |x| x.name.clone());
-            FmiError::Other(format!(
-                "{}.{name} ({}): {msg}",
-                self.name,
-                ty.fmi_name(self.fmu.md.version)
-            ))
-        })?;
+        let version = self.fmu.md.version;
+        let v = v
+            .to_type(ty)
+            .and_then(|v| v.fits(ty, version).map(|()| v))
+            .map_err(|msg| {
+                let name = self
+                    .fmu
+                    .md
+                    .variables
+                    .iter()
+                    .find(|x| x.vr == vr && x.ty == ty)
+                    .map_or_else(|| format!("valueReference {vr}"), |x| x.name.clone());
+                FmiError::Other(format!(
+                    "{}.{name} ({}): {msg}",
+                    self.name,
+                    ty.fmi_name(version)
+                ))
+            })?;
         macro_rules! set3 {
             ($f:expr, $name:literal, $t:ty) => {{
                 let f = $f.ok_or_else(|| self.missing3($name))?;
@@ -813,7 +826,8 @@ impl Drop for Instance {
         // because self.fmu keeps it.
         unsafe {
             match (self.fmu.api, self.phase) {
-                (_, Phase::Fatal) => {}
+                // Not freed: the FMU may still hold the callbacks' address.
+                (_, Phase::Fatal) => std::mem::forget(self.callbacks.take()),
                 (Api::V2(f), p) => {
                     if p == Phase::Step {
                         (f.terminate)(self.comp);

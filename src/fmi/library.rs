@@ -197,10 +197,19 @@ pub fn unzip(path: &Path) -> Result<PathBuf, FmiError> {
     Ok(dir)
 }
 
-fn platform(v: Version) -> &'static str {
-    match v {
-        Version::V2 => "linux64",
-        Version::V3 => "x86_64-linux",
+/// The binaries folder of a Linux FMU for the CPU `arch` (`std::env::consts::ARCH`): FMI 3's
+/// `<arch>-linux`; FMI 2 names only x86 (`linux32`, `linux64`), so other CPUs have none.
+fn platform_for(arch: &str, v: Version) -> Result<String, String> {
+    match (v, arch) {
+        (Version::V3, "x86_64" | "aarch64" | "x86") => Ok(format!("{arch}-linux")),
+        (Version::V2, "x86_64") => Ok("linux64".into()),
+        (Version::V2, "x86") => Ok("linux32".into()),
+        (Version::V2, _) => Err(format!(
+            "FMI 2.0 has no standard binaries folder for {arch} Linux (only linux32 and linux64): use an FMI 3.0 FMU ({arch}-linux)"
+        )),
+        (Version::V3, _) => Err(format!(
+            "FMI 3.0 defines no binaries folder for {arch} Linux (x86-linux, x86_64-linux, aarch64-linux)"
+        )),
     }
 }
 
@@ -222,10 +231,14 @@ impl Fmu {
             msg: format!("no readable modelDescription.xml: {e}"),
         })?;
         let md = parse_model_description(&xml, path)?;
-        let plat = platform(md.version);
+        let plat =
+            platform_for(std::env::consts::ARCH, md.version).map_err(|msg| FmiError::File {
+                path: path.to_path_buf(),
+                msg,
+            })?;
         let lib_path = dir
             .join("binaries")
-            .join(plat)
+            .join(&plat)
             .join(format!("{}.so", md.model_identifier));
         if !lib_path.is_file() {
             let have: Vec<String> = std::fs::read_dir(dir.join("binaries"))
@@ -343,5 +356,21 @@ impl Fmu {
     /// The unpacked directory.
     pub fn dir(&self) -> &Path {
         &self.dir
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_binaries_folder_follows_the_cpu() {
+        let p = |arch, v| platform_for(arch, v);
+        assert_eq!(p("x86_64", Version::V2).as_deref(), Ok("linux64"));
+        assert_eq!(p("x86_64", Version::V3).as_deref(), Ok("x86_64-linux"));
+        assert_eq!(p("aarch64", Version::V3).as_deref(), Ok("aarch64-linux"));
+        let e = p("aarch64", Version::V2).expect_err("FMI 2 names no aarch64 folder");
+        assert!(e.contains("no standard binaries folder for aarch64"), "{e}");
+        assert!(p("riscv64", Version::V3).is_err());
     }
 }

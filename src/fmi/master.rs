@@ -71,8 +71,17 @@ pub struct Master {
 }
 
 impl Master {
-    /// Components in Gauss-Seidel order; nothing connected yet.
-    pub fn new(comps: Vec<Instance>) -> Self {
+    /// Components in Gauss-Seidel order; nothing connected yet. Instance names must differ (they
+    /// name the CSV columns and the targets of `--set` and `--connect`).
+    pub fn new(comps: Vec<Instance>) -> Result<Self, FmiError> {
+        for (i, c) in comps.iter().enumerate() {
+            if comps[..i].iter().any(|d| d.name() == c.name()) {
+                return Err(FmiError::Other(format!(
+                    "two instances are named '{}': give each its own name, as --fmu NAME=PATH",
+                    c.name()
+                )));
+            }
+        }
         let (mut outputs, mut extra_outputs, mut clocks) = (Vec::new(), Vec::new(), Vec::new());
         for (i, c) in comps.iter().enumerate() {
             for v in c.fmu().md.with_causality("output") {
@@ -84,7 +93,7 @@ impl Master {
                 }
             }
         }
-        Master {
+        Ok(Master {
             comps,
             links: Vec::new(),
             driven: Vec::new(),
@@ -92,7 +101,67 @@ impl Master {
             extra_outputs,
             extra_links: Vec::new(),
             clocks,
+        })
+    }
+
+    /// `instance.variable` of component `i`'s variable `vr` of type `ty`.
+    fn full_name(&self, i: usize, vr: u32, ty: Option<VarType>) -> String {
+        let c = &self.comps[i];
+        let v = c
+            .fmu()
+            .md
+            .variables
+            .iter()
+            .find(|v| v.vr == vr && ty.is_none_or(|t| t == v.ty));
+        format!(
+            "{}.{}",
+            c.name(),
+            v.map_or_else(|| format!("valueReference {vr}"), |v| v.name.clone())
+        )
+    }
+
+    /// The output connected to input `vr` of component `i`, if one is.
+    fn source_of(&self, i: usize, vr: u32) -> Option<String> {
+        self.links
+            .iter()
+            .find(|l| l.to == i && l.to_vr == vr)
+            .map(|l| self.full_name(l.from, l.from_vr, Some(VarType::Real)))
+            .or_else(|| {
+                self.extra_links.iter().find_map(|(l, _)| match l.from {
+                    Some((c, fvr, ty)) if l.to == i && l.to_vr == vr => {
+                        Some(self.full_name(c, fvr, Some(ty)))
+                    }
+                    _ => None,
+                })
+            })
+    }
+
+    /// Inputs (`instance.variable`, start value) that nothing drives: neither connected nor
+    /// driven by a signal that `inputs` has (with `None`: by any signal). They stay at their
+    /// start values unless set.
+    pub fn free_inputs(&self, inputs: Option<&Inputs>) -> Vec<(String, String)> {
+        let names = inputs.map(signal_names);
+        let has = |sig: &str| names.as_ref().is_none_or(|n| n.iter().any(|x| x == sig));
+        let mut free = Vec::new();
+        for (i, c) in self.comps.iter().enumerate() {
+            for v in c.fmu().md.with_causality("input") {
+                let used = self.links.iter().any(|l| l.to == i && l.to_vr == v.vr)
+                    || self
+                        .driven
+                        .iter()
+                        .any(|d| d.0 == i && d.1 == v.vr && has(d.2.as_str()))
+                    || self.extra_links.iter().any(|(l, sig)| {
+                        l.to == i && l.to_vr == v.vr && sig.as_deref().is_none_or(has)
+                    });
+                if !used {
+                    free.push((
+                        format!("{}.{}", c.name(), v.name),
+                        v.start.clone().unwrap_or_else(|| "0".into()),
+                    ));
+                }
+            }
         }
+        free
     }
 
     fn index(&self, name: &str) -> Result<usize, FmiError> {
@@ -102,7 +171,8 @@ impl Master {
             .ok_or_else(|| FmiError::Other(format!("no component named '{name}'")))
     }
 
-    /// Connects `from.output` to `to.input` (names `instance.variable`).
+    /// Connects `from.output` to `to.input` (names `instance.variable`); an input takes one
+    /// connection.
     pub fn connect(&mut self, from: &str, to: &str) -> Result<(), FmiError> {
         let split = |s: &str| -> Result<(String, String), FmiError> {
             s.split_once('.')
@@ -125,6 +195,22 @@ impl Master {
         if cz != "input" {
             return Err(FmiError::Other(format!(
                 "{to} is not an input (its causality is '{cz}')"
+            )));
+        }
+        let fz = self.comps[fi]
+            .fmu()
+            .md
+            .variable(&fv)
+            .map(|v| v.causality.clone())
+            .unwrap_or_default();
+        if fz != "output" {
+            return Err(FmiError::Other(format!(
+                "connection {from}={to}: {from} is not an output (its causality is '{fz}')"
+            )));
+        }
+        if let Some(other) = self.source_of(ti, to_vr) {
+            return Err(FmiError::Other(format!(
+                "connection {from}={to}: {to} is already connected to {other}; an input takes one connection"
             )));
         }
         if from_ty == VarType::Real && to_ty == VarType::Real {
@@ -229,13 +315,12 @@ impl Master {
     /// Drives every unconnected input named like a signal of `inputs` (for a scenario:
     /// `theta_ref`).
     pub fn drive_unconnected(&mut self, inputs: &Inputs) -> Result<(), FmiError> {
-        let signals: Vec<String> = match inputs {
-            Inputs::Scenario(_) => vec!["theta_ref".into()],
-            Inputs::Table { names, .. } | Inputs::Text { names, .. } => names.clone(),
-        };
+        let signals = signal_names(inputs);
         let mut todo = Vec::new();
         let mut free = Vec::new();
         let mut matched: Vec<String> = Vec::new();
+        // (system signal, the column that drives it under its component-qualified name).
+        let mut aliases: Vec<(String, String)> = Vec::new();
         for (i, c) in self.comps.iter().enumerate() {
             for v in c.fmu().md.with_causality("input") {
                 let full = format!("{}.{}", c.name(), v.name);
@@ -247,15 +332,33 @@ impl Master {
                 if connected {
                     continue;
                 }
-                if let Some(s) = signals.iter().find(|s| **s == full || **s == v.name) {
-                    let driven = self.driven.iter().any(|d| d.0 == i && d.1 == v.vr)
-                        || self
-                            .extra_links
+                // The signal already driving this input (an SSP system input), if any.
+                let by = self
+                    .driven
+                    .iter()
+                    .find(|d| d.0 == i && d.1 == v.vr)
+                    .map(|d| d.2.clone())
+                    .or_else(|| {
+                        self.extra_links
                             .iter()
-                            .any(|(l, _)| l.to == i && l.to_vr == v.vr);
-                    matched.push(s.clone());
-                    if !driven {
-                        todo.push((full.clone(), s.clone()));
+                            .find(|(l, _)| l.to == i && l.to_vr == v.vr)
+                            .and_then(|(_, s)| s.clone())
+                    });
+                match by {
+                    // Driven by its own signal, which the inputs have.
+                    Some(sig) if signals.contains(&sig) => matched.push(sig),
+                    Some(sig) => {
+                        // The component-qualified name is an alias of the system signal.
+                        if let Some(s) = signals.iter().find(|s| **s == full) {
+                            matched.push(s.clone());
+                            aliases.push((sig, s.clone()));
+                        }
+                    }
+                    None => {
+                        if let Some(s) = signals.iter().find(|s| **s == full || **s == v.name) {
+                            matched.push(s.clone());
+                            todo.push((full.clone(), s.clone()));
+                        }
                     }
                 }
                 free.push(full);
@@ -273,10 +376,40 @@ impl Master {
                 )));
             }
         }
+        if let Inputs::Scenario(_) = inputs {
+            if matched.is_empty() {
+                return Err(FmiError::Other(format!(
+                    "the scenario drives theta_ref, and no FMU has an unconnected input named theta_ref (the unconnected inputs are: {})",
+                    if free.is_empty() {
+                        "none".to_string()
+                    } else {
+                        free.join(", ")
+                    }
+                )));
+            }
+        }
+        for (sig, col) in aliases {
+            for d in self.driven.iter_mut().filter(|d| d.2 == sig) {
+                d.2 = col.clone();
+            }
+            for (_, s) in self.extra_links.iter_mut() {
+                if s.as_deref() == Some(sig.as_str()) {
+                    *s = Some(col.clone());
+                }
+            }
+        }
         for (t, s) in todo {
             self.drive(&t, &s)?;
         }
         Ok(())
+    }
+
+    /// The names of the signals that drive inputs (an SSP's system inputs, the scenario's).
+    pub fn driven_signals(&self) -> impl Iterator<Item = &str> {
+        self.driven
+            .iter()
+            .map(|d| d.2.as_str())
+            .chain(self.extra_links.iter().filter_map(|(_, s)| s.as_deref()))
     }
 
     /// A component, for setting parameters before the run.
@@ -412,7 +545,13 @@ impl Master {
     /// The current texts of the non-Real outputs.
     fn read_extra_outputs(&mut self, texts: &mut [String]) -> Result<(), FmiError> {
         for (k, (c, vr, ty, _)) in self.extra_outputs.iter().enumerate() {
-            texts[k] = self.comps[*c].get_value(*vr, *ty)?.to_text();
+            texts[k] = match (*ty, self.comps[*c].get_value(*vr, *ty)?) {
+                // A Float32 in its own shortest form (0.2, not the widened 0.20000000298023224).
+                (VarType::Float32, Value::F64(x)) => {
+                    zmij::Buffer::new().format(x as f32).to_string()
+                }
+                (_, v) => v.to_text(),
+            };
         }
         Ok(())
     }
@@ -611,6 +750,14 @@ impl Master {
     }
 }
 
+/// The signals a run's inputs have: `theta_ref` for a scenario, a table's columns.
+fn signal_names(inputs: &Inputs) -> Vec<String> {
+    match inputs {
+        Inputs::Scenario(_) => vec!["theta_ref".into()],
+        Inputs::Table { names, .. } | Inputs::Text { names, .. } => names.clone(),
+    }
+}
+
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum RunEnd {
@@ -766,7 +913,7 @@ fn load_ssp_from(path: &Path, dir: &Path) -> Result<SspSystem, FmiError> {
         insts.push(Instance::new(&f, name)?);
         fmus.push(f);
     }
-    let mut master = Master::new(insts);
+    let mut master = Master::new(insts).map_err(|e| bad(e.to_string()))?;
     let mut inputs = Vec::new();
     for (se, sc, ee, ec) in conns {
         if se.is_empty() {

@@ -225,6 +225,15 @@ pub fn parse_model_description(xml: &str, path: &Path) -> Result<ModelDescriptio
                     p.unit = a.get("unit").cloned();
                 }
             }
+            "Dimension" if in_vars && md.as_ref().is_some_and(|m| m.version == Version::V3) => {
+                let var = md
+                    .as_ref()
+                    .and_then(|m| m.variables.last())
+                    .map_or("?", |v| v.name.as_str());
+                return Err(bad(format!(
+                    "variable '{var}' is an array (it has a <Dimension>): arrays are out of scope for this master"
+                )));
+            }
             t if in_vars && md.as_ref().is_some_and(|m| m.version == Version::V3) => {
                 let ty = match t {
                     "Float64" => VarType::Real,
@@ -279,4 +288,30 @@ pub fn parse_model_description(xml: &str, path: &Path) -> Result<ModelDescriptio
         return Err(bad("the FMU has no CoSimulation interface".into()));
     }
     Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_fmi3_array_variable_is_refused_by_name() {
+        let xml = |body: &str| {
+            format!(
+                r#"<fmiModelDescription fmiVersion="3.0" modelName="m" instantiationToken="t">
+                <CoSimulation modelIdentifier="m"/><ModelVariables>
+                <Float64 name="x" valueReference="1" causality="output"/>{body}
+                </ModelVariables></fmiModelDescription>"#
+            )
+        };
+        let p = Path::new("A.fmu");
+        let md = parse_model_description(&xml(""), p).expect("scalars");
+        assert_eq!(md.variables.len(), 1);
+        let e = parse_model_description(
+            &xml(r#"<Float64 name="v" valueReference="2" causality="input"><Dimension start="3"/></Float64>"#),
+            p,
+        )
+        .expect_err("an array");
+        assert!(e.to_string().contains("variable 'v' is an array"), "{e}");
+    }
 }

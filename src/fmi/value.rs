@@ -141,6 +141,32 @@ impl Value {
         }
     }
 
+    /// Checks that a value of type `ty` fits what the FMI `version`'s call takes: FMI 2's
+    /// Integer and Enumeration are a C int (i32); a finite Float32 must not round to an
+    /// infinity.
+    pub fn fits(&self, ty: VarType, version: super::Version) -> Result<(), String> {
+        match (self, ty, version) {
+            (Value::I64(i), VarType::Integer | VarType::Enumeration, super::Version::V2)
+                if i32::try_from(*i).is_err() =>
+            {
+                Err(format!(
+                    "{i} is out of range [{}, {}] (an FMI 2 {} is a C int)",
+                    i32::MIN,
+                    i32::MAX,
+                    ty.fmi_name(version)
+                ))
+            }
+            (Value::F64(x), VarType::Float32, _) if x.is_finite() && (*x as f32).is_infinite() => {
+                Err(format!(
+                    "{x} is out of the Float32 range [{:e}, {:e}]",
+                    f32::MIN,
+                    f32::MAX
+                ))
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// The CSV cell: shortest round-trip numbers, 1/0 for Boolean, the String itself, Binary
     /// as lower-case hex.
     pub fn to_text(&self) -> String {
@@ -192,5 +218,39 @@ mod tests {
             Ok(Value::I64(65535))
         );
         assert!(Value::from_f64(VarType::UInt16, 65536.0).is_err());
+    }
+
+    #[test]
+    fn fmi2_enumerations_are_c_ints_and_float32_stays_in_its_range() {
+        use crate::fmi::Version::{V2, V3};
+        let e = Value::parse(VarType::Enumeration, "4294967298").expect("an Int64");
+        let msg = e
+            .fits(VarType::Enumeration, V2)
+            .expect_err("wraps to 2 as a C int");
+        assert!(msg.contains("[-2147483648, 2147483647]"), "{msg}");
+        assert_eq!(e.fits(VarType::Enumeration, V3), Ok(()));
+        assert!(
+            Value::I64(i32::MAX.into())
+                .fits(VarType::Integer, V2)
+                .is_ok()
+        );
+        assert!(
+            Value::I64(i64::from(i32::MIN) - 1)
+                .fits(VarType::Integer, V2)
+                .is_err()
+        );
+        let big = Value::parse(VarType::Float32, "1e300").expect("a number");
+        assert!(big.fits(VarType::Float32, V3).is_err());
+        // f32::MAX itself (and 3.4028235e38, which rounds to it), infinities and NaN are
+        // Float32 values.
+        for x in [
+            f64::from(f32::MAX),
+            3.4028235e38,
+            f64::INFINITY,
+            f64::NAN,
+            0.2,
+        ] {
+            assert!(Value::F64(x).fits(VarType::Float32, V3).is_ok(), "{x}");
+        }
     }
 }

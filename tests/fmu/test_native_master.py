@@ -196,6 +196,107 @@ def test_explicit_connections_replace_the_default(artifacts, cosim):
     assert not np.array_equal(three, default)
 
 
+def test_an_input_that_nothing_drives_is_named_on_stderr_once(artifacts, tmp_path):
+    """--connect without the gyro link leaves controller.y_g at its start value: one warning,
+    naming it; the full list warns about nothing; --set counts as driving it."""
+    four = ["--connect", "controller.u_R=plant.u_R", "--connect", "controller.u_L=plant.u_L",
+            "--connect", "plant.y_a=controller.y_a", "--connect", "plant.y_g=controller.y_g"]
+    base = (*two_fmus(artifacts, "fmi2"), "--scenario", "step:15", "--stop", 1,
+            "--out", tmp_path / "x.csv", "--quiet")
+    p = cli(artifacts, "cosim", *base, *four[:6])
+    assert p.returncode == 0, p.stderr
+    warn = [l for l in p.stderr.splitlines() if "connected to nothing" in l]
+    assert warn == ["cosim: warning: input controller.y_g is connected to nothing: it stays at "
+                    "its start value 0.0"], p.stderr
+    p = cli(artifacts, "cosim", *base, *four)
+    assert p.returncode == 0 and "connected to nothing" not in p.stderr, p.stderr
+    p = cli(artifacts, "cosim", *base, *four[:6], "--set", "controller.y_g=0")
+    assert p.returncode == 0 and "connected to nothing" not in p.stderr, p.stderr
+    # A scenario CSV without theta_ref: that input is named.
+    scen = tmp_path / "y.csv"
+    scen.write_text("t,controller.y_g\n0,0\n")
+    p = cli(artifacts, "cosim", *base[:4], "--scenario", scen, *base[6:], *four[:6])
+    assert p.returncode == 0, p.stderr
+    warn = [l for l in p.stderr.splitlines() if "connected to nothing" in l]
+    assert warn == ["cosim: warning: input controller.theta_ref is connected to nothing: it "
+                    "stays at its start value 0.0"], p.stderr
+
+
+def test_rust_log_debug_turns_the_fmus_logging_on(artifacts, tmp_path):
+    """Our FMUs log the event 'initialized' only with loggingOn: RUST_LOG=debug shows it for
+    both instances, the default level does not."""
+    base = ("cosim", *two_fmus(artifacts, "fmi2"), "--scenario", "step:1", "--stop", 0.1,
+            "--out", tmp_path / "x.csv", "--quiet")
+    env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
+    p = cli(artifacts, *base, env=dict(env, RUST_LOG="debug"))
+    assert p.returncode == 0, p.stderr
+    lines = [l for l in p.stderr.splitlines() if "initialized" in l]
+    assert any("controller" in l for l in lines) and any("plant" in l for l in lines), p.stderr
+    p = cli(artifacts, *base, env=env)
+    assert p.returncode == 0 and "initialized" not in p.stderr, p.stderr
+
+
+def test_connections_need_an_output_and_one_per_input(artifacts, tmp_path):
+    base = (*two_fmus(artifacts, "fmi2"), "--stop", 1, "--out", tmp_path / "x.csv", "--quiet")
+    p = cli(artifacts, "cosim", *base, "--connect", "plant.u_R=plant.u_L")
+    assert p.returncode == 2
+    _one_line_error(p, "plant.u_R is not an output", "input")
+    p = cli(artifacts, "cosim", *base, "--connect", "plant.y_a=controller.y_a",
+            "--connect", "plant.y_g=controller.y_a")
+    assert p.returncode == 2
+    _one_line_error(p, "controller.y_a is already connected to plant.y_a", "plant.y_g")
+    p = cli(artifacts, "cosim", *base, "--connect", "foo")
+    assert p.returncode == 2
+    _one_line_error(p, "--connect foo", "FROM=TO")
+
+
+def test_duplicate_instance_names_are_refused(artifacts, tmp_path):
+    plant = artifacts[("fmi2", "TwoRotorPlant")]
+    p = cli(artifacts, "cosim", "--fmu", plant, "--fmu", plant, "--stop", 1,
+            "--out", tmp_path / "x.csv", "--quiet")
+    assert p.returncode == 2
+    _one_line_error(p, "two instances are named 'TwoRotorPlant'", "--fmu NAME=PATH")
+    p = cli(artifacts, "cosim", "--fmu", f"a={plant}", "--fmu", f"b={plant}", "--stop", 0.1,
+            "--out", tmp_path / "x.csv", "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert read_csv(tmp_path / "x.csv")[0][:2] == ["time", "a.theta"]
+
+
+def test_a_builtin_scenario_that_drives_nothing_is_an_error(artifacts, tmp_path):
+    """The plant alone has no theta_ref: step:3 given is refused; no --scenario runs it, with
+    its unconnected u_R and u_L named."""
+    plant = artifacts[("fmi2", "TwoRotorPlant")]
+    base = ("--fmu", plant, "--stop", 0.1, "--out", tmp_path / "x.csv", "--quiet")
+    p = cli(artifacts, "cosim", *base, "--scenario", "step:3")
+    assert p.returncode == 2
+    _one_line_error(p, "step:3", "drives theta_ref", "TwoRotorPlant.u_R")
+    p = cli(artifacts, "cosim", *base)
+    assert p.returncode == 0, p.stderr
+    assert "input TwoRotorPlant.u_R is connected to nothing" in p.stderr, p.stderr
+    assert "input TwoRotorPlant.u_L is connected to nothing" in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize("column", ["theta_ref", "controller.theta_ref"])
+def test_a_csv_column_drives_the_ssp_system_input(artifacts, cosim, tmp_path, column):
+    """TwoRotorLoopIO.ssp has theta_ref as a system input: a column under its signal name or
+    under the instance.variable it drives is the step (as step:15)."""
+    scen = tmp_path / f"io-{column}.csv"
+    scen.write_text(f"t,{column}\n0,0\n1,15\n")
+    h1, table = cosim(artifacts["ssp_io"], "--scenario", scen, "--stop", 6)
+    h2, step = cosim(*two_fmus(artifacts, "fmi2"), "--scenario", "step:15", "--stop", 6)
+    assert_columns_close(h1, table, step, 1e-12, f"SSP IO with a {column} column vs step:15")
+    assert table[:, COLUMNS.index("plant.theta")].max() > 12.0, "the step was applied"
+
+
+def test_a_csv_column_that_drives_nothing_on_an_ssp_is_an_error(artifacts, tmp_path):
+    scen = tmp_path / "p.csv"
+    scen.write_text("t,plant.u_R\n0,50\n")
+    p = cli(artifacts, "cosim", artifacts["ssp_io"], "--scenario", scen, "--stop", 1,
+            "--out", tmp_path / "x.csv", "--quiet")
+    assert p.returncode == 2
+    _one_line_error(p, "plant.u_R", "matches no unconnected input")
+
+
 # --- errors ---------------------------------------------------------------------------------
 
 def _one_line_error(p, *must_contain):

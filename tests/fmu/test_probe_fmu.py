@@ -31,7 +31,7 @@ SEGMENTS = [  # (t from, {input: value})
                u16_in=65535, u32_in=4294967295, i64_in=-(2**62), u64_in=2**64 - 2)),
     (0.3, dict(u=-2.25, i_in=-40, b_in=1, e_in=3, f32_in=-1.75, i8_in=-128, u8_in=0,
                i16_in=32767, u16_in=0, u32_in=0, i64_in=2**63 - 1, u64_in=2**63)),
-    (0.6, dict(u=0.1, i_in=0, b_in=0, e_in=2, f32_in=3.0, i8_in=5, u8_in=6, i16_in=-32768,
+    (0.6, dict(u=0.1, i_in=0, b_in=0, e_in=2, f32_in=0.1, i8_in=5, u8_in=6, i16_in=-32768,
                u16_in=9, u32_in=10, i64_in=11, u64_in=12)),
 ]
 TEXT_IN = [(0.0, "hello", "0a0b0c"), (0.3, 'a "quoted" cell', ""), (0.6, "wörld", "ff")]
@@ -109,6 +109,11 @@ def assert_same_as_fmpy(header, rows, ref, names, what):
         want = ref[n]
         if want.dtype == np.bool_:
             got = np.array([c == "1" for c in col])
+        elif n == "f32_out":
+            # A Float32 in its own shortest form, as numpy prints a float32 (0.2, not the
+            # widened 0.20000000298023224).
+            got = list(col)
+            want = [str(np.float32(x)) for x in want]
         elif want.dtype.kind in "iu":
             got = np.array([int(c) for c in col], dtype=object)
             want = np.array([int(x) for x in want], dtype=object)
@@ -304,3 +309,21 @@ def test_set_accepts_every_type(artifacts, probes, tmp_path, version):
     p = cosim(artifacts, probes[version], out, "--stop", 0.1, "--step", 0.1,
               "--set", "probe.e_in=two")
     assert p.returncode != 0 and "probe.e_in" in p.stderr and "two" in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize("version,setting,needle", [
+    (2, "probe.e_in=4294967298", "[-2147483648, 2147483647]"),  # would wrap to 2 as a C int
+    (2, "probe.i_in=-2147483649", "[-2147483648, 2147483647]"),
+    (3, "probe.f32_in=1e300", "Float32 range"),  # would become inf
+])
+def test_set_refuses_what_the_fmi_call_cannot_hold(artifacts, probes, tmp_path, version, setting,
+                                                   needle):
+    p = cosim(artifacts, probes[version], tmp_path / "o.csv", "--stop", 0.1, "--step", 0.1,
+              "--set", setting)
+    assert p.returncode == 2, p.stderr
+    assert setting.split("=")[0] in p.stderr and needle in p.stderr, p.stderr
+    # At the edge of the range, the call is made.
+    ok = {2: "probe.i_in=2147483647", 3: "probe.f32_in=3.4028235e38"}[version]
+    p = cosim(artifacts, probes[version], tmp_path / "o.csv", "--stop", 0.1, "--step", 0.1,
+              "--set", ok)
+    assert p.returncode == 0, p.stderr

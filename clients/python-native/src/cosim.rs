@@ -133,7 +133,7 @@ fn build(
                 Instance::new(&cf, "controller")?,
                 Instance::new(&pf, "plant")?,
             ];
-            let mut m = Master::new(comps);
+            let mut m = Master::new(comps)?;
             if connect.is_empty() {
                 m.connect_by_name()?;
             }
@@ -152,8 +152,10 @@ fn build(
 }
 
 /// One co-simulation from 0 to `stop` in steps of `step`; returns the column names (`time`,
-/// then `<instance>.<variable>` of every output) and the rows (one at t = 0 and one after
-/// each communication point), as `tworotor cosim --out` writes them.
+/// then `<instance>.<variable>` of every Real output; the other types are not returned) and the
+/// rows (one at t = 0 and one after each communication point), as `tworotor cosim --out`
+/// writes those columns. An FMU that ends the simulation early stops the rows there, with a
+/// RuntimeWarning naming it.
 #[pyfunction]
 #[pyo3(signature = (controller = None, plant = None, *, ssp = None, scenario = Reference::Name("paper-steps".into()),
     stop, step = tworotor::core::TS_PAPER, connect = Vec::new(), set = Vec::new()))]
@@ -181,7 +183,7 @@ pub fn cosim<'py>(
         )));
     }
     let inputs = inputs(scenario)?;
-    let (names, width, data) = py
+    let (names, width, data, end) = py
         .detach(|| -> Result<_, FmiError> {
             let (mut m, _fmus) = build(controller, plant, ssp, &connect)?;
             m.drive_unconnected(&inputs)?;
@@ -196,7 +198,7 @@ pub fn cosim<'py>(
             let width = names.len();
             let mut data = Vec::with_capacity((n as usize + 1) * width);
             // Exactly to `stop` (a shorter last step off the grid), as `tworotor cosim` runs.
-            m.run_until(
+            let end = m.run_until(
                 &inputs,
                 0.0,
                 stop,
@@ -208,9 +210,22 @@ pub fn cosim<'py>(
                 },
                 |_| {},
             )?;
-            Ok((names, width, data))
+            Ok((names, width, data, end))
         })
         .map_err(fmi_err)?;
+    if let master::RunEnd::Terminated { instance, time } = end {
+        let msg = format!(
+            "instance '{instance}' ended the simulation at t = {time}; the rows stop there"
+        )
+        .replace('\0', " ");
+        let msg = std::ffi::CString::new(msg).unwrap_or_default();
+        PyErr::warn(
+            py,
+            py.get_type::<pyo3::exceptions::PyRuntimeWarning>().as_any(),
+            &msg,
+            1,
+        )?;
+    }
     let rows = data.len() / width;
     let a = numpy::ndarray::Array2::from_shape_vec((rows, width), data)
         .map_err(|e| PyValueError::new_err(format!("output shape: {e}")))?;

@@ -121,9 +121,11 @@ def cosim(
     ``paper-steps``, or a table with column ``t`` (DataFrame, dict of columns, CSV path).
     ``connect``: ``"from=to"`` strings or a mapping; ``set``: ``{"plant.noise": True, ...}``.
 
-    Returns a DataFrame with ``time`` and ``<instance>.<variable>`` for every output, one row at
-    t = 0 and one after each communication point (``frame=False``: the column names and the 2-D
-    array). Loaded FMUs are cached per process (keyed by path, time and size).
+    Returns a DataFrame with ``time`` and ``<instance>.<variable>`` for every Real (FMI 3
+    Float64) output (outputs of the other types are not returned; ``tworotor cosim --out``
+    writes them), one row at t = 0 and one after each communication point (``frame=False``: the
+    column names and the 2-D array). An FMU that ends the simulation early stops the rows there
+    with a ``RuntimeWarning`` naming it. Loaded FMUs are cached per process (keyed by path, time and size).
     """
     if isinstance(connect, Mapping):
         pairs = [(str(f), str(t)) for f, t in connect.items()]
