@@ -259,6 +259,10 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
     let no_file = tmp("no-such.mcap").display().to_string();
     let csv = tmp("exit-codes.csv").display().to_string();
     let cal = tmp("exit-codes-cal.toml").display().to_string();
+    // A log sampled every 5 s: its inferred Ts is out of range (the file's fault), as is --ts 5.
+    let slow = tmp("exit-codes-slow-log.csv");
+    std::fs::write(&slow, "t,theta,y_a,y_g\n0,0,0,0\n5,0,0,0\n").expect("write log");
+    let slow = slow.display().to_string();
     let no_fmu = tmp("no-such.fmu").display().to_string();
     let cosim_csv = tmp("exit-codes-cosim.csv").display().to_string();
     let table: Vec<(Vec<&str>, i32, &str)> = vec![
@@ -305,6 +309,12 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
             2,
             "--seconds 0",
         ),
+        (
+            vec!["estimate", "--input", &slow],
+            1,
+            "mean sample period 5 s",
+        ),
+        (vec!["estimate", "--input", &slow, "--ts", "5"], 2, "Ts = 5"),
         // Bad option values of design and simulate are usage errors.
         (vec!["design", "--alpha1=-5"], 2, "-5"),
         (vec!["design", "--tau=-1"], 2, "-1"),

@@ -523,7 +523,14 @@ fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
             ))
         })?,
     };
-    let mut f = cfg.build(ts)?;
+    // A Ts inferred from the file that the filter refuses is the file's problem, not usage.
+    let mut f = cfg.build(ts).map_err(|e| match a.ts {
+        Some(_) => CliError::Config(e),
+        None => CliError::File(format!(
+            "{}: its mean sample period {ts} s: {e}",
+            a.input.display()
+        )),
+    })?;
     let est = run_log(&mut f, &log.y_a, &log.y_g);
     let th: Vec<f64> = est.iter().map(|e| e.theta).collect();
     let p = performance_index(&th, &log.theta);

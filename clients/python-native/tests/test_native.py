@@ -257,6 +257,29 @@ def test_cosim_ssp_and_table_scenario(tmp_path):
     assert names == list(ref.columns) and np.array_equal(arr, tab.to_numpy())
 
 
+def test_cosim_says_when_an_fmu_ends_the_run_early(tmp_path):
+    """The Probe FMU (tests/fmu/probe, built here) ends the simulation at t_end: the rows stop
+    there (as `tworotor cosim` writes them) with a RuntimeWarning naming the instance."""
+    import sys
+    sys.path.insert(0, str(REPO / "tests" / "fmu"))
+    from probebuild import build_probe
+    probe = build_probe(3, tmp_path / "fmi3")
+    table = {"t": [0.0], "controller.u": [1.0], "plant.u": [1.0]}
+    with pytest.warns(RuntimeWarning, match="instance 'controller' ended the simulation at t = 0.5"):
+        df = tworotor.cosim(probe, probe, scenario=table, stop=1.0, step=0.1,
+                            set={"controller.t_end": 0.45})
+    # FMI 3: the step to 0.5 completes with terminateSimulation; rows at 0, 0.1, ..., 0.5.
+    assert len(df) == 6 and df["time"].iloc[-1] == pytest.approx(0.5)
+    out = tmp_path / "probe.csv"
+    p = subprocess.run([str(BIN), "cosim", "--fmu", f"controller={probe}", "--fmu",
+                        f"plant={probe}", "--set", "controller.t_end=0.45", "--set",
+                        "controller.u=1", "--set", "plant.u=1", "--stop", "1", "--step", "0.1",
+                        "--out", str(out), "--quiet"], capture_output=True, text=True)
+    assert p.returncode == 0 and "ended the simulation" in p.stderr, p.stderr
+    ref = pd.read_csv(out)
+    np.testing.assert_array_equal(df["time"].to_numpy(), ref["time"].to_numpy())
+
+
 def test_cosim_errors_name_the_problem(tmp_path):
     with pytest.raises(tworotor.FmiError, match="nope.fmu"):
         tworotor.cosim(tmp_path / "nope.fmu", PLANT, stop=1.0)
