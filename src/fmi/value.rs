@@ -158,7 +158,7 @@ impl Value {
             }
             (Value::F64(x), VarType::Float32, _) if x.is_finite() && (*x as f32).is_infinite() => {
                 Err(format!(
-                    "{x} is out of the Float32 range [{:e}, {:e}]",
+                    "{x:e} is out of the Float32 range [{:e}, {:e}]",
                     f32::MIN,
                     f32::MAX
                 ))
@@ -240,7 +240,11 @@ mod tests {
                 .is_err()
         );
         let big = Value::parse(VarType::Float32, "1e300").expect("a number");
-        assert!(big.fits(VarType::Float32, V3).is_err());
+        let msg = big.fits(VarType::Float32, V3).expect_err("would be inf");
+        assert!(
+            msg.starts_with("1e300 is out of the Float32 range"),
+            "{msg}"
+        );
         // f32::MAX itself (and 3.4028235e38, which rounds to it), infinities and NaN are
         // Float32 values.
         for x in [
