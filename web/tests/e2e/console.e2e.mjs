@@ -198,7 +198,9 @@ try {
     await new Promise((r) => setTimeout(r, 1000));
   }
   check(maxRows === capacity, `plot ring full and bounded (${maxRows} of ${capacity} rows)`);
-  check(/Run paper sequence: finished/.test(await alert(page).textContent()), "the sequence finished");
+  const said = (await alert(page).textContent()) ?? "";
+  const safety = (await page.getByLabel("Safety state", { exact: true }).textContent()) ?? "";
+  check(/Run paper sequence: finished/.test(said), `the sequence finished (the page says: "${said}"; safety: "${safety}")`);
   await shot(page, "03-paper-sequence-done");
   const rows = await page.locator("#step-rows tr").count();
   check(rows === 5, `five step rows in the table (${rows})`);
