@@ -933,10 +933,32 @@ fn run_cosim(a: &CosimArgs) -> Result<(), CliError> {
             .map_err(cosim_arg)?;
         set.push(lhs.to_string());
     }
+    // One line per undriven input; an instance with many (inputs that are really parameters)
+    // gets one line listing them all, not a screenful.
+    let mut free: Vec<(String, Vec<(String, String)>)> = Vec::new();
     for (input, start) in m.free_inputs(Some(&inputs)) {
-        if !set.contains(&input) {
+        if set.contains(&input) {
+            continue;
+        }
+        let inst = input.split_once('.').map_or("", |(i, _)| i).to_string();
+        match free.iter_mut().find(|(i, _)| *i == inst) {
+            Some((_, v)) => v.push((input, start.to_string())),
+            None => free.push((inst, vec![(input, start.to_string())])),
+        }
+    }
+    for (inst, v) in free {
+        if v.len() <= 3 {
+            for (input, start) in v {
+                eprintln!(
+                    "cosim: warning: input {input} is connected to nothing: it stays at its start value {start}"
+                );
+            }
+        } else {
+            let list: Vec<String> = v.iter().map(|(i, s)| format!("{i}={s}")).collect();
             eprintln!(
-                "cosim: warning: input {input} is connected to nothing: it stays at its start value {start}"
+                "cosim: warning: {} inputs of {inst} are connected to nothing and stay at their start values: {}",
+                v.len(),
+                list.join(", ")
             );
         }
     }

@@ -327,3 +327,15 @@ def test_set_refuses_what_the_fmi_call_cannot_hold(artifacts, probes, tmp_path, 
     p = cosim(artifacts, probes[version], tmp_path / "o.csv", "--stop", 0.1, "--step", 0.1,
               "--set", ok)
     assert p.returncode == 0, p.stderr
+
+
+def test_many_undriven_inputs_of_one_instance_are_one_warning_line(artifacts, probes, tmp_path):
+    """The probe has 14 inputs; with only u set, the other 13 are named in one line with their
+    start values, not 13 lines."""
+    p = cosim(artifacts, probes[3], tmp_path / "o.csv", "--set", "probe.u=1", "--stop", 0.2,
+              "--step", 0.1)
+    assert p.returncode == 0, p.stderr
+    warn = [l for l in p.stderr.splitlines() if "connected to nothing" in l]
+    assert len(warn) == 1, p.stderr
+    assert warn[0].startswith("cosim: warning: 13 inputs of probe are connected to nothing"), warn
+    assert "probe.i_in=0" in warn[0] and "probe.b_in=false" in warn[0] and "probe.u=" not in warn[0]

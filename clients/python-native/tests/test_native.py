@@ -276,7 +276,8 @@ def test_cosim_says_when_an_fmu_ends_the_run_early(tmp_path):
                         "controller.u=1", "--set", "plant.u=1", "--stop", "1", "--step", "0.1",
                         "--out", str(out), "--quiet"], capture_output=True, text=True)
     assert p.returncode == 0 and "ended the simulation" in p.stderr, p.stderr
-    ref = pd.read_csv(out)
+    # round_trip: pandas' default float parser reads 0.30000000000000004 as 0.3.
+    ref = pd.read_csv(out, float_precision="round_trip")
     np.testing.assert_array_equal(df["time"].to_numpy(), ref["time"].to_numpy())
 
 
