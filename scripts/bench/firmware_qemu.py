@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The QEMU firmware image's work per control period, in instructions: runs it under
-`qemu-system-arm -icount shift=0` (one instruction = 1 ns of virtual time, so the 12 MHz SysTick
-counts 12 per 1000 instructions), says Hello, arms, sends 200 Pwm frames and prints the console's
+`qemu-system-arm -icount shift=0` (one instruction = 1 ns of virtual time, so the 12.5 MHz SysTick
+of QEMU's lm3s6965evb at reset counts one tick per 80 instructions), says Hello, arms, sends 200 Pwm frames and prints the console's
 `stats` line, whose worst_period_cycles is the longest handling of one received byte in SysTick
 ticks (the byte that ends a Pwm frame: decode, apply, plant step, sample, encode, send), and
 worst_link_cycles the same without the simulated plant's step (the work of a board with a real
@@ -45,8 +45,8 @@ print(out.decode())
 m = re.search(r"worst_period_cycles=(\d+)", out.decode())
 if m:
     ticks = int(m.group(1))
-    print(f"worst period: {ticks} SysTick ticks = {ticks / 12:.1f} us virtual = {ticks * 1000 // 12} instructions")
+    print(f"worst period: {ticks} SysTick ticks = {ticks / 12.5:.1f} us virtual = {ticks * 80} instructions")
 m = re.search(r"worst_link_cycles=(\d+)", out.decode())
 if m:
     ticks = int(m.group(1))
-    print(f"worst period without the plant: {ticks} SysTick ticks = {ticks * 1000 // 12} instructions")
+    print(f"worst period without the plant: {ticks} SysTick ticks = {ticks * 80} instructions")

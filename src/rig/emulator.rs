@@ -339,6 +339,7 @@ impl Mcu {
         let mut link = Link::new(LinkConfig {
             firmware: FirmwareName::truncated(FIRMWARE),
             max_duty: u16::MAX,
+            max_watchdog_ms: tworotor_firmware::DEFAULT_MAX_WATCHDOG_MS,
         });
         link.power_up(&mut p);
         Mcu {

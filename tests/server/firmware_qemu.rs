@@ -91,26 +91,34 @@ impl Qemu {
         }
     }
 
-    /// The firmware's counters (console `stats`), as name → value.
-    fn stats(&mut self) -> Vec<(String, i64)> {
+    /// One field of the console's `stats` line (`name=value`, or `name=R,L` for the ESCs), as
+    /// its comma-separated numbers.
+    fn stat_values(&mut self, name: &str) -> Vec<i64> {
         let t = Instant::now();
         writeln!(self.stdin, "stats").expect("console write");
         let (_, l) = self.wait_line("stats ", t, Duration::from_secs(5));
-        l.split_whitespace()
-            .skip(1)
-            .filter_map(|kv| {
-                let (k, v) = kv.split_once('=')?;
-                Some((k.to_string(), v.split(',').next()?.parse().ok()?))
-            })
+        let v = l
+            .split_whitespace()
+            .find_map(|kv| kv.strip_prefix(name)?.strip_prefix('='))
+            .unwrap_or_else(|| panic!("no counter {name} in {l}"));
+        v.split(',')
+            .map(|x| x.parse().unwrap_or_else(|_| panic!("{name}={v} in {l}")))
             .collect()
     }
 
     fn stat(&mut self, name: &str) -> i64 {
-        self.stats()
-            .into_iter()
-            .find(|(k, _)| k == name)
-            .map(|(_, v)| v)
-            .unwrap_or_else(|| panic!("no counter {name}"))
+        match self.stat_values(name)[..] {
+            [v] => v,
+            ref vs => panic!("{name}: one number expected, got {vs:?}"),
+        }
+    }
+
+    /// The two ESC outputs (right, left) the firmware holds now.
+    fn esc(&mut self) -> [i64; 2] {
+        match self.stat_values("esc")[..] {
+            [r, l] => [r, l],
+            ref vs => panic!("esc: two numbers expected, got {vs:?}"),
+        }
     }
 }
 
@@ -240,6 +248,11 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     );
 
     // 1. `tworotor calibrate --init --write` over the firmware, as an operator runs it.
+    // Here and in the flight: a 200 ms reply timeout and a 400 ms watchdog, not the defaults
+    // (50 ms, 100 ms). QEMU emulates the MCU in a host thread, and on this loaded, shared
+    // machine it answers a Pwm now and then more than 50 ms late (a timeout would disarm the
+    // flight); the host refuses a watchdog not above its reply timeout and two periods, so the
+    // watchdog grows with it (and stays under the firmware's 1000 ms maximum).
     let cal = dir.0.join("rig.toml");
     let st = Command::new(env!("CARGO_BIN_EXE_tworotor"))
         .args(["calibrate", "--device"])
@@ -316,6 +329,8 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     }
     for (f, b) in fw.iter().zip(&base).skip(1) {
         assert_eq!((f.from_deg, f.to_deg), (b.from_deg, b.to_deg));
+        // The tolerance: overshoot within 12 percentage points and steady-state error within
+        // 1 deg of the simulated rig's, step by step (docs/firmware.md says why).
         // The same plant and sensor model, the same estimator and controller: only the noise
         // draws differ (the MCU's xorshift vs the host's generator, and where in its stream the
         // firmware is when the sequence starts). The accelerometer's noise is 1.85 deg rms per
@@ -398,7 +413,7 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     // console pipe on a loaded machine.
     assert!(wall_ms <= 100.0 + 24.3 + 200.0, "{wall_ms} ms");
     assert_eq!(q.stat("watchdog_trips"), trips + 1);
-    assert_eq!(q.stat("esc"), 0);
+    assert_eq!(q.esc(), [0, 0]);
 
     // 4. Corrupt frames are refused and counted by the firmware.
     let corrupt = q.stat("corrupt");
@@ -434,7 +449,8 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     assert_eq!(s.faults, fault::RX_CORRUPT | fault::RX_SEQ_GAP, "{s:?}");
     assert_eq!(q.stat("corrupt"), corrupt + 3);
 
-    // 5. A panic while the motors run leaves both ESC outputs off.
+    // 5. A long watchdog is clamped to the firmware's maximum (1000 ms) and flagged.
+    let t_arm = Instant::now();
     h.send(&wire::encode(5, &HostMsg::Arm));
     h.send(&wire::encode(
         6,
@@ -446,14 +462,50 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     ));
     let s = sensor(&h.frames(Duration::from_millis(300)));
     assert_eq!((s.motor_r, s.motor_l), (30000, 31000));
-    assert_eq!(q.stat("esc"), 30000);
+    assert_eq!(s.faults, fault::DUTY_CLAMPED, "{s:?}");
+    let (t_trip, line) = q.wait_line("watchdog: motors off", t_arm, Duration::from_secs(5));
+    assert!(line.ends_with("(deadline 1000000 us)"), "{line}");
+    let wall_ms = (t_trip - t_arm).as_secs_f64() * 1e3;
+    eprintln!("a 60 s watchdog clamped: {line}, {wall_ms:.0} ms after the Arm");
+    assert_eq!(q.esc(), [0, 0]);
+
+    // 6. A panic while the motors run leaves both ESC outputs off. The motors run on the longest
+    // deadline the firmware takes (1000 ms, refreshed just before the panic), so that the panic,
+    // not the watchdog, is what must stop them: no watchdog line may come between.
+    let t_drive = Instant::now();
+    h.send(&wire::encode(7, &HostMsg::Arm));
+    let drive = HostMsg::Pwm {
+        right: 30000,
+        left: 31000,
+        watchdog_ms: 1000,
+    };
+    h.send(&wire::encode(8, &drive));
+    let s = sensor(&h.frames(Duration::from_millis(300)));
+    assert_eq!((s.motor_r, s.motor_l, s.faults), (30000, 31000, 0), "{s:?}");
+    assert_eq!(q.esc(), [30000, 31000]);
     let t = Instant::now();
+    h.send(&wire::encode(9, &drive));
     writeln!(q.stdin, "panic").expect("console");
-    let (_, line) = q.wait_line("panic:", t, Duration::from_secs(5));
+    let (t_panic, line) = q.wait_line("panic:", t, Duration::from_secs(5));
     assert!(line.ends_with("motors off (esc=0,0)"), "{line}");
+    // The answer to the refresh (sent before the panic) says the motors were still running.
+    let s = sensor(&h.frames(Duration::from_millis(300)));
+    assert_eq!(
+        (s.ack, s.motor_r, s.motor_l, s.state),
+        (9, 30000, 31000, wire::MotorState::Armed),
+        "{s:?}"
+    );
+    assert!(
+        !q.console
+            .lock()
+            .expect("console")
+            .iter()
+            .any(|(at, l)| *at >= t_drive && *at <= t_panic && l.contains("watchdog")),
+        "the watchdog, not the panic, stopped the motors"
+    );
     // And it stays deaf: nothing answers a Pwm.
     h.send(&wire::encode(
-        7,
+        10,
         &HostMsg::Pwm {
             right: 30000,
             left: 31000,

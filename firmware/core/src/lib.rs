@@ -9,5 +9,5 @@ pub mod link;
 pub mod sim;
 
 pub use hw::{Hardware, LinkEvent, Outgoing, RawSample};
-pub use link::{ARM_WATCHDOG_US, Counters, Link, LinkConfig};
+pub use link::{ARM_WATCHDOG_US, Counters, DEFAULT_MAX_WATCHDOG_MS, Link, LinkConfig};
 pub use tworotor_wire as wire;

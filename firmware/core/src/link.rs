@@ -2,10 +2,12 @@
 //! version, Arm, Disarm, Pwm with its watchdog deadline and one Sensor reply per Pwm, the watchdog
 //! that cuts both motors and latches until the next Arm, and the fault bits.
 //!
-//! It never trusts the host: a corrupt frame is dropped and counted (and flagged `RX_CORRUPT`),
-//! a frame out of sequence is counted and flagged `RX_SEQ_GAP`, a Pwm while not armed or after
-//! its deadline drives nothing, a duty above the configured maximum is clamped and flagged
-//! `DUTY_CLAMPED`, and a silent host trips the watchdog (checked by [`Link::poll`], and again
+//! It never trusts the host: a corrupt frame is dropped and counted (and flagged `RX_CORRUPT`);
+//! a frame behind the expected seq (stale or duplicated) is dropped, counted and flagged
+//! `RX_SEQ_GAP`, and a frame ahead of it (frames lost on the way) is applied, counted and flagged
+//! `RX_SEQ_GAP`; a Pwm while not armed or after its deadline drives nothing; a duty above the
+//! configured maximum, or a `watchdog_ms` above `max_watchdog_ms`, is clamped and flagged
+//! `DUTY_CLAMPED`; and a silent host trips the watchdog (checked by [`Link::poll`], and again
 //! before every frame is applied, so a late frame cannot revive an expired deadline).
 
 use crate::hw::{Hardware, LinkEvent, Outgoing};
@@ -14,8 +16,13 @@ use tworotor_wire::{
     SensorFrame, fault,
 };
 
-/// The watchdog after an `Arm`, until the first Pwm brings its own deadline (µs).
+/// The watchdog after an `Arm`, until the first Pwm brings its own deadline (µs), or
+/// `max_watchdog_ms` if that is shorter.
 pub const ARM_WATCHDOG_US: u64 = 500_000;
+
+/// The longest watchdog deadline a board accepts from the host unless it sets its own (ms): a
+/// buggy host that asks for 65 s and dies leaves the motors running at most this long.
+pub const DEFAULT_MAX_WATCHDOG_MS: u16 = 1000;
 
 /// A board's link settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,6 +31,9 @@ pub struct LinkConfig {
     pub firmware: FirmwareName,
     /// The largest duty the firmware outputs; larger commanded duties are clamped and flagged.
     pub max_duty: u16,
+    /// The longest watchdog deadline the firmware takes from a Pwm (ms); a longer `watchdog_ms`
+    /// is clamped to it and flagged `DUTY_CLAMPED` (e.g. [`DEFAULT_MAX_WATCHDOG_MS`]).
+    pub max_watchdog_ms: u16,
 }
 
 /// What the firmware counted since reset (a Hello does not clear them).
@@ -33,12 +43,16 @@ pub struct Counters {
     pub frames: u32,
     /// Host frames refused as corrupt (COBS, length, CRC, payload, field checks).
     pub corrupt: u32,
-    /// Valid host frames out of sequence.
+    /// Valid host frames ahead of the expected seq (frames lost on the way): applied.
     pub seq_gaps: u32,
+    /// Valid host frames behind the expected seq (stale or duplicated): dropped.
+    pub stale: u32,
     /// Pwm frames with a non-zero duty while not armed (nothing driven).
     pub not_armed: u32,
     /// Pwm frames with a duty clamped to `max_duty`.
     pub clamped: u32,
+    /// Pwm frames with a `watchdog_ms` clamped to `max_watchdog_ms`.
+    pub watchdog_clamped: u32,
     /// Watchdog trips.
     pub watchdog_trips: u32,
     /// Frames ignored before the first Hello.
@@ -104,6 +118,12 @@ impl Link {
         self.session
     }
 
+    /// Whether a watchdog trip is latched (`WATCHDOG` in every sensor frame): from the trip until
+    /// the next Arm or Hello, through a Disarm too.
+    pub fn watchdog_latched(&self) -> bool {
+        self.watchdog_latched
+    }
+
     pub fn motors(&self) -> [u16; 2] {
         self.motors
     }
@@ -165,10 +185,21 @@ impl Link {
             return;
         }
         self.counters.frames += 1;
-        if f.seq != self.rx_expected {
-            self.counters.seq_gaps += 1;
+        let ahead = f.seq.wrapping_sub(self.rx_expected);
+        if ahead != 0 {
             self.pending |= fault::RX_SEQ_GAP;
             hw.event(LinkEvent::SeqGap(self.rx_expected, f.seq));
+            if ahead >= 0x8000 {
+                // Behind the expected seq: a stale or duplicated frame. Dropped (not applied, not
+                // answered, the expected seq kept), except a Disarm: disarming is never unsafe.
+                self.counters.stale += 1;
+                if f.msg == HostMsg::Disarm {
+                    self.host_disarm(hw);
+                }
+                return;
+            }
+            // Ahead: frames were lost on the way. Applied, and the expected seq resyncs.
+            self.counters.seq_gaps += 1;
         }
         self.rx_expected = f.seq.wrapping_add(1);
         match f.msg {
@@ -177,15 +208,11 @@ impl Link {
                 self.state = MotorState::Armed;
                 self.watchdog_latched = false;
                 let now = hw.now_us();
-                self.deadline = Some((now + ARM_WATCHDOG_US, now));
+                let max_us = u64::from(self.cfg.max_watchdog_ms) * 1000;
+                self.deadline = Some((now + ARM_WATCHDOG_US.min(max_us), now));
                 hw.event(LinkEvent::Armed);
             }
-            HostMsg::Disarm => {
-                if self.state != MotorState::Disarmed {
-                    hw.event(LinkEvent::Disarmed);
-                }
-                self.disarm(hw);
-            }
+            HostMsg::Disarm => self.host_disarm(hw),
             HostMsg::Pwm {
                 right,
                 left,
@@ -198,10 +225,17 @@ impl Link {
                         self.pending |= fault::DUTY_CLAMPED;
                         hw.event(LinkEvent::Clamped);
                     }
+                    let max_w = self.cfg.max_watchdog_ms;
+                    if watchdog_ms > max_w {
+                        self.counters.watchdog_clamped += 1;
+                        self.pending |= fault::DUTY_CLAMPED;
+                        hw.event(LinkEvent::Clamped);
+                    }
                     self.motors = [right.min(max), left.min(max)];
                     hw.set_motors(self.motors[0], self.motors[1]);
                     let now = hw.now_us();
-                    self.deadline = Some((now + u64::from(watchdog_ms) * 1000, now));
+                    let w = watchdog_ms.min(max_w);
+                    self.deadline = Some((now + u64::from(w) * 1000, now));
                 } else if right != 0 || left != 0 {
                     self.counters.not_armed += 1;
                     self.pending |= fault::NOT_ARMED;
@@ -226,6 +260,14 @@ impl Link {
         };
         self.send(&hello, Outgoing::Hello, hw);
         self.send_sensor(seq, hw);
+    }
+
+    /// The host's Disarm (the latch, if any, stays).
+    fn host_disarm<H: Hardware>(&mut self, hw: &mut H) {
+        if self.state != MotorState::Disarmed {
+            hw.event(LinkEvent::Disarmed);
+        }
+        self.disarm(hw);
     }
 
     fn disarm<H: Hardware>(&mut self, hw: &mut H) {
@@ -315,6 +357,7 @@ mod tests {
         let mut l = Link::new(LinkConfig {
             firmware: FirmwareName::truncated("test-fw"),
             max_duty,
+            max_watchdog_ms: DEFAULT_MAX_WATCHDOG_MS,
         });
         l.power_up(&mut hw);
         (l, hw)
@@ -438,11 +481,117 @@ mod tests {
         host(&mut l, &mut hw, 5, pwm(0, 0, 100));
         assert_eq!(last_sensor(&hw).faults, fault::WATCHDOG);
         assert_eq!(last_sensor(&hw).state, MotorState::Disarmed);
+        // The latch is there for a board to show (the LED), though the state says Disarmed.
+        assert!(l.watchdog_latched());
         host(&mut l, &mut hw, 6, HostMsg::Arm);
+        assert!(!l.watchdog_latched());
         host(&mut l, &mut hw, 7, pwm(1, 1, 100));
         let s = last_sensor(&hw);
         assert_eq!((s.faults, s.state, s.motor_r), (0, MotorState::Armed, 1));
         assert_eq!(l.counters().watchdog_trips, 1);
+    }
+
+    #[test]
+    fn a_long_watchdog_is_clamped_to_the_maximum_and_flagged() {
+        let (mut l, mut hw) = armed();
+        // A buggy host asks for 60 s, then falls silent.
+        host(&mut l, &mut hw, 2, pwm(40000, 40000, 60_000));
+        let s = last_sensor(&hw);
+        assert_eq!((s.motor_r, s.faults), (40000, fault::DUTY_CLAMPED));
+        assert_eq!(l.counters().watchdog_clamped, 1);
+        assert_eq!(l.counters().clamped, 0, "the duties were in range");
+        let t0 = hw.now;
+        let max_us = u64::from(DEFAULT_MAX_WATCHDOG_MS) * 1000;
+        hw.now = t0 + max_us - 1;
+        l.poll(&mut hw);
+        assert_eq!((l.state(), hw.motors), (MotorState::Armed, [40000, 40000]));
+        hw.now = t0 + max_us;
+        l.poll(&mut hw);
+        assert_eq!(
+            (l.state(), hw.motors),
+            (MotorState::WatchdogTripped, [0, 0])
+        );
+        assert_eq!(
+            hw.events.last(),
+            Some(&LinkEvent::WatchdogTripped {
+                since_us: 1_000_000,
+                deadline_us: 1_000_000
+            })
+        );
+        // The maximum itself is taken as it is, and not flagged.
+        let (mut l, mut hw) = armed();
+        host(&mut l, &mut hw, 2, pwm(1, 1, DEFAULT_MAX_WATCHDOG_MS));
+        assert_eq!(last_sensor(&hw).faults, 0);
+        hw.now += max_us - 1;
+        l.poll(&mut hw);
+        assert_eq!(l.state(), MotorState::Armed);
+    }
+
+    #[test]
+    fn the_arm_watchdog_is_capped_by_a_shorter_maximum() {
+        let mut hw = Mock::default();
+        let mut l = Link::new(LinkConfig {
+            firmware: FirmwareName::truncated("test-fw"),
+            max_duty: u16::MAX,
+            max_watchdog_ms: 200,
+        });
+        host(&mut l, &mut hw, 0, HostMsg::Hello { version: 1 });
+        host(&mut l, &mut hw, 1, HostMsg::Arm);
+        hw.now += 199_999;
+        l.poll(&mut hw);
+        assert_eq!(l.state(), MotorState::Armed);
+        hw.now += 1;
+        l.poll(&mut hw);
+        assert_eq!(l.state(), MotorState::WatchdogTripped);
+    }
+
+    #[test]
+    fn stale_frames_are_dropped_and_forward_gaps_resync() {
+        let (mut l, mut hw) = armed();
+        host(&mut l, &mut hw, 2, pwm(40000, 20000, 100));
+        host(&mut l, &mut hw, 3, pwm(41000, 21000, 100));
+        let n = hw.sent.len();
+        // Seq 2 again (a duplicate) and 0x8004 (0x8000 behind the expected 4, the farthest a u16
+        // difference reaches): dropped.
+        host(&mut l, &mut hw, 2, pwm(60000, 60000, 100));
+        host(
+            &mut l,
+            &mut hw,
+            4u16.wrapping_sub(0x8000),
+            pwm(60000, 60000, 100),
+        );
+        assert_eq!(hw.sent.len(), n, "a stale frame is not answered");
+        assert_eq!(hw.motors, [41000, 21000], "nor applied");
+        assert_eq!((l.counters().stale, l.counters().seq_gaps), (2, 0));
+        assert_eq!(hw.events.last(), Some(&LinkEvent::SeqGap(4, 0x8004)));
+        // The expected seq stayed 4: it is applied, and reports the stale frames.
+        host(&mut l, &mut hw, 4, pwm(42000, 22000, 100));
+        let s = last_sensor(&hw);
+        assert_eq!((s.ack, s.motor_r, s.faults), (4, 42000, fault::RX_SEQ_GAP));
+        // 0x7FFF ahead of the expected 5 (frames lost on the way): applied, and resynced.
+        let far = 5u16.wrapping_add(0x7fff);
+        host(&mut l, &mut hw, far, pwm(43000, 23000, 100));
+        let s = last_sensor(&hw);
+        assert_eq!(
+            (s.ack, s.motor_r, s.faults),
+            (far, 43000, fault::RX_SEQ_GAP)
+        );
+        assert_eq!(l.counters().seq_gaps, 1);
+        // Across the wrap from 0xFFFF to 0: in order, no flag.
+        let (mut l, mut hw) = link(u16::MAX);
+        host(&mut l, &mut hw, 0xfffe, HostMsg::Hello { version: 1 });
+        host(&mut l, &mut hw, 0xffff, HostMsg::Arm);
+        host(&mut l, &mut hw, 0, pwm(2, 2, 100));
+        let s = last_sensor(&hw);
+        assert_eq!(
+            (s.ack, s.motor_r, s.state, s.faults),
+            (0, 2, MotorState::Armed, 0)
+        );
+        assert_eq!((l.counters().stale, l.counters().seq_gaps), (0, 0));
+        // A stale Disarm still disarms: disarming is never unsafe.
+        host(&mut l, &mut hw, 0xfffe, HostMsg::Disarm);
+        assert_eq!((l.state(), hw.motors), (MotorState::Disarmed, [0, 0]));
+        assert_eq!(l.counters().stale, 1);
     }
 
     #[test]

@@ -263,7 +263,7 @@ mod tests {
     use tworotor_firmware::wire::{
         self, FirmwareName, Frame, HostMsg, McuMsg, MotorState, SensorFrame, fault,
     };
-    use tworotor_firmware::{Link, LinkConfig};
+    use tworotor_firmware::{DEFAULT_MAX_WATCHDOG_MS, Link, LinkConfig};
 
     struct Clock(u64);
     impl Monotonic for Clock {
@@ -318,6 +318,7 @@ mod tests {
         let mut l = Link::new(LinkConfig {
             firmware: FirmwareName::truncated("tworotor-fw rp2040"),
             max_duty: u16::MAX,
+            max_watchdog_ms: DEFAULT_MAX_WATCHDOG_MS,
         });
         l.power_up(&mut b);
         host(&mut l, &mut b, 0, HostMsg::Hello { version: 1 });
@@ -367,6 +368,7 @@ mod tests {
         let mut l = Link::new(LinkConfig {
             firmware: FirmwareName::truncated("t"),
             max_duty: u16::MAX,
+            max_watchdog_ms: DEFAULT_MAX_WATCHDOG_MS,
         });
         host(&mut l, &mut b, 0, HostMsg::Hello { version: 1 });
         let _ = frames(&mut b);

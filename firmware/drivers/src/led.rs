@@ -6,7 +6,7 @@
 //! | no session (waiting for the host's Hello) | 50 ms flash each second |
 //! | session, disarmed | on 500 ms, off 500 ms |
 //! | armed | on |
-//! | watchdog tripped (latched) | 100 ms on, 100 ms off (5 Hz) |
+//! | watchdog trip latched (until the next Arm or Hello, through a Disarm too) | 100 ms on, 100 ms off (5 Hz) |
 //! | sensor fault (the IMU did not answer) | two 100 ms flashes each second |
 
 use tworotor_firmware::wire::MotorState;
@@ -22,12 +22,21 @@ pub enum LedState {
 }
 
 impl LedState {
-    /// The state to show: a sensor fault first, then no session, then the motor state.
-    pub fn of(in_session: bool, state: MotorState, sensor_fault: bool) -> LedState {
+    /// The state to show: a sensor fault first, then no session, then a latched watchdog trip
+    /// (`Link::watchdog_latched`: the state says `Disarmed` after the host's Disarm, but the
+    /// latch holds until the next Arm), then the motor state.
+    pub fn of(
+        in_session: bool,
+        state: MotorState,
+        watchdog_latched: bool,
+        sensor_fault: bool,
+    ) -> LedState {
         if sensor_fault {
             LedState::SensorFault
         } else if !in_session {
             LedState::NoSession
+        } else if watchdog_latched {
+            LedState::WatchdogTripped
         } else {
             match state {
                 MotorState::Disarmed => LedState::Disarmed,
@@ -81,13 +90,71 @@ mod tests {
     #[test]
     fn the_state_shown_follows_the_link() {
         use MotorState::*;
-        assert_eq!(LedState::of(false, Disarmed, false), LedState::NoSession);
-        assert_eq!(LedState::of(true, Disarmed, false), LedState::Disarmed);
-        assert_eq!(LedState::of(true, Armed, false), LedState::Armed);
         assert_eq!(
-            LedState::of(true, WatchdogTripped, false),
+            LedState::of(false, Disarmed, false, false),
+            LedState::NoSession
+        );
+        assert_eq!(
+            LedState::of(true, Disarmed, false, false),
+            LedState::Disarmed
+        );
+        assert_eq!(LedState::of(true, Armed, false, false), LedState::Armed);
+        assert_eq!(
+            LedState::of(true, WatchdogTripped, true, false),
             LedState::WatchdogTripped
         );
-        assert_eq!(LedState::of(true, Armed, true), LedState::SensorFault);
+        assert_eq!(
+            LedState::of(true, Armed, false, true),
+            LedState::SensorFault
+        );
+    }
+
+    #[test]
+    fn a_latched_trip_shows_through_the_hosts_disarm() {
+        use tworotor_firmware::wire::{self, HostMsg};
+        use tworotor_firmware::{DEFAULT_MAX_WATCHDOG_MS, Hardware, Link, LinkConfig, RawSample};
+        struct Hw(u64);
+        impl Hardware for Hw {
+            fn now_us(&mut self) -> u64 {
+                self.0
+            }
+            fn set_motors(&mut self, _: u16, _: u16) {}
+            fn sample(&mut self) -> RawSample {
+                RawSample::default()
+            }
+            fn send(&mut self, _: &[u8], _: tworotor_firmware::Outgoing) {}
+        }
+        let mut hw = Hw(0);
+        let mut l = Link::new(LinkConfig {
+            firmware: wire::FirmwareName::truncated("t"),
+            max_duty: u16::MAX,
+            max_watchdog_ms: DEFAULT_MAX_WATCHDOG_MS,
+        });
+        let shown = |l: &Link| LedState::of(l.in_session(), l.state(), l.watchdog_latched(), false);
+        for (seq, m) in [
+            HostMsg::Hello { version: 1 },
+            HostMsg::Arm,
+            HostMsg::Pwm {
+                right: 1,
+                left: 1,
+                watchdog_ms: 100,
+            },
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            l.on_bytes(&wire::encode(seq as u16, &m), &mut hw);
+        }
+        assert_eq!(shown(&l), LedState::Armed);
+        hw.0 = 100_000;
+        l.poll(&mut hw);
+        assert_eq!(shown(&l), LedState::WatchdogTripped);
+        // The host notices and disarms: the state is Disarmed, the latch holds, the LED says so.
+        l.on_bytes(&wire::encode(3, &HostMsg::Disarm), &mut hw);
+        assert_eq!(l.state(), MotorState::Disarmed);
+        assert_eq!(shown(&l), LedState::WatchdogTripped);
+        // The next Arm clears it.
+        l.on_bytes(&wire::encode(4, &HostMsg::Arm), &mut hw);
+        assert_eq!(shown(&l), LedState::Armed);
     }
 }

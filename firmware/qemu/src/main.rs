@@ -12,11 +12,16 @@ use core::sync::atomic::{AtomicU16, AtomicU32, Ordering};
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{entry, exception};
 use tworotor_firmware::sim::{SimParams, SimRig};
-use tworotor_firmware::{Counters, Hardware, Link, LinkConfig, LinkEvent, Outgoing, RawSample};
+use tworotor_firmware::{
+    Counters, DEFAULT_MAX_WATCHDOG_MS, Hardware, Link, LinkConfig, LinkEvent, Outgoing, RawSample,
+};
 use tworotor_wire::FirmwareName;
 
-/// The core clock QEMU gives the lm3s6965evb at reset (12 MHz main oscillator, no PLL).
-const CLOCK_HZ: u64 = 12_000_000;
+/// The core clock (and SysTick's, with the core clock source) QEMU gives the lm3s6965evb at
+/// reset: its stellaris model runs sysclk at 200 MHz / (RCC.SYSDIV + 1), and RCC resets to
+/// 0x078E3AC0 (SYSDIV = 15; RCC2, bit 31 clear, is not used), so 12.5 MHz. This firmware never
+/// writes RCC.
+const CLOCK_HZ: u64 = 12_500_000;
 /// SysTick counts down from this and wraps (24 bits).
 const SYST_RELOAD: u32 = 0x00ff_ffff;
 
@@ -164,12 +169,14 @@ impl Hardware for Board {
 fn stats(c: &Counters, worst: u64, worst_link: u64) {
     let _ = writeln!(
         console(),
-        "stats frames={} corrupt={} seq_gaps={} not_armed={} clamped={} watchdog_trips={} before_hello={} esc={},{} worst_period_cycles={worst} worst_link_cycles={worst_link}",
+        "stats frames={} corrupt={} seq_gaps={} stale={} not_armed={} clamped={} watchdog_clamped={} watchdog_trips={} before_hello={} esc={},{} worst_period_cycles={worst} worst_link_cycles={worst_link}",
         c.frames,
         c.corrupt,
         c.seq_gaps,
+        c.stale,
         c.not_armed,
         c.clamped,
+        c.watchdog_clamped,
         c.watchdog_trips,
         c.before_hello,
         ESC[0].load(Ordering::SeqCst),
@@ -199,6 +206,9 @@ fn main() -> ! {
     let mut link = Link::new(LinkConfig {
         firmware: FirmwareName::truncated("tworotor-fw qemu-lm3s6965 0.1"),
         max_duty: u16::MAX,
+        // The longest deadline a host may ask for: the 100 ms flights and the 400 ms of the
+        // QEMU test fit; a host that asks for more and dies stops the motors after 1 s.
+        max_watchdog_ms: DEFAULT_MAX_WATCHDOG_MS,
     });
     link.power_up(&mut board);
     let _ = writeln!(

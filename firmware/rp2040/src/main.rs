@@ -8,12 +8,13 @@
 //! the watchdog tick (the core's deadline check, the LED and the RP2040's own watchdog every
 //! 1 ms, independent of USB, so a host that vanished mid-write still trips it) and the encoder
 //! (the PIO's states through firmware/drivers' Gray-code decoder).
-//! The panic handler puts both ESCs on the motors-off pulse before it halts.
+//! The panic and HardFault handlers put both ESCs on the motors-off pulse before they halt.
 #![no_std]
 #![no_main]
 
 use core::cell::{Cell, RefCell};
 use core::sync::atomic::{AtomicU16, Ordering};
+use cortex_m_rt::{ExceptionFrame, exception};
 use embassy_executor::Spawner;
 use embassy_futures::join::join4;
 use embassy_rp::gpio::{Level, Output, Pull};
@@ -29,7 +30,7 @@ use embassy_usb::class::cdc_acm::{CdcAcmClass, State};
 use tworotor_drivers::mpu6050::{self, Mpu6050};
 use tworotor_drivers::quadrature_pio;
 use tworotor_drivers::{Axes, Esc, EscConfig, LedState, Monotonic, PwmSlice, Quadrature, RigBoard};
-use tworotor_firmware::{Link, LinkConfig};
+use tworotor_firmware::{DEFAULT_MAX_WATCHDOG_MS, Link, LinkConfig};
 use tworotor_wire::FirmwareName;
 
 bind_interrupts!(struct Irqs {
@@ -106,7 +107,8 @@ async fn main(_spawner: Spawner) {
     i2c_config.scl_pullup = false;
     let bus = I2c::new_blocking(p.I2C0, p.PIN_5, p.PIN_4, i2c_config);
 
-    // The encoder: PIO0's state machine 0 samples A and B at 1 MHz and pushes each new (B, A)
+    // The encoder: PIO0's state machine 0 runs at 1 MHz; its sampling loop is five instructions,
+    // so it samples A and B every 5 µs (200 kHz), and it pushes each new (B, A)
     // state to its 8-word RX FIFO (it stalls while the FIFO is full, and samples again once
     // drained), the first word being the state at start. The FIFO carries 8 changes over the
     // times the executor is busy (the 0.4 ms IMU burst).
@@ -156,6 +158,7 @@ async fn main(_spawner: Spawner) {
     let link = RefCell::new(Link::new(LinkConfig {
         firmware: FirmwareName::truncated("tworotor-fw rp2040 0.1"),
         max_duty: u16::MAX,
+        max_watchdog_ms: DEFAULT_MAX_WATCHDOG_MS,
     }));
     link.borrow_mut().power_up(&mut *board.borrow_mut());
 
@@ -232,7 +235,12 @@ async fn main(_spawner: Spawner) {
             let mut l = link.borrow_mut();
             let mut b = board.borrow_mut();
             l.poll(&mut *b);
-            let shown = LedState::of(l.in_session(), l.state(), b.imu_error().is_some());
+            let shown = LedState::of(
+                l.in_session(),
+                l.state(),
+                l.watchdog_latched(),
+                b.imu_error().is_some(),
+            );
             led.set_level(if shown.lit(Instant::now().as_micros()) {
                 Level::High
             } else {
@@ -258,19 +266,31 @@ async fn main(_spawner: Spawner) {
     join4(usb.run(), link_io, tick, quadrature).await;
 }
 
-#[panic_handler]
-fn panic(_info: &core::panic::PanicInfo) -> ! {
-    // Motors off first: both channels of the ESC slice to the 1000 µs pulse, straight to the
-    // compare register (the drivers may be mid-borrow); nothing after this drives them again.
+/// Both ESCs to the motors-off pulse and halt, for good: the end of a panic and of a HardFault.
+/// It writes the compare register straight (the drivers may be mid-borrow), so nothing after it
+/// drives the motors again, then stops the RP2040's watchdog, which would otherwise reset the
+/// board into a fresh session.
+fn motors_off_and_halt() -> ! {
     let off = ESC_OFF_LEVEL.load(Ordering::SeqCst);
     pac::PWM.ch(ESC_SLICE).cc().write(|w| {
         w.set_a(off);
         w.set_b(off);
     });
     cortex_m::interrupt::disable();
-    // Halt, and stay halted: the RP2040's watchdog would reset the board into a fresh session.
     pac::WATCHDOG.ctrl().modify(|w| w.set_enable(false));
     loop {
         cortex_m::asm::nop();
     }
+}
+
+#[panic_handler]
+fn panic(_info: &core::panic::PanicInfo) -> ! {
+    motors_off_and_halt()
+}
+
+/// A fault the core cannot recover from (a bad memory access, an undefined instruction; on
+/// ARMv6-M every fault is a HardFault): the same as a panic.
+#[exception]
+unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
+    motors_off_and_halt()
 }
