@@ -210,6 +210,31 @@ impl RawHost {
         out
     }
 
+    /// The sensor frame acking `ack`, as soon as it arrives (within `d`).
+    fn reply(&mut self, ack: u16, d: Duration) -> wire::SensorFrame {
+        let t_end = Instant::now() + d;
+        let mut buf = [0u8; 256];
+        let mut got = None;
+        while got.is_none() {
+            assert!(
+                Instant::now() < t_end,
+                "no sensor frame acking {ack} within {d:?}"
+            );
+            let n = self.f.read(&mut buf).unwrap_or(0);
+            self.d.push::<McuMsg>(&buf[..n], |r| {
+                if let Ok(Frame {
+                    msg: McuMsg::Sensor(s),
+                    ..
+                }) = r
+                    && s.ack == ack
+                {
+                    got = Some(s);
+                }
+            });
+        }
+        got.expect("loop ends with a frame")
+    }
+
     /// Says Hello until the firmware answers (QEMU notices a newly opened pty within ~1 s).
     fn hello(&mut self) {
         let t_end = Instant::now() + Duration::from_secs(10);
@@ -480,21 +505,21 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
         watchdog_ms: 1000,
     };
     h.send(&wire::encode(8, &drive));
-    let s = sensor(&h.frames(Duration::from_millis(300)));
+    let s = h.reply(8, Duration::from_secs(2));
     assert_eq!((s.motor_r, s.motor_l, s.faults), (30000, 31000, 0), "{s:?}");
     assert_eq!(q.esc(), [30000, 31000]);
-    let t = Instant::now();
+    // The refresh, answered with the motors still running, then at once the panic.
     h.send(&wire::encode(9, &drive));
+    let s = h.reply(9, Duration::from_secs(2));
+    assert_eq!(
+        (s.motor_r, s.motor_l, s.state),
+        (30000, 31000, wire::MotorState::Armed),
+        "{s:?}"
+    );
+    let t = Instant::now();
     writeln!(q.stdin, "panic").expect("console");
     let (t_panic, line) = q.wait_line("panic:", t, Duration::from_secs(5));
     assert!(line.ends_with("motors off (esc=0,0)"), "{line}");
-    // The answer to the refresh (sent before the panic) says the motors were still running.
-    let s = sensor(&h.frames(Duration::from_millis(300)));
-    assert_eq!(
-        (s.ack, s.motor_r, s.motor_l, s.state),
-        (9, 30000, 31000, wire::MotorState::Armed),
-        "{s:?}"
-    );
     assert!(
         !q.console
             .lock()
