@@ -525,7 +525,7 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
             .lock()
             .expect("console")
             .iter()
-            .any(|(at, l)| *at >= t_drive && *at <= t_panic && l.contains("watchdog")),
+            .any(|(at, l)| *at >= t_drive && *at <= t_panic && l.contains("watchdog: motors off")),
         "the watchdog, not the panic, stopped the motors"
     );
     // And it stays deaf: nothing answers a Pwm.
