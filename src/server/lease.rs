@@ -62,9 +62,7 @@ impl Leases {
         let alive = self.alive();
         if let Some((id, who)) = l.current.clone() {
             if alive && !takeover {
-                return Err(ServerError::FailedPrecondition(format!(
-                    "the control lease is held by '{who}'; set takeover to take it"
-                )));
+                return Err(ServerError::LeaseHeld(who));
             }
             let why = if alive {
                 format!("taken over by '{client}'")

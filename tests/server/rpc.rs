@@ -73,11 +73,21 @@ async fn session_acquire_takeover_arm_release() {
     // Another client, without takeover: refused, naming the holder.
     let ch_b = srv.new_channel().await;
     let mut sb = SessionClient::new(ch_b.clone());
-    expect_err(
+    let e = expect_err(
         sb.acquire_control(acq("bob", false)).await,
         Code::FailedPrecondition,
-        &["'alice'", "takeover"],
+        &[
+            "another client holds the control lease ('alice')",
+            "takeover = true",
+        ],
     );
+    assert!(!e.message().contains("set takeover"), "{e:?}");
+    // The holder also comes as a structured trailer, for clients to word their own hint.
+    let holder = e
+        .metadata()
+        .get_bin("tworotor-lease-holder-bin")
+        .map(|v| v.to_bytes().expect("bytes"));
+    assert_eq!(holder.as_deref(), Some(&b"alice"[..]), "{e:?}");
     assert_eq!(status(&srv).await.lease_holder, "alice");
 
     // Arm; arming twice is a wrong-state error.
@@ -707,17 +717,12 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
     att.cancel_sequence(with_lease(pb::Empty {}, &id))
         .await
         .expect("cancel");
-    let mut done = false;
-    for _ in 0..5000 {
-        let m = next(&mut stream, D2).await;
-        if m.done {
-            done = true;
-            break;
-        }
-    }
-    assert!(done, "a done message after cancel");
-    let after = within(D2, "end of stream", stream.message()).await;
-    assert!(matches!(after, Ok(None)), "{after:?}");
+    let end = cut_status(&mut stream).await;
+    assert_eq!(end.code(), Code::Cancelled, "{end:?}");
+    assert!(
+        end.message().contains("cancelled by its client 'kim'"),
+        "{end:?}"
+    );
     let st = status(&srv).await;
     assert!(!st.sequence_running);
     assert_eq!(st.safety, ARMED);
@@ -726,7 +731,8 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
         assert_eq!(next(&mut tel, D2).await.theta_ref_deg, 5.0, "held");
     }
 
-    // The paper's sequence ignores `steps`; disarming ends it with done.
+    // The paper's sequence ignores `steps`; a disarm (here from another connection with the
+    // same lease) ends it ABORTED, naming who disarmed.
     let mut stream = att
         .run_sequence(with_lease(
             pb::SequenceRequest {
@@ -741,18 +747,16 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
         .into_inner();
     let m = next(&mut stream, D2).await;
     assert_eq!(m.theta_ref_deg, 0.0, "paper sequence starts at 0 deg");
-    srv.session()
+    pb::session_client::SessionClient::new(srv.new_channel().await)
         .disarm(with_lease(pb::Empty {}, &id))
         .await
         .expect("disarm");
-    let mut done = false;
-    for _ in 0..5000 {
-        if next(&mut stream, D2).await.done {
-            done = true;
-            break;
-        }
-    }
-    assert!(done);
+    let end = cut_status(&mut stream).await;
+    assert_eq!(end.code(), Code::Aborted, "{end:?}");
+    assert!(
+        end.message().contains("disarmed by client 'kim'"),
+        "{end:?}"
+    );
     assert!(!status(&srv).await.sequence_running);
     srv.stop().await;
 }
@@ -778,16 +782,7 @@ async fn sequence_cut_by_another_clients_estop_ends_aborted_naming_it() {
         })
         .await
         .expect("e-stop");
-    let end = within(D2 * 5, "the sequence's last word", async {
-        loop {
-            match stream.message().await {
-                Ok(Some(m)) => assert!(!m.done, "an e-stop must not end the stream as done"),
-                other => return other,
-            }
-        }
-    })
-    .await;
-    let st = end.expect_err("the stream ends with an error status");
+    let st = cut_status(&mut stream).await;
     assert_eq!(st.code(), Code::Aborted, "{st:?}");
     assert!(
         st.message()
@@ -796,6 +791,79 @@ async fn sequence_cut_by_another_clients_estop_ends_aborted_naming_it() {
     );
     assert!(!status(&srv).await.sequence_running);
     srv.stop().await;
+}
+
+/// The status a cut sequence stream ends with (it must not end as `done` nor without one).
+async fn cut_status(stream: &mut tonic::Streaming<pb::SequenceProgress>) -> tonic::Status {
+    let end = within(D2 * 5, "the sequence's last word", async {
+        loop {
+            match stream.message().await {
+                Ok(Some(m)) => assert!(!m.done, "a cut sequence must not end as done"),
+                other => return other,
+            }
+        }
+    })
+    .await;
+    end.expect_err("a cut sequence ends with an error status")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sequence_cut_by_a_takeover_ends_aborted_naming_the_new_holder() {
+    let _serial = shared().await;
+    let srv = Srv::start(opts(5.0)).await;
+    let (id, _hb) = acquire(&srv, "ada").await;
+    arm(&srv, &id).await;
+    let mut stream = srv
+        .attitude()
+        .run_sequence(with_lease(seq(vec![step(5.0, 100.0)], 0.0), &id))
+        .await
+        .expect("sequence")
+        .into_inner();
+    assert!(!next(&mut stream, D2).await.done);
+    srv.session()
+        .acquire_control(pb::AcquireControlRequest {
+            client_name: "bob".into(),
+            takeover: true,
+        })
+        .await
+        .expect("takeover");
+    let st = cut_status(&mut stream).await;
+    assert_eq!(st.code(), Code::Aborted, "{st:?}");
+    assert!(
+        st.message()
+            .contains("the control lease was taken over by 'bob' from 'ada'"),
+        "{st:?}"
+    );
+    let s = status(&srv).await;
+    assert!(!s.sequence_running);
+    assert_eq!(
+        s.safety, ARMED,
+        "a takeover leaves the rig armed for the new holder"
+    );
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sequence_cut_by_a_server_shutdown_ends_unavailable_naming_it() {
+    let _serial = shared().await;
+    let srv = Srv::start(opts(5.0)).await;
+    let (id, _hb) = acquire(&srv, "ada").await;
+    arm(&srv, &id).await;
+    let mut stream = srv
+        .attitude()
+        .run_sequence(with_lease(seq(vec![step(5.0, 100.0)], 0.0), &id))
+        .await
+        .expect("sequence")
+        .into_inner();
+    assert!(!next(&mut stream, D2).await.done);
+    let reader = tokio::spawn(async move { cut_status(&mut stream).await });
+    srv.stop().await;
+    let st = within(D2, "the reader", reader).await.expect("reader");
+    assert_eq!(st.code(), Code::Unavailable, "{st:?}");
+    assert!(
+        st.message().contains("the server is shutting down"),
+        "{st:?}"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------

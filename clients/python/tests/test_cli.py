@@ -251,14 +251,16 @@ def test_console_script_and_sigterm(fresh_server):
 # ---------------------------------------------------------------- issue 15
 
 
-def test_sequence_cut_by_an_estop_exits_1_naming_it_and_keeps_the_csv(capsys, fresh_server, tmp_path):
-    a = fresh_server.addr
+def run_cut_sequence(capsys, server, tmp_path, cut_it):
+    """Runs `sequence` (0 deg for 0.5 s, then 8 deg for 30 s) and calls `cut_it()` 0.3 s into the
+    second step, from another thread; returns (rc, stdout, stderr, the CSV, rig time of the cut)."""
+    a = server.addr
     steps = tmp_path / "steps.csv"
     steps.write_text("theta_ref_deg,hold_s\n0,0.5\n8,30\n")
     out = tmp_path / "cut.csv"
     cut = {}
 
-    def estop_midway():
+    def midway():
         with Rig(a, control=False) as obs:
             end = time.monotonic() + 20
             while time.monotonic() < end:
@@ -267,21 +269,58 @@ def test_sequence_cut_by_an_estop_exits_1_naming_it_and_keeps_the_csv(capsys, fr
                     break
                 time.sleep(0.02)
             time.sleep(0.3)  # some rows of the second step
-            cut["t"] = obs.estop("cut by the cli test")["time_s"]
+            cut["t"] = obs.status()["time_s"]
+        cut_it()
 
-    th = threading.Thread(target=estop_midway)
+    th = threading.Thread(target=midway)
     th.start()
     rc, stdout, err = run(capsys, a, "sequence", str(steps), "--out", str(out))
     th.join()
-    assert rc == 1, err
-    line = error_line(err)
-    assert "cut by the cli test" in line and "ESTOP" in line, line
-    assert "partial" in err
-    df = pd.read_csv(out)
+    return rc, stdout, err, pd.read_csv(out), cut["t"]
+
+
+def assert_partial(df, t_cut):
     assert len(df) > 20 and df["t"].diff().dropna().max() < 1.5 * 0.0243  # every loop sample
     assert set(df["theta_ref"]) == {0.0, 8.0}
-    assert abs(df["t"].iloc[-1] - cut["t"]) < 5 * 0.0243  # up to the cut
+    assert abs(df["t"].iloc[-1] - t_cut) < 10 * 0.0243  # up to the cut
+
+
+def test_sequence_cut_by_an_estop_exits_1_naming_it_and_keeps_the_csv(capsys, fresh_server, tmp_path):
+    def estop():
+        with Rig(fresh_server.addr, control=False) as obs:
+            obs.estop("cut by the cli test")
+
+    rc, stdout, err, df, t = run_cut_sequence(capsys, fresh_server, tmp_path, estop)
+    assert rc == 1, err
+    line = error_line(err)
+    assert "ABORTED" in line and "cut by the cli test" in line and "ESTOP" in line, line
+    assert "partial" in err
+    assert_partial(df, t)
     assert "step 0:" in stdout  # the finished step's summary is printed too
+
+
+def test_sequence_cut_by_another_clients_takeover_and_disarm_names_it(capsys, fresh_server, tmp_path):
+    def take_and_disarm():
+        with Rig(fresh_server.addr, client_name="bench", takeover=True) as other:
+            other.disarm()
+
+    rc, stdout, err, df, t = run_cut_sequence(capsys, fresh_server, tmp_path, take_and_disarm)
+    assert rc == 1, err
+    line = error_line(err)
+    assert "ABORTED" in line and "taken over by 'bench'" in line, line
+    assert "partial" in err
+    assert_partial(df, t)
+    assert "step 0:" in stdout
+
+
+def test_sequence_cut_by_a_server_shutdown_says_so(capsys, fresh_server, tmp_path):
+    rc, stdout, err, df, t = run_cut_sequence(capsys, fresh_server, tmp_path, fresh_server.stop)
+    assert rc == 1, err
+    line = error_line(err)
+    assert "UNAVAILABLE" in line and "the server is shutting down" in line, line
+    assert "partial" in err
+    assert_partial(df, t)
+    assert "step 0:" in stdout
 
 
 def test_options_after_the_command(capsys, fresh_server):
@@ -296,6 +335,25 @@ def test_options_after_the_command(capsys, fresh_server):
         assert wait_lost(holder)
     rc, out, _ = run(capsys, "127.0.0.1:1", "status", "--addr", a, "--json")
     assert rc == 0 and json.loads(out)["rig"] == "sim"  # after the command it wins
+
+
+def test_lease_held_is_worded_from_the_trailer_not_the_message(capsys, fresh_server):
+    from tworotor_client import LeaseHeld
+
+    a = fresh_server.addr
+    name = "bench ü; set takeover"  # the hint must come from the trailer, not from the text
+    with Rig(a, client_name=name):
+        with pytest.raises(LeaseHeld) as e:
+            with Rig(a, client_name="me"):
+                pass
+        assert e.value.holder == name
+        assert e.value.details == f"another client holds the control lease ('{name}'); acquire it with takeover = true to take it"
+        rc, _, err = run(capsys, a, "setpoint", "5", "--hold-s", "0")
+        assert rc == 1
+        assert error_line(err) == (
+            f"tworotor-client: error: FAILED_PRECONDITION: another client holds the control lease ('{name}'); "
+            "run again with --takeover to take it"
+        )
 
 
 def wait_lost(rig, timeout=2.0):

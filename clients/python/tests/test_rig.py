@@ -16,6 +16,7 @@ from tworotor_client import (
     PermissionDenied,
     Rig,
     RigError,
+    SequenceIncomplete,
     Unauthenticated,
     Unavailable,
 )
@@ -369,8 +370,11 @@ def test_sequence_errors_and_cancel(fresh_server):
         with pytest.raises(FailedPrecondition):
             rig.setpoint(3.0)
         rig.cancel_sequence()
-        rest = list(it)
-        assert rest and rest[-1]["done"]
+        with pytest.raises(SequenceIncomplete) as e:
+            list(it)
+        # Cancelled by its own client: the stream ends CANCELLED, never with a `done` message.
+        assert e.value.code == grpc.StatusCode.CANCELLED, e.value
+        assert "cancelled by its client" in e.value.details, e.value
         assert not rig.status()["sequence_running"]
         # abandoning the iterator cancels the sequence
         it = rig.run_sequence([(5.0, 100.0)])
@@ -467,8 +471,6 @@ def test_refused_connection_fails_at_once_with_the_cause():
 
 
 def test_a_sequence_cut_by_an_estop_raises_with_the_partial_run(fresh_server):
-    from tworotor_client import SequenceIncomplete
-
     with Rig(fresh_server.addr) as rig, Rig(fresh_server.addr, control=False) as other:
         rig.arm()
         seen = []
@@ -488,8 +490,6 @@ def test_a_sequence_cut_by_an_estop_raises_with_the_partial_run(fresh_server):
 
 
 def test_a_sequence_cancelled_or_ended_by_a_shutdown_is_incomplete(fresh_server):
-    from tworotor_client import SequenceIncomplete
-
     with Rig(fresh_server.addr) as rig:
         rig.arm()
 
@@ -502,7 +502,8 @@ def test_a_sequence_cancelled_or_ended_by_a_shutdown_is_incomplete(fresh_server)
 
         with pytest.raises(SequenceIncomplete) as e:
             rig.sequence([(3.0, 30.0)], on_progress=cancel_at_20)
-        assert "cancelled" in e.value.details and len(e.value.run.progress) >= 20
+        assert e.value.code == grpc.StatusCode.CANCELLED, e.value
+        assert "cancelled by its client" in e.value.details and len(e.value.run.progress) >= 20
     s = fresh_server.make()
     rig = Rig(s.addr).__enter__()
     try:
@@ -518,6 +519,8 @@ def test_a_sequence_cancelled_or_ended_by_a_shutdown_is_incomplete(fresh_server)
         with pytest.raises(SequenceIncomplete) as e:
             rig.sequence([(3.0, 30.0)], on_progress=stop_server, with_telemetry=False)
         assert len(e.value.run.progress) >= 20 and "of 1 steps" in e.value.details
+        assert e.value.code == grpc.StatusCode.UNAVAILABLE, e.value
+        assert "the server is shutting down" in e.value.details, e.value
     finally:
         rig.close()
 
@@ -536,7 +539,6 @@ def test_steps_under_one_degree_have_no_overshoot(fresh_server):
 def test_a_sequence_stream_ending_with_an_error_status_names_it(fresh_server, monkeypatch):
     # The server ends a cut sequence's stream with a status that says why: the client raises
     # SequenceIncomplete with that code and message, and keeps the rows received.
-    from tworotor_client import SequenceIncomplete
     from tworotor_client._pb.tworotor.v1 import attitude_pb2
 
     class Cut(grpc.RpcError):

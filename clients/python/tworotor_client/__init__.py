@@ -9,6 +9,7 @@ from .connection import read_token_file
 from .errors import (
     FailedPrecondition,
     InvalidArgument,
+    LeaseHeld,
     LeaseLost,
     PermissionDenied,
     RigError,
@@ -34,6 +35,7 @@ __all__ = [
     "PermissionDenied",
     "Unauthenticated",
     "Unavailable",
+    "LeaseHeld",
     "LeaseLost",
     "SequenceIncomplete",
     "__version__",

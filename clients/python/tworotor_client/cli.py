@@ -6,13 +6,12 @@ import csv
 import json
 import math
 import os
-import re
 import signal
 import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-from .errors import FailedPrecondition, RigError, SequenceIncomplete
+from .errors import LeaseHeld, RigError, SequenceIncomplete
 from .sequence import overshoot_text, settling_text
 
 PROG = "tworotor-client"
@@ -48,17 +47,12 @@ class CliError(Exception):
         self.details = details
 
 
-_SET_TAKEOVER = re.compile(r"\bset (the )?takeover( field)?\b")
-
-
 def cli_details(e: RigError) -> str:
-    """The server's message in the command line's words: a lease held by another client is
-    taken with the --takeover option here, not by setting the proto field."""
-    d = e.details
-    if isinstance(e, FailedPrecondition) and "lease" in d and "takeover" in d and "--takeover" not in d:
-        d2 = _SET_TAKEOVER.sub("run again with --takeover", d)
-        return d2 if d2 != d else f"{d} (run again with --takeover to take the lease over)"
-    return d
+    """The server's message in the command line's words: a lease held by another client (the
+    server marks it with a trailer naming the holder) is taken with --takeover here."""
+    if isinstance(e, LeaseHeld):
+        return f"another client holds the control lease ('{e.holder}'); run again with --takeover to take it"
+    return e.details
 
 
 def _die(code: str, details: str) -> int:

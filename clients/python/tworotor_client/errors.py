@@ -35,6 +35,19 @@ class FailedPrecondition(RigError):
     default_code = grpc.StatusCode.FAILED_PRECONDITION
 
 
+class LeaseHeld(FailedPrecondition):
+    """FAILED_PRECONDITION: another live client holds the control lease. ``holder`` is its name,
+    from the server's ``tworotor-lease-holder-bin`` trailer (not parsed from the message)."""
+
+    def __init__(self, details: str = "", code: Optional[grpc.StatusCode] = None, holder: str = ""):
+        super().__init__(details, code)
+        self.holder = holder
+
+
+#: The trailer that marks a lease-held refusal and names the holder (src/server/error.rs).
+LEASE_HOLDER_TRAILER = "tworotor-lease-holder-bin"
+
+
 class PermissionDenied(RigError):
     """PERMISSION_DENIED: the call needs the control lease and this client does not hold it."""
 
@@ -89,6 +102,15 @@ def from_rpc_error(e: grpc.RpcError) -> RigError:
         details = e.details() or ""
     except Exception:  # not a call object
         code, details = grpc.StatusCode.UNKNOWN, str(e)
+    if code == grpc.StatusCode.FAILED_PRECONDITION:
+        try:
+            trailers = e.trailing_metadata() or ()
+        except Exception:
+            trailers = ()
+        for k, v in trailers:
+            if k == LEASE_HOLDER_TRAILER:
+                holder = v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
+                return LeaseHeld(details, code, holder=holder)
     cls = _BY_CODE.get(code, RigError)
     return cls(details, code)
 
@@ -97,6 +119,7 @@ __all__ = [
     "RigError",
     "InvalidArgument",
     "FailedPrecondition",
+    "LeaseHeld",
     "PermissionDenied",
     "Unauthenticated",
     "Unavailable",

@@ -52,9 +52,12 @@ from ._pb.tworotor.v1 import (
 from .connection import default_client_name, open_channel, read_token_file, wait_connected
 from .errors import LeaseLost, RigError, SequenceIncomplete, Unavailable, from_rpc_error
 from .lease import LEASE_METADATA, Lease
-from .sequence import SequenceRun, completed, is_end_marker
+from .sequence import SequenceRun, completed
 from .telemetry import BUFFER_SAMPLES, MAX_LAG_S, TelemetryRecorder, TelemetryStream
 
+#: The statuses a running sequence's stream ends with when it is cut (RunSequence's contract in
+#: proto/tworotor/v1/attitude.proto): ABORTED, CANCELLED, UNAVAILABLE (server shutting down).
+_CUT_CODES = (grpc.StatusCode.ABORTED, grpc.StatusCode.CANCELLED, grpc.StatusCode.UNAVAILABLE)
 
 class Rig:
     """A connection to ``tworotor serve``.
@@ -342,10 +345,11 @@ class Rig:
                     return
         except grpc.RpcError as e:
             err = from_rpc_error(e)
-            if started and e.code() == grpc.StatusCode.ABORTED:
-                # A running sequence cut short (e-stop, disarm, safety rule): the server ends
-                # the stream ABORTED naming the cause. Not a lost lease: that is refused at the
-                # start, and the heartbeat finds out by itself.
+            if started and e.code() in _CUT_CODES:
+                # A running sequence cut short: the server ends the stream ABORTED (e-stop,
+                # safety rule, disarm, lease taken), CANCELLED (a cancel) or UNAVAILABLE (the
+                # server is shutting down), naming the cause. Not a lost lease: that is refused
+                # at the start, and the heartbeat finds out by itself.
                 raise SequenceIncomplete(err.details, err.code) from None
             if isinstance(err, LeaseLost):
                 self._lease.mark_lost(err.details)
@@ -410,7 +414,7 @@ class Rig:
     def _incomplete(self, run: SequenceRun, n_steps: int, cut: Optional[RigError]) -> SequenceIncomplete:
         """The error of a sequence that did not run to its end, naming why: the stream's error
         status if it ended with one, and the rig's state and latched cause."""
-        rows = [p for p in run.progress if not is_end_marker(p)]
+        rows = run.progress
         where = f"after {len(run.summaries)} of {n_steps} steps"
         if rows:
             where += f", rig time {rows[-1]['t_s']:.3f} s"

@@ -8,12 +8,6 @@ import os
 from typing import Any, Dict, List, Optional, Union
 
 
-def is_end_marker(p: Dict[str, Any]) -> bool:
-    """The server's closing message of a sequence that was cut or cancelled: done, at t = 0,
-    without a summary (it carries no sample)."""
-    return bool(p["done"]) and p["t_s"] == 0.0 and p["summary"] is None
-
-
 def completed(progress: List[Dict[str, Any]], n_steps: int) -> bool:
     """True when the stream ended with the final message of the sequence: done, with the
     summary of its last step (index n_steps - 1)."""
@@ -39,7 +33,7 @@ class SequenceRun:
         u_L, y_a, y_g, bias_hat (NaN where the telemetry lost the sample)."""
         import pandas as pd
 
-        rows = [p for p in self.progress if not is_end_marker(p)]
+        rows = self.progress
         prog = pd.DataFrame(
             {
                 "t": [p["t_s"] for p in rows],

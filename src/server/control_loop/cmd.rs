@@ -68,8 +68,21 @@ pub struct Progress {
     pub sample: Sample,
     pub summary: Option<StepMetrics>,
     pub done: bool,
-    /// The sequence was cut short by an emergency stop or a safety rule: the latched cause.
-    pub aborted: Option<String>,
+    /// The sequence was cut short, and why (it then ends with no `done` message).
+    pub cut: Option<Cut>,
+}
+
+/// Why a running sequence (or thrust test) ended before its end; each kind ends the stream
+/// with its own status code.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Cut {
+    /// Something else stopped it: an emergency stop, a safety rule, a disarm, a lost or taken
+    /// lease. The text names the cause.
+    Aborted(String),
+    /// Its own client cancelled it.
+    Cancelled(String),
+    /// The server is shutting down.
+    Unavailable(String),
 }
 
 /// A sample of a thrust test.
@@ -94,7 +107,8 @@ pub struct Calibrated {
 #[derive(Debug)]
 pub enum Cmd {
     Arm(Reply<()>),
-    Disarm(Reply<()>),
+    /// A disarm; the text says who asked (told to a running sequence).
+    Disarm(String, Reply<()>),
     EStop(String, Reply<()>),
     ClearEStop(Reply<()>),
     /// A new reference; the handler has answered already (checked with the same rule,
@@ -109,7 +123,8 @@ pub enum Cmd {
         progress: tokio::sync::mpsc::UnboundedSender<Progress>,
         reply: Reply<()>,
     },
-    CancelSequence,
+    /// Ends a running sequence for the reason given (a cancel, a lease taken over).
+    CancelSequence(Cut),
     SetFilter(FilterConfig, Reply<FilterConfig>),
     SetController(ControllerConfig, Reply<ControllerConfig>),
     EnterTest(Reply<()>),

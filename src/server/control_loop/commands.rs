@@ -3,7 +3,7 @@
 
 use super::Loop;
 use super::calibration::CalRun;
-use super::cmd::{Cmd, LoopError, Reply, Safety};
+use super::cmd::{Cmd, Cut, LoopError, Reply, Safety};
 use super::rules::{self, Gate};
 use crate::core::estimator::Estimator;
 use crate::rig::calib::Standstill;
@@ -57,10 +57,10 @@ impl Loop {
                 let res = self.arm();
                 self.reply(r, res);
             }
-            Cmd::Disarm(r) => {
+            Cmd::Disarm(who, r) => {
                 if self.safe.safety.driving() {
                     self.safe.safety = Safety::Disarmed;
-                    self.end_runs(None);
+                    self.end_runs(Cut::Aborted(who));
                 }
                 self.reply(r, Ok(()));
             }
@@ -68,7 +68,7 @@ impl Loop {
                 self.safe.safety = Safety::EStop;
                 self.safe.estop = true;
                 self.safe.cause = format!("emergency stop: {reason}");
-                self.end_runs(Some(&self.safe.cause.clone()));
+                self.end_runs(Cut::Aborted(self.safe.cause.clone()));
                 self.reply(r, Ok(()));
             }
             Cmd::ClearEStop(r) => {
@@ -104,14 +104,14 @@ impl Loop {
                 }
                 self.reply(reply, res);
             }
-            Cmd::CancelSequence => {
-                // Published before the stream hears `done`, so that a status read after the
+            Cmd::CancelSequence(why) => {
+                // Published before the stream hears why, so that a status read after the
                 // stream's end shows no sequence running.
                 let run = self.reference.end();
                 let last = self.last;
                 self.publish_status(&last);
                 if let Some(r) = run {
-                    r.finish(None);
+                    r.cut(why);
                 }
             }
             Cmd::SetFilter(f, r) => {
@@ -144,7 +144,7 @@ impl Loop {
             }
             Cmd::ExitTest(r) => {
                 let res = if self.safe.safety == Safety::MotorTest {
-                    self.end_runs(None);
+                    self.end_runs(Cut::Aborted("the motor test ended".into()));
                     self.safe.safety = Safety::Disarmed;
                     Ok(())
                 } else {
@@ -215,7 +215,7 @@ impl Loop {
                 }
             }
             Cmd::Shutdown(r) => {
-                self.end_runs(None);
+                self.end_runs(Cut::Unavailable("the server is shutting down".into()));
                 if self.safe.safety != Safety::EStop {
                     self.safe.safety = Safety::Disarmed;
                 }
@@ -258,13 +258,13 @@ impl Loop {
         Ok(())
     }
 
-    /// Ends a running sequence or thrust test (their streams get a final `done`; a sequence
-    /// cut by an e-stop or a safety rule is told the cause).
-    pub(super) fn end_runs(&mut self, aborted: Option<&str>) {
+    /// Ends a running sequence or thrust test (a thrust test's stream gets a final `done`; a
+    /// sequence's stream is told `why`, and ends with that status).
+    pub(super) fn end_runs(&mut self, why: Cut) {
         if let Some(r) = self.reference.end() {
             let last = self.last;
             self.publish_status(&last);
-            r.finish(aborted);
+            r.cut(why);
         }
         self.motors.end_thrust();
     }
@@ -283,7 +283,7 @@ impl Loop {
     pub(super) fn fail_safe(&mut self, cause: String) {
         if self.safe.fail_safe(cause) {
             let cause = self.safe.cause.clone();
-            self.end_runs(Some(&cause));
+            self.end_runs(Cut::Aborted(cause));
         }
     }
 }

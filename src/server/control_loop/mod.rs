@@ -25,7 +25,7 @@ pub mod rules;
 mod sequence;
 mod status;
 
-pub use cmd::{Calibrated, Cmd, LoopError, MotorId, Progress, Reply, Safety, ThrustPoint};
+pub use cmd::{Calibrated, Cmd, Cut, LoopError, MotorId, Progress, Reply, Safety, ThrustPoint};
 pub use rules::ENVELOPE_MARGIN_DEG;
 pub use status::{Shared, StatusSnap};
 

@@ -2,7 +2,7 @@
 //! sequence, whose steps are summarized (overshoot, settling, error) as each one ends.
 
 use super::Sample;
-use super::cmd::Progress;
+use super::cmd::{Cut, Progress};
 use crate::core::metrics::{StepMetrics, step_metrics};
 use std::time::Instant;
 
@@ -47,14 +47,15 @@ fn step_index(steps: &[(f64, f64)], rel: f64) -> usize {
 }
 
 impl SequenceRun {
-    /// Tells the stream that the sequence is done, or (`aborted`) why it was cut short.
-    pub fn finish(self, aborted: Option<&str>) {
+    /// Tells the stream why the sequence was cut short (the stream ends with that status, not
+    /// with a `done` message).
+    pub fn cut(self, why: Cut) {
         let _ = self.progress.send(Progress {
             step: self.idx as u32,
             sample: Sample::default(),
             summary: None,
-            done: true,
-            aborted: aborted.map(str::to_string),
+            done: false,
+            cut: Some(why),
         });
     }
 }
@@ -142,7 +143,7 @@ impl Reference {
                 sample: *sample,
                 summary: m,
                 done: idx >= s.steps.len(),
-                aborted: None,
+                cut: None,
             });
             s.from = to;
             s.buf_t.clear();
@@ -162,7 +163,7 @@ impl Reference {
                 sample: *sample,
                 summary: None,
                 done: false,
-                aborted: None,
+                cut: None,
             });
         }
     }

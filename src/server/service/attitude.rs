@@ -1,7 +1,7 @@
 //! `tworotor.v1.Attitude`: setpoints and step sequences (with per-step summaries).
 
 use crate::server::api::{Api, Stream2};
-use crate::server::control_loop::{Cmd, rules};
+use crate::server::control_loop::{Cmd, Cut, rules};
 use crate::server::convert;
 use crate::server::error::ServerError;
 use crate::server::pb;
@@ -89,12 +89,9 @@ impl pb::attitude_server::Attitude for Api {
         let (tx, rx) = mpsc::channel(64);
         tokio::spawn(async move {
             while let Some(p) = prx.recv().await {
-                if let Some(cause) = &p.aborted {
+                if let Some(why) = p.cut {
                     // Cut short: the stream ends with a status that says why.
-                    let e = ServerError::Aborted(format!(
-                        "the sequence was aborted at step {}: {cause}",
-                        p.step
-                    ));
+                    let e = ServerError::sequence_cut(p.step, why);
                     let _ = tx.send(Err(e.into())).await;
                     break;
                 }
@@ -122,7 +119,10 @@ impl pb::attitude_server::Attitude for Api {
         req: Request<pb::Empty>,
     ) -> Result<Response<pb::Empty>, Status> {
         self.holder(&req)?;
-        self.tell(Cmd::CancelSequence)?;
+        let who = self.inner.lease.holder_name();
+        self.tell(Cmd::CancelSequence(Cut::Cancelled(format!(
+            "cancelled by its client '{who}'"
+        ))))?;
         Ok(Response::new(pb::Empty {}))
     }
 }

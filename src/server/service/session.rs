@@ -2,7 +2,7 @@
 //! stop, and the standstill calibration.
 
 use crate::server::api::{Api, Stream2};
-use crate::server::control_loop::Cmd;
+use crate::server::control_loop::{Cmd, Cut};
 use crate::server::error::ServerError;
 use crate::server::pb;
 use std::time::Duration;
@@ -18,7 +18,17 @@ impl pb::session_server::Session for Api {
         req: Request<pb::AcquireControlRequest>,
     ) -> Result<Response<pb::Lease>, Status> {
         let r = req.into_inner();
+        let before = self.inner.lease.holder_name();
+        let name = r.client_name.clone();
         let id = self.inner.lease.acquire(r.client_name, r.takeover)?;
+        if !before.is_empty() {
+            // Taken from a live holder: its running sequence ends, told why (the rig stays
+            // armed, holding the reference, for the new holder). A full queue leaves it
+            // running; the lease is granted either way.
+            let _ = self.tell(Cmd::CancelSequence(Cut::Aborted(format!(
+                "the control lease was taken over by '{name}' from '{before}'"
+            ))));
+        }
         Ok(Response::new(pb::Lease {
             lease_id: id,
             lease_timeout_ms: self.inner.lease.timeout().as_millis() as u32,
@@ -30,7 +40,9 @@ impl pb::session_server::Session for Api {
         req: Request<pb::ReleaseControlRequest>,
     ) -> Result<Response<pb::Empty>, Status> {
         self.inner.lease.is_current(&req.into_inner().lease_id)?;
-        self.ask(Cmd::Disarm).await?;
+        let who = self.inner.lease.holder_name();
+        self.ask(|r| Cmd::Disarm(format!("the control lease was released by '{who}'"), r))
+            .await?;
         self.inner.lease.release()?;
         Ok(Response::new(pb::Empty {}))
     }
@@ -82,7 +94,9 @@ impl pb::session_server::Session for Api {
 
     async fn disarm(&self, req: Request<pb::Empty>) -> Result<Response<pb::Status>, Status> {
         self.holder(&req)?;
-        self.ask(Cmd::Disarm).await?;
+        let who = self.inner.lease.holder_name();
+        self.ask(|r| Cmd::Disarm(format!("disarmed by client '{who}'"), r))
+            .await?;
         Ok(Response::new(self.status_pb()))
     }
 

@@ -94,7 +94,8 @@ export const SequenceRequestSchema: GenMessage<SequenceRequest> = /*@__PURE__*/
   messageDesc(file_tworotor_v1_attitude, 2);
 
 /**
- * For steps smaller than 0.5 deg, overshoot_pct is NaN and settling_time_s is -1.
+ * For steps smaller than 1 deg overshoot_pct is NaN; for steps smaller than 0.5 deg
+ * settling_time_s is -1 as well.
  *
  * @generated from message tworotor.v1.StepSummary
  */
@@ -217,7 +218,13 @@ export const Attitude: GenService<{
   },
   /**
    * Runs a step sequence and streams its progress: one message per telemetry sample while it runs,
-   * and a summary at the end of every step.
+   * and a summary at the end of every step. A sequence that runs to its end ends the stream OK
+   * after a message with done set (and the last step's summary). One cut short never sends done:
+   * the stream ends with a status whose message names the cause:
+   *   ABORTED      stopped by something else: an emergency stop, a safety rule, a disarm
+   *                ("disarmed by client 'NAME'"), the lease released, expired or taken over;
+   *   CANCELLED    its client called CancelSequence;
+   *   UNAVAILABLE  the server is shutting down.
    *
    * @generated from rpc tworotor.v1.Attitude.RunSequence
    */
@@ -227,7 +234,7 @@ export const Attitude: GenService<{
     output: typeof SequenceProgressSchema;
   },
   /**
-   * Stops a running sequence; theta_ref holds its current value.
+   * Stops a running sequence (its stream ends CANCELLED); theta_ref holds its current value.
    *
    * @generated from rpc tworotor.v1.Attitude.CancelSequence
    */

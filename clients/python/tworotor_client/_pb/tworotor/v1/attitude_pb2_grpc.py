@@ -47,14 +47,20 @@ class AttitudeServicer(object):
 
     def RunSequence(self, request, context):
         """Runs a step sequence and streams its progress: one message per telemetry sample while it runs,
-        and a summary at the end of every step.
+        and a summary at the end of every step. A sequence that runs to its end ends the stream OK
+        after a message with done set (and the last step's summary). One cut short never sends done:
+        the stream ends with a status whose message names the cause:
+        ABORTED      stopped by something else: an emergency stop, a safety rule, a disarm
+        ("disarmed by client 'NAME'"), the lease released, expired or taken over;
+        CANCELLED    its client called CancelSequence;
+        UNAVAILABLE  the server is shutting down.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
     def CancelSequence(self, request, context):
-        """Stops a running sequence; theta_ref holds its current value.
+        """Stops a running sequence (its stream ends CANCELLED); theta_ref holds its current value.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
