@@ -194,9 +194,9 @@ struct ServeArgs {
     /// Lease timeout (ms): without a heartbeat for this long the rig disarms.
     #[arg(long, default_value_t = 300)]
     lease_timeout_ms: u64,
-    /// Stall limit: a period that starts more than this many control periods (N x Ts of
-    /// wall-clock time) late while the rig is armed or in motor test disarms it, with the
-    /// cause latched.
+    /// Stall limit N: a period that starts more than N periods late while the rig is armed or
+    /// in motor test disarms it, with the cause latched. A period is Ts / time-scale of
+    /// wall-clock time (the unit `late_periods` counts in too).
     #[arg(long, default_value_t = crate::server::options::MAX_STALL_PERIODS)]
     max_stall_periods: u32,
     /// Attitude envelope (deg).

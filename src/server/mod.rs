@@ -111,7 +111,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         envelope_deg: opts.envelope_deg,
         slew_pwm_per_s: SLEW,
         max_overruns: 5,
-        max_stall: Duration::from_secs_f64(opts.ts * f64::from(opts.max_stall_periods)),
+        max_stall_periods: opts.max_stall_periods,
     };
     let lh = control_loop::spawn(lcfg, rig, law, rec_tx).map_err(|e| bad(e.to_string()))?;
     let (stop_tx, stop_rx) = watch::channel(false);

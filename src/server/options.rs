@@ -7,7 +7,8 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
-/// The default stall limit (`--max-stall-periods`): 25 periods, 0.25 s at the paper's Ts.
+/// The default stall limit (`--max-stall-periods`): 25 wall-clock periods of Ts / time scale
+/// (0.61 s at the paper's Ts = 0.0243 s and time scale 1).
 pub const MAX_STALL_PERIODS: u32 = 25;
 
 /// TLS material.

@@ -370,21 +370,14 @@ fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
     assert_eq!(text.lines().count(), samples.len() + 1);
 }
 
-/// A stalled host (the server process stopped with SIGSTOP for 400 ms, as a VM stall would)
-/// while armed: the late period is counted, and a stall beyond `--max-stall-periods` (10 x
-/// 10 ms here) disarms with the cause latched. The lease (5 s) outlives the stall, so the
-/// stall rule is what acts.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() {
-    let _serial = exclusive().await;
-    let (mut c, addr) = crate::support::serve_process(&[
-        "--ts",
-        "0.01",
-        "--lease-timeout-ms",
-        "5000",
-        "--max-stall-periods",
-        "10",
-    ]);
+/// Starts `serve ARGS` (lease 5 s, so that the stall rule is what acts), arms, stops the
+/// process with SIGSTOP for `stall` (as a VM stall would), and returns the status before and
+/// after (after: once it left Armed, or 1 s after the stall) and the late-period count of a
+/// telemetry sample taken after the status.
+async fn stall_while_armed(args: &[&str], stall: Duration) -> (pb::Status, pb::Status, u64) {
+    let mut all = vec!["--lease-timeout-ms", "5000"];
+    all.extend_from_slice(args);
+    let (mut c, addr) = crate::support::serve_process(&all);
     let ch = crate::support::connect(&format!("http://{addr}")).await;
     let mut s = SessionClient::new(ch.clone());
     let (id, _, hb) = acquire_on(&ch, "stall").await;
@@ -415,7 +408,7 @@ async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() 
         )
     };
     sig("-STOP");
-    std::thread::sleep(Duration::from_millis(400));
+    std::thread::sleep(stall);
     sig("-CONT");
     let t1 = Instant::now();
     let after = loop {
@@ -424,15 +417,33 @@ async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() 
             .await
             .expect("status")
             .into_inner();
-        if st.safety != pb::SafetyState::Armed as i32 || t1.elapsed() > Duration::from_secs(3) {
+        if st.safety != pb::SafetyState::Armed as i32 || t1.elapsed() > Duration::from_secs(1) {
             break st;
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
     };
+    let mut tel = subscribe(ch.clone(), 0.0).await;
+    let sample = next(&mut tel, Duration::from_secs(2)).await;
+    let _ = hb.stop().await;
+    let _ = c.kill();
+    let _ = c.wait();
+    (before, after, sample.late_periods)
+}
+
+/// A stall beyond `--max-stall-periods` (10 x 10 ms here) while armed disarms with the cause
+/// latched, naming the unit; the late period is counted in Status and telemetry.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() {
+    let _serial = exclusive().await;
+    let args = ["--ts", "0.01", "--max-stall-periods", "10"];
+    let (before, after, tel) = stall_while_armed(&args, Duration::from_millis(400)).await;
     assert_eq!(after.safety, pb::SafetyState::Disarmed as i32, "{after:?}");
     assert!(
         after.latched_cause.contains("the loop stalled")
-            && after.latched_cause.contains("limit 100 ms"),
+            && after
+                .latched_cause
+                .contains("wall-clock periods of 10.000 ms")
+            && after.latched_cause.contains("limit 10 periods = 100 ms"),
         "{after:?}"
     );
     assert!(
@@ -441,11 +452,59 @@ async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() 
         before.late_periods,
         after.late_periods
     );
+    assert!(
+        tel >= after.late_periods,
+        "telemetry {tel}, status {after:?}"
+    );
     eprintln!(
-        "stall of 400 ms while armed: disarmed ({}), late periods {} -> {}",
+        "stall of 400 ms while armed: disarmed ({}), late periods {} -> {} (telemetry {tel})",
         after.latched_cause, before.late_periods, after.late_periods
     );
-    let _ = hb.stop().await;
-    let _ = c.kill();
-    let _ = c.wait();
+}
+
+/// A stall under the limit (300 ms against 100 x 10 ms) leaves the rig armed; the late period
+/// is still counted, in Status and in `TelemetrySample.late_periods`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stall_under_the_limit_stays_armed_and_counts_late_periods() {
+    let _serial = exclusive().await;
+    let args = ["--ts", "0.01", "--max-stall-periods", "100"];
+    let (before, after, tel) = stall_while_armed(&args, Duration::from_millis(300)).await;
+    assert_eq!(after.safety, pb::SafetyState::Armed as i32, "{after:?}");
+    assert_eq!(after.latched_cause, "", "{after:?}");
+    assert!(
+        after.late_periods > before.late_periods,
+        "late periods {} -> {}",
+        before.late_periods,
+        after.late_periods
+    );
+    assert!(
+        tel >= after.late_periods,
+        "telemetry {tel}, status {after:?}"
+    );
+}
+
+/// At time scale K a period is Ts / K of wall-clock time, for the counter and the stall rule
+/// alike: 100 periods of 10 ms / 10 = 100 ms, so a 400 ms stall disarms (counted as N x Ts, the
+/// limit would be 1 s and the rig would stay armed).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_stall_limit_counts_wall_clock_periods_at_a_time_scale() {
+    let _serial = exclusive().await;
+    let args = [
+        "--ts",
+        "0.01",
+        "--time-scale",
+        "10",
+        "--max-stall-periods",
+        "100",
+    ];
+    let (before, after, _) = stall_while_armed(&args, Duration::from_millis(400)).await;
+    assert_eq!(after.safety, pb::SafetyState::Disarmed as i32, "{after:?}");
+    assert!(
+        after
+            .latched_cause
+            .contains("wall-clock periods of 1.000 ms")
+            && after.latched_cause.contains("limit 100 periods = 100 ms"),
+        "{after:?}"
+    );
+    assert!(after.late_periods > before.late_periods, "{after:?}");
 }

@@ -81,8 +81,17 @@ pub struct LoopConfig {
     pub slew_pwm_per_s: f64,
     /// Overruns in a row that disarm.
     pub max_overruns: u32,
-    /// A driving rig disarms when a period starts later than this (wall-clock).
-    pub max_stall: Duration,
+    /// A driving rig disarms when a period starts more than this many wall-clock periods
+    /// ([`LoopConfig::wall_period`]) late (`--max-stall-periods`).
+    pub max_stall_periods: u32,
+}
+
+impl LoopConfig {
+    /// One control period in wall-clock time: Ts / K at time scale K. The unit both the
+    /// late-period counter and the stall rule count in.
+    pub fn wall_period(&self) -> Duration {
+        Duration::from_secs_f64(self.ts / self.time_scale)
+    }
 }
 
 /// Handles to a running loop.
@@ -199,7 +208,7 @@ impl Loop {
 
     fn run(mut self, rx: mpsc::Receiver<Cmd>) {
         self.timing.realtime = set_realtime_priority();
-        let period = Duration::from_secs_f64(self.cfg.ts / self.cfg.time_scale);
+        let period = self.cfg.wall_period();
         let mut deadline = Instant::now();
         self.publish_rig();
         loop {
@@ -226,7 +235,7 @@ impl Loop {
             }
             // Checked first: a stall also outlasts the lease, but the stall is the cause.
             if let Some(why) =
-                rules::stalled(self.safe.safety, late, self.cfg.max_stall, self.cfg.ts)
+                rules::stalled(self.safe.safety, late, period, self.cfg.max_stall_periods)
             {
                 self.fail_safe(why);
             }

@@ -173,15 +173,21 @@ pub fn left_envelope(safety: Safety, theta: f64, envelope_deg: f64) -> Option<St
     })
 }
 
-/// Fail-safe: a driving rig's period started `late` after its deadline, beyond `max`
-/// (`ts`: the control period, to say how many periods were missed).
-pub fn stalled(safety: Safety, late: Duration, max: Duration, ts: f64) -> Option<String> {
+/// Fail-safe: a driving rig's period started `late` after its deadline, more than
+/// `max_periods` wall-clock periods (`period`: Ts / K, [`super::LoopConfig::wall_period`]).
+pub fn stalled(
+    safety: Safety,
+    late: Duration,
+    period: Duration,
+    max_periods: u32,
+) -> Option<String> {
+    let max = period * max_periods;
     (safety.driving() && late > max).then(|| {
         format!(
-            "the loop stalled: a period started {:.0} ms late ({:.0} periods of Ts = {} s; limit {:.0} ms, --max-stall-periods)",
+            "the loop stalled: a period started {:.0} ms late, {:.1} wall-clock periods of {:.3} ms (Ts / time scale); limit {max_periods} periods = {:.0} ms (--max-stall-periods)",
             late.as_secs_f64() * 1e3,
-            late.as_secs_f64() / ts,
-            ts,
+            late.as_secs_f64() / period.as_secs_f64(),
+            period.as_secs_f64() * 1e3,
             max.as_secs_f64() * 1e3
         )
     })
