@@ -114,60 +114,64 @@ pub fn read(path: &Path) -> Result<(Vec<pb::TelemetrySample>, bool), String> {
     Ok((out, complete))
 }
 
-/// The columns of `tworotor log export --csv`: every field of `TelemetrySample` by its proto
-/// name, in the order of the client's `telemetry --out` CSV (tworotor_client), the same set.
-pub const CSV_COLUMNS: [&str; 20] = [
-    "t_s",
-    "seq",
-    "theta_ref_deg",
-    "theta_deg",
-    "theta_hat_deg",
-    "y_a_deg",
-    "y_g_dps",
-    "u",
-    "u_r",
-    "u_l",
-    "filter",
-    "safety",
-    "bias_hat_dps",
-    "loop_work_us",
-    "loop_late_us",
-    "dropped",
-    "wall_time_unix_ns",
-    "rig_healthy",
-    "link_rtt_us",
-    "late_periods",
+/// One CSV cell of a sample.
+type Cell = fn(&pb::TelemetrySample) -> String;
+
+/// An enum value by its proto name (its number if unknown).
+fn enum_name<E: TryFrom<i32>>(v: i32, name: fn(&E) -> &'static str) -> String {
+    E::try_from(v).map_or_else(|_| v.to_string(), |k| name(&k).to_string())
+}
+
+/// The columns of `tworotor log export --csv`, each with how its cell is written: every field of
+/// `TelemetrySample` by its proto name, in the order of the client's `telemetry --out` CSV
+/// (tworotor_client's TELEMETRY_COLUMNS; a client test compares the two files). Values: floats
+/// shortest round-trip without exponent (Rust's `Display`: `0`, `1.5`), bools `true`/`false`,
+/// enums by their proto names. The client writes the same forms.
+const COLUMNS: [(&str, Cell); 20] = [
+    ("t_s", |s| s.t_s.to_string()),
+    ("seq", |s| s.seq.to_string()),
+    ("theta_ref_deg", |s| s.theta_ref_deg.to_string()),
+    ("theta_deg", |s| s.theta_deg.to_string()),
+    ("theta_hat_deg", |s| s.theta_hat_deg.to_string()),
+    ("y_a_deg", |s| s.y_a_deg.to_string()),
+    ("y_g_dps", |s| s.y_g_dps.to_string()),
+    ("u", |s| s.u.to_string()),
+    ("u_r", |s| s.u_r.to_string()),
+    ("u_l", |s| s.u_l.to_string()),
+    ("filter", |s| {
+        enum_name(s.filter, pb::FilterKind::as_str_name)
+    }),
+    ("safety", |s| {
+        enum_name(s.safety, pb::SafetyState::as_str_name)
+    }),
+    ("bias_hat_dps", |s| s.bias_hat_dps.to_string()),
+    ("loop_work_us", |s| s.loop_work_us.to_string()),
+    ("loop_late_us", |s| s.loop_late_us.to_string()),
+    ("dropped", |s| s.dropped.to_string()),
+    ("wall_time_unix_ns", |s| s.wall_time_unix_ns.to_string()),
+    ("rig_healthy", |s| s.rig_healthy.to_string()),
+    ("link_rtt_us", |s| s.link_rtt_us.to_string()),
+    ("late_periods", |s| s.late_periods.to_string()),
 ];
 
-/// One CSV row in [`CSV_COLUMNS`] order; enums by their proto names, as the client writes them.
+/// The header of `tworotor log export --csv` (derived from [`COLUMNS`]).
+pub const CSV_COLUMNS: [&str; COLUMNS.len()] = {
+    let mut out = [""; COLUMNS.len()];
+    let mut i = 0;
+    while i < COLUMNS.len() {
+        out[i] = COLUMNS[i].0;
+        i += 1;
+    }
+    out
+};
+
+/// One CSV row in [`CSV_COLUMNS`] order.
 fn csv_row(s: &pb::TelemetrySample) -> String {
-    let filter = pb::FilterKind::try_from(s.filter)
-        .map_or_else(|_| s.filter.to_string(), |k| k.as_str_name().into());
-    let safety = pb::SafetyState::try_from(s.safety)
-        .map_or_else(|_| s.safety.to_string(), |k| k.as_str_name().into());
-    format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-        s.t_s,
-        s.seq,
-        s.theta_ref_deg,
-        s.theta_deg,
-        s.theta_hat_deg,
-        s.y_a_deg,
-        s.y_g_dps,
-        s.u,
-        s.u_r,
-        s.u_l,
-        filter,
-        safety,
-        s.bias_hat_dps,
-        s.loop_work_us,
-        s.loop_late_us,
-        s.dropped,
-        s.wall_time_unix_ns,
-        s.rig_healthy,
-        s.link_rtt_us,
-        s.late_periods
-    )
+    COLUMNS
+        .iter()
+        .map(|(_, cell)| cell(s))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 /// `tworotor log export --csv`: writes the samples as CSV.

@@ -414,3 +414,53 @@ def test_the_telemetry_csv_has_every_sample_field():
     fields = [f.name for f in telemetry_pb2.TelemetrySample.DESCRIPTOR.fields]
     assert sorted(cli.TELEMETRY_COLUMNS) == sorted(fields)
     assert len(set(cli.TELEMETRY_COLUMNS)) == len(cli.TELEMETRY_COLUMNS)
+
+
+def test_csv_values_are_written_as_the_export_writes_them():
+    # The forms of src/server/record.rs (Rust's Display for f64 and bool).
+    cases = [
+        (0.0, "0"), (-0.0, "-0"), (1.5, "1.5"), (5.0, "5"), (0.1, "0.1"), (1e-7, "0.0000001"),
+        (1e16, "10000000000000000"), (-3.25e-5, "-0.0000325"), (float("nan"), "NaN"),
+        (float("inf"), "inf"), (float("-inf"), "-inf"), (True, "true"), (False, "false"),
+        (12, "12"), ("ARMED", "ARMED"),
+    ]
+    for v, want in cases:
+        assert cli.csv_value(v) == want, (v, want)
+    assert float(cli.csv_value(0.1 + 0.2)) == 0.1 + 0.2  # round trip
+
+
+def test_client_csv_and_log_export_have_one_set_of_columns_and_values(capsys, fresh_server, tmp_path):
+    from conftest import SERVER_BIN
+
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    s = fresh_server.make("--record", str(rec))
+    live = tmp_path / "live.csv"
+    with Rig(s.addr, client_name="csv") as rig:
+        rig.arm(wait_settled_s=10)
+        rig.setpoint(3.0)  # non-zero floats, an ARMED state
+        rc, _, err = run(capsys, s.addr, "telemetry", "--seconds", "1.0", "--out", str(live))
+        assert rc == 0, err
+        rig.disarm()
+    s.stop()
+    mcap = next(rec.glob("*.mcap"))
+    exported = tmp_path / "export.csv"
+    p = subprocess.run([str(SERVER_BIN), "log", "export", str(mcap), "--csv", str(exported)], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 0, p.stderr
+    live_lines = live.read_text().splitlines()
+    exp_lines = exported.read_text().splitlines()
+    assert live_lines[0] == exp_lines[0] == ",".join(cli.TELEMETRY_COLUMNS)  # the same list, order too
+    cols = live_lines[0].split(",")
+    by_seq = {ln.split(",")[cols.index("seq")]: ln.split(",") for ln in exp_lines[1:]}
+    compared = 0
+    for ln in live_lines[1:]:
+        row = ln.split(",")
+        other = by_seq.get(row[cols.index("seq")])
+        if other is None:
+            continue
+        for c, a, b in zip(cols, row, other):
+            if c != "dropped":  # the live stream's own count; the recording has its own
+                assert a == b, (c, a, b)
+        compared += 1
+    assert compared > 20, compared
+    assert "ARMED" in exported.read_text() and ",true," in exported.read_text()

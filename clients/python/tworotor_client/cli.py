@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import decimal
 import json
 import math
 import os
@@ -469,16 +470,32 @@ TELEMETRY_COLUMNS = [
 ]
 
 
+def csv_value(v: Any) -> str:
+    """A telemetry CSV cell, written as `tworotor log export --csv` writes it (src/server/
+    record.rs): bools ``true``/``false``, floats shortest round-trip without an exponent and
+    without a trailing ``.0`` (``0``, ``1.5``, ``0.0000001``; ``NaN``, ``inf``), the rest as is."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "NaN"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        text = format(decimal.Decimal(repr(v)), "f")
+        return text[:-2] if text.endswith(".0") else text
+    return str(v)
+
+
 def cmd_telemetry(args) -> int:
     with _rig(args, control=False) as rig:
         f = open(args.out, "w", newline="", encoding="utf-8") if args.out else sys.stdout
         try:
-            w = csv.writer(f)
+            w = csv.writer(f, lineterminator="\n")
             w.writerow(TELEMETRY_COLUMNS)
             n = 0
             stream = rig.telemetry(args.rate, seconds=args.seconds, max_lag_s=None)  # a record: every sample
             for s in stream:
-                w.writerow([s[c] for c in TELEMETRY_COLUMNS])
+                w.writerow([csv_value(s[c]) for c in TELEMETRY_COLUMNS])
                 n += 1
                 if args.out and n % 50 == 0:
                     _progress(f"{n} samples, t {s['t_s']:.2f} s, dropped {s['dropped']}")
