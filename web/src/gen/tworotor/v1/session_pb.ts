@@ -467,7 +467,9 @@ export const StatusSchema: GenMessage<Status> = /*@__PURE__*/
 export const Session: GenService<{
   /**
    * Takes the control lease. Fails with FAILED_PRECONDITION if another client holds it, unless
-   * takeover is set. The lease must then be kept alive by Heartbeat.
+   * takeover is set; that refusal carries the holder's name (UTF-8) in the binary trailer
+   * tworotor-lease-holder-bin, for a client to word its own hint. A takeover ends the old
+   * holder's running sequence (ABORTED). The lease must then be kept alive by Heartbeat.
    *
    * @generated from rpc tworotor.v1.Session.AcquireControl
    */
