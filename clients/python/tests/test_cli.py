@@ -251,14 +251,16 @@ def test_console_script_and_sigterm(fresh_server):
 # ---------------------------------------------------------------- issue 15
 
 
-def test_sequence_cut_by_an_estop_exits_1_naming_it_and_keeps_the_csv(capsys, fresh_server, tmp_path):
-    a = fresh_server.addr
+def run_cut_sequence(capsys, server, tmp_path, cut_it):
+    """Runs `sequence` (0 deg for 0.5 s, then 8 deg for 30 s) and calls `cut_it()` 0.3 s into the
+    second step, from another thread; returns (rc, stdout, stderr, the CSV, rig time of the cut)."""
+    a = server.addr
     steps = tmp_path / "steps.csv"
     steps.write_text("theta_ref_deg,hold_s\n0,0.5\n8,30\n")
     out = tmp_path / "cut.csv"
     cut = {}
 
-    def estop_midway():
+    def midway():
         with Rig(a, control=False) as obs:
             end = time.monotonic() + 20
             while time.monotonic() < end:
@@ -267,21 +269,58 @@ def test_sequence_cut_by_an_estop_exits_1_naming_it_and_keeps_the_csv(capsys, fr
                     break
                 time.sleep(0.02)
             time.sleep(0.3)  # some rows of the second step
-            cut["t"] = obs.estop("cut by the cli test")["time_s"]
+            cut["t"] = obs.status()["time_s"]
+        cut_it()
 
-    th = threading.Thread(target=estop_midway)
+    th = threading.Thread(target=midway)
     th.start()
     rc, stdout, err = run(capsys, a, "sequence", str(steps), "--out", str(out))
     th.join()
-    assert rc == 1, err
-    line = error_line(err)
-    assert "cut by the cli test" in line and "ESTOP" in line, line
-    assert "partial" in err
-    df = pd.read_csv(out)
+    return rc, stdout, err, pd.read_csv(out), cut["t"]
+
+
+def assert_partial(df, t_cut):
     assert len(df) > 20 and df["t"].diff().dropna().max() < 1.5 * 0.0243  # every loop sample
     assert set(df["theta_ref"]) == {0.0, 8.0}
-    assert abs(df["t"].iloc[-1] - cut["t"]) < 5 * 0.0243  # up to the cut
+    assert abs(df["t"].iloc[-1] - t_cut) < 10 * 0.0243  # up to the cut
+
+
+def test_sequence_cut_by_an_estop_exits_1_naming_it_and_keeps_the_csv(capsys, fresh_server, tmp_path):
+    def estop():
+        with Rig(fresh_server.addr, control=False) as obs:
+            obs.estop("cut by the cli test")
+
+    rc, stdout, err, df, t = run_cut_sequence(capsys, fresh_server, tmp_path, estop)
+    assert rc == 1, err
+    line = error_line(err)
+    assert "ABORTED" in line and "cut by the cli test" in line and "ESTOP" in line, line
+    assert "partial" in err
+    assert_partial(df, t)
     assert "step 0:" in stdout  # the finished step's summary is printed too
+
+
+def test_sequence_cut_by_another_clients_takeover_and_disarm_names_it(capsys, fresh_server, tmp_path):
+    def take_and_disarm():
+        with Rig(fresh_server.addr, client_name="bench", takeover=True) as other:
+            other.disarm()
+
+    rc, stdout, err, df, t = run_cut_sequence(capsys, fresh_server, tmp_path, take_and_disarm)
+    assert rc == 1, err
+    line = error_line(err)
+    assert "ABORTED" in line and "taken over by 'bench'" in line, line
+    assert "partial" in err
+    assert_partial(df, t)
+    assert "step 0:" in stdout
+
+
+def test_sequence_cut_by_a_server_shutdown_says_so(capsys, fresh_server, tmp_path):
+    rc, stdout, err, df, t = run_cut_sequence(capsys, fresh_server, tmp_path, fresh_server.stop)
+    assert rc == 1, err
+    line = error_line(err)
+    assert "UNAVAILABLE" in line and "the server is shutting down" in line, line
+    assert "partial" in err
+    assert_partial(df, t)
+    assert "step 0:" in stdout
 
 
 def test_options_after_the_command(capsys, fresh_server):
@@ -296,6 +335,25 @@ def test_options_after_the_command(capsys, fresh_server):
         assert wait_lost(holder)
     rc, out, _ = run(capsys, "127.0.0.1:1", "status", "--addr", a, "--json")
     assert rc == 0 and json.loads(out)["rig"] == "sim"  # after the command it wins
+
+
+def test_lease_held_is_worded_from_the_trailer_not_the_message(capsys, fresh_server):
+    from tworotor_client import LeaseHeld
+
+    a = fresh_server.addr
+    name = "bench ü; set takeover"  # the hint must come from the trailer, not from the text
+    with Rig(a, client_name=name):
+        with pytest.raises(LeaseHeld) as e:
+            with Rig(a, client_name="me"):
+                pass
+        assert e.value.holder == name
+        assert e.value.details == f"another client holds the control lease ('{name}'); acquire it with takeover = true to take it"
+        rc, _, err = run(capsys, a, "setpoint", "5", "--hold-s", "0")
+        assert rc == 1
+        assert error_line(err) == (
+            f"tworotor-client: error: FAILED_PRECONDITION: another client holds the control lease ('{name}'); "
+            "run again with --takeover to take it"
+        )
 
 
 def wait_lost(rig, timeout=2.0):
@@ -356,3 +414,53 @@ def test_the_telemetry_csv_has_every_sample_field():
     fields = [f.name for f in telemetry_pb2.TelemetrySample.DESCRIPTOR.fields]
     assert sorted(cli.TELEMETRY_COLUMNS) == sorted(fields)
     assert len(set(cli.TELEMETRY_COLUMNS)) == len(cli.TELEMETRY_COLUMNS)
+
+
+def test_csv_values_are_written_as_the_export_writes_them():
+    # The forms of src/server/record.rs (Rust's Display for f64 and bool).
+    cases = [
+        (0.0, "0"), (-0.0, "-0"), (1.5, "1.5"), (5.0, "5"), (0.1, "0.1"), (1e-7, "0.0000001"),
+        (1e16, "10000000000000000"), (-3.25e-5, "-0.0000325"), (float("nan"), "NaN"),
+        (float("inf"), "inf"), (float("-inf"), "-inf"), (True, "true"), (False, "false"),
+        (12, "12"), ("ARMED", "ARMED"),
+    ]
+    for v, want in cases:
+        assert cli.csv_value(v) == want, (v, want)
+    assert float(cli.csv_value(0.1 + 0.2)) == 0.1 + 0.2  # round trip
+
+
+def test_client_csv_and_log_export_have_one_set_of_columns_and_values(capsys, fresh_server, tmp_path):
+    from conftest import SERVER_BIN
+
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    s = fresh_server.make("--record", str(rec))
+    live = tmp_path / "live.csv"
+    with Rig(s.addr, client_name="csv") as rig:
+        rig.arm(wait_settled_s=10)
+        rig.setpoint(3.0)  # non-zero floats, an ARMED state
+        rc, _, err = run(capsys, s.addr, "telemetry", "--seconds", "1.0", "--out", str(live))
+        assert rc == 0, err
+        rig.disarm()
+    s.stop()
+    mcap = next(rec.glob("*.mcap"))
+    exported = tmp_path / "export.csv"
+    p = subprocess.run([str(SERVER_BIN), "log", "export", str(mcap), "--csv", str(exported)], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 0, p.stderr
+    live_lines = live.read_text().splitlines()
+    exp_lines = exported.read_text().splitlines()
+    assert live_lines[0] == exp_lines[0] == ",".join(cli.TELEMETRY_COLUMNS)  # the same list, order too
+    cols = live_lines[0].split(",")
+    by_seq = {ln.split(",")[cols.index("seq")]: ln.split(",") for ln in exp_lines[1:]}
+    compared = 0
+    for ln in live_lines[1:]:
+        row = ln.split(",")
+        other = by_seq.get(row[cols.index("seq")])
+        if other is None:
+            continue
+        for c, a, b in zip(cols, row, other):
+            if c != "dropped":  # the live stream's own count; the recording has its own
+                assert a == b, (c, a, b)
+        compared += 1
+    assert compared > 20, compared
+    assert "ARMED" in exported.read_text() and ",true," in exported.read_text()

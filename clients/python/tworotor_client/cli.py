@@ -3,16 +3,16 @@ from __future__ import annotations
 
 import argparse
 import csv
+import decimal
 import json
 import math
 import os
-import re
 import signal
 import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-from .errors import FailedPrecondition, RigError, SequenceIncomplete
+from .errors import LeaseHeld, RigError, SequenceIncomplete
 from .sequence import overshoot_text, settling_text
 
 PROG = "tworotor-client"
@@ -48,17 +48,12 @@ class CliError(Exception):
         self.details = details
 
 
-_SET_TAKEOVER = re.compile(r"\bset (the )?takeover( field)?\b")
-
-
 def cli_details(e: RigError) -> str:
-    """The server's message in the command line's words: a lease held by another client is
-    taken with the --takeover option here, not by setting the proto field."""
-    d = e.details
-    if isinstance(e, FailedPrecondition) and "lease" in d and "takeover" in d and "--takeover" not in d:
-        d2 = _SET_TAKEOVER.sub("run again with --takeover", d)
-        return d2 if d2 != d else f"{d} (run again with --takeover to take the lease over)"
-    return d
+    """The server's message in the command line's words: a lease held by another client (the
+    server marks it with a trailer naming the holder) is taken with --takeover here."""
+    if isinstance(e, LeaseHeld):
+        return f"another client holds the control lease ('{e.holder}'); run again with --takeover to take it"
+    return e.details
 
 
 def _die(code: str, details: str) -> int:
@@ -475,16 +470,32 @@ TELEMETRY_COLUMNS = [
 ]
 
 
+def csv_value(v: Any) -> str:
+    """A telemetry CSV cell, written as `tworotor log export --csv` writes it (src/server/
+    record.rs): bools ``true``/``false``, floats shortest round-trip without an exponent and
+    without a trailing ``.0`` (``0``, ``1.5``, ``0.0000001``; ``NaN``, ``inf``), the rest as is."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "NaN"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        text = format(decimal.Decimal(repr(v)), "f")
+        return text[:-2] if text.endswith(".0") else text
+    return str(v)
+
+
 def cmd_telemetry(args) -> int:
     with _rig(args, control=False) as rig:
         f = open(args.out, "w", newline="", encoding="utf-8") if args.out else sys.stdout
         try:
-            w = csv.writer(f)
+            w = csv.writer(f, lineterminator="\n")
             w.writerow(TELEMETRY_COLUMNS)
             n = 0
             stream = rig.telemetry(args.rate, seconds=args.seconds, max_lag_s=None)  # a record: every sample
             for s in stream:
-                w.writerow([s[c] for c in TELEMETRY_COLUMNS])
+                w.writerow([csv_value(s[c]) for c in TELEMETRY_COLUMNS])
                 n += 1
                 if args.out and n % 50 == 0:
                     _progress(f"{n} samples, t {s['t_s']:.2f} s, dropped {s['dropped']}")
