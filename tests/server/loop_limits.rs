@@ -23,7 +23,7 @@ async fn a_controller_change_keeps_the_rigs_limits() {
         envelope_deg: 60.0,
         slew_pwm_per_s: tworotor::server::SLEW,
         max_overruns: 5,
-        max_stall: Duration::from_secs(1),
+        max_stall_periods: 25,
     };
     let h = control_loop::spawn(cfg, Box::new(rig), LawConfig::default(), None).expect("spawn");
     // A gains request built from the core's default config, as a handler does before the

@@ -18,7 +18,7 @@ import type { TelemetrySample } from "./gen/tworotor/v1/telemetry_pb";
 import { Structure, FilterKind } from "./gen/tworotor/v1/common_pb";
 import { Ring, COL, COLUMNS, capacityFor } from "./ring";
 import { toCsv } from "./csv";
-import { describe, type Failure } from "./messages";
+import { describe, sequenceEnd, type Failure } from "./messages";
 import { safetyText } from "./safety";
 import { parseSteps, checkSetpoint, fmt } from "./steps";
 import type { Report, Start } from "./heartbeat.worker";
@@ -343,7 +343,10 @@ async function runSequence(paper: boolean): Promise<void> {
       }
     }
   } catch (e) {
-    if (!ac.signal.aborted) fail(name, e);
+    if (!ac.signal.aborted) {
+      const f = sequenceEnd(name, e);
+      say(f.text, f.kind);
+    }
   } finally {
     if (state.sequence === ac) state.sequence = null;
   }

@@ -34,6 +34,16 @@ export function describe(action: string, e: unknown): Failure {
   }
 }
 
+/** How a running sequence's stream ended in error: a server-side CANCELLED is the sequence
+ *  being cancelled (by this page or another client), not a lost server. */
+export function sequenceEnd(action: string, e: unknown): Failure {
+  const err = ConnectError.from(e);
+  if (err.code === Code.Canceled && err.rawMessage) {
+    return { kind: "refused", text: `${action}: cancelled (${err.rawMessage}).` };
+  }
+  return describe(action, e);
+}
+
 function gone(action: string, msg: string): Failure {
   return {
     kind: "gone",

@@ -295,7 +295,7 @@ try {
   await other.getByRole("button", { name: "Connect", exact: true }).click();
   await waitText(alert(other), /^Connected\./, 5000, "tab 3 connected");
   await other.getByRole("button", { name: "Acquire control", exact: true }).click();
-  await waitText(alert(other), /^Acquire control refused: the control lease is held by 'web console'/, 5000, "refusal naming the holder");
+  await waitText(alert(other), /^Acquire control refused: another client holds the control lease \('web console'\)/, 5000, "refusal naming the holder");
   await other.getByLabel("Take over").check();
   await other.getByRole("button", { name: "Acquire control", exact: true }).click();
   await waitText(other.getByLabel("Heartbeat", { exact: true }), /^ok #/, 5000, "tab 3 heartbeats after the takeover");

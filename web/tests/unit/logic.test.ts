@@ -4,7 +4,7 @@ import { describe as suite, expect, test } from "vitest";
 import { Code, ConnectError } from "@connectrpc/connect";
 import { Ring, COL, COLUMNS, capacityFor } from "../../src/ring";
 import { toCsv } from "../../src/csv";
-import { describe } from "../../src/messages";
+import { describe, sequenceEnd } from "../../src/messages";
 import { parseSteps, checkSetpoint, fmt } from "../../src/steps";
 import { safetyText } from "../../src/safety";
 import { heartbeatIntervalMs } from "../../src/lease";
@@ -83,6 +83,11 @@ suite("failure messages", () => {
   });
   test("a lost lease", () => {
     expect(describe("Heartbeat", new ConnectError("expired", Code.Aborted)).kind).toBe("lease");
+  });
+  test("a sequence the server cancelled is cancelled, not a lost server", () => {
+    const f = sequenceEnd("Run paper sequence", new ConnectError("cancelled by its client 'web console'", Code.Canceled));
+    expect(f).toEqual({ kind: "refused", text: "Run paper sequence: cancelled (cancelled by its client 'web console')." });
+    expect(sequenceEnd("Run paper sequence", new ConnectError("the server is shutting down", Code.Unavailable)).kind).toBe("gone");
   });
 });
 
