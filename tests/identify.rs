@@ -263,8 +263,9 @@ fn identify_refuses_malformed_and_unexcited_records() {
     assert!(stderr(&out).contains("/nonexistent/tt.csv"));
     let path = tmp("good.csv");
     std::fs::write(&path, &csv).expect("write");
+    // A bad option value is bad usage: exit 2 (tests/cli.rs has the table).
     let out = tworotor(&["identify", "--input", &path.to_string_lossy(), "--j", "-1"]);
-    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(out.status.code(), Some(2));
     assert_eq!(
         stderr(&out).trim_end(),
         "tworotor: error: --j = -1 is out of range: must be > 0"
