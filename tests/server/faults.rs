@@ -74,13 +74,6 @@ fn spawn_child(addr: &str) -> Child {
     c
 }
 
-fn unix_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .expect("clock")
-        .as_nanos() as u64
-}
-
 /// Waits for the first telemetry sample with motors safe and not armed; returns the time from
 /// `t_fault_ns` to the loop's production of that sample (telemetry delivery is not counted),
 /// and the sample.
@@ -446,6 +439,16 @@ async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() 
             && after.latched_cause.contains("limit 10 periods = 100 ms"),
         "{after:?}"
     );
+    assert_late_counted(&before, &after, tel);
+    eprintln!(
+        "stall of 400 ms while armed: disarmed ({}), late periods {} -> {} (telemetry {tel})",
+        after.latched_cause, before.late_periods, after.late_periods
+    );
+}
+
+/// The stall was counted as late periods, in Status and in the telemetry (`tel`: the last
+/// sample's `late_periods`).
+fn assert_late_counted(before: &pb::Status, after: &pb::Status, tel: u64) {
     assert!(
         after.late_periods > before.late_periods,
         "late periods {} -> {}",
@@ -455,10 +458,6 @@ async fn a_stall_beyond_the_limit_while_armed_disarms_and_counts_late_periods() 
     assert!(
         tel >= after.late_periods,
         "telemetry {tel}, status {after:?}"
-    );
-    eprintln!(
-        "stall of 400 ms while armed: disarmed ({}), late periods {} -> {} (telemetry {tel})",
-        after.latched_cause, before.late_periods, after.late_periods
     );
 }
 
@@ -471,16 +470,7 @@ async fn a_stall_under_the_limit_stays_armed_and_counts_late_periods() {
     let (before, after, tel) = stall_while_armed(&args, Duration::from_millis(300)).await;
     assert_eq!(after.safety, pb::SafetyState::Armed as i32, "{after:?}");
     assert_eq!(after.latched_cause, "", "{after:?}");
-    assert!(
-        after.late_periods > before.late_periods,
-        "late periods {} -> {}",
-        before.late_periods,
-        after.late_periods
-    );
-    assert!(
-        tel >= after.late_periods,
-        "telemetry {tel}, status {after:?}"
-    );
+    assert_late_counted(&before, &after, tel);
 }
 
 /// At time scale K a period is Ts / K of wall-clock time, for the counter and the stall rule

@@ -105,11 +105,7 @@ impl Drop for Emu {
 }
 
 fn unix_ms() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .expect("clock")
-        .as_secs_f64()
-        * 1e3
+    unix_ns() as f64 / 1e6
 }
 
 fn serial_opts(link: &Path, cal: &Path) -> tworotor::server::ServeOptions {

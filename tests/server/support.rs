@@ -377,6 +377,14 @@ pub async fn subscribe(ch: Channel, rate_hz: f64) -> Streaming<pb::TelemetrySamp
     .into_inner()
 }
 
+/// The wall clock now, in ns since the Unix epoch (what `wall_time_unix_ns` holds).
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .expect("clock after 1970")
+        .as_nanos() as u64
+}
+
 /// A scratch directory removed on drop.
 pub struct TempDir(pub PathBuf);
 

@@ -123,14 +123,6 @@ async fn slow_subscriber_loses_samples_without_slowing_the_loop_or_others() {
     srv.stop().await;
 }
 
-/// The wall clock now (ns since the Unix epoch), as the samples' `wall_time_unix_ns`.
-fn wall_now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .expect("clock after 1970")
-        .as_nanos() as u64
-}
-
 /// A subscriber on its own connection with a small HTTP/2 stream window (`window` bytes), so
 /// that what the client library may buffer unseen by the server is known.
 async fn small_window_subscriber(
@@ -170,7 +162,7 @@ async fn read_for(
     let mut v = Vec::new();
     while t0.elapsed() < d {
         let x = next(s, D2).await;
-        let age = wall_now_ns().saturating_sub(x.wall_time_unix_ns) as f64 / 1e6;
+        let age = unix_ns().saturating_sub(x.wall_time_unix_ns) as f64 / 1e6;
         v.push((x, age));
     }
     v
@@ -264,12 +256,7 @@ async fn recording_has_every_sample_and_exports_csv() {
     let _serial = exclusive().await;
     use tworotor::server::record;
 
-    let wall = || {
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .expect("clock")
-            .as_nanos() as u64
-    };
+    let wall = unix_ns;
     let started_ns = wall();
     let dir = TempDir::new("rec");
     let mut o = opts(10.0);
