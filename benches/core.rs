@@ -3,12 +3,12 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
-use tworotor::core::control::{ControlLaw, LawConfig};
-use tworotor::core::controller::Controller;
-use tworotor::core::estimator::{Estimator, FilterConfig, FilterKind};
-use tworotor::core::plant::RigParams;
-use tworotor::core::sensors::SensorParams;
-use tworotor::core::sim::SimRig;
+use tworotor_core::control::{ControlLaw, LawConfig};
+use tworotor_core::controller::Controller;
+use tworotor_core::estimator::{Estimator, FilterConfig, FilterKind};
+use tworotor_core::plant::RigParams;
+use tworotor_core::sensors::SensorParams;
+use tworotor_core::sim::SimRig;
 
 fn estimators(c: &mut Criterion) {
     // Pre-generated inputs so that the benchmark measures the filter, not the generator.

@@ -8,7 +8,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use tonic::Request;
-use tworotor::server::pb;
+use tworotor_server::pb;
 
 fn serve(ts: f64) -> (Child, String) {
     let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))

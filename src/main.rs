@@ -1,5 +1,7 @@
-//! The `tworotor` binary: parses the command line and hands over to `tworotor::cli`.
+//! The `tworotor` binary: parses the command line and hands over to the library crates.
+
+mod cli;
 
 fn main() {
-    std::process::exit(tworotor::cli::main());
+    std::process::exit(cli::main());
 }

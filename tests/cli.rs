@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
-use tworotor::core::estimator::{FilterConfig, FilterKind, run_log};
-use tworotor::core::metrics::performance_index;
+use tworotor_core::estimator::{FilterConfig, FilterKind, run_log};
+use tworotor_core::metrics::performance_index;
 
 fn tworotor(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_tworotor"))
@@ -71,7 +71,7 @@ fn estimate_agrees_with_the_library_on_a_generated_dataset() {
         d,
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let log = tworotor::io::csv::read_sensor_log(&data).expect("log");
+    let log = tworotor_io::csv::read_sensor_log(&data).expect("log");
     assert_eq!(log.len(), (12.0f64 / 0.0243).round() as usize);
     for (name, kind) in [
         ("cf", FilterKind::Cf),

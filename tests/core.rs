@@ -2,16 +2,16 @@
 //! Riccati solver written here, partial fractions, and statistics of the noise.
 
 use nalgebra::{Complex, DMatrix};
-use tworotor::core::control::LawConfig;
-use tworotor::core::controller::{ControllerConfig, Gains, Limits, Structure};
-use tworotor::core::cra::{self, Mode};
-use tworotor::core::estimator::{Estimator, Filter, FilterConfig, FilterKind};
-use tworotor::core::linalg::roots;
-use tworotor::core::metrics::performance_index;
-use tworotor::core::plant::{Plant, RigParams};
-use tworotor::core::scenario::Scenario;
-use tworotor::core::sensors::{SensorParams, Sensors};
-use tworotor::core::sim::{SimConfig, simulate};
+use tworotor_core::control::LawConfig;
+use tworotor_core::controller::{ControllerConfig, Gains, Limits, Structure};
+use tworotor_core::cra::{self, Mode};
+use tworotor_core::estimator::{Estimator, Filter, FilterConfig, FilterKind};
+use tworotor_core::linalg::roots;
+use tworotor_core::metrics::performance_index;
+use tworotor_core::plant::{Plant, RigParams};
+use tworotor_core::scenario::Scenario;
+use tworotor_core::sensors::{SensorParams, Sensors};
+use tworotor_core::sim::{SimConfig, simulate};
 
 const TS: f64 = 0.0243;
 
@@ -419,9 +419,9 @@ fn fig4_overshoots_where_i_pd_does_not() {
 #[test]
 fn switching_filters_mid_flight_does_not_bump_the_command() {
     let cfg = LawConfig::default();
-    let mut law = tworotor::core::control::ControlLaw::new(cfg).expect("law");
+    let mut law = tworotor_core::control::ControlLaw::new(cfg).expect("law");
     let mut rig =
-        tworotor::core::sim::SimRig::new(RigParams::default(), SensorParams::ideal(), TS, 1)
+        tworotor_core::sim::SimRig::new(RigParams::default(), SensorParams::ideal(), TS, 1)
             .expect("rig");
     let mut last_u = 0.0;
     for k in 0..2000 {

@@ -1,4 +1,4 @@
-//! The native FMU importer (`tworotor::fmi`) against an FMU built here from a few lines of C
+//! The native FMU importer (`tworotor_fmi`) against an FMU built here from a few lines of C
 //! ("Gain": y = k*u), its error paths, and our own FMI 3 plant against eq. (4).
 //!
 //! Each test compiles its own copy of the C model with `cc` into a fresh temp directory and zips
@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use tworotor::fmi::{FMI2_FUNCTIONS, FmiError, Fmu, Instance, VarType, Version};
+use tworotor_fmi::{FMI2_FUNCTIONS, FmiError, Fmu, Instance, VarType, Version};
 
 /// The model: u (input), k (parameter, 2), y = k*u (output), on (Boolean parameter: y = 0 when
 /// false), n (Integer output: doSteps taken). fmi2Instantiate checks the GUID, logs a printf

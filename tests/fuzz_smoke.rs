@@ -4,7 +4,6 @@
 //! of generated inputs (mutated seeds and random bytes from a seeded generator). The target
 //! logic is the cargo-fuzz targets' own (fuzz/src/); `scripts/fuzz.sh` runs them under
 //! libFuzzer. The FMU's target runs in fmu/tests/fuzz_calls.rs.
-#![cfg(feature = "cli")]
 
 #[path = "../fuzz/src/bytes.rs"]
 mod bytes;

@@ -10,11 +10,11 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::{Command, Output};
-use tworotor::core::TS_PAPER;
-use tworotor::core::plant::RigParams;
-use tworotor::core::rng::Rng;
-use tworotor::core::sensors::SensorParams;
-use tworotor::core::sim::SimRig;
+use tworotor_core::TS_PAPER;
+use tworotor_core::plant::RigParams;
+use tworotor_core::rng::Rng;
+use tworotor_core::sensors::SensorParams;
+use tworotor_core::sim::SimRig;
 
 /// The hold phase at base PWM before the step (as `THRUST_PRE_S` in the server's loop).
 const HOLD: f64 = 1.0;

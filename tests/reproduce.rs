@@ -2,8 +2,8 @@
 
 use nalgebra::Complex;
 use std::path::{Path, PathBuf};
-use tworotor::core::linalg::roots;
-use tworotor::report::{Options, run};
+use tworotor_core::linalg::roots;
+use tworotor_report::{Options, run};
 
 fn out_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tworotor-repro-{}-{name}", std::process::id()));

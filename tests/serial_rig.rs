@@ -4,16 +4,16 @@
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use tworotor::core::TS_PAPER;
-use tworotor::core::control::{ControlLaw, LawConfig};
-use tworotor::core::plant::RigParams;
-use tworotor::core::scenario::Scenario;
-use tworotor::core::sensors::SensorParams;
-use tworotor::rig::calib::Calibration;
-use tworotor::rig::emulator::{Emulator, EmulatorConfig, Fault, SensorKind};
-use tworotor::rig::serial::{LinkConfig, SerialRig};
-use tworotor::rig::wire::{self, MotorState};
-use tworotor::rig::{Rig, RigError, SimRig};
+use tworotor_core::TS_PAPER;
+use tworotor_core::control::{ControlLaw, LawConfig};
+use tworotor_core::plant::RigParams;
+use tworotor_core::scenario::Scenario;
+use tworotor_core::sensors::SensorParams;
+use tworotor_rig::calib::Calibration;
+use tworotor_rig::emulator::{Emulator, EmulatorConfig, Fault, SensorKind};
+use tworotor_rig::serial::{LinkConfig, SerialRig};
+use tworotor_rig::wire::{self, MotorState};
+use tworotor_rig::{Rig, RigError, SimRig};
 
 fn link_path(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tworotor-serial-{}-{name}", std::process::id()));
@@ -349,7 +349,7 @@ fn a_missing_device_is_reported_by_name() {
 
 #[test]
 fn identify_recovers_the_motor_model_from_a_thrust_test_over_the_link() {
-    use tworotor::core::ident::{IdentConfig, Record, identify};
+    use tworotor_core::ident::{IdentConfig, Record, identify};
     let _g = one_at_a_time();
     // An emulated rig whose motors differ from Table 2.
     let d = RigParams::default();

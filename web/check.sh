@@ -2,7 +2,7 @@
 # The web console's part of the test command (scripts/test.sh calls it after the release build
 # and the Python client's venv): npm ci from the lock file, the Vitest unit tests, a rebuild of
 # the generated protobuf code and the bundle into a scratch directory that must match what is
-# committed (src/server/web.rs embeds web/dist, so a fresh `cargo build` needs no Node), and the
+# committed (crates/tworotor-server/src/web.rs embeds web/dist, so a fresh `cargo build` needs no Node), and the
 # end-to-end run in Debian's chromium against a real `tworotor serve`.
 set -euo pipefail
 cd "$(dirname "$0")"

@@ -1,4 +1,4 @@
-// Vite builds the console into dist/ with fixed file names: src/server/web.rs embeds exactly
+// Vite builds the console into dist/ with fixed file names: crates/tworotor-server/src/web.rs embeds exactly
 // index.html, assets/console.js, assets/console-heartbeat.js (the heartbeat worker)
 // and assets/console.css (no inline script, for the CSP).
 import { defineConfig } from "vite";

@@ -5,11 +5,11 @@
 //! booleans are exact in an f64).
 
 use crate::vars::{Kind, Var};
-use tworotor::core::control::{ControlLaw, LawConfig};
-use tworotor::core::controller::{ControllerConfig, Gains, Limits, Structure};
-use tworotor::core::estimator::{Estimator, FilterConfig, FilterKind, FilterParams};
-use tworotor::core::plant::{Plant, RigParams};
-use tworotor::core::sensors::{Readings, SensorParams, Sensors};
+use tworotor_core::control::{ControlLaw, LawConfig};
+use tworotor_core::controller::{ControllerConfig, Gains, Limits, Structure};
+use tworotor_core::estimator::{Estimator, FilterConfig, FilterKind, FilterParams};
+use tworotor_core::plant::{Plant, RigParams};
+use tworotor_core::sensors::{Readings, SensorParams, Sensors};
 
 /// Index of a named variable in a table.
 pub fn index(vars: &[Var], name: &str) -> usize {

@@ -17,9 +17,9 @@
 use crate::bytes::costly;
 use std::path::Path;
 use std::sync::atomic::AtomicUsize;
-use tworotor::core::ident::{self, IdentConfig};
-use tworotor::io::csv::{CsvError, SensorLog, parse_sensor_log};
-use tworotor::io::thrust::{OPTIONAL, REQUIRED, parse_thrust_test};
+use tworotor_core::ident::{self, IdentConfig};
+use tworotor_io::csv::{CsvError, SensorLog, parse_sensor_log};
+use tworotor_io::thrust::{OPTIONAL, REQUIRED, parse_thrust_test};
 
 const FILE: &str = "fuzz.csv";
 /// Records longer than this are not identified (the fit's cost grows with the rows).

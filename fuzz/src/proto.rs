@@ -16,18 +16,18 @@
 //!   returns pass the same validation (with the ratios imposed, up to alpha_1 = 10: beyond, one
 //!   design takes seconds here, see [`FUZZ_MAX_ALPHA1`]).
 //!
-//! The conversions are the server's own (`tworotor::server::convert`), the same functions its
+//! The conversions are the server's own (`tworotor_server::convert`), the same functions its
 //! handlers call.
 
 use crate::bytes::{Bytes, costly};
 use prost::Message;
 use std::sync::atomic::AtomicUsize;
-use tworotor::core::TS_PAPER;
-use tworotor::core::controller::{Controller, ControllerConfig};
-use tworotor::core::cra::{self, Mode};
-use tworotor::core::estimator::{Estimator, FilterConfig, FilterKind};
-use tworotor::core::plant::RigParams;
-use tworotor::server::{convert, pb};
+use tworotor_core::TS_PAPER;
+use tworotor_core::controller::{Controller, ControllerConfig};
+use tworotor_core::cra::{self, Mode};
+use tworotor_core::estimator::{Estimator, FilterConfig, FilterKind};
+use tworotor_core::plant::RigParams;
+use tworotor_server::{convert, pb};
 
 pub fn run(data: &[u8]) {
     decode::<pb::Empty>(data);
@@ -83,7 +83,7 @@ fn filter(p: &pb::FilterConfig, b: &mut Bytes) {
     let Ok(cfg) = convert::filter_core(p) else {
         return;
     };
-    let check = |e: tworotor::core::estimator::Estimate, what: &str| {
+    let check = |e: tworotor_core::estimator::Estimate, what: &str| {
         assert!(
             e.theta.is_finite() && e.rate.is_finite() && e.bias.is_finite(),
             "{what}: {e:?} from {cfg:?}"

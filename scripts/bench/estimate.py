@@ -20,7 +20,7 @@ with P = sum (estimate - theta)^2 against the encoder column theta.
 
 How the peers are set up to do the single-axis job (theta is the roll about x):
 - complementary filter: tworotor's is theta_k = phi (theta_{k-1} + Ts y_g) + (1 - phi) y_a with
-  phi = exp(-a_c Ts) (src/core/estimator.rs, ARCHITECTURE.md "How we read the paper").
+  phi = exp(-a_c Ts) (crates/tworotor-core/src/estimator.rs, ARCHITECTURE.md "How we read the paper").
   * ahrs `Complementary` computes W_k = gain (W_{k-1} + Ts w_k) + (1 - gain) tilt_k, the same
     recursion, so gain = phi = exp(-5.3 * 0.0243) = 0.8792 exactly. ahrs 0.4.0's Complementary
     has no per-sample update: it runs its own Python loop over the samples when built with the

@@ -1,13 +1,13 @@
 //! The hardware subcommands: `firmware-emulator` and `calibrate`.
 
 use super::CliError;
-use crate::rig::calib::{Calibration, Standstill};
-use crate::rig::emulator::{Emulator, EmulatorConfig, Fault};
-use crate::rig::serial::{LinkConfig, SerialRig};
-use crate::rig::{Rig, RigError};
 use clap::Args;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use tworotor_rig::calib::{Calibration, Standstill};
+use tworotor_rig::emulator::{Emulator, EmulatorConfig, Fault};
+use tworotor_rig::serial::{LinkConfig, SerialRig};
+use tworotor_rig::{Rig, RigError};
 
 #[derive(Debug, Args)]
 pub struct EmulatorArgs {
@@ -15,7 +15,7 @@ pub struct EmulatorArgs {
     #[arg(long)]
     pub link: PathBuf,
     /// Plant period per PWM frame (s).
-    #[arg(long, default_value_t = crate::core::TS_PAPER)]
+    #[arg(long, default_value_t = tworotor_core::TS_PAPER)]
     pub ts: f64,
     /// Noise seed.
     #[arg(long, default_value_t = 1)]

@@ -6,21 +6,21 @@
 //! [`ConfigError`] included), 1 for a failed job (a rig link, a file, binding or shutting down
 //! the service, an FMU that fails to load or to run).
 
-use crate::core::control::LawConfig;
-use crate::core::controller::{ControllerConfig, Gains, Limits, Structure};
-use crate::core::cra::{self, Mode};
-use crate::core::estimator::{FilterConfig, FilterKind, FilterParams, run_log};
-use crate::core::ident::{self, IdentConfig, Method};
-use crate::core::metrics::{performance_index, rms};
-use crate::core::plant::RigParams;
-use crate::core::scenario::{HandMotion, Scenario};
-use crate::core::sensors::SensorParams;
-use crate::core::sim::{SimConfig, scenario_metrics, simulate};
-use crate::core::{ConfigError, TS_PAPER};
-use crate::io::csv::{self, CsvError};
 use clap::{Args, Parser, Subcommand};
 use serde_json::json;
 use std::path::PathBuf;
+use tworotor_core::control::LawConfig;
+use tworotor_core::controller::{ControllerConfig, Gains, Limits, Structure};
+use tworotor_core::cra::{self, Mode};
+use tworotor_core::estimator::{FilterConfig, FilterKind, FilterParams, run_log};
+use tworotor_core::ident::{self, IdentConfig, Method};
+use tworotor_core::metrics::{performance_index, rms};
+use tworotor_core::plant::RigParams;
+use tworotor_core::scenario::{HandMotion, Scenario};
+use tworotor_core::sensors::SensorParams;
+use tworotor_core::sim::{SimConfig, scenario_metrics, simulate};
+use tworotor_core::{ConfigError, TS_PAPER};
+use tworotor_io::csv::{self, CsvError};
 
 /// A failed command.
 #[derive(Debug, thiserror::Error)]
@@ -30,7 +30,7 @@ pub enum CliError {
     #[error("{0}")]
     Csv(#[from] CsvError),
     #[error("{0}")]
-    Report(#[from] crate::report::ReportError),
+    Report(#[from] tworotor_report::ReportError),
     #[error("{0}")]
     Usage(String),
     /// A record that cannot be identified (the message names the file and, where there is
@@ -49,7 +49,7 @@ pub enum CliError {
     /// A co-simulation failed: an FMU or SSP that cannot be loaded, an FMU call that failed, the
     /// CSV that cannot be written. (Its bad arguments are `Usage`.)
     #[error("{0}")]
-    Cosim(#[from] crate::fmi::FmiError),
+    Cosim(#[from] tworotor_fmi::FmiError),
 }
 
 impl CliError {
@@ -205,7 +205,7 @@ struct ServeArgs {
     /// Stall limit N: a period that starts more than N periods late while the rig is armed or
     /// in motor test disarms it, with the cause latched. A period is Ts / time-scale of
     /// wall-clock time (the unit `late_periods` counts in too).
-    #[arg(long, default_value_t = crate::server::options::MAX_STALL_PERIODS)]
+    #[arg(long, default_value_t = tworotor_server::options::MAX_STALL_PERIODS)]
     max_stall_periods: u32,
     /// Attitude envelope (deg).
     #[arg(long, default_value_t = 30.0)]
@@ -425,23 +425,6 @@ struct SimulateArgs {
     json: bool,
 }
 
-/// Parses "b2,b1,b0".
-pub fn parse_gains(s: &str) -> Result<Gains, ConfigError> {
-    let v: Vec<&str> = s.split(',').map(str::trim).collect();
-    if v.len() != 3 {
-        return Err(ConfigError::Invalid(format!(
-            "gains '{s}': expected three numbers b2,b1,b0"
-        )));
-    }
-    let mut b = [0.0; 3];
-    for (i, x) in v.iter().enumerate() {
-        b[i] = x
-            .parse()
-            .map_err(|_| ConfigError::Invalid(format!("gains '{s}': '{x}' is not a number")))?;
-    }
-    Gains::from_b(b[0], b[1], b[2])
-}
-
 /// Prints a line to stdout; a closed pipe (`| head`) is not an error worth a panic.
 macro_rules! say {
     ($($arg:tt)*) => {{
@@ -457,20 +440,16 @@ fn print_json(v: &serde_json::Value) {
     say!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
 }
 
-/// The `design --json` object of an analysis (also the Python module's `design`/`analyze` dicts).
-pub fn design_json(d: &cra::Analysis) -> serde_json::Value {
-    json!({
-        "b2": d.gains.kd, "b1": d.gains.kp, "b0": d.gains.ki,
-        "tau": d.tau, "alphas": d.alphas, "poles": d.poles, "stable": d.stable,
-        "poly": d.poly,
-        "predicted": { "fig4": d.fig4, "ipd": d.ipd },
-    })
+/// The `design --json` object of an analysis (the Python module's `design`/`analyze` dicts are
+/// the same [`cra::AnalysisSummary`]).
+fn design_json(d: &cra::Analysis) -> serde_json::Value {
+    serde_json::to_value(cra::AnalysisSummary::from(d)).unwrap_or_default()
 }
 
 fn run_design(a: &DesignArgs) -> Result<(), CliError> {
     let rig = RigParams::default();
     let (analysis, extra) = if let Some(g) = &a.analyze {
-        (cra::analyze(&rig, &parse_gains(g)?), json!({}))
+        (cra::analyze(&rig, &Gains::parse_list(g)?), json!({}))
     } else {
         let mode = a.tau.map_or(Mode::Ratios, Mode::Tau);
         let d = cra::design(&rig, a.alpha1, mode)?;
@@ -576,7 +555,7 @@ fn run_dataset(a: &DatasetArgs) -> Result<(), CliError> {
             a.scenario
         )));
     }
-    crate::core::check(
+    tworotor_core::check(
         "rms",
         a.rms,
         |v| v > 0.0 && v <= 80.0,
@@ -602,7 +581,7 @@ fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
     let gains = a
         .gains
         .as_deref()
-        .map(parse_gains)
+        .map(Gains::parse_list)
         .transpose()?
         .unwrap_or_default();
     let mut rig = RigParams::default();
@@ -667,9 +646,9 @@ fn run_identify(a: &IdentifyArgs) -> Result<(), CliError> {
         l: a.l.unwrap_or(d.l),
     };
     // Named as the options before the file is read, so the message does not blame the file.
-    crate::core::positive("--j", cfg.j)?;
-    crate::core::positive("--l", cfg.l)?;
-    let log = crate::io::thrust::read_thrust_test(&a.input)?;
+    tworotor_core::positive("--j", cfg.j)?;
+    tworotor_core::positive("--l", cfg.l)?;
+    let log = tworotor_io::thrust::read_thrust_test(&a.input)?;
     let f = ident::identify(&log.record, &cfg).map_err(|e| {
         let at = e
             .row()
@@ -727,8 +706,8 @@ fn run_identify(a: &IdentifyArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-fn cosim_inputs(s: &str) -> Result<crate::fmi::master::Inputs, crate::fmi::FmiError> {
-    use crate::fmi::{FmiError, master::Inputs};
+fn cosim_inputs(s: &str) -> Result<tworotor_fmi::master::Inputs, tworotor_fmi::FmiError> {
+    use tworotor_fmi::{FmiError, master::Inputs};
     if s == "paper-steps" || s.starts_with("step:") {
         return Scenario::parse(s, 1)
             .map(Inputs::Scenario)
@@ -808,8 +787,8 @@ fn cosim_inputs(s: &str) -> Result<crate::fmi::master::Inputs, crate::fmi::FmiEr
 
 /// An error of a cosim argument (a bad value, a name the FMUs do not have) is bad usage; what
 /// an FMU or a file reports fails the job.
-fn cosim_arg(e: crate::fmi::FmiError) -> CliError {
-    use crate::fmi::FmiError;
+fn cosim_arg(e: tworotor_fmi::FmiError) -> CliError {
+    use tworotor_fmi::FmiError;
     match e {
         FmiError::Other(_) | FmiError::UnknownVariable { .. } => CliError::Usage(e.to_string()),
         e => CliError::Cosim(e),
@@ -817,7 +796,7 @@ fn cosim_arg(e: crate::fmi::FmiError) -> CliError {
 }
 
 fn run_cosim(a: &CosimArgs) -> Result<(), CliError> {
-    use crate::fmi::{FmiError, Fmu, Instance, master};
+    use tworotor_fmi::{FmiError, Fmu, Instance, master};
     if !(a.stop.is_finite() && a.stop > 0.0 && a.step.is_finite() && a.step > 0.0) {
         return Err(CliError::Usage(format!(
             "--stop {} and --step {} must be positive",
@@ -995,11 +974,11 @@ fn run_cosim(a: &CosimArgs) -> Result<(), CliError> {
 }
 
 fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
-    use crate::server::{RigSpec, ServeOptions, TlsFiles};
+    use tworotor_server::{RigSpec, ServeOptions, TlsFiles};
     let rig = match a.rig.as_str() {
         "sim" => RigSpec::Sim,
         other if other.starts_with("fmu:") => {
-            let map = crate::rig::FmuMapping::parse(a.fmu_map.as_deref().unwrap_or(""))
+            let map = tworotor_rig::FmuMapping::parse(a.fmu_map.as_deref().unwrap_or(""))
                 .map_err(|e| CliError::Usage(format!("--fmu-map: {e}")))?;
             RigSpec::Fmu(PathBuf::from(&other[4..]), map)
         }
@@ -1013,7 +992,7 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
             RigSpec::Serial {
                 device: PathBuf::from(&other[7..]),
                 calibration: a.calibration.clone(),
-                link: crate::rig::serial::LinkConfig {
+                link: tworotor_rig::serial::LinkConfig {
                     watchdog_ms: a.watchdog_ms,
                     reply_timeout: std::time::Duration::from_millis(a.reply_timeout_ms),
                     ..Default::default()
@@ -1071,7 +1050,7 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
         .build()
         .map_err(|e| CliError::Serve(format!("cannot start the async runtime: {e}")))?;
     rt.block_on(async move {
-        let running = crate::server::start(opts)
+        let running = tworotor_server::start(opts)
             .await
             .map_err(|e| CliError::Serve(e.to_string()))?;
         say!(
@@ -1128,7 +1107,7 @@ pub fn main() -> i32 {
         Cmd::Dataset(a) => run_dataset(a),
         Cmd::Simulate(a) => run_simulate(a),
         Cmd::Identify(a) => run_identify(a),
-        Cmd::Reproduce(a) => crate::report::run(&crate::report::Options {
+        Cmd::Reproduce(a) => tworotor_report::run(&tworotor_report::Options {
             out: a.out.clone(),
             seed: a.seed,
             quiet: a.quiet,
@@ -1148,7 +1127,7 @@ pub fn main() -> i32 {
         Cmd::FirmwareEmulator(a) => hw::run_emulator(a),
         Cmd::Calibrate(a) => hw::run_calibrate(a),
         Cmd::Cosim(a) => run_cosim(a),
-        Cmd::Log(LogCmd::Export(a)) => crate::server::record::export_csv(&a.input, &a.csv)
+        Cmd::Log(LogCmd::Export(a)) => tworotor_server::record::export_csv(&a.input, &a.csv)
             .map(|(n, complete)| {
                 eprintln!(
                     "wrote {n} samples to {}{}",

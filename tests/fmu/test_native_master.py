@@ -1,7 +1,7 @@
 """The native co-simulation master (`tworotor cosim`) against a Gauss-Seidel master written here
 on fmpy (FMI 2 and FMI 3), the SSP against the two-FMU run, CSV scenarios, and the CLI's errors.
 
-The fmpy master below is the loop the native one documents (src/fmi/master.rs): at t_k the
+The fmpy master below is the loop the native one documents (crates/tworotor-fmi/src/master.rs): at t_k the
 controller gets theta_ref(t_k) and the plant's current y_a, y_g and steps; the plant then gets
 the controller's new u_R, u_L and steps; one row of every output after each communication point
 and one at t = 0."""
@@ -25,7 +25,7 @@ PAPER_STEPS = [(0.0, 0.0), (10.0, -15.0), (20.0, 0.0), (30.0, 15.0), (40.0, 0.0)
 
 
 def paper_steps(t: float) -> float:
-    """theta_ref of `paper-steps` (src/core/scenario.rs: a step counts from ts - 1e-12)."""
+    """theta_ref of `paper-steps` (crates/tworotor-core/src/scenario.rs: a step counts from ts - 1e-12)."""
     v = 0.0
     for ts, val in PAPER_STEPS:
         if t >= ts - 1e-12:

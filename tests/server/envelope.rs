@@ -3,8 +3,8 @@
 
 use crate::support::*;
 use std::time::Duration;
-use tworotor::server::ServeOptions;
-use tworotor::server::pb;
+use tworotor_server::ServeOptions;
+use tworotor_server::pb;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn leaving_the_envelope_while_armed_disarms() {

@@ -11,8 +11,8 @@ use crate::support::*;
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use tworotor::server::pb;
-use tworotor::server::{ServeOptions, start};
+use tworotor_server::pb;
+use tworotor_server::{ServeOptions, start};
 
 const TS: f64 = 0.0243;
 const LEASE_MS: u64 = 300;
@@ -314,7 +314,7 @@ fn sigterm_stops_gracefully_and_finishes_the_recording() {
         std::thread::sleep(Duration::from_millis(20));
     };
     assert!(code.success(), "exit status {code:?}");
-    let (samples, complete) = tworotor::server::record::read(&recording_in(&dir)).expect("read");
+    let (samples, complete) = tworotor_server::record::read(&recording_in(&dir)).expect("read");
     assert!(complete, "a graceful stop finishes the MCAP file");
     assert_no_gaps(&samples);
     eprintln!(
@@ -336,7 +336,7 @@ fn sigkill_of_the_server_keeps_the_recording_up_to_its_last_flush() {
     c.kill().expect("SIGKILL");
     let _ = c.wait();
     let (samples, complete) =
-        tworotor::server::record::read(&recording_in(&dir)).expect("read a cut-short file");
+        tworotor_server::record::read(&recording_in(&dir)).expect("read a cut-short file");
     assert!(!complete, "a killed server leaves no summary");
     assert_no_gaps(&samples);
     // 1.5 s at 5x: about 300 samples were produced; flushed at least every 200 ms, so at most

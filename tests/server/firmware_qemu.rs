@@ -11,9 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tworotor::rig::wire::{self, Deframer, Frame, HostMsg, McuMsg, fault};
-use tworotor::server::RigSpec;
-use tworotor::server::pb;
+use tworotor_rig::wire::{self, Deframer, Frame, HostMsg, McuMsg, fault};
+use tworotor_server::RigSpec;
+use tworotor_server::pb;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -302,7 +302,7 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     o.rig = RigSpec::Serial {
         device: link.clone(),
         calibration: Some(cal.clone()),
-        link: tworotor::rig::serial::LinkConfig {
+        link: tworotor_rig::serial::LinkConfig {
             reply_timeout: Duration::from_millis(200),
             watchdog_ms: 400,
             ..Default::default()

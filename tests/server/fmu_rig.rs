@@ -5,9 +5,9 @@
 use crate::support::*;
 use std::path::PathBuf;
 use std::time::Duration;
-use tworotor::rig::FmuMapping;
-use tworotor::server::pb;
-use tworotor::server::{RigSpec, ServeOptions};
+use tworotor_rig::FmuMapping;
+use tworotor_server::pb;
+use tworotor_server::{RigSpec, ServeOptions};
 
 fn plant(version: &str) -> PathBuf {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))

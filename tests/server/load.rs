@@ -7,7 +7,7 @@
 use crate::support::*;
 use std::time::{Duration, Instant};
 use tonic::Code;
-use tworotor::server::pb;
+use tworotor_server::pb;
 
 /// Loop lateness (us) and seq span over `d` of telemetry.
 async fn lateness(srv: &Srv, d: Duration) -> (Vec<f64>, u64, u64) {

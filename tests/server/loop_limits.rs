@@ -2,12 +2,12 @@
 
 use crate::support::*;
 use std::time::Duration;
-use tworotor::core::control::LawConfig;
-use tworotor::core::controller::{ControllerConfig, Gains};
-use tworotor::core::plant::RigParams;
-use tworotor::core::sensors::SensorParams;
-use tworotor::rig::SimRig;
-use tworotor::server::control_loop::{self, Cmd, LoopConfig};
+use tworotor_core::control::LawConfig;
+use tworotor_core::controller::{ControllerConfig, Gains};
+use tworotor_core::plant::RigParams;
+use tworotor_core::sensors::SensorParams;
+use tworotor_rig::SimRig;
+use tworotor_server::control_loop::{self, Cmd, LoopConfig};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_controller_change_keeps_the_rigs_limits() {
@@ -21,7 +21,7 @@ async fn a_controller_change_keeps_the_rigs_limits() {
         ts: TS,
         time_scale: 10.0,
         envelope_deg: 60.0,
-        slew_pwm_per_s: tworotor::server::SLEW,
+        slew_pwm_per_s: tworotor_server::SLEW,
         max_overruns: 5,
         max_stall_periods: 25,
     };

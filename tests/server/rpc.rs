@@ -4,7 +4,7 @@
 use crate::support::*;
 use std::time::{Duration, Instant};
 use tonic::{Code, Request};
-use tworotor::server::pb;
+use tworotor_server::pb;
 
 const D2: Duration = Duration::from_secs(2);
 
@@ -542,8 +542,8 @@ async fn custom_envelope_applies_to_setpoints_and_sequences() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sequence_progress_matches_core_simulation() {
     let _serial = shared().await;
-    use tworotor::core::scenario::Scenario;
-    use tworotor::core::sim::{SimConfig, scenario_metrics, simulate};
+    use tworotor_core::scenario::Scenario;
+    use tworotor_core::sim::{SimConfig, scenario_metrics, simulate};
 
     let srv = Srv::start(opts(20.0)).await;
     let (id, _hb) = acquire(&srv, "jack").await;
@@ -1013,8 +1013,8 @@ async fn estimator_get_and_set_filter() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn controller_gains_and_design() {
     let _serial = shared().await;
-    use tworotor::core::cra::{Mode, design};
-    use tworotor::core::plant::RigParams;
+    use tworotor_core::cra::{Mode, design};
+    use tworotor_core::plant::RigParams;
 
     let srv = Srv::start(opts(10.0)).await;
     let mut c = srv.controller();

@@ -10,7 +10,7 @@ use tonic::transport::{Certificate, ClientTlsConfig, Endpoint, Identity};
 use tonic_health::pb::HealthCheckRequest;
 use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::health_client::HealthClient;
-use tworotor::server::{ServeOptions, TlsFiles, pb, start};
+use tworotor_server::{ServeOptions, TlsFiles, pb, start};
 
 const D2: Duration = Duration::from_secs(2);
 const TOKEN: &str = "s3cret-T0ken";

@@ -9,9 +9,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tonic::Code;
-use tworotor::rig::calib::Calibration;
-use tworotor::server::RigSpec;
-use tworotor::server::pb;
+use tworotor_rig::calib::Calibration;
+use tworotor_server::RigSpec;
+use tworotor_server::pb;
 
 /// The emulator binary with its JSON-lines events collected.
 struct Emu {
@@ -108,13 +108,13 @@ fn unix_ms() -> f64 {
     unix_ns() as f64 / 1e6
 }
 
-fn serial_opts(link: &Path, cal: &Path) -> tworotor::server::ServeOptions {
+fn serial_opts(link: &Path, cal: &Path) -> tworotor_server::ServeOptions {
     let mut o = opts(2.0);
     o.rig = RigSpec::Serial {
         device: link.to_path_buf(),
         calibration: Some(cal.to_path_buf()),
         // More room than the defaults so that a loaded machine does not fake a fault.
-        link: tworotor::rig::serial::LinkConfig {
+        link: tworotor_rig::serial::LinkConfig {
             reply_timeout: Duration::from_millis(200),
             watchdog_ms: 400,
             ..Default::default()

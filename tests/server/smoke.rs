@@ -3,7 +3,7 @@
 
 use crate::support::*;
 use std::time::Duration;
-use tworotor::server::pb;
+use tworotor_server::pb;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn arm_step_and_watch_telemetry() {

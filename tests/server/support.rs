@@ -9,8 +9,8 @@ use tokio::sync::{mpsc, oneshot};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::{Channel, Endpoint};
 use tonic::{Code, Request, Status, Streaming};
-use tworotor::server::pb;
-use tworotor::server::{Running, ServeOptions, start};
+use tworotor_server::pb;
+use tworotor_server::{Running, ServeOptions, start};
 
 pub use pb::attitude_client::AttitudeClient;
 pub use pb::controller_client::ControllerClient;
@@ -20,7 +20,7 @@ pub use pb::session_client::SessionClient;
 pub use pb::telemetry_client::TelemetryClient;
 
 /// The paper's control period (s), the server's default.
-pub const TS: f64 = tworotor::core::TS_PAPER;
+pub const TS: f64 = tworotor_core::TS_PAPER;
 
 /// The tests of one binary run in parallel threads (the former per-file binaries ran one after
 /// another). The timing-sensitive tests (fault timing, hostile load, the serial rig, telemetry

@@ -3,7 +3,7 @@
 use crate::support::*;
 use std::time::{Duration, Instant};
 use tonic::transport::Endpoint;
-use tworotor::server::pb;
+use tworotor_server::pb;
 
 const D2: Duration = Duration::from_secs(2);
 const ARMED: i32 = pb::SafetyState::Armed as i32;
@@ -254,7 +254,7 @@ async fn a_lag_bound_out_of_range_is_refused_naming_the_field() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn recording_has_every_sample_and_exports_csv() {
     let _serial = exclusive().await;
-    use tworotor::server::record;
+    use tworotor_server::record;
 
     let wall = unix_ns;
     let started_ns = wall();

@@ -5,7 +5,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use serde_json::Value;
-use tworotor::core::ConfigError;
+use tworotor_core::ConfigError;
 
 /// A rejected configuration: `ValueError` with the core's message (parameter and limit).
 pub fn config_err(e: ConfigError) -> PyErr {
@@ -13,7 +13,7 @@ pub fn config_err(e: ConfigError) -> PyErr {
 }
 
 /// An import or co-simulation failure: `tworotor.FmiError`.
-pub fn fmi_err(e: tworotor::fmi::FmiError) -> PyErr {
+pub fn fmi_err(e: tworotor_fmi::FmiError) -> PyErr {
     crate::FmiError::new_err(e.to_string())
 }
 

@@ -10,9 +10,9 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
-use tworotor::core::scenario::Scenario;
-use tworotor::fmi::master::{self, Inputs, Master};
-use tworotor::fmi::{FmiError, Fmu, Instance};
+use tworotor_core::scenario::Scenario;
+use tworotor_fmi::master::{self, Inputs, Master};
+use tworotor_fmi::{FmiError, Fmu, Instance};
 
 /// (canonical path, modification time, size): a rewritten file is loaded afresh.
 type Key = (PathBuf, Option<SystemTime>, u64);
@@ -158,7 +158,7 @@ fn build(
 /// RuntimeWarning naming it.
 #[pyfunction]
 #[pyo3(signature = (controller = None, plant = None, *, ssp = None, scenario = Reference::Name("paper-steps".into()),
-    stop, step = tworotor::core::TS_PAPER, connect = Vec::new(), set = Vec::new()))]
+    stop, step = tworotor_core::TS_PAPER, connect = Vec::new(), set = Vec::new()))]
 #[allow(clippy::too_many_arguments)]
 pub fn cosim<'py>(
     py: Python<'py>,

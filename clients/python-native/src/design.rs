@@ -3,9 +3,9 @@
 
 use crate::convert::{config_err, json_to_py};
 use pyo3::prelude::*;
-use tworotor::core::controller::Gains;
-use tworotor::core::cra::{self, Mode};
-use tworotor::core::plant::RigParams;
+use tworotor_core::controller::Gains;
+use tworotor_core::cra::{self, Mode};
+use tworotor_core::plant::RigParams;
 
 /// The CRA design for `alpha1` (eq. 17's ratios, or `tau` imposed with alpha_1 and alpha_2).
 #[pyfunction]
@@ -15,7 +15,8 @@ pub fn design(py: Python<'_>, alpha1: f64, tau: Option<f64>) -> PyResult<Bound<'
     let d = py
         .detach(|| cra::design(&RigParams::default(), alpha1, mode))
         .map_err(config_err)?;
-    let mut v = tworotor::cli::design_json(&d.analysis);
+    let mut v = serde_json::to_value(tworotor_core::cra::AnalysisSummary::from(&d.analysis))
+        .unwrap_or_default();
     if let Some(o) = v.as_object_mut() {
         o.insert("alpha1".into(), d.alpha1.into());
         o.insert(
@@ -32,5 +33,8 @@ pub fn design(py: Python<'_>, alpha1: f64, tau: Option<f64>) -> PyResult<Bound<'
 pub fn analyze(py: Python<'_>, b2: f64, b1: f64, b0: f64) -> PyResult<Bound<'_, PyAny>> {
     let g = Gains::from_b(b2, b1, b0).map_err(config_err)?;
     let a = py.detach(|| cra::analyze(&RigParams::default(), &g));
-    json_to_py(py, &tworotor::cli::design_json(&a))
+    json_to_py(
+        py,
+        &serde_json::to_value(tworotor_core::cra::AnalysisSummary::from(&a)).unwrap_or_default(),
+    )
 }

@@ -5,7 +5,7 @@ use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::borrow::Cow;
-use tworotor::core::estimator::{FilterConfig, FilterKind, FilterParams, run_log};
+use tworotor_core::estimator::{FilterConfig, FilterKind, FilterParams, run_log};
 
 /// A filter configuration from the CLI's options (`--filter`, `--a-c`, `--q`, `--r-a`,
 /// `--r-g`, `--q-bias`), unset ones at their defaults, validated.
@@ -43,7 +43,7 @@ fn samples<'a>(a: &'a PyReadonlyArray1<'_, f64>) -> Cow<'a, [f64]> {
 
 /// theta_hat (deg) of `filter` run over `y_a` (deg) and `y_g` (deg/s) sampled at `ts`.
 #[pyfunction]
-#[pyo3(signature = (y_a, y_g, filter = "cf", ts = tworotor::core::TS_PAPER, *, a_c = None, q = None, r_a = None, r_g = None, q_bias = None))]
+#[pyo3(signature = (y_a, y_g, filter = "cf", ts = tworotor_core::TS_PAPER, *, a_c = None, q = None, r_a = None, r_g = None, q_bias = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn estimate<'py>(
     py: Python<'py>,

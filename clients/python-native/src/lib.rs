@@ -25,7 +25,7 @@ pyo3::create_exception!(
 #[pyo3(name = "_native")]
 fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FmiError", m.py().get_type::<FmiError>())?;
-    m.add("TS_PAPER", tworotor::core::TS_PAPER)?;
+    m.add("TS_PAPER", tworotor_core::TS_PAPER)?;
     m.add_function(wrap_pyfunction!(estimate::estimate, m)?)?;
     m.add_function(wrap_pyfunction!(design::design, m)?)?;
     m.add_function(wrap_pyfunction!(design::analyze, m)?)?;

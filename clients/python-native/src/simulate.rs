@@ -7,13 +7,13 @@ use numpy::PyArray1;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use tworotor::core::control::LawConfig;
-use tworotor::core::controller::{ControllerConfig, Gains, Limits, Structure};
-use tworotor::core::metrics::{performance_index, rms};
-use tworotor::core::plant::RigParams;
-use tworotor::core::scenario::Scenario;
-use tworotor::core::sensors::SensorParams;
-use tworotor::core::sim::{SimConfig, scenario_metrics, simulate as run};
+use tworotor_core::control::LawConfig;
+use tworotor_core::controller::{ControllerConfig, Gains, Limits, Structure};
+use tworotor_core::metrics::{performance_index, rms};
+use tworotor_core::plant::RigParams;
+use tworotor_core::scenario::Scenario;
+use tworotor_core::sensors::SensorParams;
+use tworotor_core::sim::{SimConfig, scenario_metrics, simulate as run};
 
 /// The run columns, in the CLI's CSV order.
 pub const COLUMNS: [&str; 9] = [
@@ -34,7 +34,7 @@ fn gains(g: Option<&Bound<'_, PyAny>>) -> PyResult<Gains> {
         return Ok(Gains::default());
     };
     if let Ok(s) = g.extract::<String>() {
-        return tworotor::cli::parse_gains(&s).map_err(config_err);
+        return Gains::parse_list(&s).map_err(config_err);
     }
     let b: Vec<f64> = g.extract().map_err(|_| {
         PyTypeError::new_err("gains: expected \"b2,b1,b0\" or a sequence of three numbers")
@@ -53,7 +53,7 @@ fn gains(g: Option<&Bound<'_, PyAny>>) -> PyResult<Gains> {
 #[pyo3(signature = (scenario = "step:15", *, filter = "cf", a_c = None, q = None, r_a = None,
     r_g = None, q_bias = None, gains = None, structure = "pi-d", nonlinear = false,
     gyro_bias = 0.0, gyro_bias_rw = 0.0, lever_arm = 0.0, noise = true,
-    ts = tworotor::core::TS_PAPER, duration = None, seed = 1))]
+    ts = tworotor_core::TS_PAPER, duration = None, seed = 1))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -102,7 +102,7 @@ pub fn simulate<'py>(
         seed,
     };
     let (cols, summary) = py
-        .detach(|| -> Result<_, tworotor::core::ConfigError> {
+        .detach(|| -> Result<_, tworotor_core::ConfigError> {
             let s = run(&cfg)?;
             let mut cols: Vec<Vec<f64>> = COLUMNS
                 .iter()

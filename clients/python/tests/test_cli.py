@@ -417,7 +417,7 @@ def test_the_telemetry_csv_has_every_sample_field():
 
 
 def test_csv_values_are_written_as_the_export_writes_them():
-    # The forms of src/server/record.rs (Rust's Display for f64 and bool).
+    # The forms of crates/tworotor-server/src/record.rs (Rust's Display for f64 and bool).
     cases = [
         (0.0, "0"), (-0.0, "-0"), (1.5, "1.5"), (5.0, "5"), (0.1, "0.1"), (1e-7, "0.0000001"),
         (1e16, "10000000000000000"), (-3.25e-5, "-0.0000325"), (float("nan"), "NaN"),

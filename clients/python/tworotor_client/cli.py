@@ -471,7 +471,7 @@ TELEMETRY_COLUMNS = [
 
 
 def csv_value(v: Any) -> str:
-    """A telemetry CSV cell, written as `tworotor log export --csv` writes it (src/server/
+    """A telemetry CSV cell, written as `tworotor log export --csv` writes it (crates/tworotor-server/src/
     record.rs): bools ``true``/``false``, floats shortest round-trip without an exponent and
     without a trailing ``.0`` (``0``, ``1.5``, ``0.0000001``; ``NaN``, ``inf``), the rest as is."""
     if isinstance(v, bool):

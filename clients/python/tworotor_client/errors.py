@@ -44,7 +44,7 @@ class LeaseHeld(FailedPrecondition):
         self.holder = holder
 
 
-#: The trailer that marks a lease-held refusal and names the holder (src/server/error.rs).
+#: The trailer that marks a lease-held refusal and names the holder (crates/tworotor-server/src/error.rs).
 LEASE_HOLDER_TRAILER = "tworotor-lease-holder-bin"
 
 

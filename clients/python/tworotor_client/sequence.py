@@ -77,7 +77,7 @@ class SequenceRun:
 
 
 #: Steps smaller than this (deg) get no overshoot figure in the client's output: the core's
-#: metrics leave it NaN there (src/core/metrics.rs, MIN_PERCENT_STEP).
+#: metrics leave it NaN there (crates/tworotor-core/src/metrics.rs, MIN_PERCENT_STEP).
 MIN_OVERSHOOT_STEP_DEG = 1.0
 
 

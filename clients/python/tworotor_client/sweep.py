@@ -18,7 +18,7 @@ Sample k records t_k, the reference, the plant's ``theta`` at t_k (before its st
 unquantized encoder truth) and the controller's ``theta_hat`` computed at t_k, which is the
 sampling of ``tworotor simulate`` (which records the quantized encoder angle instead).
 
-Metrics (the definitions of the core's ``src/core/metrics.rs``, on the plant's ``theta``):
+Metrics (the definitions of the core's ``crates/tworotor-core/src/metrics.rs``, on the plant's ``theta``):
 
 - ``overshoot``: overshoot beyond the target, percent of the step size (0 when there is none);
 - ``settling``: 2 % settling time (s after the step): the time after which theta stays within

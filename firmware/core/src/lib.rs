@@ -1,7 +1,7 @@
 //! The tworotor rig firmware's core, `no_std` and board-independent: the link state machine of
 //! docs/hardware-protocol.md (`link`), the hardware it drives behind a trait (`hw`), and a plant
 //! simulated on the MCU for boards without a rig (`sim`). The boards (firmware/qemu,
-//! firmware/rp2040) and the host's firmware emulator (src/rig/emulator.rs) run this same code.
+//! firmware/rp2040) and the host's firmware emulator (crates/tworotor-rig/src/emulator.rs) run this same code.
 #![no_std]
 
 pub mod hw;

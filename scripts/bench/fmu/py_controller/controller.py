@@ -3,8 +3,8 @@ benchmark peer of TwoRotorController.
 
     .venv-bench/bin/pythonfmu build -f scripts/bench/fmu/py_controller/controller.py -d target/bench
 
-One control period is the arithmetic of src/core/estimator.rs (complementary filter,
-g = 1 - exp(-a_c Ts)) then src/core/controller.rs (Fig. 4 PI-D with conditional integration and
+One control period is the arithmetic of crates/tworotor-core/src/estimator.rs (complementary filter,
+g = 1 - exp(-a_c Ts)) then crates/tworotor-core/src/controller.rs (Fig. 4 PI-D with conditional integration and
 per-motor limits), with TwoRotorController's parameter start values as constants and its
 sampling rule: every instant t_k = t_start + k Ts inside [t, t + h) reads the held inputs.
 Value references are pythonfmu's (assigned in registration order), not TwoRotorController's.

@@ -1,0 +1,87 @@
+//! The pure core: plant, sensors, estimators, controller, CRA design, metrics and simulation.
+//!
+//! Architecture Invariant: nothing below this module does I/O, reads a clock, spawns a thread or
+//! uses `unsafe`. Time and the sample period are always passed in. `step`/`update` functions never
+//! fail; `Result` is for building validated configurations.
+
+#![forbid(unsafe_code)]
+
+pub mod control;
+pub mod controller;
+pub mod cra;
+pub mod estimator;
+pub mod ident;
+pub mod linalg;
+pub mod metrics;
+pub mod plant;
+pub mod rng;
+pub mod scenario;
+pub mod sensors;
+pub mod sim;
+
+/// The paper's controller period, Ts = 24.3 ms.
+pub const TS_PAPER: f64 = 0.0243;
+
+/// A configuration value was rejected. The message names the parameter and the limit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{name} must be a finite number, got {value}")]
+    NonFinite { name: &'static str, value: f64 },
+    #[error("{name} = {value} is out of range: {limit}")]
+    OutOfRange {
+        name: &'static str,
+        value: f64,
+        limit: String,
+    },
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Checks that `value` is finite and satisfies `ok`; `limit` describes the allowed range.
+pub fn check(
+    name: &'static str,
+    value: f64,
+    ok: impl Fn(f64) -> bool,
+    limit: &str,
+) -> Result<f64, ConfigError> {
+    if !value.is_finite() {
+        return Err(ConfigError::NonFinite { name, value });
+    }
+    if !ok(value) {
+        return Err(ConfigError::OutOfRange {
+            name,
+            value,
+            limit: limit.to_string(),
+        });
+    }
+    Ok(value)
+}
+
+/// `check` for a strictly positive finite value.
+pub fn positive(name: &'static str, value: f64) -> Result<f64, ConfigError> {
+    check(name, value, |v| v > 0.0, "must be > 0")
+}
+
+/// `check` for a finite value that is zero or more.
+pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64, ConfigError> {
+    check(name, value, |v| v >= 0.0, "must be >= 0")
+}
+
+/// `check` for a sample period: 0 < Ts <= 1 s.
+pub(crate) fn sample_period(value: f64) -> Result<f64, ConfigError> {
+    check("Ts", value, |v| v > 0.0 && v <= 1.0, "must be in (0, 1] s")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn check_names_the_parameter() {
+        let e = positive("a_c", -1.0).unwrap_err();
+        assert_eq!(e.to_string(), "a_c = -1 is out of range: must be > 0");
+        let e = positive("a_c", f64::NAN).unwrap_err();
+        assert_eq!(e.to_string(), "a_c must be a finite number, got NaN");
+        assert_eq!(positive("a_c", 2.0), Ok(2.0));
+    }
+}

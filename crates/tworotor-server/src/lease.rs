@@ -1,0 +1,161 @@
+//! The control lease: who holds it, the leases lost (and why, so that a late caller is told),
+//! and the check every driving call makes. The deadline itself lives in the loop's `Shared`, so
+//! that the loop can disarm on expiry without asking anyone.
+
+use super::control_loop::Shared;
+use super::error::ServerError;
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+/// The metadata key that carries the lease id.
+pub const LEASE_HEADER: &str = "tworotor-lease";
+
+/// How many lost leases are remembered with their cause.
+const REVOKED_KEPT: usize = 32;
+
+#[derive(Debug, Default)]
+struct Table {
+    /// (lease id, client name) of the current lease.
+    current: Option<(String, String)>,
+    /// (lease id, why it was lost), newest last.
+    revoked: VecDeque<(String, String)>,
+    counter: u64,
+}
+
+/// The lease table.
+#[derive(Debug)]
+pub struct Leases {
+    table: Mutex<Table>,
+    shared: Arc<Shared>,
+    timeout: Duration,
+}
+
+impl Leases {
+    pub fn new(shared: Arc<Shared>, timeout: Duration) -> Self {
+        Leases {
+            table: Mutex::new(Table::default()),
+            shared,
+            timeout,
+        }
+    }
+
+    /// The lease timeout.
+    pub fn timeout(&self) -> Duration {
+        self.timeout
+    }
+
+    fn lock(&self) -> Result<MutexGuard<'_, Table>, ServerError> {
+        self.table
+            .lock()
+            .map_err(|_| ServerError::Unavailable("lease table poisoned".into()))
+    }
+
+    fn alive(&self) -> bool {
+        self.shared.lease_remaining().is_some()
+    }
+
+    /// Grants the lease to `client` (taking it from a live holder only with `takeover`);
+    /// returns its id.
+    pub fn acquire(&self, client: String, takeover: bool) -> Result<String, ServerError> {
+        let mut l = self.lock()?;
+        let alive = self.alive();
+        if let Some((id, who)) = l.current.clone() {
+            if alive && !takeover {
+                return Err(ServerError::LeaseHeld(who));
+            }
+            let why = if alive {
+                format!("taken over by '{client}'")
+            } else {
+                "it expired (no heartbeat within the lease timeout)".to_string()
+            };
+            revoke(&mut l, id, why);
+        }
+        l.counter += 1;
+        let nonce = tworotor_core::rng::Rng::new(
+            l.counter
+                ^ std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_nanos() as u64),
+        )
+        .next_u64();
+        let id = format!("{:016x}{:08x}", nonce, l.counter);
+        l.current = Some((id.clone(), client));
+        self.shared.renew_lease(self.timeout);
+        Ok(id)
+    }
+
+    /// Checks that `id` names the current lease (live or not), before a release.
+    pub fn is_current(&self, id: &str) -> Result<(), ServerError> {
+        if self.lock()?.current.as_ref().map(|c| c.0.as_str()) != Some(id) {
+            return Err(ServerError::PermissionDenied(
+                "lease_id does not name the current control lease".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Ends the current lease (released by its holder).
+    pub fn release(&self) -> Result<(), ServerError> {
+        let mut l = self.lock()?;
+        if let Some(c) = l.current.take() {
+            revoke(&mut l, c.0, "it was released".into());
+        }
+        self.shared.revoke_lease();
+        Ok(())
+    }
+
+    /// Checks that `id` (the caller's lease header, if any) names the valid lease; the error
+    /// says what to do, or why the lease was lost.
+    pub fn check(&self, id: Option<&str>) -> Result<(), ServerError> {
+        let id = id.ok_or_else(|| {
+            ServerError::PermissionDenied(format!(
+                "this call needs the control lease: call Session.AcquireControl and send its lease_id in the {LEASE_HEADER} metadata"
+            ))
+        })?;
+        let l = self.lock()?;
+        if let Some((cur, _)) = &l.current
+            && cur == id
+        {
+            return if self.alive() {
+                Ok(())
+            } else {
+                Err(ServerError::Aborted(format!(
+                    "the control lease expired (no heartbeat within {} ms); acquire it again",
+                    self.timeout.as_millis()
+                )))
+            };
+        }
+        if let Some((_, why)) = l.revoked.iter().find(|(r, _)| r == id) {
+            return Err(ServerError::Aborted(format!(
+                "the control lease was lost: {why}"
+            )));
+        }
+        Err(ServerError::PermissionDenied(format!(
+            "{LEASE_HEADER} does not name the current control lease"
+        )))
+    }
+
+    /// A heartbeat with lease `id`: renews a valid lease and returns the time left on it.
+    pub fn heartbeat(&self, id: &str) -> Result<Duration, ServerError> {
+        self.check(Some(id))?;
+        self.shared.renew_lease(self.timeout);
+        Ok(self.shared.lease_remaining().unwrap_or_default())
+    }
+
+    /// The name of the live lease's holder ("" when none).
+    pub fn holder_name(&self) -> String {
+        self.lock()
+            .ok()
+            .and_then(|l| l.current.as_ref().map(|c| c.1.clone()))
+            .filter(|_| self.alive())
+            .unwrap_or_default()
+    }
+}
+
+fn revoke(l: &mut Table, id: String, why: String) {
+    l.revoked.push_back((id, why));
+    if l.revoked.len() > REVOKED_KEPT {
+        l.revoked.pop_front();
+    }
+}

@@ -1,0 +1,83 @@
+//! `tworotor.v1.Controller`: the PI-D / I-PD gains, and their CRA design (Sec. 3 of the paper).
+
+use crate::api::Api;
+use crate::control_loop::Cmd;
+use crate::convert::{self, finite};
+use crate::error::ServerError;
+use crate::pb;
+use tonic::{Request, Response, Status};
+use tworotor_core::controller::Structure;
+use tworotor_core::cra::{self, Mode};
+use tworotor_core::metrics::StepMetrics;
+use tworotor_core::plant::RigParams;
+
+#[tonic::async_trait]
+impl pb::controller_server::Controller for Api {
+    async fn set_gains(&self, req: Request<pb::Gains>) -> Result<Response<pb::Gains>, Status> {
+        self.holder(&req)?;
+        let base = self.inner.shared.status().controller.unwrap_or_default();
+        let c = convert::gains_core(req.get_ref(), base)?;
+        let c = self.ask(|r| Cmd::SetController(c, r)).await?;
+        Ok(Response::new(convert::gains_pb(&c)))
+    }
+
+    async fn get_gains(&self, _req: Request<pb::Empty>) -> Result<Response<pb::Gains>, Status> {
+        Ok(Response::new(convert::gains_pb(
+            &self.inner.shared.status().controller.unwrap_or_default(),
+        )))
+    }
+
+    async fn design_gains(
+        &self,
+        req: Request<pb::DesignRequest>,
+    ) -> Result<Response<pb::DesignReply>, Status> {
+        if req.get_ref().apply {
+            self.holder(&req)?;
+        }
+        let r = req.into_inner();
+        let alpha1 = finite("alpha1", r.alpha1)?;
+        let mode = match r.tau {
+            Some(t) => Mode::Tau(finite("tau", t)?),
+            None => Mode::Ratios,
+        };
+        // The design samples a predicted step response: CPU work that must not hold up the
+        // async workers (an EmergencyStop must get through), and one at a time.
+        let _permit = self.inner.design.try_acquire().map_err(|_| {
+            ServerError::Unavailable("another gain design is running; try again".into())
+        })?;
+        let d =
+            tokio::task::spawn_blocking(move || cra::design(&RigParams::default(), alpha1, mode))
+                .await
+                .map_err(|_| ServerError::Unavailable("the gain design failed".into()))?
+                .map_err(|e| ServerError::InvalidArgument(e.to_string()))?;
+        let a = &d.analysis;
+        let structure = if r.structure == 0 {
+            Structure::PiD
+        } else {
+            convert::structure_core(r.structure, "structure")?
+        };
+        let mut c = self.inner.shared.status().controller.unwrap_or_default();
+        c.gains = a.gains;
+        c.structure = structure;
+        let mut applied = false;
+        if r.apply {
+            self.ask(|rp| Cmd::SetController(c, rp)).await?;
+            applied = true;
+        }
+        let os = |m: &Option<StepMetrics>| m.map_or(f64::NAN, |m| m.overshoot_pct);
+        let st = |m: &Option<StepMetrics>| m.and_then(|m| m.settling_time).unwrap_or(-1.0);
+        Ok(Response::new(pb::DesignReply {
+            gains: Some(convert::gains_pb(&c)),
+            tau: a.tau,
+            alphas: a.alphas.clone(),
+            stable: a.stable,
+            overshoot_fig4_pct: os(&a.fig4),
+            overshoot_ipd_pct: os(&a.ipd),
+            settling_fig4_s: st(&a.fig4),
+            settling_ipd_s: st(&a.ipd),
+            poles_re: a.poles.iter().map(|p| p[0]).collect(),
+            poles_im: a.poles.iter().map(|p| p[1]).collect(),
+            applied,
+        }))
+    }
+}
