@@ -2,10 +2,19 @@
 # The firmware images (firmware/, docs/firmware.md):
 #   bash scripts/firmware.sh build        build every image (installs the rustup targets); the
 #                                         RP2040's UF2 is target/firmware-rp2040/.../release/
-#                                         tworotor-firmware-rp2040.uf2
+#                                         tworotor-firmware-rp2040.uf2; and the plant that the
+#                                         RP2040's emulator harness loads (the core for wasm32)
 #   bash scripts/firmware.sh qemu LINK    run the QEMU image: its link UART on a pty, LINK a
 #                                         symlink to it; its console UART on this script's stdin
 #                                         and stdout (`stats`, `panic`); runs until killed
+#   bash scripts/firmware.sh rp2040-sim LINK [--time-scale S] [--seed N]
+#                                         run the RP2040 image in rp2040js, an emulator of its
+#                                         chip (firmware/rp2040/sim): its USB port on a pty, LINK
+#                                         a symlink to it; events as JSON lines on stdout,
+#                                         commands on stdin (`stats`, `imu missing`, `imu present`);
+#                                         runs until killed. Needs Node (installed if missing) and
+#                                         a `tworotor` binary ($TWOROTOR, else target/release or
+#                                         target/debug, else built) for the pty.
 # Target dirs stay inside target/ (git-ignored, reused between runs).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -13,6 +22,7 @@ source "$root/scripts/lib/need.sh"
 
 QEMU_ELF="$root/target/firmware-qemu/thumbv7m-none-eabi/release/tworotor-firmware-qemu"
 RP2040_ELF="$root/target/firmware-rp2040/thumbv6m-none-eabi/release/tworotor-firmware-rp2040"
+PLANT_WASM="$root/target/wasm32-unknown-unknown/release/tworotor_plant_wasm.wasm"
 
 build_qemu() {
   need_target thumbv7m-none-eabi
@@ -28,10 +38,17 @@ build_rp2040() {
   fi
 }
 
+# The core's plant and sensors for the RP2040 emulator harness (crates/tworotor-plant-wasm).
+build_plant_wasm() {
+  need_target wasm32-unknown-unknown
+  (cd "$root" && cargo build --release --locked --target wasm32-unknown-unknown -p tworotor-plant-wasm)
+}
+
 case "${1:-}" in
   build)
     build_qemu
     build_rp2040
+    build_plant_wasm
     ;;
   qemu)
     link="${2:?usage: firmware.sh qemu LINK}"
@@ -70,8 +87,32 @@ case "${1:-}" in
     done
     wait "$qemu" || true
     ;;
+  rp2040-sim)
+    link="${2:?usage: firmware.sh rp2040-sim LINK [--time-scale S] [--seed N]}"
+    shift 2
+    need_apt node nodejs
+    [ -f "$RP2040_ELF.uf2" ] || build_rp2040 >&2
+    [ -f "$PLANT_WASM" ] || build_plant_wasm >&2
+    sim="$root/firmware/rp2040/sim"
+    [ -d "$sim/node_modules/rp2040js" ] || (cd "$sim" && npm ci --no-audit --no-fund --loglevel=error) >&2
+    tworotor="${TWOROTOR:-}"
+    if [ -z "$tworotor" ]; then
+      for t in "$root/target/release/tworotor" "$root/target/debug/tworotor"; do
+        if [ -x "$t" ]; then
+          tworotor="$t"
+          break
+        fi
+      done
+    fi
+    if [ -z "$tworotor" ]; then
+      (cd "$root" && cargo build --release --locked -p tworotor) >&2
+      tworotor="$root/target/release/tworotor"
+    fi
+    exec node "$sim/src/main.mjs" --uf2 "$RP2040_ELF.uf2" --elf "$RP2040_ELF" --link "$link" \
+      --plant "$PLANT_WASM" --tworotor "$tworotor" "$@"
+    ;;
   *)
-    echo "usage: firmware.sh build | qemu LINK" >&2
+    echo "usage: firmware.sh build | qemu LINK | rp2040-sim LINK" >&2
     exit 2
     ;;
 esac

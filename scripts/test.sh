@@ -40,6 +40,12 @@ cargo fmu --platforms "$FMU_PLATFORMS"
 source scripts/lib/need.sh
 need_apt qemu-system-arm qemu-system-arm
 bash scripts/firmware.sh build
+# The RP2040 image in rp2040js, an emulator of its chip (issue 23): `firmware.sh build` above also
+# built the core's plant for wasm32 (rustup target installed by the script); the harness's npm
+# packages from its lock file (rp2040js pinned) for tests/server/firmware_rp2040.rs, which
+# `cargo test` below runs, and the harness's own tests (node:test, each patch against upstream).
+need_apt node nodejs
+(cd firmware/rp2040/sim && npm ci --no-audit --no-fund --loglevel=error && npm test --silent)
 # --- end firmware ------------------------------------------------------------------------------
 
 cargo test --workspace --locked

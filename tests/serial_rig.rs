@@ -636,6 +636,9 @@ fn calibrate_level_sets_the_encoder_offset_over_the_link() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(said.contains("encoder offset 0.00 -> 250.00"), "{said}");
+    // It names the firmware that answered the Hello (the emulator's, here).
+    let firmware = format!("firmware: {} on", tworotor_rig::emulator::FIRMWARE);
+    assert!(said.contains(&firmware), "{said}");
     let cal = Calibration::load(&file).expect("written");
     let _ = std::fs::remove_file(&file);
     // At rest with the motors off the emulated bar stays at 0: every frame read 250 counts.

@@ -113,6 +113,9 @@ enum Cmd {
     FirmwareEmulator(hw::EmulatorArgs),
     /// Standstill calibration of the hardware rig over its serial link.
     Calibrate(hw::CalibrateArgs),
+    /// The USB cable of an emulated RP2040 (run by firmware/rp2040/sim).
+    #[command(hide = true)]
+    RigSidecar(sidecar::SidecarArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -435,6 +438,7 @@ macro_rules! say {
 
 // After `say!`, which it uses.
 mod hw;
+mod sidecar;
 
 fn print_json(v: &serde_json::Value) {
     say!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
@@ -1126,6 +1130,7 @@ pub fn main() -> i32 {
         Cmd::Serve(a) => run_serve(a),
         Cmd::FirmwareEmulator(a) => hw::run_emulator(a),
         Cmd::Calibrate(a) => hw::run_calibrate(a),
+        Cmd::RigSidecar(a) => sidecar::run(a),
         Cmd::Cosim(a) => run_cosim(a),
         Cmd::Log(LogCmd::Export(a)) => tworotor_server::record::export_csv(&a.input, &a.csv)
             .map(|(n, complete)| {

@@ -5,13 +5,14 @@
 //! are refused and counted by the firmware; a firmware panic leaves both ESC outputs off.
 //! Needs `bash scripts/firmware.sh build` and qemu-system-arm first (scripts/test.sh does both).
 
+use crate::firmware_support::*;
 use crate::support::*;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tworotor_rig::wire::{self, Deframer, Frame, HostMsg, McuMsg, fault};
+use tworotor_rig::wire::{self, HostMsg, fault};
 use tworotor_server::RigSpec;
 use tworotor_server::pb;
 
@@ -131,135 +132,6 @@ impl Drop for Qemu {
     }
 }
 
-/// Runs the paper's sequence and returns the per-step summaries.
-async fn fly_paper(srv: &Srv, lease: &str) -> Vec<pb::StepSummary> {
-    arm(srv, lease).await;
-    let mut s = srv
-        .attitude()
-        .run_sequence(with_lease(
-            pb::SequenceRequest {
-                paper: true,
-                steps: vec![],
-                progress_rate_hz: 5.0,
-            },
-            lease,
-        ))
-        .await
-        .expect("run_sequence")
-        .into_inner();
-    let mut out = Vec::new();
-    while let Some(p) = within(Duration::from_secs(60), "sequence progress", s.message())
-        .await
-        .expect("progress")
-    {
-        if let Some(x) = p.summary {
-            out.push(x);
-        }
-        if p.done {
-            break;
-        }
-    }
-    out
-}
-
-/// A raw host on the link, for what the server never sends (corrupt frames).
-struct RawHost {
-    f: std::fs::File,
-    d: Deframer,
-}
-
-impl RawHost {
-    fn open(link: &Path) -> RawHost {
-        let f = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .open(link)
-            .expect("open link");
-        // SAFETY: a termios call on a descriptor we own; the struct is plain data.
-        unsafe {
-            use std::os::fd::AsRawFd;
-            let mut t: libc::termios = std::mem::zeroed();
-            assert_eq!(libc::tcgetattr(f.as_raw_fd(), &mut t), 0);
-            libc::cfmakeraw(&mut t);
-            t.c_cc[libc::VMIN] = 0;
-            t.c_cc[libc::VTIME] = 1;
-            assert_eq!(libc::tcsetattr(f.as_raw_fd(), libc::TCSANOW, &t), 0);
-        }
-        RawHost {
-            f,
-            d: Deframer::new(),
-        }
-    }
-
-    fn send(&mut self, bytes: &[u8]) {
-        self.f.write_all(bytes).expect("write link");
-    }
-
-    fn frames(&mut self, d: Duration) -> Vec<Frame<McuMsg>> {
-        let t_end = Instant::now() + d;
-        let mut out = Vec::new();
-        let mut buf = [0u8; 256];
-        while Instant::now() < t_end {
-            let n = self.f.read(&mut buf).unwrap_or(0);
-            self.d.push::<McuMsg>(&buf[..n], |r| {
-                if let Ok(f) = r {
-                    out.push(f);
-                }
-            });
-        }
-        out
-    }
-
-    /// The sensor frame acking `ack`, as soon as it arrives (within `d`).
-    fn reply(&mut self, ack: u16, d: Duration) -> wire::SensorFrame {
-        let t_end = Instant::now() + d;
-        let mut buf = [0u8; 256];
-        let mut got = None;
-        while got.is_none() {
-            assert!(
-                Instant::now() < t_end,
-                "no sensor frame acking {ack} within {d:?}"
-            );
-            let n = self.f.read(&mut buf).unwrap_or(0);
-            self.d.push::<McuMsg>(&buf[..n], |r| {
-                if let Ok(Frame {
-                    msg: McuMsg::Sensor(s),
-                    ..
-                }) = r
-                    && s.ack == ack
-                {
-                    got = Some(s);
-                }
-            });
-        }
-        got.expect("loop ends with a frame")
-    }
-
-    /// Says Hello until the firmware answers (QEMU notices a newly opened pty within ~1 s).
-    fn hello(&mut self) {
-        let t_end = Instant::now() + Duration::from_secs(10);
-        loop {
-            self.send(&[0, 0]);
-            self.send(&wire::encode(0, &HostMsg::Hello { version: 1 }));
-            if self
-                .frames(Duration::from_millis(300))
-                .iter()
-                .any(|f| matches!(f.msg, McuMsg::Hello { .. }))
-            {
-                return;
-            }
-            assert!(Instant::now() < t_end, "the firmware never answered Hello");
-        }
-    }
-}
-
-fn sensor(f: &[Frame<McuMsg>]) -> wire::SensorFrame {
-    match f.last().map(|f| &f.msg) {
-        Some(McuMsg::Sensor(s)) => *s,
-        other => panic!("no sensor frame: {other:?}"),
-    }
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     let _serial = exclusive().await;
@@ -336,45 +208,7 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     drop(hb);
     sim.stop().await;
     // The settle step from wherever the bar rests, then 0, -15, 0, 15, 0 deg.
-    assert_eq!(fw.len(), 5, "{fw:?}");
-    assert_eq!(base.len(), 5, "{base:?}");
-    for (f, b) in fw.iter().zip(&base) {
-        eprintln!(
-            "step {} {}->{} deg: overshoot {:.1} % (sim {:.1} %), settling {:.2} s (sim {:.2} s), steady-state error {:.2} deg (sim {:.2})",
-            f.step,
-            f.from_deg,
-            f.to_deg,
-            f.overshoot_pct,
-            b.overshoot_pct,
-            f.settling_time_s,
-            b.settling_time_s,
-            f.steady_state_error_deg,
-            b.steady_state_error_deg
-        );
-    }
-    for (f, b) in fw.iter().zip(&base).skip(1) {
-        assert_eq!((f.from_deg, f.to_deg), (b.from_deg, b.to_deg));
-        // The tolerance: overshoot within 12 percentage points and steady-state error within
-        // 1 deg of the simulated rig's, step by step (docs/firmware.md says why).
-        // The same plant and sensor model, the same estimator and controller: only the noise
-        // draws differ (the MCU's xorshift vs the host's generator, and where in its stream the
-        // firmware is when the sequence starts). The accelerometer's noise is 1.85 deg rms per
-        // sample; over the peak of a 15 deg step it moves the overshoot by a few percentage
-        // points (the runs here differed by 0 to 7.0 points) and the steady-state error by a
-        // few tenths of a degree (0.1 to 0.45 deg).
-        assert!(
-            (f.overshoot_pct - b.overshoot_pct).abs() < 12.0,
-            "overshoot {} vs {}",
-            f.overshoot_pct,
-            b.overshoot_pct
-        );
-        assert!(
-            (f.steady_state_error_deg - b.steady_state_error_deg).abs() < 1.0,
-            "steady-state error {} vs {}",
-            f.steady_state_error_deg,
-            b.steady_state_error_deg
-        );
-    }
+    assert_flight_like_sim("qemu", &fw, &base);
 
     // 3. The server SIGKILLed while armed: the firmware's watchdog (100 ms) cuts the motors.
     let trips = q.stat("watchdog_trips");

@@ -4,6 +4,8 @@
 mod envelope;
 mod faults;
 mod firmware_qemu;
+mod firmware_rp2040;
+mod firmware_support;
 mod fmu_rig;
 mod load;
 mod loop_limits;

@@ -178,7 +178,8 @@ impl Emulator {
             .validate()
             .map_err(|e| format!("firmware emulator: {e}"))?;
         let pty = Pty::open().map_err(|e| format!("firmware emulator: {e}"))?;
-        relink(&cfg.link, &pty)?;
+        pty.link_as(&cfg.link)
+            .map_err(|e| format!("firmware emulator: {e}"))?;
         let shared = Arc::new(Shared::default());
         *shared.link.lock().map_err(|_| "poisoned")? = pty.slave_path.clone();
         let stop = Arc::new(AtomicBool::new(false));
@@ -263,20 +264,6 @@ impl Drop for Emulator {
     fn drop(&mut self) {
         self.shutdown();
     }
-}
-
-fn relink(link: &std::path::Path, pty: &Pty) -> Result<(), String> {
-    if let Ok(m) = std::fs::symlink_metadata(link) {
-        if !m.file_type().is_symlink() {
-            return Err(format!(
-                "firmware emulator: {} exists and is not a symlink; refusing to replace it",
-                link.display()
-            ));
-        }
-        let _ = std::fs::remove_file(link);
-    }
-    std::os::unix::fs::symlink(&pty.slave_path, link)
-        .map_err(|e| format!("firmware emulator: cannot link {}: {e}", link.display()))
 }
 
 /// The emulated MCU: the firmware core and its simulated peripherals.
@@ -377,7 +364,8 @@ impl Mcu {
                 }
                 self.gone_until = None;
                 match Pty::open().and_then(|p| {
-                    relink(&self.cfg.link, &p).map_err(std::io::Error::other)?;
+                    p.link_as(&self.cfg.link)
+                        .map_err(|e| std::io::Error::other(format!("firmware emulator: {e}")))?;
                     Ok(p)
                 }) {
                     Ok(p) => {

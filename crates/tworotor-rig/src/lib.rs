@@ -4,13 +4,14 @@
 //! next period). Three rigs implement it: the built-in simulation, a plant FMU, and the hardware
 //! over its serial link (`serial`, with its wire protocol in `wire`, its timing in `link_timing`,
 //! calibration in `calib`, and the firmware emulator in `emulator` on a pseudo-terminal from
-//! `pty`).
+//! `pty`). `sidecar` is the USB cable of an emulated RP2040 (firmware/rp2040/sim), on a pty too.
 
 pub mod calib;
 pub mod emulator;
 pub mod link_timing;
 pub mod pty;
 pub mod serial;
+pub mod sidecar;
 pub mod spec;
 pub mod wire;
 

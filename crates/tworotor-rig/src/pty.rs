@@ -1,10 +1,10 @@
-//! A pseudo-terminal pair for the firmware emulator: the master is the "MCU" end, the slave is a
-//! tty that the host opens as if it were the USB serial device.
+//! A pseudo-terminal pair for the firmware emulator and the emulated RP2040's sidecar: the master
+//! is the "MCU" end, the slave is a tty that the host opens as if it were the USB serial device.
 
 use std::ffi::CStr;
 use std::io;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// An open pty: the master (non-blocking, raw) and one slave descriptor that the emulator keeps
 /// open so that the master never sees a hang-up while the host reconnects.
@@ -71,6 +71,22 @@ impl Pty {
                 slave_path: PathBuf::from(slave_path.to_string_lossy().into_owned()),
             })
         }
+    }
+
+    /// Makes `link` a symlink to the slave, the device path a host opens. An existing symlink is
+    /// replaced; anything else at `link` is refused, never overwritten.
+    pub fn link_as(&self, link: &Path) -> Result<(), String> {
+        if let Ok(m) = std::fs::symlink_metadata(link) {
+            if !m.file_type().is_symlink() {
+                return Err(format!(
+                    "{} exists and is not a symlink; refusing to replace it",
+                    link.display()
+                ));
+            }
+            let _ = std::fs::remove_file(link);
+        }
+        std::os::unix::fs::symlink(&self.slave_path, link)
+            .map_err(|e| format!("cannot link {}: {e}", link.display()))
     }
 
     /// Waits up to `timeout_ms` for the master to be readable; then reads what is there.
