@@ -319,7 +319,8 @@ async fn the_rp2040_image_in_its_emulator_flies_trips_refuses_and_reports_a_miss
     drop(hb);
     srv.stop().await;
     let base = {
-        let sim_srv = Srv::start(opts(2.0)).await;
+        // At real time, not faster: on this shared machine a faster loop overruns its period.
+        let sim_srv = Srv::start(opts(1.0)).await;
         let (lease, hb) = acquire(&sim_srv, "sim-fly").await;
         let base = fly_paper(&sim_srv, &lease).await;
         drop(hb);
@@ -331,6 +332,8 @@ async fn the_rp2040_image_in_its_emulator_flies_trips_refuses_and_reports_a_miss
     // 3. The server SIGKILLed while armed: the firmware's watchdog (100 ms, the defaults) puts
     // both ESCs on the motors-off pulse, measured on the pins.
     let trips = sim.counter("watchdog_trips");
+    // (The ESCs have been on the off pulse since the flight's server went: its link's watchdog.)
+    let t_serve = Instant::now();
     let (mut server, addr) = serve_process(&[
         "--lease-timeout-ms".to_string(),
         "1000".into(),
@@ -361,9 +364,9 @@ async fn the_rp2040_image_in_its_emulator_flies_trips_refuses_and_reports_a_miss
             }
         }
     }
-    let t_arm = Instant::now();
-    // Armed: the ESCs leave the off pulse (u_nom is 50 %: about 1500 µs).
-    sim.wait_event("esc", t_arm, Duration::from_secs(3), |v| {
+    // Armed: the ESCs leave the off pulse (u_nom is 50 %: about 1500 µs), perhaps before the
+    // Arm's answer came back.
+    sim.wait_event("esc", t_serve, Duration::from_secs(3), |v| {
         let (r, l) = esc_us(v);
         r > 1300.0 && l > 1300.0
     });

@@ -1,7 +1,8 @@
 // The fixes the RP2040 image needs from rp2040js 1.4.3, each a small patch of one behaviour,
 // applied once to the classes (not to one instance) by `applyPatches()`. Each patch says what
 // upstream does, why the image cannot run with it, and what the chip does instead; each has a test
-// in test/patches.test.mjs that fails on the unpatched emulator. They were written against exactly
+// in test/patches.test.mjs that fails on the unpatched emulator, whose behaviour
+// test/upstream.test.mjs shows beside it. They were written against exactly
 // the pinned version: `applyPatches()` refuses any other, so that a version bump re-checks each one
 // against upstream first (docs/firmware.md lists the upstream behaviour each stands in for).
 import { readFileSync } from 'node:fs';
