@@ -34,12 +34,12 @@ fn stderr(out: &Output) -> String {
 #[test]
 fn design_prints_the_contracted_fields() {
     let v = json(&tworotor(&["design", "--alpha1", "2.6", "--json"]));
-    for k in ["b2", "b1", "b0", "tau", "alphas", "poles"] {
+    for k in ["kd", "kp", "ki", "tau", "alphas", "poles"] {
         assert!(v.get(k).is_some(), "missing {k}");
     }
     let a = v["alphas"].as_array().expect("alphas");
     assert!((a[0].as_f64().expect("num") - 2.6).abs() < 1e-9);
-    // Independent check: b0 = a0 J/(2lb) with a0 = a1^2/(alpha1 a2), a1 = a2^2/(alpha2 a3),
+    // Independent check: ki = a0 J/(2lb) with a0 = a1^2/(alpha1 a2), a1 = a2^2/(alpha2 a3),
     // a2 = a3^2/alpha3 (monic), a3 = a/J.
     let a3: f64 = 0.3129 / 0.0219;
     let al2 = 2.6 * (1.0 + 0.5f64.sqrt()) / 2.0;
@@ -47,8 +47,8 @@ fn design_prints_the_contracted_fields() {
     let a1 = a2 * a2 / (al2 * a3);
     let a0 = a1 * a1 / (2.6 * a2);
     let k = 2.0 * 0.25 * 10.0 / 0.0219;
-    assert!((v["b0"].as_f64().expect("b0") - a0 / k).abs() < 1e-9);
-    assert!((v["b2"].as_f64().expect("b2") - a2 / k).abs() < 1e-9);
+    assert!((v["ki"].as_f64().expect("ki") - a0 / k).abs() < 1e-9);
+    assert!((v["kd"].as_f64().expect("kd") - a2 / k).abs() < 1e-9);
     let t = json(&tworotor(&[
         "design", "--alpha1", "2.6", "--tau", "1.5", "--json",
     ]));
@@ -279,6 +279,45 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
             "--rig carrier-pigeon",
         ),
         (vec!["serve", "--listen", &busy], 1, "cannot listen on"),
+        // The serial link's limits are bad usage wherever they are found (the watchdog must
+        // exceed two periods, 48.6 ms at the paper's Ts, and the reply timeout).
+        (
+            vec!["serve", "--rig", "serial:/nonexistent/ttyX", "--watchdog-ms", "30"],
+            2,
+            "--watchdog-ms 30",
+        ),
+        (
+            vec![
+                "serve",
+                "--rig",
+                "serial:/nonexistent/ttyX",
+                "--reply-timeout-ms",
+                "0",
+            ],
+            2,
+            "--reply-timeout-ms 0",
+        ),
+        (
+            vec![
+                "calibrate",
+                "--device",
+                &no_dev,
+                "--calibration",
+                &cal,
+                "--init",
+                "--watchdog-ms",
+                "30",
+            ],
+            2,
+            "--watchdog-ms 30",
+        ),
+        // One spelling per structure: the old aliases are not names.
+        (vec!["simulate", "--structure", "fig4"], 2, "unknown structure 'fig4'"),
+        (
+            vec!["simulate", "--structure", "PI_D", "--duration", "0.1"],
+            0,
+            "",
+        ),
         (
             vec!["log", "export", &no_file, "--csv", &csv],
             1,

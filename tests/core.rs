@@ -240,7 +240,7 @@ fn predicted_overshoot_matches_partial_fractions() {
         let [a0, a1, a2, a3, _] = [poly[0], poly[1], poly[2], poly[3], poly[4]];
         let routh = a0 > 0.0 && a3 * a2 > a1 && a3 * a2 * a1 > a1 * a1 + a3 * a3 * a0;
         assert_eq!(d.analysis.stable, routh, "alpha1 {alpha1}");
-        let Some(m) = d.analysis.ipd else {
+        let Some(m) = d.analysis.i_pd else {
             assert!(!routh);
             continue;
         };
@@ -404,7 +404,7 @@ fn fig4_overshoots_where_i_pd_does_not() {
         (peak - 10.0) / 10.0 * 100.0
     };
     let (os_fig4, os_ipd) = (run(Structure::PiD), run(Structure::IPd));
-    let pred = d.analysis.fig4.expect("stable").overshoot_pct;
+    let pred = d.analysis.pi_d.expect("stable").overshoot_pct;
     assert!(
         os_fig4 > 25.0 && os_ipd < 8.0,
         "fig4 {os_fig4} ipd {os_ipd}"
@@ -421,7 +421,7 @@ fn switching_filters_mid_flight_does_not_bump_the_command() {
     let cfg = LawConfig::default();
     let mut law = tworotor_core::control::ControlLaw::new(cfg).expect("law");
     let mut rig =
-        tworotor_core::sim::SimRig::new(RigParams::default(), SensorParams::ideal(), TS, 1)
+        tworotor_core::sim::RigModel::new(RigParams::default(), SensorParams::ideal(), TS, 1)
             .expect("rig");
     let mut last_u = 0.0;
     for k in 0..2000 {

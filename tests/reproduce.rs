@@ -144,12 +144,12 @@ fn reproduce_is_deterministic_and_its_numbers_check_out() {
     for c in [
         "alpha1",
         "tau",
-        "b2",
-        "b1",
-        "b0",
+        "kd",
+        "kp",
+        "ki",
         "overshoot_allpole_pct",
-        "overshoot_fig4_pct",
-        "overshoot_ipd_pct",
+        "overshoot_pi_d_pct",
+        "overshoot_i_pd_pct",
     ] {
         assert!(h.iter().any(|x| x == c), "missing column {c}");
     }
@@ -159,8 +159,8 @@ fn reproduce_is_deterministic_and_its_numbers_check_out() {
     let k = 2.0 * l * b / j;
     let mut checked = 0;
     for r in &rows {
-        let (b2, b1, b0) = (r[2], r[3], r[4]);
-        let poly = [k * b0, k * b1, k * b2, a_ / j, 1.0];
+        let (kd, kp, ki) = (r[2], r[3], r[4]);
+        let poly = [k * ki, k * kp, k * kd, a_ / j, 1.0];
         let os_pf = allpole_overshoot(&poly);
         if r[5] == 1.0 {
             assert!(
@@ -172,12 +172,12 @@ fn reproduce_is_deterministic_and_its_numbers_check_out() {
             // The I-PD loop, simulated on a fine step, has the all-pole response.
             assert!(
                 (r[8] - r[6]).abs() < 0.5,
-                "alpha1 {}: ipd {} vs allpole {}",
+                "alpha1 {}: i-pd {} vs allpole {}",
                 r[0],
                 r[8],
                 r[6]
             );
-            // The Fig. 4 zero always adds overshoot.
+            // The zero of pi-d (Fig. 4) always adds overshoot.
             assert!(r[7] > r[6]);
             checked += 1;
         } else {

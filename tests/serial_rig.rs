@@ -11,7 +11,7 @@ use tworotor_core::scenario::Scenario;
 use tworotor_core::sensors::SensorParams;
 use tworotor_rig::calib::Calibration;
 use tworotor_rig::emulator::{Emulator, EmulatorConfig, Fault, SensorKind};
-use tworotor_rig::serial::{LinkConfig, SerialRig};
+use tworotor_rig::serial::{SerialConfig, SerialRig};
 use tworotor_rig::wire::{self, MotorState};
 use tworotor_rig::{Rig, RigError, SimRig};
 
@@ -32,7 +32,7 @@ fn emulator(name: &str, seed: u64) -> (Emulator, PathBuf) {
     (e, link)
 }
 
-fn open(link: &std::path::Path, cfg: LinkConfig) -> SerialRig {
+fn open(link: &std::path::Path, cfg: SerialConfig) -> SerialRig {
     let rig =
         SerialRig::open(link, Calibration::default(), cfg, Duration::from_secs(3)).expect("open");
     assert!(rig.stats().connected, "no handshake: {:?}", rig.stats());
@@ -44,7 +44,14 @@ fn open(link: &std::path::Path, cfg: LinkConfig) -> SerialRig {
 /// to a rig that has none (the independent prediction of the serial run).
 fn drive(rig: &mut dyn Rig, n: usize, quantize: bool) -> Vec<f64> {
     let cal = Calibration::default();
-    let scen = Scenario::paper_steps(5.0);
+    // The paper's levels, held 5 s each here (a shorter run).
+    let scen = Scenario::Steps(
+        tworotor_core::scenario::PAPER_STEPS
+            .iter()
+            .enumerate()
+            .map(|(i, &(v, _))| (i as f64 * 5.0, v))
+            .collect(),
+    );
     let mut law = ControlLaw::new(LawConfig::default()).expect("law");
     rig.arm().expect("arm");
     let mut out = Vec::with_capacity(n);
@@ -140,8 +147,8 @@ fn run_until_fault(rig: &mut SerialRig, within: Duration) -> Option<(RigError, I
 
 /// Link settings for the tests: the defaults' structure with more room (200 ms reply timeout,
 /// 400 ms watchdog), so that a loaded machine does not fake a fault.
-fn test_link() -> LinkConfig {
-    LinkConfig {
+fn test_link() -> SerialConfig {
+    SerialConfig {
         reply_timeout: Duration::from_millis(REPLY_MS),
         watchdog_ms: WATCHDOG_MS,
         ..Default::default()
@@ -338,7 +345,7 @@ fn a_missing_device_is_reported_by_name() {
     let mut rig = SerialRig::open(
         &p,
         Calibration::default(),
-        LinkConfig::default(),
+        SerialConfig::default(),
         Duration::from_millis(200),
     )
     .expect("open starts the link");
@@ -454,7 +461,7 @@ fn an_mcu_reset_behind_an_open_port_is_recovered_by_a_new_handshake() {
 fn inconsistent_link_timing_is_refused() {
     let p = link_path("timing");
     for (w, r) in [(40u16, 20u64), (100, 100), (100, 150)] {
-        let cfg = LinkConfig {
+        let cfg = SerialConfig {
             watchdog_ms: w,
             reply_timeout: Duration::from_millis(r),
             ..Default::default()

@@ -4,7 +4,7 @@
 //! opaque state pointer owned by this library), so the checks and the `unsafe` they need live
 //! once, in this file, each with its contract.
 
-use crate::instance::{Instance, Refused, Snapshot};
+use crate::instance::{ModelInstance, Refused, Snapshot};
 use std::ffi::{CStr, c_char, c_void};
 
 /// Largest array a call may pass: far above any real use, it keeps a wrong length from
@@ -78,7 +78,7 @@ pub(crate) unsafe fn strings(p: *const *const c_char, n: usize) -> Result<Vec<St
 ///
 /// # Safety
 /// `slot` must be null or point to a state pointer that is null or came from this library.
-pub(crate) unsafe fn get_state(i: &Instance, slot: *mut *mut c_void) -> Result<(), Refused> {
+pub(crate) unsafe fn get_state(i: &ModelInstance, slot: *mut *mut c_void) -> Result<(), Refused> {
     if slot.is_null() {
         return Err("FMUstate is NULL".into());
     }
@@ -107,7 +107,7 @@ unsafe fn state_ref<'a>(state: *mut c_void) -> Result<&'a Snapshot, Refused> {
 ///
 /// # Safety
 /// `state` must be null or a live Snapshot from this library.
-pub(crate) unsafe fn set_state(i: &mut Instance, state: *mut c_void) -> Result<(), Refused> {
+pub(crate) unsafe fn set_state(i: &mut ModelInstance, state: *mut c_void) -> Result<(), Refused> {
     // SAFETY: forwarded contract.
     i.restore(unsafe { state_ref(state) }?)
 }
@@ -173,7 +173,7 @@ pub(crate) unsafe fn serialize(
 /// # Safety
 /// `bytes` must hold `size` bytes when not null; `slot` as for [`free_state`].
 pub(crate) unsafe fn deserialize(
-    i: &Instance,
+    i: &ModelInstance,
     bytes: *const u8,
     size: usize,
     slot: *mut *mut c_void,

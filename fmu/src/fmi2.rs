@@ -1,7 +1,7 @@
 //! The FMI 2.0 co-simulation C boundary: the 34 functions of `fmi2Functions.h` for CS, and
 //! nothing else.
 //!
-//! Every function is a thin delegation into [`Instance`]: it checks its pointers, runs inside
+//! Every function is a thin delegation into [`ModelInstance`]: it checks its pointers, runs inside
 //! `catch_unwind`, and turns the outcome into an `fmi2Status` (a refused call logs why and
 //! returns fmi2Error; a caught panic returns fmi2Fatal). Types and signatures come from
 //! `fmi-sys` (checked there against the official headers), and each export is checked against
@@ -15,7 +15,7 @@
 )]
 
 use crate::cabi::{self, arr, arr_mut, string};
-use crate::instance::{Instance, LogFn, Refused, Severity};
+use crate::instance::{LogFn, ModelInstance, Refused, Severity};
 use crate::vars::{Fmi, Kind, Ty, token};
 use std::ffi::{CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -28,11 +28,11 @@ pub use fmi_sys::fmi2::*;
 fn run(
     c: fmi2Component,
     func: &str,
-    f: impl FnOnce(&mut Instance) -> Result<fmi2Status, Refused>,
+    f: impl FnOnce(&mut ModelInstance) -> Result<fmi2Status, Refused>,
 ) -> fmi2Status {
     // SAFETY: a non-null fmi2Component is the pointer fmi2Instantiate returned (the host hands
     // back what it got, FMI 2.0 section 2.1.5) and fmi2FreeInstance has not been called on it.
-    let Some(inst) = (unsafe { (c as *mut Instance).as_mut() }) else {
+    let Some(inst) = (unsafe { (c as *mut ModelInstance).as_mut() }) else {
         return fmi2Error;
     };
     match catch_unwind(AssertUnwindSafe(|| f(&mut *inst))) {
@@ -150,7 +150,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
                 token(Kind::Plant, Fmi::V2)
             ));
         };
-        let inst = Instance::new(&name, kind, log, loggingOn != 0);
+        let inst = ModelInstance::new(&name, kind, log, loggingOn != 0);
         Some(Box::into_raw(Box::new(inst)) as fmi2Component)
     });
     r.ok().flatten().unwrap_or(std::ptr::null_mut())
@@ -163,7 +163,7 @@ pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
     }
     let _ = catch_unwind(|| {
         // SAFETY: c came from fmi2Instantiate (Box::into_raw) and is freed only here, once.
-        drop(unsafe { Box::from_raw(c as *mut Instance) });
+        drop(unsafe { Box::from_raw(c as *mut ModelInstance) });
     });
 }
 

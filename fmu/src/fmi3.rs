@@ -3,7 +3,7 @@
 //! mode and the other optional parts answer fmi3Error with a log message that says so.
 //!
 //! As in `fmi2`: every function checks its pointers, runs inside `catch_unwind`, delegates to
-//! [`Instance`], and is checked against its header type (from `fmi-sys`) at compile time.
+//! [`ModelInstance`], and is checked against its header type (from `fmi-sys`) at compile time.
 #![allow(
     non_camel_case_types,
     non_snake_case,
@@ -13,7 +13,7 @@
 )]
 
 use crate::cabi::{self, arr, arr_mut, string};
-use crate::instance::{Instance, LogFn, Refused, Severity};
+use crate::instance::{LogFn, ModelInstance, Refused, Severity};
 use crate::vars::{Fmi, Kind, Ty, token};
 use std::ffi::{CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -25,11 +25,11 @@ pub use fmi_sys::fmi3::*;
 fn run(
     c: fmi3Instance,
     func: &str,
-    f: impl FnOnce(&mut Instance) -> Result<fmi3Status, Refused>,
+    f: impl FnOnce(&mut ModelInstance) -> Result<fmi3Status, Refused>,
 ) -> fmi3Status {
     // SAFETY: a non-null fmi3Instance is the pointer fmi3InstantiateCoSimulation returned and
     // fmi3FreeInstance has not been called on it (the host hands back what it got).
-    let Some(inst) = (unsafe { (c as *mut Instance).as_mut() }) else {
+    let Some(inst) = (unsafe { (c as *mut ModelInstance).as_mut() }) else {
         return fmi3Error;
     };
     match catch_unwind(AssertUnwindSafe(|| f(&mut *inst))) {
@@ -162,7 +162,10 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
                 token(Kind::Plant, Fmi::V3)
             ));
         };
-        Some(Box::into_raw(Box::new(Instance::new(&name, kind, log, loggingOn))) as fmi3Instance)
+        Some(
+            Box::into_raw(Box::new(ModelInstance::new(&name, kind, log, loggingOn)))
+                as fmi3Instance,
+        )
     });
     r.ok().flatten().unwrap_or(std::ptr::null_mut())
 }
@@ -197,7 +200,7 @@ pub unsafe extern "C" fn fmi3FreeInstance(c: fmi3Instance) {
     }
     let _ = catch_unwind(|| {
         // SAFETY: c came from Box::into_raw in fmi3InstantiateCoSimulation; freed once, here.
-        drop(unsafe { Box::from_raw(c as *mut Instance) });
+        drop(unsafe { Box::from_raw(c as *mut ModelInstance) });
     });
 }
 

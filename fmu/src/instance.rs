@@ -105,7 +105,7 @@ impl Snapshot {
 }
 
 /// One instance.
-pub struct Instance {
+pub struct ModelInstance {
     /// Instance name given by the host.
     pub name: String,
     s: Snapshot,
@@ -116,9 +116,9 @@ pub struct Instance {
     long_step_warned: bool,
 }
 
-impl std::fmt::Debug for Instance {
+impl std::fmt::Debug for ModelInstance {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Instance")
+        f.debug_struct("ModelInstance")
             .field("name", &self.name)
             .field("phase", &self.s.phase)
             .finish()
@@ -142,10 +142,10 @@ fn check_value(var: &Var, v: f64) -> Result<(), Refused> {
     Ok(())
 }
 
-impl Instance {
+impl ModelInstance {
     /// A new instance in the Instantiated state with start values.
     pub fn new(name: &str, kind: Kind, log: LogFn, logging_on: bool) -> Self {
-        Instance {
+        ModelInstance {
             name: name.to_string(),
             s: Snapshot {
                 kind,

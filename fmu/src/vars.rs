@@ -4,6 +4,7 @@
 
 use sha2::{Digest, Sha256};
 use std::fmt::Write as _;
+use tworotor_core::paper;
 
 /// Which model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -353,7 +354,7 @@ pub const CONTROLLER: &[Var] = &[
             Real,
             Parameter,
             Tunable,
-            Some(3.42),
+            Some(paper::R_A),
             Some("deg2"),
             "Accelerometer noise variance R_a",
         ),
@@ -367,7 +368,7 @@ pub const CONTROLLER: &[Var] = &[
             Real,
             Parameter,
             Tunable,
-            Some(1.22),
+            Some(paper::R_G),
             None,
             "Gyro noise variance R_g ((deg/s)^2)",
         ),
@@ -397,7 +398,7 @@ pub const CONTROLLER: &[Var] = &[
             Tunable,
             Some(0.38),
             None,
-            "Proportional gain b1 (PWM/deg)",
+            "Proportional gain (PWM/deg)",
         ),
         0.0,
         1e6,
@@ -411,7 +412,7 @@ pub const CONTROLLER: &[Var] = &[
             Tunable,
             Some(0.3),
             None,
-            "Integral gain b0 (PWM/(deg s))",
+            "Integral gain (PWM/(deg s))",
         ),
         0.0,
         1e6,
@@ -425,7 +426,7 @@ pub const CONTROLLER: &[Var] = &[
             Tunable,
             Some(0.86),
             None,
-            "Gyro (derivative) gain b2 (PWM/(deg/s))",
+            "Gyro (derivative) gain (PWM/(deg/s))",
         ),
         0.0,
         1e6,
@@ -481,7 +482,7 @@ pub const CONTROLLER: &[Var] = &[
             Real,
             Parameter,
             Fixed,
-            Some(0.0243),
+            Some(paper::TS),
             Some("s"),
             "Controller sample period",
         ),
@@ -569,7 +570,7 @@ pub const PLANT: &[Var] = &[
             Real,
             Parameter,
             Fixed,
-            Some(0.3129),
+            Some(paper::TABLE2.a),
             None,
             "Motor coefficient a (Table 2); motor pole -a/J",
         ),
@@ -583,7 +584,7 @@ pub const PLANT: &[Var] = &[
             Real,
             Parameter,
             Fixed,
-            Some(10.0),
+            Some(paper::TABLE2.b),
             None,
             "Motor coefficient b (Table 2)",
         ),
@@ -597,7 +598,7 @@ pub const PLANT: &[Var] = &[
             Real,
             Parameter,
             Fixed,
-            Some(0.25),
+            Some(paper::TABLE2.l),
             Some("m"),
             "Rotor-to-pivot distance",
         ),
@@ -611,7 +612,7 @@ pub const PLANT: &[Var] = &[
             Real,
             Parameter,
             Fixed,
-            Some(0.0219),
+            Some(paper::TABLE2.j),
             Some("kg.m2"),
             "Bar moment of inertia",
         ),
@@ -645,7 +646,7 @@ pub const PLANT: &[Var] = &[
             Real,
             Parameter,
             Fixed,
-            Some(3.42),
+            Some(paper::R_A),
             Some("deg2"),
             "Accelerometer noise variance",
         ),
@@ -659,7 +660,7 @@ pub const PLANT: &[Var] = &[
             Real,
             Parameter,
             Fixed,
-            Some(1.22),
+            Some(paper::R_G),
             None,
             "Gyro noise variance ((deg/s)^2)",
         ),
@@ -882,8 +883,18 @@ fn dependencies(kind: Kind, fmi: Fmi, output: &Var) -> String {
     list.join(" ")
 }
 
+/// modelDescription.xml with `token` as the GUID / instantiation token.
 fn body(kind: Kind, fmi: Fmi, token: &str) -> String {
     let mut x = String::new();
+    header(&mut x, kind, fmi, token);
+    model_variables(&mut x, kind, fmi);
+    model_structure(&mut x, kind, fmi);
+    x
+}
+
+/// The root element, the co-simulation capabilities, units, log categories and the default
+/// experiment.
+fn header(x: &mut String, kind: Kind, fmi: Fmi, token: &str) {
     let id = kind.id();
     let (ver, tok) = match fmi {
         Fmi::V2 => ("2.0", "guid"),
@@ -930,8 +941,13 @@ fn body(kind: Kind, fmi: Fmi, token: &str) -> String {
     };
     let _ = writeln!(
         x,
-        r#"  <DefaultExperiment startTime="0.0" stopTime="{stop:?}" stepSize="0.0243"/>"#
+        r#"  <DefaultExperiment startTime="0.0" stopTime="{stop:?}" stepSize="{:?}"/>"#,
+        paper::TS
     );
+}
+
+/// `<ModelVariables>`: every variable of the table.
+fn model_variables(x: &mut String, kind: Kind, fmi: Fmi) {
     x.push_str("  <ModelVariables>\n");
     let vars = kind.vars();
     for var in vars {
@@ -990,7 +1006,13 @@ fn body(kind: Kind, fmi: Fmi, token: &str) -> String {
             }
         }
     }
-    x.push_str("  </ModelVariables>\n  <ModelStructure>\n");
+    x.push_str("  </ModelVariables>\n");
+}
+
+/// `<ModelStructure>`: the outputs and initial unknowns with their dependencies.
+fn model_structure(x: &mut String, kind: Kind, fmi: Fmi) {
+    x.push_str("  <ModelStructure>\n");
+    let vars = kind.vars();
     let outputs: Vec<(usize, &Var)> = vars
         .iter()
         .enumerate()
@@ -1025,7 +1047,6 @@ fn body(kind: Kind, fmi: Fmi, token: &str) -> String {
         }
     }
     x.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
-    x
 }
 
 /// The GUID (FMI 2) or instantiation token (FMI 3): the SHA-256 of the model description with

@@ -302,7 +302,7 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     o.rig = RigSpec::Serial {
         device: link.clone(),
         calibration: Some(cal.clone()),
-        link: tworotor_rig::serial::LinkConfig {
+        link: tworotor_rig::serial::SerialConfig {
             reply_timeout: Duration::from_millis(200),
             watchdog_ms: 400,
             ..Default::default()

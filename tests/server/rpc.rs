@@ -108,6 +108,8 @@ async fn session_acquire_takeover_arm_release() {
         .into_inner();
     assert_ne!(b.lease_id, a_id);
     assert_eq!(b.lease_timeout_ms, 300);
+    // The server says how often to heartbeat: a quarter of the lease timeout.
+    assert_eq!(b.heartbeat_interval_ms, 75);
     let b_hb = Heartbeat::spawn(ch_b.clone(), b.lease_id.clone(), Duration::from_millis(40));
     assert_eq!(status(&srv).await.lease_holder, "bob");
     expect_err(
@@ -191,6 +193,7 @@ async fn lease_expiry_aborts_old_holder() {
         .expect("acquire")
         .into_inner();
     assert_eq!(lease.lease_timeout_ms, 150);
+    assert_eq!(lease.heartbeat_interval_ms, 37, "150 ms / 4, whole ms");
     // No heartbeat at all: the lease dies after 150 ms.
     tokio::time::sleep(Duration::from_millis(250)).await;
     let st = status(&srv).await;
@@ -731,8 +734,21 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
         assert_eq!(next(&mut tel, D2).await.theta_ref_deg, 5.0, "held");
     }
 
-    // The paper's sequence ignores `steps`; a disarm (here from another connection with the
-    // same lease) ends it ABORTED, naming who disarmed.
+    // The paper's sequence, as the server serves it to clients (which keep no copy of it):
+    // Fig. 13's 0, -15, 0, 15, 0 deg for 10 s each, and open to observers.
+    let paper = pb::attitude_client::AttitudeClient::new(srv.new_channel().await)
+        .get_paper_steps(pb::Empty {})
+        .await
+        .expect("paper steps")
+        .into_inner()
+        .steps;
+    let listed: Vec<(f64, f64)> = paper.iter().map(|s| (s.theta_ref_deg, s.hold_s)).collect();
+    assert_eq!(
+        listed,
+        [(0.0, 10.0), (-15.0, 10.0), (0.0, 10.0), (15.0, 10.0), (0.0, 10.0)]
+    );
+    // It ignores `steps`; a disarm (here from another connection with the same lease) ends it
+    // ABORTED, naming who disarmed.
     let mut stream = att
         .run_sequence(with_lease(
             pb::SequenceRequest {

@@ -114,7 +114,7 @@ fn serial_opts(link: &Path, cal: &Path) -> tworotor_server::ServeOptions {
         device: link.to_path_buf(),
         calibration: Some(cal.to_path_buf()),
         // More room than the defaults so that a loaded machine does not fake a fault.
-        link: tworotor_rig::serial::LinkConfig {
+        link: tworotor_rig::serial::SerialConfig {
             reply_timeout: Duration::from_millis(200),
             watchdog_ms: 400,
             ..Default::default()

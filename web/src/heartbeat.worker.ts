@@ -3,10 +3,10 @@
 // The page starts it with the lease and stops it; closing the tab ends it, and the lease runs out.
 import { createGrpcWebTransport } from "@connectrpc/connect-web";
 import type { Interceptor } from "@connectrpc/connect";
-import { beat, heartbeatIntervalMs } from "./lease";
+import { beat } from "./lease";
 import { describe } from "./messages";
 
-export type Start = { baseUrl: string; token: string; leaseId: string; timeoutMs: number };
+export type Start = { baseUrl: string; token: string; leaseId: string; timeoutMs: number; intervalMs: number };
 export type Report = { leaseId: string; beats: number; remainingMs: number } | { leaseId: string; error: string };
 
 let current = "";
@@ -22,7 +22,8 @@ async function run(s: Start): Promise<void> {
     return next(req);
   };
   const t = createGrpcWebTransport({ baseUrl: s.baseUrl, useBinaryFormat: true, interceptors: [auth] });
-  const every = heartbeatIntervalMs(s.timeoutMs);
+  // The server's interval (Lease.heartbeat_interval_ms), not one of the page's own.
+  const every = s.intervalMs;
   let beats = 0;
   while (current === s.leaseId) {
     const t0 = performance.now();

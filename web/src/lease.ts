@@ -1,16 +1,10 @@
-// The page's side of the control lease: how often to heartbeat, and one heartbeat as a single
-// gRPC-Web call. Browsers cannot stream a request body, so each beat is its own Heartbeat call
+// The page's side of the control lease: one heartbeat as a single gRPC-Web call (how often is
+// the server's Lease.heartbeat_interval_ms). Browsers cannot stream a request body, so each beat is its own Heartbeat call
 // carrying one message (the server renews the lease, answers once, and ends the call when the
 // request stream ends); closing the tab stops the beats and the lease runs out on the server.
 import type { Transport } from "@connectrpc/connect";
 import type { DescMethodStreaming } from "@bufbuild/protobuf";
 import { Session, HeartbeatRequestSchema, LeaseStatusSchema } from "./gen/tworotor/v1/session_pb";
-
-/** Four beats per lease timeout, but no faster than every 50 ms nor slower than every 1 s. */
-export function heartbeatIntervalMs(leaseTimeoutMs: number): number {
-  if (!(leaseTimeoutMs > 0)) throw new RangeError(`lease timeout ${leaseTimeoutMs} ms`);
-  return Math.min(1000, Math.max(50, Math.floor(leaseTimeoutMs / 4)));
-}
 
 const oneShot = {
   ...Session.method.heartbeat,

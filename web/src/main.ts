@@ -248,7 +248,7 @@ async function acquire(): Promise<void> {
     state.lease = { id: l.leaseId, timeoutMs: l.leaseTimeoutMs };
     state.beats = 0;
     say(`Control acquired (lease timeout ${l.leaseTimeoutMs} ms).`);
-    startHeartbeat(l.leaseId, l.leaseTimeoutMs);
+    startHeartbeat(l.leaseId, l.leaseTimeoutMs, l.heartbeatIntervalMs);
   } catch (e) {
     fail("Acquire control", e);
   }
@@ -268,9 +268,9 @@ heart.onmessage = (e: MessageEvent<Report>) => {
   $("heartbeat").textContent = `ok #${r.beats}, ${r.remainingMs} ms left`;
 };
 
-function startHeartbeat(id: string, timeoutMs: number): void {
+function startHeartbeat(id: string, timeoutMs: number, intervalMs: number): void {
   const token = $<HTMLInputElement>("token").value.trim();
-  heart.postMessage({ baseUrl: window.location.origin, token, leaseId: id, timeoutMs } satisfies Start);
+  heart.postMessage({ baseUrl: window.location.origin, token, leaseId: id, timeoutMs, intervalMs } satisfies Start);
 }
 
 async function release(): Promise<void> {
@@ -319,7 +319,16 @@ async function runSequence(paper: boolean): Promise<void> {
       return say(`Custom steps refused: ${(e as Error).message}`, "refused");
     }
   }
-  const total = paper ? 5 : steps.length;
+  // The paper's steps are the server's (Attitude.GetPaperSteps), not a copy of them here.
+  let total = steps.length;
+  if (paper) {
+    try {
+      total = (await c.attitude.getPaperSteps({})).steps.length;
+    } catch (e) {
+      fail("Run paper sequence", e);
+      return;
+    }
+  }
   const rows = $("step-rows");
   rows.replaceChildren();
   state.run.clear();
@@ -535,7 +544,7 @@ const design = (apply: boolean) =>
     $("design-out").textContent =
       `kd ${d.gains.kd.toFixed(4)} kp ${d.gains.kp.toFixed(4)} ki ${d.gains.ki.toFixed(4)}, tau ` +
       `${d.tau.toFixed(3)} s, ${d.stable ? "stable" : "UNSTABLE"}, overshoot ` +
-      `${d.overshootFig4Pct.toFixed(1)} %${d.applied ? ", applied" : ""}`;
+      `${d.overshootPiDPct.toFixed(1)} %${d.applied ? ", applied" : ""}`;
   });
 on("design", () => design(false));
 on("design-apply", () => design(true));

@@ -1,6 +1,7 @@
-//! `cosim` and `variables`: the native FMI master (`tworotor cosim`'s entry points: `Fmu::load`,
-//! `Instance::new`, `master::Master`, `master::load_ssp`) from Python, with the loaded FMUs
-//! cached per process so that a sweep unpacks and loads each FMU once.
+//! `cosim` and `variables`: the native FMI master from Python. `cosim` builds the same
+//! `tworotor_fmi::CosimPlan` as `tworotor cosim` (one set of rules for scenario names,
+//! connections and parameter values), with the loaded FMUs cached per process so that a sweep
+//! unpacks and loads each FMU once.
 
 use crate::convert::fmi_err;
 use numpy::PyArray2;
@@ -10,9 +11,9 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
-use tworotor_core::scenario::Scenario;
-use tworotor_fmi::master::{self, Inputs, Master};
-use tworotor_fmi::{FmiError, Fmu, Instance};
+use tworotor_fmi::cosim::{Reference, System};
+use tworotor_fmi::master::{Inputs, RunEnd};
+use tworotor_fmi::{CosimError, CosimPlan, FmiError, Fmu};
 
 /// (canonical path, modification time, size): a rewritten file is loaded afresh.
 type Key = (PathBuf, Option<SystemTime>, u64);
@@ -79,76 +80,21 @@ pub fn variables(py: Python<'_>, path: PathBuf) -> PyResult<Vec<VarRow>> {
         .collect())
 }
 
-/// The reference: a scenario name, or a table (column names after `t`, rows `[t, ...]`).
+/// The reference: a scenario name or CSV path, or a table (column names after `t`, rows
+/// `[t, ...]`).
 #[derive(Debug, FromPyObject)]
-pub enum Reference {
+pub enum ScenarioArg {
     Name(String),
     Table(Vec<String>, Vec<Vec<f64>>),
 }
 
-fn inputs(r: Reference) -> PyResult<Inputs> {
-    match r {
-        Reference::Name(s) if s == "paper-steps" || s.starts_with("step:") => {
-            Scenario::parse(&s, 1)
-                .map(Inputs::Scenario)
-                .map_err(crate::convert::config_err)
-        }
-        Reference::Name(s) => Err(PyValueError::new_err(format!(
-            "scenario '{s}': expected step:X, paper-steps or a table (a DataFrame or CSV path with column t)"
-        ))),
-        Reference::Table(names, rows) => {
-            if let Some((i, r)) = rows
-                .iter()
-                .enumerate()
-                .find(|(_, r)| r.len() != names.len() + 1 || r.iter().any(|v| !v.is_finite()))
-            {
-                return Err(PyValueError::new_err(format!(
-                    "scenario table row {i}: {} values, expected {} finite numbers (t and {})",
-                    r.len(),
-                    names.len() + 1,
-                    names.join(", ")
-                )));
-            }
-            Ok(Inputs::Table { names, rows })
-        }
+/// A plan error as Python sees it: a malformed argument is a `ValueError`, what the FMUs
+/// answer (an unknown name, a failed call) is `tworotor.FmiError`.
+fn plan_err(e: CosimError) -> PyErr {
+    match e {
+        CosimError::Arg(msg) => PyValueError::new_err(msg),
+        CosimError::Name(e) | CosimError::Fmi(e) => fmi_err(e),
     }
-}
-
-/// Builds the master as `tworotor cosim` does: an SSP, or controller and plant connected by
-/// name (or by `connect` only, when given).
-fn build(
-    controller: Option<PathBuf>,
-    plant: Option<PathBuf>,
-    ssp: Option<PathBuf>,
-    connect: &[(String, String)],
-) -> Result<(Master, Vec<Arc<Fmu>>), FmiError> {
-    let (mut m, fmus) = match (ssp, controller, plant) {
-        (Some(sys), None, None) => {
-            let s = master::load_ssp(&sys)?;
-            (s.master, s.fmus)
-        }
-        (None, Some(c), Some(p)) => {
-            let (cf, pf) = (load(&c)?, load(&p)?);
-            let comps = vec![
-                Instance::new(&cf, "controller")?,
-                Instance::new(&pf, "plant")?,
-            ];
-            let mut m = Master::new(comps)?;
-            if connect.is_empty() {
-                m.connect_by_name()?;
-            }
-            (m, vec![cf, pf])
-        }
-        _ => {
-            return Err(FmiError::Other(
-                "give ssp=, or both controller= and plant=".into(),
-            ));
-        }
-    };
-    for (f, t) in connect {
-        m.connect(f, t)?;
-    }
-    Ok((m, fmus))
 }
 
 /// One co-simulation from 0 to `stop` in steps of `step`; returns the column names (`time`,
@@ -157,7 +103,7 @@ fn build(
 /// writes those columns. An FMU that ends the simulation early stops the rows there, with a
 /// RuntimeWarning naming it.
 #[pyfunction]
-#[pyo3(signature = (controller = None, plant = None, *, ssp = None, scenario = Reference::Name("paper-steps".into()),
+#[pyo3(signature = (controller = None, plant = None, *, ssp = None, scenario = ScenarioArg::Name("paper-steps".into()),
     stop, step = tworotor_core::TS_PAPER, connect = Vec::new(), set = Vec::new()))]
 #[allow(clippy::too_many_arguments)]
 pub fn cosim<'py>(
@@ -165,44 +111,51 @@ pub fn cosim<'py>(
     controller: Option<PathBuf>,
     plant: Option<PathBuf>,
     ssp: Option<PathBuf>,
-    scenario: Reference,
+    scenario: ScenarioArg,
     stop: f64,
     step: f64,
-    connect: Vec<(String, String)>,
+    connect: Vec<String>,
     set: Vec<(String, String)>,
 ) -> PyResult<(Vec<String>, Bound<'py, PyArray2<f64>>)> {
-    if !(stop.is_finite() && stop > 0.0 && step.is_finite() && step > 0.0) {
-        return Err(PyValueError::new_err(format!(
-            "stop = {stop} and step = {step}: both must be positive"
-        )));
-    }
+    let system = match (ssp, controller, plant) {
+        (Some(sys), None, None) => System::Ssp(sys),
+        (None, Some(c), Some(p)) => {
+            System::Fmus(vec![("controller".into(), c), ("plant".into(), p)])
+        }
+        _ => {
+            return Err(fmi_err(FmiError::Other(
+                "give ssp=, or both controller= and plant=".into(),
+            )));
+        }
+    };
     let n = (stop / step).ceil();
     if n > 1e8 {
         return Err(PyValueError::new_err(format!(
             "stop / step = {n:.3e} communication points: at most 1e8"
         )));
     }
-    let inputs = inputs(scenario)?;
+    let reference = match scenario {
+        ScenarioArg::Name(s) => Reference::Named(s),
+        ScenarioArg::Table(names, rows) => {
+            Reference::Inputs(Inputs::table(names, rows).map_err(PyValueError::new_err)?)
+        }
+    };
+    let plan = CosimPlan {
+        system,
+        connect,
+        set,
+        reference: Some(reference),
+        stop,
+        step,
+    };
     let (names, width, data, end) = py
-        .detach(|| -> Result<_, FmiError> {
-            let (mut m, _fmus) = build(controller, plant, ssp, &connect)?;
-            m.drive_unconnected(&inputs)?;
-            for (lhs, v) in &set {
-                let (inst, var) = lhs.split_once('.').ok_or_else(|| {
-                    FmiError::Other(format!("set {lhs}: expected instance.variable"))
-                })?;
-                m.component_mut(inst)?.set_from_str(var, v)?;
-            }
+        .detach(|| -> Result<_, CosimError> {
+            let mut c = plan.build(&load)?;
             let mut names = vec!["time".to_string()];
-            names.extend(m.output_names());
+            names.extend(c.master.output_names());
             let width = names.len();
-            let mut data = Vec::with_capacity((n as usize + 1) * width);
-            // Exactly to `stop` (a shorter last step off the grid), as `tworotor cosim` runs.
-            let end = m.run_until(
-                &inputs,
-                0.0,
-                stop,
-                step,
+            let mut data = Vec::with_capacity((c.steps() as usize + 1) * width);
+            let end = c.run(
                 |t, v, _| {
                     data.push(t);
                     data.extend_from_slice(v);
@@ -212,8 +165,8 @@ pub fn cosim<'py>(
             )?;
             Ok((names, width, data, end))
         })
-        .map_err(fmi_err)?;
-    if let master::RunEnd::Terminated { instance, time } = end {
+        .map_err(plan_err)?;
+    if let RunEnd::Terminated { instance, time } = end {
         let msg = format!(
             "instance '{instance}' ended the simulation at t = {time}; the rows stop there"
         )

@@ -1,10 +1,10 @@
 //! `design` and `analyze`: CRA gains and the analysis of a gain set, as the dicts of
-//! `tworotor design --json`.
+//! `tworotor design --json` (the core's `DesignSummary` and `AnalysisSummary`).
 
 use crate::convert::{config_err, json_to_py};
 use pyo3::prelude::*;
 use tworotor_core::controller::Gains;
-use tworotor_core::cra::{self, Mode};
+use tworotor_core::cra::{self, AnalysisSummary, DesignSummary, Mode};
 use tworotor_core::plant::RigParams;
 
 /// The CRA design for `alpha1` (eq. 17's ratios, or `tau` imposed with alpha_1 and alpha_2).
@@ -15,26 +15,19 @@ pub fn design(py: Python<'_>, alpha1: f64, tau: Option<f64>) -> PyResult<Bound<'
     let d = py
         .detach(|| cra::design(&RigParams::default(), alpha1, mode))
         .map_err(config_err)?;
-    let mut v = serde_json::to_value(tworotor_core::cra::AnalysisSummary::from(&d.analysis))
-        .unwrap_or_default();
-    if let Some(o) = v.as_object_mut() {
-        o.insert("alpha1".into(), d.alpha1.into());
-        o.insert(
-            "mode".into(),
-            serde_json::to_value(d.mode).unwrap_or_default(),
-        );
-        o.insert("targets".into(), d.targets.clone().into());
-    }
-    json_to_py(py, &v)
+    json_to_py(
+        py,
+        &serde_json::to_value(DesignSummary::from(&d)).unwrap_or_default(),
+    )
 }
 
-/// The closed loop of the gains b2, b1, b0 (kd, kp, ki).
+/// The closed loop of the gains kd, kp, ki.
 #[pyfunction]
-pub fn analyze(py: Python<'_>, b2: f64, b1: f64, b0: f64) -> PyResult<Bound<'_, PyAny>> {
-    let g = Gains::from_b(b2, b1, b0).map_err(config_err)?;
+pub fn analyze(py: Python<'_>, kd: f64, kp: f64, ki: f64) -> PyResult<Bound<'_, PyAny>> {
+    let g = Gains::new(kd, kp, ki).map_err(config_err)?;
     let a = py.detach(|| cra::analyze(&RigParams::default(), &g));
     json_to_py(
         py,
-        &serde_json::to_value(tworotor_core::cra::AnalysisSummary::from(&a)).unwrap_or_default(),
+        &serde_json::to_value(AnalysisSummary::from(&a)).unwrap_or_default(),
     )
 }

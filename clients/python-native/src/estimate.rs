@@ -5,10 +5,9 @@ use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::borrow::Cow;
-use tworotor_core::estimator::{FilterConfig, FilterKind, FilterParams, run_log};
+use tworotor_core::estimator::{FilterConfig, run_log};
 
-/// A filter configuration from the CLI's options (`--filter`, `--a-c`, `--q`, `--r-a`,
-/// `--r-g`, `--q-bias`), unset ones at their defaults, validated.
+/// A filter configuration from the CLI's options (the core's `FilterConfig::from_options`).
 pub fn filter_config(
     filter: &str,
     a_c: Option<f64>,
@@ -17,20 +16,7 @@ pub fn filter_config(
     r_g: Option<f64>,
     q_bias: Option<f64>,
 ) -> PyResult<FilterConfig> {
-    let d = FilterParams::default();
-    let cfg = FilterConfig {
-        kind: FilterKind::parse(filter).map_err(config_err)?,
-        params: FilterParams {
-            a_c: a_c.unwrap_or(d.a_c),
-            q: q.unwrap_or(d.q),
-            r_a: r_a.unwrap_or(d.r_a),
-            r_g: r_g.unwrap_or(d.r_g),
-            q_bias,
-            bias_p0: d.bias_p0,
-        },
-    };
-    cfg.validate().map_err(config_err)?;
-    Ok(cfg)
+    FilterConfig::from_options(filter, a_c, q, r_a, r_g, q_bias).map_err(config_err)
 }
 
 /// The samples of a 1-D float64 array: borrowed when contiguous, copied when strided.

@@ -26,6 +26,7 @@ pyo3::create_exception!(
 fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FmiError", m.py().get_type::<FmiError>())?;
     m.add("TS_PAPER", tworotor_core::TS_PAPER)?;
+    m.add("RUN_COLUMNS", tworotor_io::csv::RUN_HEADER.to_vec())?;
     m.add_function(wrap_pyfunction!(estimate::estimate, m)?)?;
     m.add_function(wrap_pyfunction!(design::design, m)?)?;
     m.add_function(wrap_pyfunction!(design::analyze, m)?)?;

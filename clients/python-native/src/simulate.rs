@@ -1,5 +1,6 @@
-//! `simulate`: the closed loop of `tworotor simulate` (plant, sensors, estimator, controller at
-//! Ts), its run columns as arrays and its `--json` metrics.
+//! `simulate`: the closed loop of `tworotor simulate` (the core's `SimOptions`, built from the
+//! same names and defaults as the CLI's flags), its run columns as arrays and its `--json`
+//! summary (`RunSummary`).
 
 use crate::convert::{config_err, json_to_py};
 use crate::estimate::filter_config;
@@ -7,28 +8,12 @@ use numpy::PyArray1;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use tworotor_core::control::LawConfig;
-use tworotor_core::controller::{ControllerConfig, Gains, Limits, Structure};
-use tworotor_core::metrics::{performance_index, rms};
-use tworotor_core::plant::RigParams;
-use tworotor_core::scenario::Scenario;
+use tworotor_core::controller::{Gains, Structure};
 use tworotor_core::sensors::SensorParams;
-use tworotor_core::sim::{SimConfig, scenario_metrics, simulate as run};
+use tworotor_core::sim::{RunSummary, SimOptions, simulate as run};
+use tworotor_io::csv::{RUN_HEADER, run_row};
 
-/// The run columns, in the CLI's CSV order.
-pub const COLUMNS: [&str; 9] = [
-    "t",
-    "theta_ref",
-    "theta",
-    "theta_hat",
-    "y_a",
-    "y_g",
-    "u",
-    "u_R",
-    "u_L",
-];
-
-/// Gains from `None` (the paper's hardware gains), "b2,b1,b0" or a sequence of three numbers.
+/// Gains from `None` (the paper's hardware gains), "kd,kp,ki" or a sequence of three numbers.
 fn gains(g: Option<&Bound<'_, PyAny>>) -> PyResult<Gains> {
     let Some(g) = g else {
         return Ok(Gains::default());
@@ -37,18 +22,18 @@ fn gains(g: Option<&Bound<'_, PyAny>>) -> PyResult<Gains> {
         return Gains::parse_list(&s).map_err(config_err);
     }
     let b: Vec<f64> = g.extract().map_err(|_| {
-        PyTypeError::new_err("gains: expected \"b2,b1,b0\" or a sequence of three numbers")
+        PyTypeError::new_err("gains: expected \"kd,kp,ki\" or a sequence of three numbers")
     })?;
     match b[..] {
-        [b2, b1, b0] => Gains::from_b(b2, b1, b0).map_err(config_err),
+        [kd, kp, ki] => Gains::new(kd, kp, ki).map_err(config_err),
         _ => Err(PyValueError::new_err(format!(
-            "gains: expected three numbers b2,b1,b0, got {}",
+            "gains: expected three numbers kd,kp,ki, got {}",
             b.len()
         ))),
     }
 }
 
-/// Runs the closed loop; returns (columns as a dict of arrays, the CLI's `--json` metrics).
+/// Runs the closed loop; returns (columns as a dict of arrays, the CLI's `--json` summary).
 #[pyfunction]
 #[pyo3(signature = (scenario = "step:15", *, filter = "cf", a_c = None, q = None, r_a = None,
     r_g = None, q_bias = None, gains = None, structure = "pi-d", nonlinear = false,
@@ -75,12 +60,12 @@ pub fn simulate<'py>(
     duration: Option<f64>,
     seed: u64,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyAny>)> {
-    let mut rig = RigParams::default();
-    if nonlinear {
-        rig = rig.with_nonlinear_effects();
-    }
-    let cfg = SimConfig {
-        rig,
+    let opts = SimOptions {
+        scenario: scenario.to_string(),
+        filter: filter_config(filter, a_c, q, r_a, r_g, q_bias)?,
+        gains: self::gains(gains)?,
+        structure: Structure::parse(structure).map_err(config_err)?,
+        nonlinear,
         sensors: SensorParams {
             noise,
             gyro_bias,
@@ -88,55 +73,30 @@ pub fn simulate<'py>(
             lever_arm,
             ..Default::default()
         },
-        law: LawConfig {
-            filter: filter_config(filter, a_c, q, r_a, r_g, q_bias)?,
-            controller: ControllerConfig {
-                gains: self::gains(gains)?,
-                structure: Structure::parse(structure).map_err(config_err)?,
-                limits: Limits::default(),
-            },
-            ts,
-        },
-        scenario: Scenario::parse(scenario, seed).map_err(config_err)?,
+        ts,
         duration,
         seed,
     };
+    let cfg = opts.config().map_err(config_err)?;
     let (cols, summary) = py
         .detach(|| -> Result<_, tworotor_core::ConfigError> {
             let s = run(&cfg)?;
-            let mut cols: Vec<Vec<f64>> = COLUMNS
+            let mut cols: Vec<Vec<f64>> = RUN_HEADER
                 .iter()
                 .map(|_| Vec::with_capacity(s.len()))
                 .collect();
             for x in &s {
-                let row = [
-                    x.t,
-                    x.theta_ref,
-                    x.theta,
-                    x.theta_hat,
-                    x.y_a,
-                    x.y_g,
-                    x.u,
-                    x.u_r,
-                    x.u_l,
-                ];
-                for (c, v) in cols.iter_mut().zip(row) {
+                for (c, v) in cols.iter_mut().zip(run_row(x)) {
                     c.push(v);
                 }
             }
-            let (th, tr) = (&cols[3], &cols[2]);
-            let max_u = s.iter().map(|x| x.u.abs()).fold(0.0, f64::max);
-            let summary = serde_json::json!({
-                "n": s.len(), "ts": ts, "steps": scenario_metrics(&cfg.scenario, &s),
-                "estimation": { "P": performance_index(th, tr), "rms": rms(th, tr) },
-                "max_abs_u": max_u,
-            });
-            Ok((cols, summary))
+            Ok((cols, RunSummary::of(&cfg, &s)))
         })
         .map_err(config_err)?;
     let d = PyDict::new(py);
-    for (name, c) in COLUMNS.iter().zip(cols) {
+    for (name, c) in RUN_HEADER.iter().zip(cols) {
         d.set_item(name, PyArray1::from_vec(py, c))?;
     }
+    let summary = serde_json::to_value(summary).unwrap_or_default();
     Ok((d, json_to_py(py, &summary)?))
 }

@@ -6,6 +6,7 @@ from typing import Any, Dict, Iterable, List, Tuple, Union
 
 from google.protobuf.descriptor import FieldDescriptor
 
+from . import _names
 from ._pb.tworotor.v1 import attitude_pb2, common_pb2, motors_pb2
 from .errors import InvalidArgument
 
@@ -54,59 +55,44 @@ def _has_presence(field: FieldDescriptor) -> bool:
 
 # ------------------------------------------------------------------------ enum names
 
-FILTER_KINDS = {
-    "cf": common_pb2.COMPLEMENTARY,
-    "complementary": common_pb2.COMPLEMENTARY,
-    "kf": common_pb2.KALMAN,
-    "kalman": common_pb2.KALMAN,
-    "ikf": common_pb2.INDIRECT_KALMAN,
-    "indirect_kalman": common_pb2.INDIRECT_KALMAN,
-    "bkf": common_pb2.BIAS_KALMAN,
-    "bias_kalman": common_pb2.BIAS_KALMAN,
-}
-FILTER_SHORT = {
-    common_pb2.COMPLEMENTARY: "cf",
-    common_pb2.KALMAN: "kf",
-    common_pb2.INDIRECT_KALMAN: "ikf",
-    common_pb2.BIAS_KALMAN: "bkf",
-}
+def _proto_name(name: str) -> str:
+    """The proto enum value of a canonical name: ``indirect-kalman`` is ``INDIRECT_KALMAN``."""
+    return name.upper().replace("-", "_")
+
+
+#: Every filter name of the server's table (``_names``) -> the FilterKind value.
+FILTER_KINDS = {k: common_pb2.FilterKind.Value(_proto_name(v)) for k, v in _names.FILTER_NAMES.items()}
+#: FilterKind value -> short name (``cf``, ``kf``, ``ikf``, ``bkf``).
+FILTER_SHORT = {common_pb2.FilterKind.Value(_proto_name(k)): v for k, v in _names.FILTER_SHORT.items()}
 FILTER_PARAMS = ("a_c", "q", "r_a", "r_g", "q_bias")
-STRUCTURES = {
-    "pi-d": common_pb2.PI_D,
-    "pi_d": common_pb2.PI_D,
-    "fig4": common_pb2.PI_D,
-    "i-pd": common_pb2.I_PD,
-    "i_pd": common_pb2.I_PD,
-}
+#: Every structure name -> the Structure value.
+STRUCTURES = {k: common_pb2.Structure.Value(_proto_name(v)) for k, v in _names.STRUCTURE_NAMES.items()}
 MOTORS = {"right": motors_pb2.RIGHT, "r": motors_pb2.RIGHT, "left": motors_pb2.LEFT, "l": motors_pb2.LEFT}
 
 
-def _enum(value: Any, table: Dict[str, int], enum_type: Any, what: str) -> int:
-    """An enum value from a short name, the proto name, or the number."""
+def _enum(value: Any, table: Dict[str, int], what: str) -> int:
+    """An enum value from a name of ``table`` (read as the server reads names:
+    ``_names.normalize``), or the number."""
     if isinstance(value, bool):
         raise InvalidArgument(f"{what} = {value!r}: not a valid value")
     if isinstance(value, int):
         return value
-    s = str(value).strip()
-    if s.lower() in table:
-        return table[s.lower()]
-    try:
-        return enum_type.Value(s.upper().replace("-", "_"))
-    except ValueError:
-        names = sorted({k for k in table if "_" not in k})
-        raise InvalidArgument(f"{what} = {value!r}: must be one of {', '.join(names)}") from None
+    v = table.get(_names.normalize(str(value)))
+    if v is None:
+        raise InvalidArgument(f"{what} = {value!r}: must be one of {', '.join(table)}")
+    return v
 
 
 def filter_kind(value: Any) -> int:
-    return _enum(value, FILTER_KINDS, common_pb2.FilterKind, "filter kind")
+    return _enum(value, FILTER_KINDS, "filter kind")
 
 
 def structure_value(value: Any) -> int:
-    return _enum(value, STRUCTURES, common_pb2.Structure, "structure")
+    return _enum(value, STRUCTURES, "structure")
 
 
 def motor_value(value: Any) -> int:
-    return _enum(value, MOTORS, motors_pb2.Motor, "motor")
+    return _enum(value, MOTORS, "motor")
 
 
 # ------------------------------------------------------------------------ sequence steps

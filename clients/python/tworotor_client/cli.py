@@ -10,142 +10,28 @@ import os
 import signal
 import sys
 import time
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
-from .errors import LeaseHeld, RigError, SequenceIncomplete
+from . import _names
+from ._cli_common import (
+    LEASE_NOTE,
+    PROG,
+    CliError,
+    _die,
+    _nonneg,
+    _print_obj,
+    _progress,
+    _progress_end,
+    _rig,
+    _sleep_holding,
+    _status_line,
+    cli_details,
+)
+from ._cli_motors import THRUST_COLUMNS, cmd_pwm, cmd_thrust_test, write_thrust_csv
+from .errors import RigError, SequenceIncomplete
 from .sequence import overshoot_text, settling_text
 
-PROG = "tworotor-client"
-
-LEASE_NOTE = """\
-The control lease lives exactly as long as this process: when a command that holds it ends
-(normally, on an error, on Ctrl-C or SIGTERM) the client disarms and releases the lease, and if
-the process dies without doing so the server disarms by itself once no heartbeat has arrived
-within the lease timeout. So commands that move the rig run in the foreground for as long as the
-motion should last:
-
-  arm                 arms and keeps the rig armed at its current angle until Ctrl-C or --hold-s
-  setpoint DEG        arms (if needed), flies to DEG and holds it for --hold-s (default 5 s);
-                      --keep-armed holds it until Ctrl-C instead; then disarms
-  sequence paper|FILE arms, runs the sequence, writes the CSV (and plot), disarms
-  pwm ...             motor test mode: sets a motor's PWM and watches it for its TTL, then exits
-                      test mode (the server's TTL brings the motor back to safe PWM anyway)
-  thrust-test ...     motor test mode: 1 s at --base on both motors, then --step on one for
-                      --duration, recorded to a CSV for `tworotor identify`; exits test mode
-  disarm              takes the lease over from its holder if needed (it only makes the rig safer)
-
-estop, status, telemetry, watch, design (without --apply) and gains/filter without arguments
-need no lease. filter/gains changes persist on the server after the command ends.
-"""
-
-
-class CliError(Exception):
-    """A local error, printed as ``<CODE>: <details>`` like a server one."""
-
-    def __init__(self, code: str, details: str):
-        super().__init__(details)
-        self.code = code
-        self.details = details
-
-
-def cli_details(e: RigError) -> str:
-    """The server's message in the command line's words: a lease held by another client (the
-    server marks it with a trailer naming the holder) is taken with --takeover here."""
-    if isinstance(e, LeaseHeld):
-        return f"another client holds the control lease ('{e.holder}'); run again with --takeover to take it"
-    return e.details
-
-
-def _die(code: str, details: str) -> int:
-    print(f"{PROG}: error: {code}: {details}", file=sys.stderr)
-    return 1
-
-
-# ------------------------------------------------------------------------------------ output
-
-
-def _print_obj(d: Any, as_json: bool) -> None:
-    if as_json:
-        print(json.dumps(d, indent=None if isinstance(d, list) else 2, default=str))
-        return
-    if isinstance(d, dict):
-        w = max((len(k) for k in d), default=0)
-        for k, v in d.items():
-            if isinstance(v, float):
-                v = f"{v:.6g}"
-            elif isinstance(v, (list, dict)):
-                v = json.dumps(v, default=str)
-            print(f"{k:<{w}}  {v}")
-    else:
-        print(d)
-
-
-def _progress(msg: str) -> None:
-    if sys.stderr.isatty():
-        sys.stderr.write("\r\x1b[2K" + msg)
-    else:
-        sys.stderr.write(msg + "\n")
-    sys.stderr.flush()
-
-
-def _progress_end() -> None:
-    if sys.stderr.isatty():
-        sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
-# ------------------------------------------------------------------------------------ rig
-
-
-def _rig(args: argparse.Namespace, control: bool, takeover: Optional[bool] = None):
-    from .connection import read_token_file
-    from .rig import Rig
-
-    token = None
-    if args.token_file:
-        try:
-            token = read_token_file(args.token_file)
-        except OSError as e:
-            raise CliError("INVALID_ARGUMENT", f"--token-file {args.token_file}: {e.strerror or e}") from None
-    tls: Any = None
-    if args.tls_ca or args.tls_cert:
-        tls = {"ca": args.tls_ca, "cert": args.tls_cert, "key": args.tls_key}
-    elif args.tls:
-        tls = True
-    return Rig(
-        args.addr,
-        token=token,
-        tls=tls,
-        client_name=args.client_name,
-        control=control,
-        takeover=args.takeover if takeover is None else takeover,
-        timeout_s=args.timeout,
-        connect_timeout_s=args.timeout,
-    )
-
-
-def _sleep_holding(rig, seconds: Optional[float], show=None, every: float = 0.2) -> None:
-    """Sleeps (the heartbeat keeps the lease), showing a status line; None: until Ctrl-C."""
-    end = None if seconds is None else time.monotonic() + seconds
-    while end is None or time.monotonic() < end:
-        if rig.lease_lost:
-            from .errors import LeaseLost
-
-            raise LeaseLost(f"the control lease was lost: {rig.lease_lost}")
-        if show is not None:
-            show()
-        left = every if end is None else min(every, end - time.monotonic())
-        if left > 0:
-            time.sleep(left)
-
-
-def _status_line(rig) -> str:
-    s = rig.status()
-    return (
-        f"{s['safety']:<10} ref {s['theta_ref_deg']:+7.2f}  theta {s['theta_deg']:+7.2f}  "
-        f"theta_hat {s['theta_hat_deg']:+7.2f} deg"
-    )
-
+__all__ = ["main", "build_parser", "summary_json", "csv_value", "write_thrust_csv", "CliError"]
 
 # ------------------------------------------------------------------------------------ commands
 
@@ -250,16 +136,11 @@ def read_steps_csv(path: str) -> List[Tuple[float, float]]:
     return steps
 
 
-PAPER_STEPS = [(0.0, 10.0), (-15.0, 10.0), (0.0, 10.0), (15.0, 10.0), (0.0, 10.0)]
-
-
 def cmd_sequence(args) -> int:
-    if args.which == "paper":
-        steps, n_steps, total = None, 5, 50.0
-    else:
-        steps = read_steps_csv(args.which)
-        n_steps, total = len(steps), sum(h for _, h in steps)
+    steps = None if args.which == "paper" else read_steps_csv(args.which)
     with _rig(args, control=True) as rig:
+        listed = rig.paper_steps() if steps is None else steps
+        n_steps, total = len(listed), sum(h for _, h in listed)
         if rig.status()["safety"] != "ARMED":
             rig.arm(wait_settled_s=args.settle_timeout)
         last = [0.0]
@@ -284,7 +165,7 @@ def cmd_sequence(args) -> int:
         t0 = [rig.status()["time_s"]]
         cut: Optional[SequenceIncomplete] = None
         try:
-            run = rig.sequence(steps, paper=args.which == "paper", on_progress=show)
+            run = rig.sequence(steps, paper=steps is None, on_progress=show)
         except SequenceIncomplete as e:
             if e.run is None:
                 raise
@@ -335,7 +216,7 @@ def cmd_filter(args) -> int:
     params = {k: getattr(args, k) for k, _ in FILTER_FLAGS if getattr(args, k) is not None}
     if args.kind is None:
         if params:
-            raise CliError("INVALID_ARGUMENT", "filter parameters need a kind (cf, kf, ikf or bkf)")
+            raise CliError("INVALID_ARGUMENT", f"filter parameters need a kind ({', '.join(_names.FILTER_SHORT.values())})")
         with _rig(args, control=False) as rig:
             _print_obj(rig.get_filter(), args.json)
         return 0
@@ -357,107 +238,6 @@ def cmd_gains(args) -> int:
 def cmd_design(args) -> int:
     with _rig(args, control=args.apply) as rig:
         _print_obj(rig.design(args.alpha1, tau=args.tau, apply=args.apply, structure=args.structure), args.json)
-    return 0
-
-
-def cmd_pwm(args) -> int:
-    if args.test_mode is None and args.motor is None:
-        with _rig(args, control=False) as rig:
-            _print_obj(rig.motor_state(), args.json)
-        return 0
-    if args.motor is not None and args.value is None:
-        raise CliError("INVALID_ARGUMENT", "--motor needs --value PWM")
-    with _rig(args, control=True) as rig:
-        if args.test_mode == "enter" or (args.motor is not None and rig.status()["safety"] != "MOTOR_TEST"):
-            rig.enter_test_mode()
-        if args.motor is not None:
-            st = rig.set_pwm(args.motor, args.value, args.ttl_ms)
-
-            def show() -> None:
-                m = rig.motor_state()
-                parts = [f"{x['motor'].lower()} {x['pwm_command']:6.2f} (target {x['pwm_target']:6.2f})" for x in m["motors"]]
-                _progress(f"{m['safety']:<10} " + "  ".join(parts))
-
-            _sleep_holding(rig, args.ttl_ms / 1000.0, show=show, every=0.1)
-            _progress_end()
-            st = rig.motor_state()
-        else:
-            st = rig.motor_state()
-        if args.test_mode == "exit":
-            st = rig.exit_test_mode()  # explicit: the server says if the rig is not in test mode
-        elif args.motor is not None:
-            if rig.status()["safety"] == "MOTOR_TEST":
-                st = rig.exit_test_mode()
-        elif args.test_mode == "enter":
-            # Only entering: hold test mode (safe PWM) until Ctrl-C or --hold-s.
-            _sleep_holding(rig, args.hold_s)
-            st = rig.exit_test_mode()
-        _print_obj(st, args.json)
-    return 0
-
-
-# The thrust-test record `tworotor identify --input` reads (ThrustSample's fields, in order).
-THRUST_COLUMNS = ["t_s", "pwm_r", "pwm_l", "theta_deg", "y_g_dps"]
-
-# The server's hold phase at base PWM before the step (THRUST_PRE_S in its control loop).
-THRUST_HOLD_S = 1.0
-
-
-def write_thrust_csv(f, samples: Sequence[Dict[str, Any]]) -> int:
-    """Writes thrust-test samples (dicts with the THRUST_COLUMNS keys) to the text file ``f``
-    as CSV: the header line, then one row per sample, numbers as their shortest round-trip
-    repr. Returns the number of rows."""
-    w = csv.writer(f, lineterminator="\n")
-    w.writerow(THRUST_COLUMNS)
-    for s in samples:
-        w.writerow([repr(float(s[c])) for c in THRUST_COLUMNS])
-    return len(samples)
-
-
-def cmd_thrust_test(args) -> int:
-    # Open the output first: a path that cannot be written fails before any motor moves.
-    try:
-        f = open(args.out, "w", newline="", encoding="utf-8")
-    except OSError as e:
-        raise CliError("INVALID_ARGUMENT", f"--out {args.out}: {e.strerror or e}") from None
-    ok = False
-    try:
-        with f, _rig(args, control=True) as rig:
-            if rig.status()["safety"] != "MOTOR_TEST":
-                rig.enter_test_mode()
-            total = THRUST_HOLD_S + args.duration
-            samples: List[Dict[str, Any]] = []
-            for s in rig.iter_thrust_test(args.motor, args.base, args.step, args.duration):
-                samples.append(s)
-                if len(samples) % 10 == 1:
-                    _progress(
-                        f"thrust test {args.motor}: t {s['t_s'] - samples[0]['t_s']:5.2f}/{total:g} s  "
-                        f"pwm_r {s['pwm_r']:6.2f}  pwm_l {s['pwm_l']:6.2f}  theta {s['theta_deg']:+7.2f} deg"
-                    )
-            _progress_end()
-            if rig.status()["safety"] == "MOTOR_TEST":
-                rig.exit_test_mode()
-            n = write_thrust_csv(f, samples)
-        ok = True
-    finally:
-        if not ok:
-            try:
-                os.remove(args.out)  # no half-written record for identify to trip over
-            except OSError:
-                pass
-    print(f"{PROG}: wrote {args.out} ({n} rows); fit it with: tworotor identify --input {args.out}", file=sys.stderr)
-    _print_obj(
-        {
-            "out": args.out,
-            "rows": n,
-            "motor": args.motor,
-            "base_pwm": args.base,
-            "step_pwm": args.step,
-            "duration_s": args.duration,
-            "max_abs_theta_deg": max((abs(s["theta_deg"]) for s in samples), default=0.0),
-        },
-        args.json,
-    )
     return 0
 
 
@@ -572,13 +352,6 @@ def cmd_sweep(args, extra: Sequence[str] = ()) -> int:
 # ------------------------------------------------------------------------------------ parser
 
 
-def _nonneg(s: str) -> float:
-    v = float(s)
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"{s}: must be a finite number >= 0")
-    return v
-
-
 def add_global_options(ap: argparse.ArgumentParser, defaults: bool = True) -> None:
     """The options every command takes (before or after the command's name)."""
 
@@ -597,25 +370,9 @@ def add_global_options(ap: argparse.ArgumentParser, defaults: bool = True) -> No
     ap.add_argument("--json", action="store_true", **d(False), help="print results as JSON")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog=PROG,
-        description="Client for the tworotor gRPC control service (tworotor serve).",
-        epilog=LEASE_NOTE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_global_options(ap)
-    # The same options after the command too (`setpoint 5 --takeover`): the subcommands share
-    # them with defaults suppressed, so a value given before the command is not overwritten.
-    common = argparse.ArgumentParser(add_help=False, argument_default=argparse.SUPPRESS)
-    add_global_options(common, defaults=False)
-    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
+def _session_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
+    """The lease, arming, e-stop and setpoint commands."""
     fmt = argparse.RawDescriptionHelpFormatter
-
-    def add(name: str, **kw: Any) -> argparse.ArgumentParser:
-        return sub.add_parser(name, parents=[common], **kw)
-
     p = add("status", help="rig, safety and loop status")
     p.set_defaults(func=cmd_status)
 
@@ -642,6 +399,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle-timeout", type=_nonneg, default=10.0)
     p.set_defaults(func=cmd_setpoint)
 
+
+def _control_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
+    """The sequence, estimator, gains and design commands."""
+    fmt = argparse.RawDescriptionHelpFormatter
     p = add(
         "sequence",
         help="run a step sequence (paper, or a CSV theta_ref_deg,hold_s) and record it",
@@ -655,8 +416,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle-timeout", type=_nonneg, default=10.0)
     p.set_defaults(func=cmd_sequence)
 
-    p = add("filter", help="show the estimator, or switch it (cf|kf|ikf|bkf)")
-    p.add_argument("kind", nargs="?", choices=["cf", "kf", "ikf", "bkf"])
+    p = add("filter", help="show the estimator, or switch it (" + "|".join(_names.FILTER_SHORT.values()) + ")")
+    p.add_argument("kind", nargs="?", type=_names.normalize, choices=list(_names.FILTER_NAMES))
     for k, flag in FILTER_FLAGS:
         p.add_argument(flag, dest=k, type=float)
     p.set_defaults(func=cmd_filter)
@@ -665,16 +426,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kp", type=float)
     p.add_argument("--ki", type=float)
     p.add_argument("--kd", type=float)
-    p.add_argument("--structure", choices=["pi-d", "i-pd"])
+    p.add_argument("--structure", type=_names.normalize, choices=list(_names.STRUCTURE_NAMES))
     p.set_defaults(func=cmd_gains)
 
     p = add("design", help="CRA design (optionally applied)")
     p.add_argument("--alpha1", type=float, required=True)
     p.add_argument("--tau", type=float, help="impose tau (s) instead of alpha_3")
-    p.add_argument("--structure", choices=["pi-d", "i-pd"])
+    p.add_argument("--structure", type=_names.normalize, choices=list(_names.STRUCTURE_NAMES))
     p.add_argument("--apply", action="store_true", help="apply the gains (needs the lease)")
     p.set_defaults(func=cmd_design)
 
+
+def _motor_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
+    """The motor-test commands."""
+    fmt = argparse.RawDescriptionHelpFormatter
     p = add(
         "pwm",
         help="motor test mode and direct PWM (without options: motor state)",
@@ -706,6 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="CSV to write")
     p.set_defaults(func=cmd_thrust_test)
 
+
+def _telemetry_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
+    """The telemetry commands."""
     p = add("telemetry", help="stream telemetry as CSV (stdout or --out)")
     p.add_argument("--rate", type=_nonneg, default=0.0, help="samples per second (0: every loop sample)")
     p.add_argument("--out", help="CSV file (default: stdout)")
@@ -718,6 +486,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refresh", type=_nonneg, default=10.0, help="screen refreshes per second")
     p.set_defaults(func=cmd_watch)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog=PROG,
+        description="Client for the tworotor gRPC control service (tworotor serve).",
+        epilog=LEASE_NOTE,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_global_options(ap)
+    # The same options after the command too (`setpoint 5 --takeover`): the subcommands share
+    # them with defaults suppressed, so a value given before the command is not overwritten.
+    common = argparse.ArgumentParser(add_help=False, argument_default=argparse.SUPPRESS)
+    add_global_options(common, defaults=False)
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    def add(name: str, **kw: Any) -> argparse.ArgumentParser:
+        return sub.add_parser(name, parents=[common], **kw)
+
+    _session_commands(add)
+    _control_commands(add)
+    _motor_commands(add)
+    _telemetry_commands(add)
     # Its options belong to tworotor_client.sweep and are parsed there ("sweep --help").
     p = add("sweep", help="gain/parameter study (tworotor_client.sweep; see sweep --help)", add_help=False)
     p.set_defaults(func=cmd_sweep)

@@ -21,7 +21,8 @@ class Lease:
     Args:
         heartbeat: the Session.Heartbeat stream method.
         metadata: returns the call metadata (the bearer token).
-        heartbeat_s: heartbeat period; at most a third of the server's lease timeout is used.
+        heartbeat_s: heartbeat period; the server's heartbeat interval (``Lease.heartbeat_interval_ms``,
+            which it derives from its lease timeout) caps it.
     """
 
     def __init__(self, heartbeat: Callable, metadata: Callable[[], List[Tuple[str, str]]], heartbeat_s: float):
@@ -30,6 +31,7 @@ class Lease:
         self.heartbeat_s = float(heartbeat_s)
         self.id: Optional[str] = None
         self.timeout_ms = 0
+        self.interval_ms = 0
         self.lost: Optional[str] = None
         self.releasing = False
         self.heartbeats = 0
@@ -43,11 +45,13 @@ class Lease:
         """True while a lease is held that is not known to be lost."""
         return self.id is not None and self.lost is None
 
-    def start(self, lease_id: str, timeout_ms: int) -> None:
-        """Takes a lease the server granted and starts its heartbeat."""
+    def start(self, lease_id: str, timeout_ms: int, interval_ms: int) -> None:
+        """Takes a lease the server granted (its timeout and the heartbeat interval it asks
+        for) and starts its heartbeat."""
         self.stop()
         self.id = lease_id
-        self.timeout_ms = timeout_ms or 300
+        self.timeout_ms = timeout_ms
+        self.interval_ms = interval_ms
         self.lost = None
         self.releasing = False
         self._last_ok = time.monotonic()
@@ -85,8 +89,8 @@ class Lease:
 
     def period(self) -> float:
         p = self.heartbeat_s
-        if self.timeout_ms:
-            p = min(p, self.timeout_ms / 1000.0 / 3.0)
+        if self.interval_ms:
+            p = min(p, self.interval_ms / 1000.0)
         return max(p, 0.005)
 
     def _loop(self, lease_id: str, stop: threading.Event) -> None:

@@ -52,7 +52,7 @@ from ._pb.tworotor.v1 import (
 from .connection import default_client_name, open_channel, read_token_file, wait_connected
 from .errors import LeaseLost, RigError, SequenceIncomplete, Unavailable, from_rpc_error
 from .lease import LEASE_METADATA, Lease
-from .sequence import SequenceRun, completed
+from .sequence import SequenceRun, completed, incomplete
 from .telemetry import BUFFER_SAMPLES, MAX_LAG_S, TelemetryRecorder, TelemetryStream
 
 #: The statuses a running sequence's stream ends with when it is cut (RunSequence's contract in
@@ -68,7 +68,8 @@ class Rig:
         tls: None (plaintext), True (system roots), a CA PEM path, a dict(ca=, cert=, key=) for
             mutual TLS, or ready :class:`grpc.ChannelCredentials`.
         client_name: shown in the status as the lease holder.
-        heartbeat_s: heartbeat period; at most a third of the server's lease timeout is used.
+        heartbeat_s: heartbeat period; the server's heartbeat interval (``Lease.heartbeat_interval_ms``)
+            caps it.
         control: acquire the control lease on enter. ``control=False`` is an observer.
         takeover: take the lease from its current holder.
         timeout_s: deadline of unary calls.
@@ -144,12 +145,16 @@ class Rig:
         :class:`FailedPrecondition` if another client holds it (unless ``takeover``)."""
         with self._lock:
             if self.has_lease:
-                return {"lease_id": self._lease.id, "lease_timeout_ms": self._lease.timeout_ms}
+                return {
+                    "lease_id": self._lease.id,
+                    "lease_timeout_ms": self._lease.timeout_ms,
+                    "heartbeat_interval_ms": self._lease.interval_ms,
+                }
             self._lease.stop()
             tk = self.takeover if takeover is None else takeover
             req = session_pb2.AcquireControlRequest(client_name=self.client_name, takeover=tk)
             lease = self._unary(self._session.AcquireControl, req)
-            self._lease.start(lease.lease_id, lease.lease_timeout_ms)
+            self._lease.start(lease.lease_id, lease.lease_timeout_ms, lease.heartbeat_interval_ms)
             return _convert.to_dict(lease)
 
     def release(self, disarm: bool = True) -> None:
@@ -363,6 +368,12 @@ class Rig:
                     pass
         raise _StreamEnded("the sequence stream ended without its final message")
 
+    def paper_steps(self) -> List[Tuple[float, float]]:
+        """The paper's step sequence as the server runs it for ``paper=True``:
+        (theta_ref_deg, hold_s) pairs (Attitude.GetPaperSteps)."""
+        r = self._read(self._attitude.GetPaperSteps, common_pb2.Empty())
+        return [(s.theta_ref_deg, s.hold_s) for s in r.steps]
+
     def sequence(
         self,
         steps: Optional[Iterable[StepLike]] = None,
@@ -381,7 +392,7 @@ class Rig:
         holds everything received up to the cut."""
         paper = paper or steps is None
         step_list = [] if paper else list(steps or [])
-        n_steps = 5 if paper else len(step_list)
+        n_steps = len(self.paper_steps()) if paper else len(step_list)
         it = self.run_sequence(step_list, paper=paper, progress_rate_hz=progress_rate_hz)
         rec = self.record_telemetry(0.0) if with_telemetry else None
         progress: List[Dict[str, Any]] = []
@@ -412,33 +423,13 @@ class Rig:
         raise self._incomplete(run, n_steps, cut) from cut
 
     def _incomplete(self, run: SequenceRun, n_steps: int, cut: Optional[RigError]) -> SequenceIncomplete:
-        """The error of a sequence that did not run to its end, naming why: the stream's error
-        status if it ended with one, and the rig's state and latched cause."""
-        rows = run.progress
-        where = f"after {len(run.summaries)} of {n_steps} steps"
-        if rows:
-            where += f", rig time {rows[-1]['t_s']:.3f} s"
+        """The error of a sequence that did not run to its end, with the rig's state now."""
         st: Optional[Dict[str, Any]] = None
         try:
             st = self.status()
         except RigError:
             pass
-        cause = st["latched_cause"] if st else ""
-        if cut is not None:
-            extra = [where]
-            if st is not None:
-                extra.append(f"rig {st['safety']}")
-            if cause and cause not in cut.details:
-                extra.append(f"cause: {cause}")
-            return SequenceIncomplete(f"{cut.details} ({'; '.join(extra)})", cut.code, run=run)
-        why = "the stream ended without the final step's summary"
-        if st is not None:
-            why = f"the rig is {st['safety']}"
-            if cause:
-                why += f", cause: {cause}"
-            elif st["safety"] == "ARMED":
-                why += " (cancelled)"
-        return SequenceIncomplete(f"the sequence was cut ({where}): {why}", run=run)
+        return incomplete(run, n_steps, cut, st)
 
     def cancel_sequence(self) -> None:
         """Stops a running sequence; theta_ref holds its current value."""

@@ -1,11 +1,13 @@
-"""A step sequence's record (progress, step summaries, telemetry joined by rig time) and the
-rule that says whether the sequence ran to its end."""
+"""A step sequence's record (progress, step summaries, telemetry joined by rig time), the rule
+that says whether the sequence ran to its end, and what one that did not says."""
 from __future__ import annotations
 
 import dataclasses
 import math
 import os
 from typing import Any, Dict, List, Optional, Union
+
+from .errors import RigError, SequenceIncomplete
 
 
 def completed(progress: List[Dict[str, Any]], n_steps: int) -> bool:
@@ -16,6 +18,32 @@ def completed(progress: List[Dict[str, Any]], n_steps: int) -> bool:
     last = progress[-1]
     s = last["summary"]
     return bool(last["done"]) and s is not None and s["step"] == n_steps - 1
+
+
+def incomplete(run: "SequenceRun", n_steps: int, cut: Optional[RigError], st: Optional[Dict[str, Any]]) -> SequenceIncomplete:
+    """The error of a sequence that did not run to its end, naming why: the stream's error
+    status if it ended with one (``cut``), and the rig's state and latched cause (``st``, the
+    status after the end, None if it could not be read)."""
+    rows = run.progress
+    where = f"after {len(run.summaries)} of {n_steps} steps"
+    if rows:
+        where += f", rig time {rows[-1]['t_s']:.3f} s"
+    cause = st["latched_cause"] if st else ""
+    if cut is not None:
+        extra = [where]
+        if st is not None:
+            extra.append(f"rig {st['safety']}")
+        if cause and cause not in cut.details:
+            extra.append(f"cause: {cause}")
+        return SequenceIncomplete(f"{cut.details} ({'; '.join(extra)})", cut.code, run=run)
+    why = "the stream ended without the final step's summary"
+    if st is not None:
+        why = f"the rig is {st['safety']}"
+        if cause:
+            why += f", cause: {cause}"
+        elif st["safety"] == "ARMED":
+            why += " (cancelled)"
+    return SequenceIncomplete(f"the sequence was cut ({where}): {why}", run=run)
 
 
 @dataclasses.dataclass

@@ -1,6 +1,7 @@
 //! The digital attitude controller at period Ts, in the paper's Fig. 4 structure or in I-PD.
 //!
-//! Gains follow the paper's naming, C(s) = (b2 s^2 + b1 s + b0)/s: kp = b1, ki = b0, kd = b2.
+//! Gains are kd, kp, ki, C(s) = (kd s^2 + kp s + ki)/s, in every interface (the paper's own
+//! names for them are mapped once, in ARCHITECTURE.md, "How we read the paper").
 //! - **Fig. 4 ("pi-d")**: u = kp e + ki integral(e) - kd rate, with e = theta_ref - theta_hat and
 //!   `rate` the gyro (bias-corrected when the estimator knows the bias). Ignoring the filter the
 //!   loop has the PID denominator but the numerator zero s = -ki/kp.
@@ -19,47 +20,43 @@ use super::{ConfigError, TS_PAPER, check, sample_period};
 /// Controller gains, validated: finite and non-negative.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Gains {
-    /// Proportional gain b1 (PWM per deg).
+    /// Proportional gain (PWM per deg).
     pub kp: f64,
-    /// Integral gain b0 (PWM per deg s).
+    /// Integral gain (PWM per deg s).
     pub ki: f64,
-    /// Derivative (gyro) gain b2 (PWM per deg/s).
+    /// Derivative (gyro) gain (PWM per deg/s).
     pub kd: f64,
 }
 
 impl Gains {
-    /// The paper's hardware-tuned gains: b2 = 0.86, b1 = 0.38, b0 = 0.3.
+    /// The paper's hardware-tuned gains: kd = 0.86, kp = 0.38, ki = 0.3.
     pub const PAPER_HARDWARE: Gains = Gains {
         kp: 0.38,
         ki: 0.3,
         kd: 0.86,
     };
 
-    /// The paper's printed CRA gains (18): b2 = 0.2714, b1 = 0.94, b0 = 1.
+    /// The paper's printed CRA gains (18): kd = 0.2714, kp = 0.94, ki = 1.
     pub const PAPER_CRA_PRINTED: Gains = Gains {
         kp: 0.94,
         ki: 1.0,
         kd: 0.2714,
     };
 
-    /// Gains from the paper's (b2, b1, b0), validated.
-    pub fn from_b(b2: f64, b1: f64, b0: f64) -> Result<Self, ConfigError> {
-        let g = Gains {
-            kp: b1,
-            ki: b0,
-            kd: b2,
-        };
+    /// Gains (kd, kp, ki), the order the CLI, the Python module and `--gains` take them in,
+    /// validated.
+    pub fn new(kd: f64, kp: f64, ki: f64) -> Result<Self, ConfigError> {
+        let g = Gains { kp, ki, kd };
         g.validate()?;
         Ok(g)
     }
 
-    /// Rejects non-finite, negative or absurd gains.
-    /// Parses "b2,b1,b0" (kd, kp, ki), the form the CLI and the Python module take.
+    /// Parses "kd,kp,ki", the form the CLI and the Python module take.
     pub fn parse_list(s: &str) -> Result<Self, ConfigError> {
         let v: Vec<&str> = s.split(',').map(str::trim).collect();
         if v.len() != 3 {
             return Err(ConfigError::Invalid(format!(
-                "gains '{s}': expected three numbers b2,b1,b0"
+                "gains '{s}': expected three numbers kd,kp,ki"
             )));
         }
         let mut b = [0.0; 3];
@@ -68,9 +65,10 @@ impl Gains {
                 .parse()
                 .map_err(|_| ConfigError::Invalid(format!("gains '{s}': '{x}' is not a number")))?;
         }
-        Gains::from_b(b[0], b[1], b[2])
+        Gains::new(b[0], b[1], b[2])
     }
 
+    /// Rejects non-finite, negative or absurd gains.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let ok = |v: f64| (0.0..=1e6).contains(&v);
         check("kp", self.kp, ok, "must be in [0, 1e6]")?;
@@ -105,15 +103,13 @@ impl Structure {
         }
     }
 
-    /// Parses `pi-d`/`fig4` or `i-pd`.
+    /// Parses a name of [`crate::names::STRUCTURE_NAMES`].
     pub fn parse(s: &str) -> Result<Self, ConfigError> {
-        match s.to_ascii_lowercase().as_str() {
-            "pi-d" | "pid" | "fig4" => Ok(Structure::PiD),
-            "i-pd" | "ipd" => Ok(Structure::IPd),
-            _ => Err(ConfigError::Invalid(format!(
+        crate::names::lookup(&crate::names::STRUCTURE_NAMES, s).ok_or_else(|| {
+            ConfigError::Invalid(format!(
                 "unknown structure '{s}': expected pi-d (Fig. 4) or i-pd"
-            ))),
-        }
+            ))
+        })
     }
 
     /// From the FMU's integer code (0 Fig. 4, 1 I-PD).
@@ -417,13 +413,13 @@ mod tests {
     #[test]
     fn bad_values_are_refused_or_flagged() {
         assert!(
-            Gains::from_b(f64::NAN, 1.0, 1.0)
+            Gains::new(f64::NAN, 1.0, 1.0)
                 .unwrap_err()
                 .to_string()
                 .contains("kd")
         );
         assert!(
-            Gains::from_b(1.0, -1.0, 1.0)
+            Gains::new(1.0, -1.0, 1.0)
                 .unwrap_err()
                 .to_string()
                 .contains("kp")

@@ -1,7 +1,7 @@
 //! Characteristic ratio assignment (CRA) of the PID gains, after Kim, Keel and Bhattacharyya.
 //!
-//! With the plant 2lb/(J s^3 + a s^2) and C(s) = (b2 s^2 + b1 s + b0)/s, the closed-loop
-//! denominator is P(s) = J s^4 + a s^3 + 2lb b2 s^2 + 2lb b1 s + 2lb b0 (eq. 15 with n = 4).
+//! With the plant 2lb/(J s^3 + a s^2) and C(s) = (kd s^2 + kp s + ki)/s, the closed-loop
+//! denominator is P(s) = J s^4 + a s^3 + 2lb kd s^2 + 2lb kp s + 2lb ki (eq. 15 with n = 4).
 //! The characteristic ratios are alpha_i = a_i^2/(a_{i-1} a_{i+1}) (eq. 16) and the generalized
 //! time constant tau = a_1/a_0. The rule (eq. 17) is
 //! alpha_k = (sin(k pi/n) + sin(pi/n)) / (2 sin(k pi/n)) alpha_1, so for n = 4 alpha_2 =
@@ -12,7 +12,7 @@
 //! - [`Mode::Ratios`] (default): alpha_1, alpha_2, alpha_3 by eq. (17); tau follows.
 //! - [`Mode::Tau`]: tau, alpha_1, alpha_2; alpha_3 follows.
 
-use super::controller::Gains;
+use super::controller::{Gains, Structure};
 use super::linalg::{poly_add, poly_mul, roots, step_response};
 use super::metrics::{StepMetrics, step_metrics};
 use super::plant::RigParams;
@@ -38,7 +38,7 @@ pub fn char_ratios(p: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// The closed-loop denominator s D(s) + N(s)(b0 + b1 s + b2 s^2) for plant N/D, ascending and
+/// The closed-loop denominator s D(s) + N(s)(ki + kp s + kd s^2) for plant N/D, ascending and
 /// scaled as the plant is (leading coefficient J).
 pub fn closed_loop_poly(rig: &RigParams, g: &Gains) -> Vec<f64> {
     let (num, den) = rig.transfer_function();
@@ -49,9 +49,9 @@ pub fn closed_loop_poly(rig: &RigParams, g: &Gains) -> Vec<f64> {
 }
 
 /// Closed-loop numerators from theta_ref for the two structures (ignoring the filter).
-pub fn reference_numerator(rig: &RigParams, g: &Gains, fig4: bool) -> Vec<f64> {
+pub fn reference_numerator(rig: &RigParams, g: &Gains, pi_d: bool) -> Vec<f64> {
     let (num, _) = rig.transfer_function();
-    if fig4 {
+    if pi_d {
         poly_mul(&num, &[g.ki, g.kp])
     } else {
         poly_mul(&num, &[g.ki])
@@ -71,7 +71,7 @@ pub enum Mode {
 /// Everything a designer wants to know about a gain set on the linear continuous-time loop.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Analysis {
-    /// Gains b2, b1, b0 as kd, kp, ki.
+    /// The gains analysed.
     pub gains: Gains,
     /// Closed-loop denominator, ascending, normalized to a monic polynomial.
     pub poly: Vec<f64>,
@@ -84,18 +84,25 @@ pub struct Analysis {
     /// All poles in the open left half plane.
     pub stable: bool,
     /// Predicted unit step response with the all-pole numerator a_0 (= I-PD).
-    pub ipd: Option<StepMetrics>,
-    /// Predicted unit step response of the Fig. 4 structure (zero at -b0/b1).
-    pub fig4: Option<StepMetrics>,
+    pub i_pd: Option<StepMetrics>,
+    /// Predicted unit step response of the Fig. 4 structure, pi-d (zero at -ki/kp).
+    pub pi_d: Option<StepMetrics>,
+}
+
+impl Analysis {
+    /// The predicted unit step response of each structure, Fig. 4's (pi-d) first.
+    pub fn predicted(&self) -> [(Structure, Option<StepMetrics>); 2] {
+        [(Structure::PiD, self.pi_d), (Structure::IPd, self.i_pd)]
+    }
 }
 
 /// The summary of an [`Analysis`] that `design --json` prints and the Python module's `design`
 /// and `analyze` return: one shape, serialized by each with serde.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct AnalysisSummary {
-    pub b2: f64,
-    pub b1: f64,
-    pub b0: f64,
+    pub kd: f64,
+    pub kp: f64,
+    pub ki: f64,
     pub tau: f64,
     pub alphas: Vec<f64>,
     pub poles: Vec<[f64; 2]>,
@@ -104,28 +111,52 @@ pub struct AnalysisSummary {
     pub predicted: PredictedSteps,
 }
 
-/// The predicted step metrics of both structures.
+/// The predicted step metrics of both structures, by their names.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct PredictedSteps {
-    pub fig4: Option<StepMetrics>,
-    pub ipd: Option<StepMetrics>,
+    #[serde(rename = "pi-d")]
+    pub pi_d: Option<StepMetrics>,
+    #[serde(rename = "i-pd")]
+    pub i_pd: Option<StepMetrics>,
 }
 
 impl From<&Analysis> for AnalysisSummary {
     fn from(d: &Analysis) -> Self {
         AnalysisSummary {
-            b2: d.gains.kd,
-            b1: d.gains.kp,
-            b0: d.gains.ki,
+            kd: d.gains.kd,
+            kp: d.gains.kp,
+            ki: d.gains.ki,
             tau: d.tau,
             alphas: d.alphas.clone(),
             poles: d.poles.clone(),
             stable: d.stable,
             poly: d.poly.clone(),
             predicted: PredictedSteps {
-                fig4: d.fig4,
-                ipd: d.ipd,
+                pi_d: d.pi_d,
+                i_pd: d.i_pd,
             },
+        }
+    }
+}
+
+/// What `design --json` prints for a design and the Python module's `design` returns: the
+/// analysis summary with the request (alpha_1, mode) and eq. (17)'s targets.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DesignSummary {
+    #[serde(flatten)]
+    pub analysis: AnalysisSummary,
+    pub alpha1: f64,
+    pub mode: Mode,
+    pub targets: Vec<f64>,
+}
+
+impl From<&Design> for DesignSummary {
+    fn from(d: &Design) -> Self {
+        DesignSummary {
+            analysis: AnalysisSummary::from(&d.analysis),
+            alpha1: d.alpha1,
+            mode: d.mode,
+            targets: d.targets.clone(),
         }
     }
 }
@@ -171,7 +202,7 @@ pub fn analyze(rig: &RigParams, gains: &Gains) -> Analysis {
     let monic: Vec<f64> = p.iter().map(|c| c / lead).collect();
     let poles: Vec<Complex<f64>> = roots(&p);
     let stable = !poles.is_empty() && poles.iter().all(|z| z.re < 0.0);
-    let (ipd, fig4) = if stable && gains.ki > 0.0 {
+    let (i_pd, pi_d) = if stable && gains.ki > 0.0 {
         (
             predict_step(&reference_numerator(rig, gains, false), &p),
             predict_step(&reference_numerator(rig, gains, true), &p),
@@ -190,12 +221,12 @@ pub fn analyze(rig: &RigParams, gains: &Gains) -> Analysis {
         poly: monic,
         poles: poles.iter().map(|z| [z.re, z.im]).collect(),
         stable,
-        ipd,
-        fig4,
+        i_pd,
+        pi_d,
     }
 }
 
-/// CRA design of (b2, b1, b0) for the rig's linear model.
+/// CRA design of (kd, kp, ki) for the rig's linear model.
 pub fn design(rig: &RigParams, alpha1: f64, mode: Mode) -> Result<Design, ConfigError> {
     rig.validate()?;
     check(

@@ -66,17 +66,22 @@ impl FilterKind {
         self as i32
     }
 
-    /// Parses a short name or a long one.
-    pub fn parse(s: &str) -> Result<Self, ConfigError> {
-        match s.to_ascii_lowercase().as_str() {
-            "cf" | "complementary" => Ok(FilterKind::Cf),
-            "kf" | "kalman" => Ok(FilterKind::Kf),
-            "ikf" | "indirect" | "indirect-kalman" => Ok(FilterKind::Ikf),
-            "bkf" | "bias" | "bias-kalman" => Ok(FilterKind::Bkf),
-            _ => Err(ConfigError::Invalid(format!(
-                "unknown filter '{s}': expected cf, kf, ikf or bkf"
-            ))),
+    /// The long name (`complementary`, `kalman`, `indirect-kalman`, `bias-kalman`; the proto's
+    /// enum names, read by [`crate::names::normalize`]).
+    pub fn long_name(self) -> &'static str {
+        match self {
+            FilterKind::Cf => "complementary",
+            FilterKind::Kf => "kalman",
+            FilterKind::Ikf => "indirect-kalman",
+            FilterKind::Bkf => "bias-kalman",
         }
+    }
+
+    /// Parses any name of [`crate::names::FILTER_NAMES`].
+    pub fn parse(s: &str) -> Result<Self, ConfigError> {
+        crate::names::lookup(&crate::names::FILTER_NAMES, s).ok_or_else(|| {
+            ConfigError::Invalid(format!("unknown filter '{s}': expected cf, kf, ikf or bkf"))
+        })
     }
 
     /// From the FMU's integer code.
@@ -115,8 +120,8 @@ impl Default for FilterParams {
         FilterParams {
             a_c: 5.3,
             q: 50_000.0,
-            r_a: 3.42,
-            r_g: 1.22,
+            r_a: crate::paper::R_A,
+            r_g: crate::paper::R_G,
             q_bias: None,
             bias_p0: 10.0,
         }
@@ -140,6 +145,33 @@ pub struct FilterConfig {
 }
 
 impl FilterConfig {
+    /// A filter from the CLI's options (`--filter`, `--a-c`, `--q`, `--r-a`, `--r-g`,
+    /// `--q-bias`; the Python module's keywords of the same names), unset ones at their
+    /// defaults, validated.
+    pub fn from_options(
+        kind: &str,
+        a_c: Option<f64>,
+        q: Option<f64>,
+        r_a: Option<f64>,
+        r_g: Option<f64>,
+        q_bias: Option<f64>,
+    ) -> Result<Self, ConfigError> {
+        let d = FilterParams::default();
+        let cfg = FilterConfig {
+            kind: FilterKind::parse(kind)?,
+            params: FilterParams {
+                a_c: a_c.unwrap_or(d.a_c),
+                q: q.unwrap_or(d.q),
+                r_a: r_a.unwrap_or(d.r_a),
+                r_g: r_g.unwrap_or(d.r_g),
+                q_bias,
+                bias_p0: d.bias_p0,
+            },
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     /// The kind with its documented defaults.
     pub fn default_for(kind: FilterKind) -> Self {
         FilterConfig {

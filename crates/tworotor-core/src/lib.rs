@@ -6,6 +6,9 @@
 
 #![forbid(unsafe_code)]
 
+/// The paper's numbers (Table 2, Ts, the sensor variances, the step sequence), written once.
+pub use tworotor_paper as paper;
+
 pub mod control;
 pub mod controller;
 pub mod cra;
@@ -13,6 +16,7 @@ pub mod estimator;
 pub mod ident;
 pub mod linalg;
 pub mod metrics;
+pub mod names;
 pub mod plant;
 pub mod rng;
 pub mod scenario;
@@ -20,7 +24,7 @@ pub mod sensors;
 pub mod sim;
 
 /// The paper's controller period, Ts = 24.3 ms.
-pub const TS_PAPER: f64 = 0.0243;
+pub const TS_PAPER: f64 = tworotor_paper::TS;
 
 /// A configuration value was rejected. The message names the parameter and the limit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -56,24 +56,28 @@ pub struct RigParams {
 
 impl Default for RigParams {
     fn default() -> Self {
-        RigParams {
-            a: 0.3129,
-            b: 10.0,
-            l: 0.25,
-            j: 0.0219,
-            u_nom: 50.0,
-            pwm_min: 0.0,
-            pwm_max: 100.0,
-            saturation: false,
-            dead_band: 0.0,
-            viscous: 0.0,
-            coulomb: 0.0,
-            pendulum: 0.0,
-        }
+        RigParams::PAPER
     }
 }
 
 impl RigParams {
+    /// Table 2 of the paper (`tworotor_paper::TABLE2`), u_nom = 50 in a PWM range of [0, 100],
+    /// and no nonlinear effects: the defaults.
+    pub const PAPER: RigParams = RigParams {
+        a: tworotor_paper::TABLE2.a,
+        b: tworotor_paper::TABLE2.b,
+        l: tworotor_paper::TABLE2.l,
+        j: tworotor_paper::TABLE2.j,
+        u_nom: 50.0,
+        pwm_min: 0.0,
+        pwm_max: 100.0,
+        saturation: false,
+        dead_band: 0.0,
+        viscous: 0.0,
+        coulomb: 0.0,
+        pendulum: 0.0,
+    };
+
     /// The same rig with the nonlinear effects that the paper blames for its overshoot switched
     /// on at plausible sizes: PWM saturation, a 1 % ESC dead band, viscous and Coulomb friction
     /// and a slightly bottom-heavy bar.

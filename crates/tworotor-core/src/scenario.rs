@@ -1,7 +1,7 @@
 //! Reference scenarios and the hand-shake motion.
 //!
 //! - `step:X`: theta_ref = 0 until t = 1 s, then X deg.
-//! - `paper-steps`: 0, -15, 0, 15, 0 deg, 10 s each (Fig. 13).
+//! - `paper-steps`: [`PAPER_STEPS`], 0, -15, 0, 15, 0 deg, 10 s each (Fig. 13).
 //! - `handshake`: rotors off, the bar moved by hand (section 3.4): a seeded sum of sinusoids with
 //!   frequencies log-uniform in 0.1..1.5 Hz and amplitudes falling as 1/f (a hand moves slowly
 //!   far and quickly near), scaled to the requested RMS angle and faded in over the first second,
@@ -26,14 +26,22 @@ pub enum Scenario {
     Handshake(HandMotion),
 }
 
+/// The paper's step sequence (Fig. 13) as (theta_ref in deg, hold in s): what `paper-steps`
+/// runs, the server's `RunSequence` with `paper` runs and `GetPaperSteps` serves.
+pub const PAPER_STEPS: [(f64, f64); 5] = tworotor_paper::STEPS;
+
 impl Scenario {
-    /// The paper's step sequence 0, -15, 0, 15, 0 deg with `hold` seconds each.
-    pub fn paper_steps(hold: f64) -> Self {
+    /// The paper's step sequence, [`PAPER_STEPS`].
+    pub fn paper_steps() -> Self {
+        let mut t = 0.0;
         Scenario::Steps(
-            [0.0, -15.0, 0.0, 15.0, 0.0]
+            PAPER_STEPS
                 .iter()
-                .enumerate()
-                .map(|(i, &v)| (i as f64 * hold, v))
+                .map(|&(v, hold)| {
+                    let s = (t, v);
+                    t += hold;
+                    s
+                })
                 .collect(),
         )
     }
@@ -51,7 +59,7 @@ impl Scenario {
             });
         }
         match s {
-            "paper-steps" => Ok(Scenario::paper_steps(10.0)),
+            "paper-steps" => Ok(Scenario::paper_steps()),
             "handshake" => Ok(Scenario::Handshake(HandMotion::new(seed, 20.0))),
             _ => Err(ConfigError::Invalid(format!(
                 "unknown scenario '{s}': expected step:X, paper-steps or handshake"

@@ -44,8 +44,8 @@ impl Default for SensorParams {
     fn default() -> Self {
         SensorParams {
             noise: true,
-            r_a: 3.42,
-            r_g: 1.22,
+            r_a: crate::paper::R_A,
+            r_g: crate::paper::R_G,
             lever_arm: 0.0,
             gyro_bias: 0.0,
             gyro_bias_rw: 0.0,

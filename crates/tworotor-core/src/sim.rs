@@ -5,8 +5,11 @@
 //! while the plant advances (zero-order hold, no computation delay).
 
 use super::control::{ControlLaw, LawConfig};
+use super::controller::{ControllerConfig, Gains, Limits, Structure};
+use super::estimator::FilterConfig;
 use super::estimator::{Estimate, Estimator};
 use super::metrics::{StepMetrics, step_metrics};
+use super::metrics::{performance_index, rms};
 use super::plant::{Plant, RigParams};
 use super::scenario::Scenario;
 use super::sensors::{Readings, SensorParams, Sensors};
@@ -39,16 +42,16 @@ pub struct Sample {
     pub bias_hat: f64,
 }
 
-/// The simulated rig: plant and sensors.
+/// The rig's model: plant and sensors.
 #[derive(Debug, Clone)]
-pub struct SimRig {
+pub struct RigModel {
     /// The plant.
     pub plant: Plant,
     /// The sensors.
     pub sensors: Sensors,
 }
 
-impl SimRig {
+impl RigModel {
     /// A rig at rest at theta = 0.
     pub fn new(
         rig: RigParams,
@@ -56,7 +59,7 @@ impl SimRig {
         ts: f64,
         seed: u64,
     ) -> Result<Self, ConfigError> {
-        Ok(SimRig {
+        Ok(RigModel {
             plant: Plant::new(rig, ts)?,
             sensors: Sensors::new(sensors, seed)?,
         })
@@ -98,9 +101,92 @@ impl Default for SimConfig {
             rig: RigParams::default(),
             sensors: SensorParams::default(),
             law: LawConfig::default(),
-            scenario: Scenario::paper_steps(10.0),
+            scenario: Scenario::paper_steps(),
             duration: None,
             seed: 1,
+        }
+    }
+}
+
+/// A closed-loop run as `tworotor simulate` and the Python module's `simulate` take it: names
+/// and defaults of the CLI's flags.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    /// `paper-steps`, `step:X` or `handshake`.
+    pub scenario: String,
+    pub filter: FilterConfig,
+    pub gains: Gains,
+    pub structure: Structure,
+    /// The plant's nonlinear effects on ([`RigParams::with_nonlinear_effects`]).
+    pub nonlinear: bool,
+    pub sensors: SensorParams,
+    pub ts: f64,
+    /// None: the scenario's own.
+    pub duration: Option<f64>,
+    pub seed: u64,
+}
+
+impl SimOptions {
+    /// The simulation these options describe (the scenario parsed, the limits the defaults).
+    pub fn config(&self) -> Result<SimConfig, ConfigError> {
+        let rig = if self.nonlinear {
+            RigParams::default().with_nonlinear_effects()
+        } else {
+            RigParams::default()
+        };
+        Ok(SimConfig {
+            rig,
+            sensors: self.sensors,
+            law: LawConfig {
+                filter: self.filter,
+                controller: ControllerConfig {
+                    gains: self.gains,
+                    structure: self.structure,
+                    limits: Limits::default(),
+                },
+                ts: self.ts,
+            },
+            scenario: Scenario::parse(&self.scenario, self.seed)?,
+            duration: self.duration,
+            seed: self.seed,
+        })
+    }
+}
+
+/// The estimation error of a run: the paper's index P (eq. 6) and the RMS of theta_hat against
+/// the encoder.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct EstimationError {
+    #[serde(rename = "P")]
+    pub p: f64,
+    pub rms: f64,
+}
+
+/// What `simulate --json` prints and the Python module's `simulate` attaches to its frame.
+/// (Fields in alphabetical order, as the JSON objects of the CLI are.)
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunSummary {
+    pub estimation: EstimationError,
+    pub max_abs_u: f64,
+    pub n: usize,
+    pub steps: Vec<StepMetrics>,
+    pub ts: f64,
+}
+
+impl RunSummary {
+    /// The summary of `samples`, a run of `cfg`.
+    pub fn of(cfg: &SimConfig, samples: &[Sample]) -> Self {
+        let th: Vec<f64> = samples.iter().map(|x| x.theta_hat).collect();
+        let enc: Vec<f64> = samples.iter().map(|x| x.theta).collect();
+        RunSummary {
+            estimation: EstimationError {
+                p: performance_index(&th, &enc),
+                rms: rms(&th, &enc),
+            },
+            max_abs_u: samples.iter().map(|x| x.u.abs()).fold(0.0, f64::max),
+            n: samples.len(),
+            steps: scenario_metrics(&cfg.scenario, samples),
+            ts: cfg.law.ts,
         }
     }
 }
@@ -119,7 +205,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<Vec<Sample>, ConfigError> {
     )?;
     let n = (dur / ts).round() as usize;
     let mut law = ControlLaw::new(cfg.law)?;
-    let mut rig = SimRig::new(cfg.rig, cfg.sensors, ts, cfg.seed)?;
+    let mut rig = RigModel::new(cfg.rig, cfg.sensors, ts, cfg.seed)?;
     let mut out = Vec::with_capacity(n);
     if let Scenario::Handshake(hand) = &cfg.scenario {
         // Rotors off: the hand moves the bar, the estimator watches.

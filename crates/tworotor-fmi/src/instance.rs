@@ -1,7 +1,8 @@
 //! An FMU instance: every FMI call the master makes, each status checked, and the standard's
 //! state machine as far as teardown needs it (terminate and free as each state allows).
 
-use super::library::{Api, Fmi2, Fmi3, Fmu};
+use super::bindings::{Bindings, Fmi2, Fmi3};
+use super::library::Fmu;
 use super::logging::{log3, sink2, tworotor_fmi2_logger, tworotor_fmi2_set_sink};
 use super::{FmiError, Status, Value, VarType, Version};
 use fmi_sys::fmi2::{
@@ -112,7 +113,7 @@ impl Instance {
         let logging_on = tracing::enabled!(target: "fmu", tracing::Level::DEBUG);
         let mut callbacks = None;
         let comp = match fmu.api {
-            Api::V2(f) => {
+            Bindings::V2(f) => {
                 // SAFETY: the shim is a valid logger; set_sink only stores a function pointer.
                 unsafe { tworotor_fmi2_set_sink(sink2) };
                 let cb = fmi2CallbackFunctions {
@@ -138,7 +139,7 @@ impl Instance {
                     )
                 }
             }
-            Api::V3(f) => {
+            Bindings::V3(f) => {
                 // SAFETY: valid strings; env is the boxed name that lives as long as the instance.
                 unsafe {
                     (f.instantiate)(
@@ -238,15 +239,15 @@ impl Instance {
 
     fn v2(&self) -> Option<Fmi2> {
         match self.fmu.api {
-            Api::V2(f) => Some(f),
-            Api::V3(_) => None,
+            Bindings::V2(f) => Some(f),
+            Bindings::V3(_) => None,
         }
     }
 
     fn v3(&self) -> Option<Fmi3> {
         match self.fmu.api {
-            Api::V3(f) => Some(f),
-            Api::V2(_) => None,
+            Bindings::V3(f) => Some(f),
+            Bindings::V2(_) => None,
         }
     }
 
@@ -291,10 +292,10 @@ impl Instance {
     pub fn exit_initialization(&mut self) -> Result<(), FmiError> {
         // SAFETY: comp is a live instance of this library.
         let (func, s) = match self.fmu.api {
-            Api::V2(f) => ("fmi2ExitInitializationMode", unsafe {
+            Bindings::V2(f) => ("fmi2ExitInitializationMode", unsafe {
                 (f.exit_init)(self.comp)
             }),
-            Api::V3(f) => ("fmi3ExitInitializationMode", unsafe {
+            Bindings::V3(f) => ("fmi3ExitInitializationMode", unsafe {
                 (f.exit_init)(self.comp)
             }),
         };
@@ -328,7 +329,7 @@ impl Instance {
     /// terminateSimulation), at its last successful time.
     pub fn step(&mut self, t: f64, h: f64) -> Result<StepEnd, FmiError> {
         let end = match self.fmu.api {
-            Api::V2(f) => {
+            Bindings::V2(f) => {
                 // SAFETY: comp is a live instance of this library.
                 let s = unsafe { (f.do_step)(self.comp, t, h, fmi2True) };
                 if s == fmi2Discard {
@@ -360,7 +361,7 @@ impl Instance {
                     StepEnd::Completed
                 }
             }
-            Api::V3(f) => {
+            Bindings::V3(f) => {
                 let (mut ev, mut term, mut early, mut last) = (false, false, false, t + h);
                 // SAFETY: comp is live; the four out-pointers are valid locals.
                 let s = unsafe {
@@ -430,10 +431,10 @@ impl Instance {
         let n = vrs.len().min(out.len());
         // SAFETY: comp is live; the arrays hold n elements.
         let (func, s) = match self.fmu.api {
-            Api::V2(f) => ("fmi2GetReal", unsafe {
+            Bindings::V2(f) => ("fmi2GetReal", unsafe {
                 (f.get_real)(self.comp, vrs.as_ptr(), n, out.as_mut_ptr())
             }),
-            Api::V3(f) => ("fmi3GetFloat64", unsafe {
+            Bindings::V3(f) => ("fmi3GetFloat64", unsafe {
                 (f.get_f64)(self.comp, vrs.as_ptr(), n, out.as_mut_ptr(), n)
             }),
         };
@@ -445,10 +446,10 @@ impl Instance {
         let n = vrs.len().min(vals.len());
         // SAFETY: comp is live; the arrays hold n elements.
         let (func, s) = match self.fmu.api {
-            Api::V2(f) => ("fmi2SetReal", unsafe {
+            Bindings::V2(f) => ("fmi2SetReal", unsafe {
                 (f.set_real)(self.comp, vrs.as_ptr(), n, vals.as_ptr())
             }),
-            Api::V3(f) => ("fmi3SetFloat64", unsafe {
+            Bindings::V3(f) => ("fmi3SetFloat64", unsafe {
                 (f.set_f64)(self.comp, vrs.as_ptr(), n, vals.as_ptr(), n)
             }),
         };
@@ -475,10 +476,10 @@ impl Instance {
         let mut v = [0i32];
         // SAFETY: comp is live; one-element arrays.
         let (func, s) = match self.fmu.api {
-            Api::V2(f) => ("fmi2GetInteger", unsafe {
+            Bindings::V2(f) => ("fmi2GetInteger", unsafe {
                 (f.get_integer)(self.comp, &vr, 1, v.as_mut_ptr())
             }),
-            Api::V3(f) => ("fmi3GetInt32", unsafe {
+            Bindings::V3(f) => ("fmi3GetInt32", unsafe {
                 (f.get_i32)(self.comp, &vr, 1, v.as_mut_ptr(), 1)
             }),
         };
@@ -491,10 +492,10 @@ impl Instance {
         let vr = self.var(name, VarType::Integer)?;
         // SAFETY: comp is live; one-element arrays.
         let (func, s) = match self.fmu.api {
-            Api::V2(f) => ("fmi2SetInteger", unsafe {
+            Bindings::V2(f) => ("fmi2SetInteger", unsafe {
                 (f.set_integer)(self.comp, &vr, 1, &v)
             }),
-            Api::V3(f) => ("fmi3SetInt32", unsafe {
+            Bindings::V3(f) => ("fmi3SetInt32", unsafe {
                 (f.set_i32)(self.comp, &vr, 1, &v, 1)
             }),
         };
@@ -505,14 +506,14 @@ impl Instance {
     pub fn get_boolean(&mut self, name: &str) -> Result<bool, FmiError> {
         let vr = self.var(name, VarType::Boolean)?;
         match self.fmu.api {
-            Api::V2(f) => {
+            Bindings::V2(f) => {
                 let mut v: fmi2Boolean = fmi2False;
                 // SAFETY: comp is live; one-element arrays.
                 let s = unsafe { (f.get_boolean)(self.comp, &vr, 1, &mut v) };
                 self.check("fmi2GetBoolean", s)?;
                 Ok(v != fmi2False)
             }
-            Api::V3(f) => {
+            Bindings::V3(f) => {
                 let mut v = false;
                 // SAFETY: comp is live; one-element arrays.
                 let s = unsafe { (f.get_bool)(self.comp, &vr, 1, &mut v, 1) };
@@ -527,10 +528,10 @@ impl Instance {
         let vr = self.var(name, VarType::Boolean)?;
         // SAFETY: comp is live; one-element arrays.
         let (func, s) = match self.fmu.api {
-            Api::V2(f) => ("fmi2SetBoolean", unsafe {
+            Bindings::V2(f) => ("fmi2SetBoolean", unsafe {
                 (f.set_boolean)(self.comp, &vr, 1, &if v { fmi2True } else { fmi2False })
             }),
-            Api::V3(f) => ("fmi3SetBoolean", unsafe {
+            Bindings::V3(f) => ("fmi3SetBoolean", unsafe {
                 (f.set_bool)(self.comp, &vr, 1, &v, 1)
             }),
         };
@@ -570,6 +571,47 @@ impl Instance {
 
     /// Reads one variable of any type but Clock.
     pub fn get_value(&mut self, vr: u32, ty: VarType) -> Result<Value, FmiError> {
+        match (self.fmu.api, ty) {
+            (_, VarType::Real) => {
+                let mut v = [0.0];
+                self.get_reals(&[vr], &mut v)?;
+                Ok(Value::F64(v[0]))
+            }
+            (Bindings::V2(f), _) => self.get_value2(f, vr, ty),
+            (Bindings::V3(f), _) => self.get_value3(f, vr, ty),
+        }
+    }
+
+    /// `get_value` of an FMI 2 instance's non-Real variable.
+    fn get_value2(&mut self, f: Fmi2, vr: u32, ty: VarType) -> Result<Value, FmiError> {
+        match ty {
+            VarType::Integer | VarType::Enumeration => {
+                let mut v: c_int = 0;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.get_integer)(self.comp, &vr, 1, &mut v) };
+                self.check("fmi2GetInteger", s)?;
+                Ok(Value::I64(v.into()))
+            }
+            VarType::Boolean => {
+                let mut v: fmi2Boolean = fmi2False;
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.get_boolean)(self.comp, &vr, 1, &mut v) };
+                self.check("fmi2GetBoolean", s)?;
+                Ok(Value::Bool(v != fmi2False))
+            }
+            VarType::String => {
+                let mut p: *const c_char = std::ptr::null();
+                // SAFETY: comp is live; one-element arrays.
+                let s = unsafe { (f.get_string)(self.comp, &vr, 1, &mut p) };
+                self.check("fmi2GetString", s)?;
+                Ok(Value::Str(c_text(p)))
+            }
+            _ => Err(self.unsupported(vr, ty)),
+        }
+    }
+
+    /// `get_value` of an FMI 3 instance's non-Real variable.
+    fn get_value3(&mut self, f: Fmi3, vr: u32, ty: VarType) -> Result<Value, FmiError> {
         macro_rules! get3 {
             ($f:expr, $name:literal, $zero:expr, $wrap:expr) => {{
                 let f = $f.ok_or_else(|| self.missing3($name))?;
@@ -581,98 +623,64 @@ impl Instance {
                 Ok($wrap(v))
             }};
         }
-        let text = |p: *const c_char| {
-            if p.is_null() {
-                String::new()
-            } else {
-                // SAFETY: non-null: the FMU's NUL-terminated string, valid until its next call.
-                unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
-            }
-        };
-        match (self.fmu.api, ty) {
-            (_, VarType::Real) => {
-                let mut v = [0.0];
-                self.get_reals(&[vr], &mut v)?;
-                Ok(Value::F64(v[0]))
-            }
-            (Api::V2(f), VarType::Integer | VarType::Enumeration) => {
-                let mut v: c_int = 0;
-                // SAFETY: comp is live; one-element arrays.
-                let s = unsafe { (f.get_integer)(self.comp, &vr, 1, &mut v) };
-                self.check("fmi2GetInteger", s)?;
-                Ok(Value::I64(v.into()))
-            }
-            (Api::V2(f), VarType::Boolean) => {
-                let mut v: fmi2Boolean = fmi2False;
-                // SAFETY: comp is live; one-element arrays.
-                let s = unsafe { (f.get_boolean)(self.comp, &vr, 1, &mut v) };
-                self.check("fmi2GetBoolean", s)?;
-                Ok(Value::Bool(v != fmi2False))
-            }
-            (Api::V2(f), VarType::String) => {
-                let mut p: *const c_char = std::ptr::null();
-                // SAFETY: comp is live; one-element arrays.
-                let s = unsafe { (f.get_string)(self.comp, &vr, 1, &mut p) };
-                self.check("fmi2GetString", s)?;
-                Ok(Value::Str(text(p)))
-            }
-            (Api::V3(f), VarType::Integer) => {
+        match ty {
+            VarType::Integer => {
                 let mut v = 0i32;
                 // SAFETY: comp is live; one-element arrays.
                 let s = unsafe { (f.get_i32)(self.comp, &vr, 1, &mut v, 1) };
                 self.check("fmi3GetInt32", s)?;
                 Ok(Value::I64(v.into()))
             }
-            (Api::V3(f), VarType::Boolean) => {
+            VarType::Boolean => {
                 let mut v = false;
                 // SAFETY: comp is live; one-element arrays.
                 let s = unsafe { (f.get_bool)(self.comp, &vr, 1, &mut v, 1) };
                 self.check("fmi3GetBoolean", s)?;
                 Ok(Value::Bool(v))
             }
-            (Api::V3(f), VarType::Float32) => {
+            VarType::Float32 => {
                 get3!(f.more.get_f32, "fmi3GetFloat32", 0f32, |v: f32| Value::F64(
                     v.into()
                 ))
             }
-            (Api::V3(f), VarType::Int8) => {
+            VarType::Int8 => {
                 get3!(f.more.get_i8, "fmi3GetInt8", 0i8, |v: i8| Value::I64(
                     v.into()
                 ))
             }
-            (Api::V3(f), VarType::UInt8) => {
+            VarType::UInt8 => {
                 get3!(f.more.get_u8, "fmi3GetUInt8", 0u8, |v: u8| Value::I64(
                     v.into()
                 ))
             }
-            (Api::V3(f), VarType::Int16) => {
+            VarType::Int16 => {
                 get3!(f.more.get_i16, "fmi3GetInt16", 0i16, |v: i16| Value::I64(
                     v.into()
                 ))
             }
-            (Api::V3(f), VarType::UInt16) => {
+            VarType::UInt16 => {
                 get3!(f.more.get_u16, "fmi3GetUInt16", 0u16, |v: u16| Value::I64(
                     v.into()
                 ))
             }
-            (Api::V3(f), VarType::UInt32) => {
+            VarType::UInt32 => {
                 get3!(f.more.get_u32, "fmi3GetUInt32", 0u32, |v: u32| Value::I64(
                     v.into()
                 ))
             }
-            (Api::V3(f), VarType::Int64 | VarType::Enumeration) => {
+            VarType::Int64 | VarType::Enumeration => {
                 get3!(f.more.get_i64, "fmi3GetInt64", 0i64, Value::I64)
             }
-            (Api::V3(f), VarType::UInt64) => {
+            VarType::UInt64 => {
                 get3!(f.more.get_u64, "fmi3GetUInt64", 0u64, Value::U64)
             }
-            (Api::V3(f), VarType::String) => get3!(
+            VarType::String => get3!(
                 f.more.get_string,
                 "fmi3GetString",
                 std::ptr::null::<c_char>(),
-                |p: *const c_char| Value::Str(text(p))
+                |p: *const c_char| Value::Str(c_text(p))
             ),
-            (Api::V3(f), VarType::Binary) => {
+            VarType::Binary => {
                 let g = f
                     .more
                     .get_binary
@@ -748,37 +756,37 @@ impl Instance {
         };
         match (self.fmu.api, &v) {
             (_, Value::F64(x)) if ty == VarType::Real => self.set_reals(&[vr], &[*x]),
-            (Api::V2(f), Value::I64(i)) => {
+            (Bindings::V2(f), Value::I64(i)) => {
                 let x = *i as c_int;
                 // SAFETY: comp is live; one-element arrays.
                 let s = unsafe { (f.set_integer)(self.comp, &vr, 1, &x) };
                 self.check("fmi2SetInteger", s)
             }
-            (Api::V2(f), Value::Bool(b)) => {
+            (Bindings::V2(f), Value::Bool(b)) => {
                 let x = if *b { fmi2True } else { fmi2False };
                 // SAFETY: comp is live; one-element arrays.
                 let s = unsafe { (f.set_boolean)(self.comp, &vr, 1, &x) };
                 self.check("fmi2SetBoolean", s)
             }
-            (Api::V2(f), Value::Str(t)) => {
+            (Bindings::V2(f), Value::Str(t)) => {
                 let c = cstr(t)?;
                 let p = c.as_ptr();
                 // SAFETY: comp is live; one NUL-terminated string alive for the call.
                 let s = unsafe { (f.set_string)(self.comp, &vr, 1, &p) };
                 self.check("fmi2SetString", s)
             }
-            (Api::V3(f), Value::I64(i)) if ty == VarType::Integer => {
+            (Bindings::V3(f), Value::I64(i)) if ty == VarType::Integer => {
                 let x = *i as i32;
                 // SAFETY: comp is live; one-element arrays.
                 let s = unsafe { (f.set_i32)(self.comp, &vr, 1, &x, 1) };
                 self.check("fmi3SetInt32", s)
             }
-            (Api::V3(f), Value::Bool(b)) => {
+            (Bindings::V3(f), Value::Bool(b)) => {
                 // SAFETY: comp is live; one-element arrays.
                 let s = unsafe { (f.set_bool)(self.comp, &vr, 1, b, 1) };
                 self.check("fmi3SetBoolean", s)
             }
-            (Api::V3(f), Value::Str(t)) => {
+            (Bindings::V3(f), Value::Str(t)) => {
                 let c = cstr(t)?;
                 let p = c.as_ptr();
                 let g = f
@@ -789,7 +797,7 @@ impl Instance {
                 let s = unsafe { g(self.comp, &vr, 1, &p, 1) };
                 self.check("fmi3SetString", s)
             }
-            (Api::V3(f), Value::Bin(b)) => {
+            (Bindings::V3(f), Value::Bin(b)) => {
                 let g = f
                     .more
                     .set_binary
@@ -799,7 +807,7 @@ impl Instance {
                 let s = unsafe { g(self.comp, &vr, 1, &n, &p, 1) };
                 self.check("fmi3SetBinary", s)
             }
-            (Api::V3(f), _) => match ty {
+            (Bindings::V3(f), _) => match ty {
                 VarType::Float32 => set3!(f.more.set_f32, "fmi3SetFloat32", f32),
                 VarType::Int8 => set3!(f.more.set_i8, "fmi3SetInt8", i8),
                 VarType::UInt8 => set3!(f.more.set_u8, "fmi3SetUInt8", u8),
@@ -828,13 +836,13 @@ impl Drop for Instance {
             match (self.fmu.api, self.phase) {
                 // Not freed: the FMU may still hold the callbacks' address.
                 (_, Phase::Fatal) => std::mem::forget(self.callbacks.take()),
-                (Api::V2(f), p) => {
+                (Bindings::V2(f), p) => {
                     if p == Phase::Step {
                         (f.terminate)(self.comp);
                     }
                     (f.free)(self.comp);
                 }
-                (Api::V3(f), p) => {
+                (Bindings::V3(f), p) => {
                     if p == Phase::Step {
                         (f.terminate)(self.comp);
                     }
@@ -844,5 +852,15 @@ impl Drop for Instance {
         }
         self.phase = Phase::Terminated;
         let _ = &self.env;
+    }
+}
+
+/// A string the FMU handed out (empty for NULL).
+fn c_text(p: *const c_char) -> String {
+    if p.is_null() {
+        String::new()
+    } else {
+        // SAFETY: non-null: the FMU's NUL-terminated string, valid until its next call.
+        unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
     }
 }

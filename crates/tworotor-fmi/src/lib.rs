@@ -1,17 +1,22 @@
-//! A native FMI 2.0 / 3.0 co-simulation importer (I/O layer, not the pure core): unzip an FMU,
-//! parse its modelDescription.xml, load its binary with libloading, and drive instances through
-//! a safe RAII wrapper with typed get/set by variable name.
+//! A native FMI 2.0 / 3.0 co-simulation importer and master (I/O layer, not the pure core):
+//! read an FMU's modelDescription.xml, unpack and load its binary with libloading, drive
+//! instances through a safe RAII wrapper with typed get/set by variable name, and run them in a
+//! fixed-step Gauss-Seidel master.
 //!
-//! One job per file: `model_description` parses the XML, `library` unzips the FMU and binds its
-//! functions, `instance` makes the calls and keeps the state machine, `logging` routes the
-//! FMU's messages to `tracing`, `value` holds typed values, `master` runs a co-simulation. The
-//! C types are those of `fmi-sys` (checked against the official headers).
+//! One job per file: `model_description` parses the XML, `library` unpacks the FMU and loads
+//! its binary, `bindings` binds its functions, `instance` makes the calls and keeps the state
+//! machine, `logging` routes the FMU's messages to `tracing`, `value` holds typed values,
+//! `master` runs a co-simulation, `cosim` builds one from its callers' description (the CLI's
+//! and the Python module's). The C types are those of `fmi-sys` (checked against the official
+//! headers).
 //!
 //! Architecture Invariant: a loaded `Library` outlives every instance whose code lives in it
 //! (instances hold an `Arc<Fmu>`); every FMI status is checked, and an error names the function
 //! and the instance. FMU log messages go to `tracing` (FMI 2 through the C shim `shim.c`, since
 //! its logger is C-variadic).
 
+mod bindings;
+pub mod cosim;
 mod instance;
 mod library;
 mod logging;
@@ -19,8 +24,10 @@ pub mod master;
 mod model_description;
 mod value;
 
+pub use bindings::{FMI2_FUNCTIONS, FMI3_FUNCTIONS};
+pub use cosim::{Cosim, CosimError, CosimPlan};
 pub use instance::{Instance, StepEnd, fmi2_resource_uri, fmi3_resource_path};
-pub use library::{FMI2_FUNCTIONS, FMI3_FUNCTIONS, Fmu, unzip};
+pub use library::Fmu;
 pub use model_description::{ModelDescription, VarType, Variable, parse_model_description};
 pub use value::Value;
 

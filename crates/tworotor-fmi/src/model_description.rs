@@ -88,206 +88,248 @@ pub(super) fn attrs(e: &quick_xml::events::BytesStart<'_>) -> HashMap<String, St
 /// Parses modelDescription.xml (FMI 2.0 or 3.0). `path` is only used in messages.
 pub fn parse_model_description(xml: &str, path: &Path) -> Result<ModelDescription, FmiError> {
     use quick_xml::events::Event;
-    let bad = |msg: String| FmiError::Xml {
-        path: path.to_path_buf(),
-        msg,
+    let mut p = Parser {
+        path,
+        md: None,
+        in_vars: false,
+        pending: None,
+        saw_cs: false,
     };
     let mut r = quick_xml::Reader::from_str(xml);
-    let mut md: Option<ModelDescription> = None;
-    let mut in_vars = false;
-    let mut pending: Option<Variable> = None;
-    let mut saw_cs = false;
     loop {
         let ev = r.read_event().map_err(|e| {
-            bad(format!(
+            p.bad(format!(
                 "malformed XML at byte {}: {e}",
                 r.buffer_position()
             ))
         })?;
-        let (e, empty) = match &ev {
-            Event::Start(e) => (e, false),
-            Event::Empty(e) => (e, true),
-            Event::End(e) => {
-                match e.name().as_ref() {
-                    "ModelVariables" => in_vars = false,
-                    "ScalarVariable" => {
-                        if let (Some(v), Some(m)) = (pending.take(), md.as_mut()) {
-                            m.variables.push(v);
-                        }
-                    }
-                    _ => {}
-                }
-                continue;
-            }
+        match &ev {
+            Event::Start(e) => p.start(e.name().as_ref(), &attrs(e), false)?,
+            Event::Empty(e) => p.start(e.name().as_ref(), &attrs(e), true)?,
+            Event::End(e) => p.end(e.name().as_ref()),
             Event::Eof => break,
-            _ => continue,
-        };
-        let name = e.name();
-        let a = attrs(e);
-        match name.as_ref() {
-            "fmiModelDescription" => {
-                let version = match a.get("fmiVersion").map(String::as_str) {
-                    Some(v) if v.starts_with("2.") => Version::V2,
-                    Some(v) if v.starts_with("3.") => Version::V3,
-                    other => return Err(bad(format!("fmiVersion {other:?} is not 2.0 or 3.0"))),
-                };
-                let token = a
-                    .get(if version == Version::V2 {
-                        "guid"
-                    } else {
-                        "instantiationToken"
-                    })
-                    .cloned()
-                    .ok_or_else(|| bad("no guid / instantiationToken".into()))?;
-                md = Some(ModelDescription {
-                    version,
-                    model_name: a.get("modelName").cloned().unwrap_or_default(),
-                    token,
-                    model_identifier: String::new(),
-                    can_handle_variable_step: false,
-                    can_get_and_set_state: false,
-                    variables: Vec::new(),
-                    default_experiment: (None, None, None),
-                });
-            }
-            "CoSimulation" => {
-                let m = md
-                    .as_mut()
-                    .ok_or_else(|| bad("CoSimulation before fmiModelDescription".into()))?;
-                saw_cs = true;
-                m.model_identifier = a
-                    .get("modelIdentifier")
-                    .cloned()
-                    .ok_or_else(|| bad("CoSimulation has no modelIdentifier".into()))?;
-                m.can_handle_variable_step = a
-                    .get("canHandleVariableCommunicationStepSize")
-                    .is_some_and(|v| v == "true");
-                m.can_get_and_set_state = a
-                    .get(if m.version == Version::V2 {
-                        "canGetAndSetFMUstate"
-                    } else {
-                        "canGetAndSetFMUState"
-                    })
-                    .is_some_and(|v| v == "true");
-            }
+            _ => {}
+        }
+    }
+    let m =
+        p.md.take()
+            .ok_or_else(|| p.bad("no fmiModelDescription element".into()))?;
+    if !p.saw_cs {
+        return Err(p.bad("the FMU has no CoSimulation interface".into()));
+    }
+    Ok(m)
+}
+
+/// The parse so far: the description once its root element is read, whether the reader is
+/// inside `<ModelVariables>`, and an FMI 2 `<ScalarVariable>` waiting for its type element.
+struct Parser<'a> {
+    path: &'a Path,
+    md: Option<ModelDescription>,
+    in_vars: bool,
+    pending: Option<Variable>,
+    saw_cs: bool,
+}
+
+type Attrs = HashMap<String, String>;
+
+impl Parser<'_> {
+    fn bad(&self, msg: String) -> FmiError {
+        FmiError::Xml {
+            path: self.path.to_path_buf(),
+            msg,
+        }
+    }
+
+    fn fmi3(&self) -> bool {
+        self.md.as_ref().is_some_and(|m| m.version == Version::V3)
+    }
+
+    /// A start (or empty) element.
+    fn start(&mut self, name: &str, a: &Attrs, empty: bool) -> Result<(), FmiError> {
+        match name {
+            "fmiModelDescription" => self.root(a),
+            "CoSimulation" => self.co_simulation(a),
             "DefaultExperiment" => {
-                if let Some(m) = md.as_mut() {
+                if let Some(m) = self.md.as_mut() {
                     let f = |k: &str| a.get(k).and_then(|v| v.parse().ok());
                     m.default_experiment = (f("startTime"), f("stopTime"), f("stepSize"));
                 }
+                Ok(())
             }
-            "ModelVariables" => in_vars = !empty,
-            "ScalarVariable" if in_vars => {
-                let vr = a
-                    .get("valueReference")
-                    .and_then(|v| v.parse().ok())
-                    .ok_or_else(|| {
-                        bad(format!(
-                            "variable {:?} has no valid valueReference",
-                            a.get("name")
-                        ))
-                    })?;
-                let v = Variable {
-                    name: a.get("name").cloned().unwrap_or_default(),
-                    vr,
-                    ty: VarType::Other,
-                    causality: a
-                        .get("causality")
-                        .cloned()
-                        .unwrap_or_else(|| "local".into()),
-                    variability: a
-                        .get("variability")
-                        .cloned()
-                        .unwrap_or_else(|| "continuous".into()),
-                    start: None,
-                    unit: None,
-                };
-                if empty {
-                    if let Some(m) = md.as_mut() {
-                        m.variables.push(v);
-                    }
-                } else {
-                    pending = Some(v);
-                }
+            "ModelVariables" => {
+                self.in_vars = !empty;
+                Ok(())
             }
+            "ScalarVariable" if self.in_vars => self.scalar_variable(a, empty),
             t @ ("Real" | "Integer" | "Boolean" | "String" | "Enumeration")
-                if pending.is_some() =>
+                if self.pending.is_some() =>
             {
-                if let Some(p) = pending.as_mut() {
-                    p.ty = match t {
-                        "Real" => VarType::Real,
-                        "Integer" => VarType::Integer,
-                        "Boolean" => VarType::Boolean,
-                        "String" => VarType::String,
-                        _ => VarType::Enumeration,
-                    };
-                    p.start = a.get("start").cloned();
-                    p.unit = a.get("unit").cloned();
-                }
+                self.fmi2_type(t, a);
+                Ok(())
             }
-            "Dimension" if in_vars && md.as_ref().is_some_and(|m| m.version == Version::V3) => {
-                let var = md
+            "Dimension" if self.in_vars && self.fmi3() => {
+                let var = self
+                    .md
                     .as_ref()
                     .and_then(|m| m.variables.last())
                     .map_or("?", |v| v.name.as_str());
-                return Err(bad(format!(
+                Err(self.bad(format!(
                     "variable '{var}' is an array (it has a <Dimension>): arrays are out of scope for this master"
-                )));
+                )))
             }
-            t if in_vars && md.as_ref().is_some_and(|m| m.version == Version::V3) => {
-                let ty = match t {
-                    "Float64" => VarType::Real,
-                    "Int32" => VarType::Integer,
-                    "Boolean" => VarType::Boolean,
-                    "Float32" => VarType::Float32,
-                    "Int8" => VarType::Int8,
-                    "UInt8" => VarType::UInt8,
-                    "Int16" => VarType::Int16,
-                    "UInt16" => VarType::UInt16,
-                    "UInt32" => VarType::UInt32,
-                    "Int64" => VarType::Int64,
-                    "UInt64" => VarType::UInt64,
-                    "String" => VarType::String,
-                    "Binary" => VarType::Binary,
-                    "Enumeration" => VarType::Enumeration,
-                    "Clock" => VarType::Clock,
-                    _ => continue,
-                };
-                let vr = a
-                    .get("valueReference")
-                    .and_then(|v| v.parse().ok())
-                    .ok_or_else(|| {
-                        bad(format!(
-                            "variable {:?} has no valid valueReference",
-                            a.get("name")
-                        ))
-                    })?;
-                if let Some(m) = md.as_mut() {
-                    m.variables.push(Variable {
-                        name: a.get("name").cloned().unwrap_or_default(),
-                        vr,
-                        ty,
-                        causality: a
-                            .get("causality")
-                            .cloned()
-                            .unwrap_or_else(|| "local".into()),
-                        variability: a
-                            .get("variability")
-                            .cloned()
-                            .unwrap_or_else(|| "continuous".into()),
-                        start: a.get("start").cloned(),
-                        unit: a.get("unit").cloned(),
-                    });
+            t if self.in_vars && self.fmi3() => self.fmi3_variable(t, a),
+            _ => Ok(()),
+        }
+    }
+
+    /// An end element: the end of the variables, or of an FMI 2 variable.
+    fn end(&mut self, name: &str) {
+        match name {
+            "ModelVariables" => self.in_vars = false,
+            "ScalarVariable" => {
+                if let (Some(v), Some(m)) = (self.pending.take(), self.md.as_mut()) {
+                    m.variables.push(v);
                 }
             }
             _ => {}
         }
     }
-    let m = md.ok_or_else(|| bad("no fmiModelDescription element".into()))?;
-    if !saw_cs {
-        return Err(bad("the FMU has no CoSimulation interface".into()));
+
+    /// `<fmiModelDescription>`: the version and the GUID or instantiation token.
+    fn root(&mut self, a: &Attrs) -> Result<(), FmiError> {
+        let version = match a.get("fmiVersion").map(String::as_str) {
+            Some(v) if v.starts_with("2.") => Version::V2,
+            Some(v) if v.starts_with("3.") => Version::V3,
+            other => return Err(self.bad(format!("fmiVersion {other:?} is not 2.0 or 3.0"))),
+        };
+        let key = match version {
+            Version::V2 => "guid",
+            Version::V3 => "instantiationToken",
+        };
+        let token = a
+            .get(key)
+            .cloned()
+            .ok_or_else(|| self.bad("no guid / instantiationToken".into()))?;
+        self.md = Some(ModelDescription {
+            version,
+            model_name: a.get("modelName").cloned().unwrap_or_default(),
+            token,
+            model_identifier: String::new(),
+            can_handle_variable_step: false,
+            can_get_and_set_state: false,
+            variables: Vec::new(),
+            default_experiment: (None, None, None),
+        });
+        Ok(())
     }
-    Ok(m)
+
+    /// `<CoSimulation>`: the model identifier and the capabilities the master uses.
+    fn co_simulation(&mut self, a: &Attrs) -> Result<(), FmiError> {
+        let id = a
+            .get("modelIdentifier")
+            .cloned()
+            .ok_or_else(|| self.bad("CoSimulation has no modelIdentifier".into()));
+        let Some(m) = self.md.as_mut() else {
+            return Err(self.bad("CoSimulation before fmiModelDescription".into()));
+        };
+        self.saw_cs = true;
+        m.model_identifier = id?;
+        m.can_handle_variable_step = a
+            .get("canHandleVariableCommunicationStepSize")
+            .is_some_and(|v| v == "true");
+        let state = match m.version {
+            Version::V2 => "canGetAndSetFMUstate",
+            Version::V3 => "canGetAndSetFMUState",
+        };
+        m.can_get_and_set_state = a.get(state).is_some_and(|v| v == "true");
+        Ok(())
+    }
+
+    /// A variable's name, value reference, causality and variability (the attributes both
+    /// standards share).
+    fn variable(&self, a: &Attrs, ty: VarType) -> Result<Variable, FmiError> {
+        let vr = a
+            .get("valueReference")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| {
+                self.bad(format!(
+                    "variable {:?} has no valid valueReference",
+                    a.get("name")
+                ))
+            })?;
+        Ok(Variable {
+            name: a.get("name").cloned().unwrap_or_default(),
+            vr,
+            ty,
+            causality: a
+                .get("causality")
+                .cloned()
+                .unwrap_or_else(|| "local".into()),
+            variability: a
+                .get("variability")
+                .cloned()
+                .unwrap_or_else(|| "continuous".into()),
+            start: None,
+            unit: None,
+        })
+    }
+
+    /// FMI 2's `<ScalarVariable>`: its type and start come in the element inside it.
+    fn scalar_variable(&mut self, a: &Attrs, empty: bool) -> Result<(), FmiError> {
+        let v = self.variable(a, VarType::Other)?;
+        if empty {
+            if let Some(m) = self.md.as_mut() {
+                m.variables.push(v);
+            }
+        } else {
+            self.pending = Some(v);
+        }
+        Ok(())
+    }
+
+    /// FMI 2's type element inside a `<ScalarVariable>`.
+    fn fmi2_type(&mut self, t: &str, a: &Attrs) {
+        if let Some(p) = self.pending.as_mut() {
+            p.ty = match t {
+                "Real" => VarType::Real,
+                "Integer" => VarType::Integer,
+                "Boolean" => VarType::Boolean,
+                "String" => VarType::String,
+                _ => VarType::Enumeration,
+            };
+            p.start = a.get("start").cloned();
+            p.unit = a.get("unit").cloned();
+        }
+    }
+
+    /// An FMI 3 variable element (`<Float64>`, `<Int32>`, ...); other elements are skipped.
+    fn fmi3_variable(&mut self, t: &str, a: &Attrs) -> Result<(), FmiError> {
+        let ty = match t {
+            "Float64" => VarType::Real,
+            "Int32" => VarType::Integer,
+            "Boolean" => VarType::Boolean,
+            "Float32" => VarType::Float32,
+            "Int8" => VarType::Int8,
+            "UInt8" => VarType::UInt8,
+            "Int16" => VarType::Int16,
+            "UInt16" => VarType::UInt16,
+            "UInt32" => VarType::UInt32,
+            "Int64" => VarType::Int64,
+            "UInt64" => VarType::UInt64,
+            "String" => VarType::String,
+            "Binary" => VarType::Binary,
+            "Enumeration" => VarType::Enumeration,
+            "Clock" => VarType::Clock,
+            _ => return Ok(()),
+        };
+        let mut v = self.variable(a, ty)?;
+        v.start = a.get("start").cloned();
+        v.unit = a.get("unit").cloned();
+        if let Some(m) = self.md.as_mut() {
+            m.variables.push(v);
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

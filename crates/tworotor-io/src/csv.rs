@@ -343,24 +343,24 @@ pub const RUN_HEADER: [&str; 9] = [
     "u_L",
 ];
 
+/// One sample's cells in [`RUN_HEADER`] order (the CSV's row, and the Python module's columns).
+pub fn run_row(s: &Sample) -> [f64; 9] {
+    [
+        s.t,
+        s.theta_ref,
+        s.theta,
+        s.theta_hat,
+        s.y_a,
+        s.y_g,
+        s.u,
+        s.u_r,
+        s.u_l,
+    ]
+}
+
 /// Writes a simulation run with [`RUN_HEADER`] columns.
 pub fn write_run(path: &Path, samples: &[Sample]) -> Result<(), CsvError> {
-    let rows: Vec<[f64; 9]> = samples
-        .iter()
-        .map(|s| {
-            [
-                s.t,
-                s.theta_ref,
-                s.theta,
-                s.theta_hat,
-                s.y_a,
-                s.y_g,
-                s.u,
-                s.u_r,
-                s.u_l,
-            ]
-        })
-        .collect();
+    let rows: Vec<[f64; 9]> = samples.iter().map(run_row).collect();
     write_table(path, &RUN_HEADER, rows.iter().map(|r| &r[..]))
 }
 

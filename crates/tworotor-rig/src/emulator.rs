@@ -172,7 +172,7 @@ pub struct Emulator {
 impl Emulator {
     /// Creates the pty, links `cfg.link` to it and starts answering.
     pub fn start(cfg: EmulatorConfig) -> Result<Emulator, String> {
-        let rig = sim::SimRig::new(cfg.rig, cfg.sensors, cfg.ts, cfg.seed)
+        let rig = sim::RigModel::new(cfg.rig, cfg.sensors, cfg.ts, cfg.seed)
             .map_err(|e| format!("firmware emulator: {e}"))?;
         cfg.hardware
             .validate()
@@ -293,7 +293,7 @@ struct Mcu {
 /// The peripherals the firmware core drives: the simulated rig and sensors, the motor outputs,
 /// and the pty as its UART, with the injected transport faults.
 struct Periph {
-    rig: sim::SimRig,
+    rig: sim::RigModel,
     hardware: Calibration,
     pty: Option<Pty>,
     shared: Arc<Shared>,
@@ -313,7 +313,7 @@ struct Periph {
 impl Mcu {
     fn new(
         cfg: EmulatorConfig,
-        rig: sim::SimRig,
+        rig: sim::RigModel,
         pty: Pty,
         shared: Arc<Shared>,
         start: Instant,

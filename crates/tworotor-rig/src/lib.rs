@@ -106,7 +106,7 @@ pub trait Rig: Send {
 /// The core's plant and sensors as a rig, advanced one period per command.
 #[derive(Debug)]
 pub struct SimRig {
-    inner: sim::SimRig,
+    inner: sim::RigModel,
     params: RigParams,
     k: u64,
     ts: f64,
@@ -121,7 +121,7 @@ impl SimRig {
         seed: u64,
     ) -> Result<Self, ConfigError> {
         Ok(SimRig {
-            inner: sim::SimRig::new(params, sensors, ts, seed)?,
+            inner: sim::RigModel::new(params, sensors, ts, seed)?,
             params,
             k: 0,
             ts,

@@ -4,7 +4,7 @@
 //! decodes frames into the shared [`LinkState`]; when the device goes away it retries every
 //! [`RECONNECT_EVERY`] until it is back. The control loop's thread sends (`Arm`, `Disarm`, `Pwm`)
 //! and, in `read`, waits for the answer to its last PWM frame for at most
-//! `LinkConfig::reply_timeout`. Every fault — a corrupt frame, a sequence gap, a timeout, a
+//! `SerialConfig::reply_timeout`. Every fault — a corrupt frame, a sequence gap, a timeout, a
 //! disconnect, a stuck sensor, an MCU that is not armed when it should be — comes out of `read`
 //! or `command` as `RigError::LinkDown` with its cause, which makes the loop disarm (and
 //! `halt`, i.e. send `Disarm`).
@@ -13,7 +13,7 @@ use super::calib::Calibration;
 use super::link_timing::{LinkTiming, TimingStats};
 use super::wire::{self, Deframer, Frame, HostMsg, McuMsg, MotorState, SensorFrame, fault};
 use super::{Rig, RigError, RigReading};
-use std::io::{Read, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -26,9 +26,11 @@ pub const REHELLO_AFTER: u32 = 3;
 /// How long the MCU has to answer a Hello.
 pub const HELLO_TIMEOUT: Duration = Duration::from_millis(500);
 
-/// Link settings.
+/// The host's settings of the serial link. Built by [`SerialConfig::new`], whose limits
+/// `serve --rig serial:DEV`, `calibrate` and [`SerialRig::open`] all check through
+/// [`SerialConfig::check`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LinkConfig {
+pub struct SerialConfig {
     /// Controller period (s): rig time advances this much per command.
     pub ts: f64,
     /// How long `read` waits for the answer to the last PWM frame.
@@ -41,15 +43,52 @@ pub struct LinkConfig {
     pub baud: u32,
 }
 
-impl Default for LinkConfig {
+impl Default for SerialConfig {
     fn default() -> Self {
-        LinkConfig {
+        SerialConfig {
             ts: tworotor_core::TS_PAPER,
             reply_timeout: Duration::from_millis(50),
             watchdog_ms: 100,
             stuck_frames: 25,
             baud: 115_200,
         }
+    }
+}
+
+impl SerialConfig {
+    /// The link of a rig run at period `ts` (s) with the flags' watchdog and reply timeout,
+    /// checked; the error names the flag and its limit.
+    pub fn new(ts: f64, watchdog_ms: u16, reply_timeout_ms: u64) -> Result<Self, String> {
+        let cfg = SerialConfig {
+            ts,
+            reply_timeout: Duration::from_millis(reply_timeout_ms),
+            watchdog_ms,
+            ..SerialConfig::default()
+        };
+        cfg.check()?;
+        Ok(cfg)
+    }
+
+    /// The link's limits: a reply timeout of 1 ms to 10 s, and a watchdog that exceeds two
+    /// periods and the reply timeout (the MCU must hear a PWM frame well within its watchdog,
+    /// also when an answer is late).
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.ts.is_finite() && self.ts > 0.0) {
+            return Err(format!("Ts = {} s: must be positive", self.ts));
+        }
+        let reply = self.reply_timeout.as_millis();
+        if !(1..=10_000).contains(&reply) {
+            return Err(format!("--reply-timeout-ms {reply}: must be in [1, 10000]"));
+        }
+        let w = f64::from(self.watchdog_ms) * 1e-3;
+        if w <= 2.0 * self.ts || self.reply_timeout.as_secs_f64() >= w {
+            return Err(format!(
+                "--watchdog-ms {}: the watchdog must exceed two periods ({:.1} ms) and the reply timeout ({reply} ms)",
+                self.watchdog_ms,
+                2e3 * self.ts,
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -120,7 +159,7 @@ impl Shared {
 pub struct SerialRig {
     path: PathBuf,
     cal: Calibration,
-    cfg: LinkConfig,
+    cfg: SerialConfig,
     shared: Arc<Shared>,
     stop: Arc<AtomicBool>,
     reader: Option<std::thread::JoinHandle<()>>,
@@ -142,27 +181,13 @@ impl SerialRig {
     pub fn open(
         path: &Path,
         cal: Calibration,
-        cfg: LinkConfig,
+        cfg: SerialConfig,
         wait: Duration,
     ) -> Result<Self, RigError> {
         cal.validate()
             .map_err(|e| RigError::LinkDown(e.to_string()))?;
-        if !(cfg.ts.is_finite() && cfg.ts > 0.0) || cfg.watchdog_ms == 0 {
-            return Err(RigError::LinkDown(format!(
-                "serial link: bad settings (ts = {}, watchdog {} ms)",
-                cfg.ts, cfg.watchdog_ms
-            )));
-        }
-        // The MCU must hear a PWM frame well within its watchdog, also when an answer is late.
-        let w = f64::from(cfg.watchdog_ms) * 1e-3;
-        if w <= 2.0 * cfg.ts || cfg.reply_timeout.as_secs_f64() >= w {
-            return Err(RigError::LinkDown(format!(
-                "serial link: the watchdog ({} ms) must exceed two periods ({:.1} ms) and the reply timeout ({} ms)",
-                cfg.watchdog_ms,
-                2e3 * cfg.ts,
-                cfg.reply_timeout.as_millis()
-            )));
-        }
+        cfg.check()
+            .map_err(|e| RigError::LinkDown(format!("serial link: {e}")))?;
         let shared = Arc::new(Shared::default());
         let stop = Arc::new(AtomicBool::new(false));
         let (sh, st, p, baud) = (shared.clone(), stop.clone(), path.to_path_buf(), cfg.baud);
@@ -526,7 +551,6 @@ fn open_port(path: &Path, baud: u32) -> Result<Box<dyn tokio_serial::SerialPort>
 /// The reader thread: connect, handshake, decode, and reconnect when the device goes.
 fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
     let mut first = true;
-    let mut buf = [0u8; 512];
     while !stop.load(Ordering::SeqCst) {
         let mut port = match open_port(path, baud) {
             Ok(p) => p,
@@ -544,125 +568,166 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
                 continue;
             }
         };
-        // Handshake: Hello with sequence 0, then wait for the MCU's Hello.
-        let hello = wire::encode(
-            0,
-            &HostMsg::Hello {
-                version: wire::PROTOCOL_VERSION,
-            },
-        );
-        // Two delimiters first flush whatever half-frame the MCU may hold.
-        if port
-            .write_all(&[0, 0])
-            .and_then(|()| port.write_all(&hello))
-            .is_err()
-        {
-            std::thread::sleep(RECONNECT_EVERY);
-            continue;
-        }
         let mut deframer = Deframer::new();
-        let t_end = Instant::now() + HELLO_TIMEOUT;
-        let mut answer: Option<Result<(u16, String), String>> = None;
-        let mut after: Vec<Frame<McuMsg>> = Vec::new();
-        while answer.is_none() && Instant::now() < t_end && !stop.load(Ordering::SeqCst) {
-            match port.read(&mut buf) {
-                Ok(n) if n > 0 => deframer.push::<McuMsg>(&buf[..n], |r| match r {
-                    Ok(Frame {
-                        msg: McuMsg::Hello { version, firmware },
-                        seq,
-                    }) if answer.is_none() => {
-                        answer = Some(if version == wire::PROTOCOL_VERSION && seq == 0 {
-                            Ok((version, firmware.to_string()))
-                        } else {
-                            Err(format!(
-                                "the MCU speaks protocol v{version} (seq {seq}); this host speaks v{}",
-                                wire::PROTOCOL_VERSION
-                            ))
-                        });
-                    }
-                    Ok(f) if answer.is_some() => after.push(f),
-                    _ => {}
-                }),
-                Ok(_) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-                Err(_) => break,
-            }
-        }
-        let firmware = match answer {
-            Some(Ok((_, fw))) => fw,
-            Some(Err(e)) => {
-                sh.down(&e);
-                std::thread::sleep(RECONNECT_EVERY * 5);
-                continue;
-            }
-            None => {
-                sh.down(&format!(
-                    "no Hello from the MCU on {} within {} ms",
-                    path.display(),
-                    HELLO_TIMEOUT.as_millis()
-                ));
-                std::thread::sleep(RECONNECT_EVERY);
+        let (firmware, after) = match handshake(&mut *port, &mut deframer, path, stop) {
+            Ok(up) => up,
+            Err((cause, wait)) => {
+                if let Some(c) = cause {
+                    sh.down(&c);
+                }
+                std::thread::sleep(wait);
                 continue;
             }
         };
-        let mut rx_next: u16 = 1;
-        {
-            let mut g = sh.lock();
-            g.port = Some(writer);
-            g.tx_seq = 1;
-            g.epoch += 1;
-            g.latest = None;
-            g.pending = None;
-            g.faults.clear();
-            g.corrupt_unpaired = 0;
-            g.timing.new_session();
-            g.stats.connected = true;
-            g.stats.firmware = firmware;
-            g.stats.down_cause.clear();
-            if !first {
-                g.stats.reconnects += 1;
-            }
-            first = false;
-            for f in after {
-                on_frame(&mut g, Ok(f), &mut rx_next);
-            }
-        }
-        sh.changed.notify_all();
-        // Receive until the device goes away.
-        while !stop.load(Ordering::SeqCst) {
-            match port.read(&mut buf) {
-                Ok(0) => {
-                    // EOF on a tty: the other end hung up.
-                    sh.down("disconnected (end of file)");
-                    break;
-                }
-                Ok(n) => {
-                    let mut g = sh.lock();
-                    let mut frames = Vec::new();
-                    deframer.push::<McuMsg>(&buf[..n], |r| frames.push(r));
-                    for f in frames {
-                        on_frame(&mut g, f, &mut rx_next);
-                    }
-                    drop(g);
-                    sh.changed.notify_all();
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
-                    if sh.lock().port.is_none() {
-                        break; // the loop thread asked for a new handshake
-                    }
-                    // Still there? A vanished device shows up as a failing read soon after.
-                    if std::fs::metadata(path).is_err() {
-                        sh.down(&format!("disconnected ({} is gone)", path.display()));
-                        break;
-                    }
-                }
-                Err(e) => {
-                    sh.down(&format!("disconnected ({e})"));
-                    break;
-                }
-            }
-        }
+        let mut rx_next = session_up(sh, writer, firmware, after, &mut first);
+        receive(&mut *port, &mut deframer, sh, path, stop, &mut rx_next);
         std::thread::sleep(RECONNECT_EVERY);
+    }
+}
+
+/// Says Hello with sequence 0 and waits for the MCU's: its firmware name and the frames that
+/// came after it, or the cause to report (None: the write failed, retry quietly) and how long
+/// to wait before the next try.
+#[allow(clippy::type_complexity)]
+fn handshake(
+    port: &mut dyn tokio_serial::SerialPort,
+    deframer: &mut Deframer,
+    path: &Path,
+    stop: &AtomicBool,
+) -> Result<(String, Vec<Frame<McuMsg>>), (Option<String>, Duration)> {
+    let hello = wire::encode(
+        0,
+        &HostMsg::Hello {
+            version: wire::PROTOCOL_VERSION,
+        },
+    );
+    // Two delimiters first flush whatever half-frame the MCU may hold.
+    if port
+        .write_all(&[0, 0])
+        .and_then(|()| port.write_all(&hello))
+        .is_err()
+    {
+        return Err((None, RECONNECT_EVERY));
+    }
+    let mut buf = [0u8; 512];
+    let t_end = Instant::now() + HELLO_TIMEOUT;
+    let mut answer: Option<Result<(u16, String), String>> = None;
+    let mut after: Vec<Frame<McuMsg>> = Vec::new();
+    while answer.is_none() && Instant::now() < t_end && !stop.load(Ordering::SeqCst) {
+        match port.read(&mut buf) {
+            Ok(n) if n > 0 => deframer.push::<McuMsg>(&buf[..n], |r| match r {
+                Ok(Frame {
+                    msg: McuMsg::Hello { version, firmware },
+                    seq,
+                }) if answer.is_none() => {
+                    answer = Some(if version == wire::PROTOCOL_VERSION && seq == 0 {
+                        Ok((version, firmware.to_string()))
+                    } else {
+                        Err(format!(
+                            "the MCU speaks protocol v{version} (seq {seq}); this host speaks v{}",
+                            wire::PROTOCOL_VERSION
+                        ))
+                    });
+                }
+                Ok(f) if answer.is_some() => after.push(f),
+                _ => {}
+            }),
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+            Err(_) => break,
+        }
+    }
+    match answer {
+        Some(Ok((_, fw))) => Ok((fw, after)),
+        Some(Err(e)) => Err((Some(e), RECONNECT_EVERY * 5)),
+        None => Err((
+            Some(format!(
+                "no Hello from the MCU on {} within {} ms",
+                path.display(),
+                HELLO_TIMEOUT.as_millis()
+            )),
+            RECONNECT_EVERY,
+        )),
+    }
+}
+
+/// A new link session after a handshake: the shared state reset for it, the frames that came
+/// after the Hello applied; returns the next expected sequence number.
+fn session_up(
+    sh: &Shared,
+    writer: Box<dyn tokio_serial::SerialPort>,
+    firmware: String,
+    after: Vec<Frame<McuMsg>>,
+    first: &mut bool,
+) -> u16 {
+    let mut rx_next: u16 = 1;
+    {
+        let mut g = sh.lock();
+        g.port = Some(writer);
+        g.tx_seq = 1;
+        g.epoch += 1;
+        g.latest = None;
+        g.pending = None;
+        g.faults.clear();
+        g.corrupt_unpaired = 0;
+        g.timing.new_session();
+        g.stats.connected = true;
+        g.stats.firmware = firmware;
+        g.stats.down_cause.clear();
+        if !*first {
+            g.stats.reconnects += 1;
+        }
+        *first = false;
+        for f in after {
+            on_frame(&mut g, Ok(f), &mut rx_next);
+        }
+    }
+    sh.changed.notify_all();
+    rx_next
+}
+
+/// Receives frames until the device goes away (or the loop thread asks for a new handshake).
+fn receive(
+    port: &mut dyn tokio_serial::SerialPort,
+    deframer: &mut Deframer,
+    sh: &Shared,
+    path: &Path,
+    stop: &AtomicBool,
+    rx_next: &mut u16,
+) {
+    let mut buf = [0u8; 512];
+    while !stop.load(Ordering::SeqCst) {
+        match port.read(&mut buf) {
+            Ok(0) => {
+                // EOF on a tty: the other end hung up.
+                sh.down("disconnected (end of file)");
+                return;
+            }
+            Ok(n) => {
+                let mut g = sh.lock();
+                let mut frames = Vec::new();
+                deframer.push::<McuMsg>(&buf[..n], |r| frames.push(r));
+                for f in frames {
+                    on_frame(&mut g, f, rx_next);
+                }
+                drop(g);
+                sh.changed.notify_all();
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+                if sh.lock().port.is_none() {
+                    return; // the loop thread asked for a new handshake
+                }
+                // Still there? A vanished device shows up as a failing read soon after.
+                if std::fs::metadata(path).is_err() {
+                    sh.down(&format!("disconnected ({} is gone)", path.display()));
+                    return;
+                }
+            }
+            Err(e) => {
+                sh.down(&format!("disconnected ({e})"));
+                return;
+            }
+        }
     }
 }
 

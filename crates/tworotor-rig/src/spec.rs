@@ -1,7 +1,7 @@
 //! Which rig to drive, and [`open`], which builds it (`tworotor serve --rig ...`).
 
 use super::calib::Calibration;
-use super::serial::{LinkConfig, SerialRig};
+use super::serial::{SerialConfig, SerialRig};
 use super::{FmuMapping, FmuRig, Rig, SimRig};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -23,7 +23,7 @@ pub enum RigSpec {
     Serial {
         device: PathBuf,
         calibration: Option<PathBuf>,
-        link: LinkConfig,
+        link: SerialConfig,
     },
 }
 
@@ -40,18 +40,8 @@ impl RigSpec {
 /// The server's simulated rig: the paper's plant with light viscous friction (0.3 /s), so that a
 /// disarmed bar comes to rest as a real one does instead of coasting for ever.
 pub const SIM_RIG: RigParams = RigParams {
-    a: 0.3129,
-    b: 10.0,
-    l: 0.25,
-    j: 0.0219,
-    u_nom: 50.0,
-    pwm_min: 0.0,
-    pwm_max: 100.0,
-    saturation: false,
-    dead_band: 0.0,
     viscous: 0.3,
-    coulomb: 0.0,
-    pendulum: 0.0,
+    ..RigParams::PAPER
 };
 
 /// Opens the rig `spec` names for control period `ts` (`seed`: the simulated sensors' noise).
@@ -82,7 +72,7 @@ pub fn open(spec: &RigSpec, ts: f64, seed: u64) -> Result<Box<dyn Rig>, String> 
                     Calibration::default()
                 }
             };
-            let link = LinkConfig { ts, ..*link };
+            let link = SerialConfig { ts, ..*link };
             // The link keeps retrying in the background: the server starts even if the rig is
             // not connected yet (status says why), and arming waits for a healthy link.
             let rig = SerialRig::open(device, cal, link, FIRST_HANDSHAKE_WAIT)

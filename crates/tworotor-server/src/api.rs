@@ -26,7 +26,7 @@ pub type Stream2<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'sta
 
 pub(super) struct Inner {
     pub cmd: std::sync::mpsc::SyncSender<Cmd>,
-    pub telemetry: tokio::sync::broadcast::Sender<control_loop::Sample>,
+    pub telemetry: tokio::sync::broadcast::Sender<control_loop::LoopSample>,
     pub shared: Arc<control_loop::Shared>,
     pub lease: Leases,
     pub opts: ServeOptions,

@@ -2,7 +2,7 @@
 //! request's values get on the way in (each error names the field). Public so that the fuzz
 //! target `proto_requests` runs exactly these.
 
-use super::control_loop::{MotorId, Safety, Sample, StatusSnap};
+use super::control_loop::{LoopSample, MotorId, Safety, StatusSnap};
 use super::error::ServerError;
 use super::pb;
 use tworotor_core::controller::{ControllerConfig, Gains, Structure};
@@ -195,7 +195,7 @@ pub fn step_summary_pb(step: u32, m: &StepMetrics) -> pb::StepSummary {
 }
 
 /// The protobuf form of a loop sample, with the subscriber's drop count so far.
-pub fn sample_pb(s: &Sample, dropped: u64) -> pb::TelemetrySample {
+pub fn sample_pb(s: &LoopSample, dropped: u64) -> pb::TelemetrySample {
     pb::TelemetrySample {
         t_s: s.t,
         seq: s.seq,

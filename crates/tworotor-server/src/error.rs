@@ -64,7 +64,7 @@ impl From<ServerError> for Status {
 impl From<LoopError> for ServerError {
     fn from(e: LoopError) -> Self {
         match e {
-            LoopError::Precondition(m) => ServerError::FailedPrecondition(m),
+            LoopError::Precondition(m) | LoopError::Failed(m) => ServerError::FailedPrecondition(m),
             LoopError::Invalid(m) => ServerError::InvalidArgument(m),
             LoopError::Unavailable(m) => ServerError::Unavailable(m),
         }

@@ -45,6 +45,13 @@ impl Leases {
         self.timeout
     }
 
+    /// How often a holder must heartbeat (`Lease.heartbeat_interval_ms`): a quarter of the
+    /// timeout, so that a beat or two can be late without the lease lapsing, within [5, 1000]
+    /// ms. Clients take it from the server instead of each deriving their own.
+    pub fn heartbeat_interval(&self) -> Duration {
+        (self.timeout / 4).clamp(Duration::from_millis(5), Duration::from_secs(1))
+    }
+
     fn lock(&self) -> Result<MutexGuard<'_, Table>, ServerError> {
         self.table
             .lock()

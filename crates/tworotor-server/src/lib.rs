@@ -89,6 +89,78 @@ fn read(path: &PathBuf, what: &str) -> Result<Vec<u8>, ServerError> {
     std::fs::read(path).map_err(|e| ServerError::Startup(format!("{what} {}: {e}", path.display())))
 }
 
+/// The transport, with TLS when the options give it.
+fn server_builder(opts: &ServeOptions) -> Result<tonic::transport::Server, ServerError> {
+    let bad = |m: String| ServerError::Startup(m);
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(t) = &opts.tls {
+        let id = tonic::transport::Identity::from_pem(
+            read(&t.cert, "--tls-cert")?,
+            read(&t.key, "--tls-key")?,
+        );
+        let mut cfg = tonic::transport::ServerTlsConfig::new().identity(id);
+        if let Some(ca) = &t.client_ca {
+            cfg = cfg.client_ca_root(tonic::transport::Certificate::from_pem(read(
+                ca,
+                "--tls-client-ca",
+            )?));
+        }
+        builder = builder
+            .tls_config(cfg)
+            .map_err(|e| bad(format!("TLS configuration: {e}")))?;
+    }
+    Ok(builder)
+}
+
+/// grpc.health.v1, every service SERVING.
+async fn health_service()
+-> tonic_health::pb::health_server::HealthServer<impl tonic_health::pb::health_server::Health> {
+    let (health_reporter, health) = tonic_health::server::health_reporter();
+    for name in [
+        "tworotor.v1.Session",
+        "tworotor.v1.Attitude",
+        "tworotor.v1.Estimator",
+        "tworotor.v1.Controller",
+        "tworotor.v1.Motors",
+        "tworotor.v1.Telemetry",
+        "",
+    ] {
+        health_reporter
+            .set_service_status(name, tonic_health::ServingStatus::Serving)
+            .await;
+    }
+    health
+}
+
+/// Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
+/// v1alpha), listing the health service beside ours.
+#[allow(clippy::type_complexity)]
+fn reflection_services() -> Result<
+    (
+        tonic_reflection::server::v1::ServerReflectionServer<
+            impl tonic_reflection::server::v1::ServerReflection,
+        >,
+        tonic_reflection::server::v1alpha::ServerReflectionServer<
+            impl tonic_reflection::server::v1alpha::ServerReflection,
+        >,
+    ),
+    ServerError,
+> {
+    let bad = |m: String| ServerError::Startup(m);
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let v1alpha = reflection()
+        .build_v1alpha()
+        .map_err(|e| bad(format!("reflection: {e}")))?;
+    let v1 = reflection()
+        .build_v1()
+        .map_err(|e| bad(format!("reflection: {e}")))?;
+    Ok((v1, v1alpha))
+}
+
 /// Starts the loop and the gRPC server; returns once the socket is bound.
 pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     let bad = |m: String| ServerError::Startup(m);
@@ -130,51 +202,10 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         .await
         .map_err(|e| bad(format!("cannot listen on {}: {e}", opts.listen)))?;
     let addr = listener.local_addr().map_err(|e| bad(e.to_string()))?;
-    let mut builder = tonic::transport::Server::builder();
-    if let Some(t) = &opts.tls {
-        let id = tonic::transport::Identity::from_pem(
-            read(&t.cert, "--tls-cert")?,
-            read(&t.key, "--tls-key")?,
-        );
-        let mut cfg = tonic::transport::ServerTlsConfig::new().identity(id);
-        if let Some(ca) = &t.client_ca {
-            cfg = cfg.client_ca_root(tonic::transport::Certificate::from_pem(read(
-                ca,
-                "--tls-client-ca",
-            )?));
-        }
-        builder = builder
-            .tls_config(cfg)
-            .map_err(|e| bad(format!("TLS configuration: {e}")))?;
-    }
+    let builder = server_builder(&opts)?;
     let token = opts.token.clone().map(Arc::new);
-    let (health_reporter, health) = tonic_health::server::health_reporter();
-    for name in [
-        "tworotor.v1.Session",
-        "tworotor.v1.Attitude",
-        "tworotor.v1.Estimator",
-        "tworotor.v1.Controller",
-        "tworotor.v1.Motors",
-        "tworotor.v1.Telemetry",
-        "",
-    ] {
-        health_reporter
-            .set_service_status(name, tonic_health::ServingStatus::Serving)
-            .await;
-    }
-    // Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
-    // v1alpha), listing the health service beside ours.
-    let reflection = || {
-        tonic_reflection::server::Builder::configure()
-            .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
-            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-    };
-    let reflection_v1alpha = reflection()
-        .build_v1alpha()
-        .map_err(|e| bad(format!("reflection: {e}")))?;
-    let reflection = reflection()
-        .build_v1()
-        .map_err(|e| bad(format!("reflection: {e}")))?;
+    let health = health_service().await;
+    let (reflection, reflection_v1alpha) = reflection_services()?;
     let a = auth::interceptor(token);
     let router = web::builder(builder)
         .add_service(health)

@@ -5,7 +5,7 @@
 //! most that much); readers recover a file without a summary by reading up to the last flushed
 //! chunk.
 
-use super::control_loop::Sample;
+use super::control_loop::LoopSample;
 use super::convert::sample_pb;
 use super::pb;
 use prost::Message;
@@ -19,7 +19,7 @@ pub const FLUSH: Duration = Duration::from_millis(200);
 
 /// What `start` hands back: the loop's sender, the file, and the writer thread.
 pub type Recorder = (
-    mpsc::Sender<Sample>,
+    mpsc::Sender<LoopSample>,
     PathBuf,
     std::thread::JoinHandle<Result<u64, String>>,
 );
@@ -33,7 +33,7 @@ pub fn start(dir: &Path) -> Result<Recorder, String> {
         .map_or(0, |d| d.as_millis());
     let path = dir.join(format!("tworotor-{stamp}.mcap"));
     let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let (tx, rx) = mpsc::channel::<Sample>();
+    let (tx, rx) = mpsc::channel::<LoopSample>();
     let p = path.clone();
     let h = std::thread::Builder::new()
         .name("tworotor-recorder".into())
@@ -42,7 +42,11 @@ pub fn start(dir: &Path) -> Result<Recorder, String> {
     Ok((tx, path, h))
 }
 
-fn write_loop(file: std::fs::File, path: &Path, rx: mpsc::Receiver<Sample>) -> Result<u64, String> {
+fn write_loop(
+    file: std::fs::File,
+    path: &Path,
+    rx: mpsc::Receiver<LoopSample>,
+) -> Result<u64, String> {
     let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let mut w = mcap::WriteOptions::new()
         .compression(None)

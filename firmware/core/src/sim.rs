@@ -8,10 +8,11 @@
 //! statistically, not sample by sample.
 
 use crate::hw::RawSample;
+use tworotor_paper::TABLE2;
 use tworotor_wire::pwm_of_duty;
 
 /// The simulated rig's constants (the defaults are the host's `RigParams`, `SensorParams` and
-/// `Calibration` defaults).
+/// `Calibration` defaults: the paper's Table 2 and variances from `tworotor-paper`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimParams {
     pub a: f64,
@@ -38,16 +39,16 @@ pub struct SimParams {
 impl Default for SimParams {
     fn default() -> Self {
         SimParams {
-            a: 0.3129,
-            b: 10.0,
-            l: 0.25,
-            j: 0.0219,
+            a: TABLE2.a,
+            b: TABLE2.b,
+            l: TABLE2.l,
+            j: TABLE2.j,
             pwm_min: 0.0,
             pwm_max: 100.0,
             u_nom: 50.0,
-            ts: 0.0243,
-            r_a: 3.42,
-            r_g: 1.22,
+            ts: tworotor_paper::TS,
+            r_a: tworotor_paper::R_A,
+            r_g: tworotor_paper::R_G,
             counts_per_rev: 4096,
             accel_per_g: 1000.0,
             gyro_per_count: 0.05,
@@ -66,7 +67,7 @@ pub struct SimState {
 
 /// The simulated rig.
 #[derive(Debug, Clone)]
-pub struct SimRig {
+pub struct OnChipRig {
     p: SimParams,
     x: SimState,
     rng: u64,
@@ -74,11 +75,11 @@ pub struct SimRig {
 
 const SUBSTEP: f64 = 0.001;
 
-impl SimRig {
+impl OnChipRig {
     /// At rest, level, both thrusts in equilibrium at u_nom.
-    pub fn new(p: SimParams) -> SimRig {
+    pub fn new(p: SimParams) -> OnChipRig {
         let t0 = p.b * p.j / p.a * p.u_nom;
-        SimRig {
+        OnChipRig {
             p,
             x: SimState {
                 theta: 0.0,
@@ -188,7 +189,7 @@ mod tests {
             r_g: 0.0,
             ..SimParams::default()
         };
-        let mut s = SimRig::new(p);
+        let mut s = OnChipRig::new(p);
         let du = 5.0;
         let d = |u: f64| tworotor_wire::duty(u, p.pwm_min, p.pwm_max);
         let (dr, dl) = (d(p.u_nom + du), d(p.u_nom - du));
@@ -213,7 +214,7 @@ mod tests {
     #[test]
     fn noise_has_the_configured_variance() {
         let p = SimParams::default();
-        let mut s = SimRig::new(p);
+        let mut s = OnChipRig::new(p);
         let n = 20_000;
         let (mut sum, mut sq) = (0.0, 0.0);
         for _ in 0..n {

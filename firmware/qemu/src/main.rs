@@ -11,7 +11,7 @@ use core::fmt::Write;
 use core::sync::atomic::{AtomicU16, AtomicU32, Ordering};
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{entry, exception};
-use tworotor_firmware::sim::{SimParams, SimRig};
+use tworotor_firmware::sim::{SimParams, OnChipRig};
 use tworotor_firmware::{
     Counters, DEFAULT_MAX_WATCHDOG_MS, Hardware, Link, LinkConfig, LinkEvent, Outgoing, RawSample,
 };
@@ -114,7 +114,7 @@ fn motors_off() {
 }
 
 struct Board {
-    rig: SimRig,
+    rig: OnChipRig,
     /// SysTick cycles spent in the simulated plant since the counter was last cleared.
     plant_cycles: u64,
 }
@@ -200,7 +200,7 @@ fn main() -> ! {
     UART1.init();
 
     let mut board = Board {
-        rig: SimRig::new(SimParams::default()),
+        rig: OnChipRig::new(SimParams::default()),
         plant_cycles: 0,
     };
     let mut link = Link::new(LinkConfig {

@@ -7,7 +7,6 @@ import { toCsv } from "../../src/csv";
 import { describe, sequenceEnd } from "../../src/messages";
 import { parseSteps, checkSetpoint, fmt } from "../../src/steps";
 import { safetyText } from "../../src/safety";
-import { heartbeatIntervalMs } from "../../src/lease";
 
 const row = (t: number, theta = 0) => {
   const r = new Array<number>(COLUMNS.length).fill(0);
@@ -120,10 +119,3 @@ test("safety readout with the latched cause", () => {
   expect(safetyText(3, "")).toBe("Motor test");
 });
 
-test("heartbeat period: four per lease timeout, within [50, 1000] ms", () => {
-  expect(heartbeatIntervalMs(300)).toBe(75);
-  expect(heartbeatIntervalMs(1000)).toBe(250);
-  expect(heartbeatIntervalMs(60)).toBe(50);
-  expect(heartbeatIntervalMs(60000)).toBe(1000);
-  expect(() => heartbeatIntervalMs(0)).toThrow();
-});

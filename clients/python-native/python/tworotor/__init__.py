@@ -10,6 +10,7 @@ its limit (the CLI's message), an FMU that cannot be loaded or stepped is ``FmiE
 from __future__ import annotations
 
 import atexit
+import os
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -20,7 +21,7 @@ from ._native import FmiError, TS_PAPER
 __all__ = ["estimate", "design", "analyze", "simulate", "cosim", "variables", "FmiError", "TS_PAPER"]
 
 #: The run columns of ``simulate`` (the CLI's ``--out`` CSV).
-RUN_COLUMNS = ("t", "theta_ref", "theta", "theta_hat", "y_a", "y_g", "u", "u_R", "u_L")
+RUN_COLUMNS = tuple(_native.RUN_COLUMNS)
 
 atexit.register(_native.clear_cache)
 
@@ -52,10 +53,10 @@ def design(alpha1: float = 2.6, tau: float | None = None) -> dict:
     return _native.design(alpha1, tau)
 
 
-def analyze(b2: float, b1: float, b0: float) -> dict:
-    """The closed loop of gains b2, b1, b0 (kd, kp, ki): the dict of ``tworotor design
-    --analyze b2,b1,b0 --json``."""
-    return _native.analyze(b2, b1, b0)
+def analyze(kd: float, kp: float, ki: float) -> dict:
+    """The closed loop of gains kd, kp, ki: the dict of ``tworotor design --analyze kd,kp,ki
+    --json``."""
+    return _native.analyze(kd, kp, ki)
 
 
 def simulate(scenario: str = "step:15", **settings: Any):
@@ -64,7 +65,7 @@ def simulate(scenario: str = "step:15", **settings: Any):
     ``--json`` summary (``steps``, ``estimation``, ``max_abs_u``, ``n``, ``ts``).
 
     ``settings`` are the CLI's options in Python spelling: ``filter``, ``a_c``, ``q``, ``r_a``,
-    ``r_g``, ``q_bias``, ``gains`` ("b2,b1,b0" or three numbers), ``structure`` (``pi-d`` or
+    ``r_g``, ``q_bias``, ``gains`` ("kd,kp,ki" or three numbers), ``structure`` (``pi-d`` or
     ``i-pd``), ``nonlinear``, ``gyro_bias``, ``gyro_bias_rw``, ``lever_arm``, ``noise`` (the
     CLI's ``--no-noise`` is ``noise=False``), ``ts``, ``duration``, ``seed``.
     """
@@ -77,16 +78,14 @@ def simulate(scenario: str = "step:15", **settings: Any):
 
 
 def _reference(scenario: Any):
-    """A scenario name, or a table with column ``t`` (DataFrame, mapping of columns, or the
-    path of a CSV) as (input names, rows)."""
-    if isinstance(scenario, str) and (scenario == "paper-steps" or scenario.startswith("step:")):
-        return scenario
+    """A scenario name or the path of a CSV table (read by the native master, as ``tworotor
+    cosim --scenario`` reads it), or a table with column ``t`` (DataFrame or mapping of
+    columns) as (input names, rows)."""
+    if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__"):
+        return os.fsdecode(scenario)
     import pandas as pd
 
-    if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__"):
-        table = pd.read_csv(scenario)
-    else:
-        table = pd.DataFrame(scenario)
+    table = pd.DataFrame(scenario)
     if len(table.columns) < 2 or table.columns[0] != "t":
         raise ValueError(
             f"scenario table: header must be t,<input>,...; got {','.join(map(str, table.columns))}"
@@ -128,14 +127,9 @@ def cosim(
     with a ``RuntimeWarning`` naming it. Loaded FMUs are cached per process (keyed by path, time and size).
     """
     if isinstance(connect, Mapping):
-        pairs = [(str(f), str(t)) for f, t in connect.items()]
+        pairs = [f"{f}={t}" for f, t in connect.items()]
     else:
-        pairs = []
-        for c in connect:
-            f, sep, t = str(c).partition("=")
-            if not sep:
-                raise ValueError(f"connect {c!r}: expected FROM=TO")
-            pairs.append((f.strip(), t.strip()))
+        pairs = [str(c) for c in connect]
     sets = [(str(k), _text(v)) for k, v in (set or {}).items()]
     names, data = _native.cosim(
         None if controller is None else str(controller),

@@ -2,7 +2,7 @@
 //! [`Standstill`], the same collector `tworotor calibrate` uses, then the fit written to the rig.
 
 use super::Loop;
-use super::cmd::{Calibrated, LoopError, Reply};
+use super::messages::{Calibrated, LoopError, Reply};
 use tworotor_rig::calib::Standstill;
 
 /// A calibration in progress and where its result goes.
@@ -37,11 +37,9 @@ impl Loop {
             return;
         };
         let res = match self.rig.calibration() {
-            None => Err(LoopError::Precondition(
-                "the rig lost its calibration".into(),
-            )),
+            None => Err(LoopError::Failed("the rig lost its calibration".into())),
             Some(old) => match c.run.finish(&old) {
-                Err(e) => Err(LoopError::Precondition(format!("calibration failed: {e}"))),
+                Err(e) => Err(LoopError::Failed(format!("calibration failed: {e}"))),
                 Ok(new) => self
                     .rig
                     .set_calibration(new)

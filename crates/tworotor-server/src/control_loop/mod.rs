@@ -13,26 +13,28 @@
 //! off is latched too (`rules::SafetyState::latch_idle`), so the operator sees it. An emergency
 //! stop does the same and latches until the lease holder clears it while disarmed.
 //!
-//! One file per concern: `cmd` (the commands and what they answer), `commands` (the loop's side
-//! of each), `rules`, `sequence` (the reference), `motor_test`, `calibration`, `status`; this
-//! file holds the period itself.
+//! One file per concern: `messages` (the commands and what they answer), `commands` (the
+//! loop's side of each), `rules`, `sequence` (the reference), `motor_test`, `calibration`,
+//! `status`; this file holds the period itself.
 
 mod calibration;
-mod cmd;
 mod commands;
+mod messages;
 mod motor_test;
 pub mod rules;
 mod sequence;
 mod status;
 
-pub use cmd::{Calibrated, Cmd, Cut, LoopError, MotorId, Progress, Reply, Safety, ThrustPoint};
+pub use messages::{
+    Calibrated, Cmd, Cut, LoopError, MotorId, Progress, Reply, Safety, ThrustPoint,
+};
 pub use rules::ENVELOPE_MARGIN_DEG;
 pub use status::{Shared, StatusSnap};
 
 use calibration::CalRun;
-use motor_test::Motors;
-use rules::SafetyState;
-use sequence::Reference;
+use motor_test::MotorCommands;
+use rules::{SafetyState, Settle};
+use sequence::ReferenceState;
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 use tokio::sync::broadcast;
@@ -42,7 +44,7 @@ use tworotor_rig::Rig;
 
 /// One loop period, as telemetry and the recording carry it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Sample {
+pub struct LoopSample {
     pub t: f64,
     pub seq: u64,
     pub theta_ref: f64,
@@ -98,7 +100,7 @@ impl LoopConfig {
 #[derive(Debug)]
 pub struct LoopHandle {
     pub cmd: mpsc::SyncSender<Cmd>,
-    pub telemetry: broadcast::Sender<Sample>,
+    pub telemetry: broadcast::Sender<LoopSample>,
     pub shared: Arc<Shared>,
     pub thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -114,27 +116,6 @@ struct Health {
     rig_armed: bool,
     /// The rig link's measurements as of this period.
     link: Option<tworotor_rig::serial::LinkStats>,
-}
-
-/// Whether the estimator has settled since its last change: the smoothed |theta_hat - y_a|.
-#[derive(Debug, Default)]
-struct Settle {
-    err: f64,
-    samples: u64,
-}
-
-impl Settle {
-    fn settled(&self, ts: f64) -> bool {
-        self.samples as f64 * ts >= 1.0 && self.err < 3.0
-    }
-
-    fn update(&mut self, theta_hat: f64, y_a: f64, ts: f64) {
-        if y_a.is_finite() {
-            let e = (theta_hat - y_a).abs();
-            self.err += (e - self.err) * (ts / 0.5).min(1.0);
-            self.samples += 1;
-        }
-    }
 }
 
 /// Period count and timing faults.
@@ -153,16 +134,16 @@ struct Loop {
     rig: Box<dyn Rig>,
     law: ControlLaw,
     shared: Arc<Shared>,
-    telemetry: broadcast::Sender<Sample>,
-    recorder: Option<mpsc::Sender<Sample>>,
+    telemetry: broadcast::Sender<LoopSample>,
+    recorder: Option<mpsc::Sender<LoopSample>>,
     safe: SafetyState,
     health: Health,
-    reference: Reference,
-    motors: Motors,
+    reference: ReferenceState,
+    motors: MotorCommands,
     calibrating: Option<CalRun>,
     settle: Settle,
     timing: Timing,
-    last: Sample,
+    last: LoopSample,
 }
 
 /// Asks for SCHED_FIFO on the loop thread so that the async workers cannot delay a period.
@@ -174,7 +155,7 @@ fn set_realtime_priority() -> bool {
     unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
 }
 
-/// The wall clock now, in ns since the Unix epoch (what `Sample::wall_ns` holds).
+/// The wall clock now, in ns since the Unix epoch (what `LoopSample::wall_ns` holds).
 pub(crate) fn wall_ns() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -206,27 +187,15 @@ impl Loop {
         }
     }
 
+    /// The loop: serve commands until the period's deadline, then run the period.
     fn run(mut self, rx: mpsc::Receiver<Cmd>) {
         self.timing.realtime = set_realtime_priority();
         let period = self.cfg.wall_period();
         let mut deadline = Instant::now();
         self.publish_rig();
         loop {
-            // Between periods, serve commands as they arrive: an e-stop or a disarm makes the
-            // motors safe at once (`Rig::halt`), not at the next period.
-            loop {
-                let now = Instant::now();
-                if now >= deadline {
-                    break;
-                }
-                let c = match rx.recv_timeout(deadline - now) {
-                    Ok(c) => c,
-                    Err(mpsc::RecvTimeoutError::Timeout) => break,
-                    Err(mpsc::RecvTimeoutError::Disconnected) => Cmd::Shutdown(None),
-                };
-                if !self.serve(c, self.timing.seq as f64 * self.cfg.ts) {
-                    return;
-                }
+            if !self.wait_for(deadline, &rx) {
+                return;
             }
             let start = Instant::now();
             let late = start.saturating_duration_since(deadline);
@@ -240,120 +209,180 @@ impl Loop {
                 self.fail_safe(why);
             }
             // Commands that came in while the loop was working, before this period's step.
-            let mut t_rig = self.timing.seq as f64 * self.cfg.ts;
-            loop {
-                let c = match rx.try_recv() {
-                    Ok(c) => c,
-                    Err(mpsc::TryRecvError::Empty) => break,
-                    Err(mpsc::TryRecvError::Disconnected) => Cmd::Shutdown(None),
-                };
-                if !self.serve(c, t_rig) {
-                    return;
-                }
+            if !self.drain(&rx) {
+                return;
             }
-            if let Some(why) = rules::lease_expired(self.safe.safety, self.shared.lease_remaining())
-            {
-                self.fail_safe(why);
-            }
-            let reading = self.rig.read();
-            let read_ok = reading.is_ok();
-            let (y_a, y_g, theta) = match reading {
-                Ok(r) => {
-                    self.health.healthy = true;
-                    t_rig = r.t;
-                    (r.y_a, r.y_g, r.theta)
-                }
-                Err(e) => {
-                    self.health.healthy = false;
-                    self.health.fault = e.to_string();
-                    self.rig_fault(e.to_string());
-                    (f64::NAN, f64::NAN, f64::NAN)
-                }
-            };
-            self.calibration_step(read_ok);
-            // The envelope holds while flying too: leaving it by more than the margin disarms.
-            if let Some(why) = rules::left_envelope(self.safe.safety, theta, self.cfg.envelope_deg)
-            {
-                self.fail_safe(why);
-            }
-            let r = self.reference.at(t_rig);
-            let o = self.law.step(r, y_a, y_g);
-            self.settle.update(o.est.theta, y_a, self.cfg.ts);
-            self.sync_rig_arming();
-            let safe = self.rig.safe_pwm();
-            let (u, pwm) = match self.safe.safety {
-                Safety::Armed => (o.out.u, [o.out.u_r, o.out.u_l]),
-                Safety::MotorTest => {
-                    let slew = self.cfg.slew_pwm_per_s * self.cfg.ts;
-                    let p = self.motors.pwm(t_rig, safe, self.rig.pwm_range(), slew);
-                    ((p[0] - p[1]) / 2.0, p)
-                }
-                Safety::Disarmed | Safety::EStop => (0.0, [safe, safe]),
-            };
-            if self.safe.safety != Safety::MotorTest {
-                self.motors.cmd = pwm;
-            }
-            if let Err(e) = self.rig.command(pwm[0], pwm[1]) {
-                self.health.healthy = false;
-                self.rig_fault(e.to_string());
-            }
-            // The link's measurements, read once per period (sample and status share them).
-            self.health.link = self.rig.diagnostics().link;
-            let work = start.elapsed();
-            let sample = Sample {
-                t: t_rig,
-                seq: self.timing.seq,
-                theta_ref: r,
-                theta,
-                theta_hat: o.est.theta,
-                y_a,
-                y_g,
-                u,
-                u_r: pwm[0],
-                u_l: pwm[1],
-                bias_hat: o.est.bias,
-                filter: Some(self.law.config().filter.kind),
-                safety: self.safe.safety,
-                work_us: work.as_secs_f64() * 1e6,
-                late_periods: self.timing.late_periods,
-                late_us: late.as_secs_f64() * 1e6,
-                wall_ns: wall_ns(),
-                healthy: self.health.healthy,
-                link_rtt_us: self
-                    .health
-                    .link
-                    .as_ref()
-                    .map_or(0.0, |l| l.timing.rtt_last_us),
-            };
-            self.motors.report(ThrustPoint {
-                t: t_rig,
-                pwm,
-                theta,
-                y_g,
-                done: false,
-            });
-            self.reference.bookkeeping(&sample, self.cfg.ts);
-            let _ = self.telemetry.send(sample);
-            if let Some(rec) = &self.recorder {
-                let _ = rec.send(sample);
-            }
-            self.publish_status(&sample);
-            self.last = sample;
-            self.timing.seq += 1;
-            if work > period {
-                self.timing.overruns += 1;
-                self.timing.overrun_run += 1;
-                if let Some(why) = rules::overran(self.timing.overrun_run, self.cfg.max_overruns) {
-                    self.fail_safe(why);
-                }
-            } else {
-                self.timing.overrun_run = 0;
-            }
+            let work = self.period(start, late);
+            self.count_overrun(work > period);
             deadline += period;
             // After a long stall, restart the schedule instead of bursting to catch up.
             if Instant::now() > deadline + period * 4 {
                 deadline = Instant::now();
             }
+        }
+    }
+
+    /// The rig time of the current period.
+    fn t_rig(&self) -> f64 {
+        self.timing.seq as f64 * self.cfg.ts
+    }
+
+    /// Between periods, serves commands as they arrive until `deadline`: an e-stop or a disarm
+    /// makes the motors safe at once (`Rig::halt`), not at the next period. False for a
+    /// shutdown.
+    fn wait_for(&mut self, deadline: Instant, rx: &mpsc::Receiver<Cmd>) -> bool {
+        loop {
+            let now = Instant::now();
+            if now >= deadline {
+                return true;
+            }
+            let c = match rx.recv_timeout(deadline - now) {
+                Ok(c) => c,
+                Err(mpsc::RecvTimeoutError::Timeout) => return true,
+                Err(mpsc::RecvTimeoutError::Disconnected) => Cmd::Shutdown(None),
+            };
+            if !self.serve(c, self.t_rig()) {
+                return false;
+            }
+        }
+    }
+
+    /// Serves the commands waiting now, without blocking. False for a shutdown.
+    fn drain(&mut self, rx: &mpsc::Receiver<Cmd>) -> bool {
+        loop {
+            let c = match rx.try_recv() {
+                Ok(c) => c,
+                Err(mpsc::TryRecvError::Empty) => return true,
+                Err(mpsc::TryRecvError::Disconnected) => Cmd::Shutdown(None),
+            };
+            if !self.serve(c, self.t_rig()) {
+                return false;
+            }
+        }
+    }
+
+    /// The rig's reading of this period (NaN with a fault, which is handled here), and its
+    /// rig time.
+    fn read_rig(&mut self) -> (f64, [f64; 3]) {
+        let reading = self.rig.read();
+        let read_ok = reading.is_ok();
+        let r = match reading {
+            Ok(r) => {
+                self.health.healthy = true;
+                (r.t, [r.y_a, r.y_g, r.theta])
+            }
+            Err(e) => {
+                self.health.healthy = false;
+                self.health.fault = e.to_string();
+                self.rig_fault(e.to_string());
+                (self.t_rig(), [f64::NAN; 3])
+            }
+        };
+        self.calibration_step(read_ok);
+        r
+    }
+
+    /// The PWM pair this period commands, and u: the control law's when armed, the motor
+    /// test's, or the safe PWM.
+    fn outputs(&mut self, t_rig: f64, u: f64, law: [f64; 2]) -> (f64, [f64; 2]) {
+        let safe = self.rig.safe_pwm();
+        let (u, pwm) = match self.safe.safety {
+            Safety::Armed => (u, law),
+            Safety::MotorTest => {
+                let slew = self.cfg.slew_pwm_per_s * self.cfg.ts;
+                let p = self.motors.pwm(t_rig, safe, self.rig.pwm_range(), slew);
+                ((p[0] - p[1]) / 2.0, p)
+            }
+            Safety::Disarmed | Safety::EStop => (0.0, [safe, safe]),
+        };
+        if self.safe.safety != Safety::MotorTest {
+            self.motors.cmd = pwm;
+        }
+        (u, pwm)
+    }
+
+    /// One period: the lease rule, read, the envelope rule, the control law, command, and
+    /// the sample to telemetry, the recording and the status. Returns the period's work (up to
+    /// the command and the link's measurements).
+    fn period(&mut self, start: Instant, late: Duration) -> Duration {
+        if let Some(why) = rules::lease_expired(self.safe.safety, self.shared.lease_remaining()) {
+            self.fail_safe(why);
+        }
+        let (t_rig, [y_a, y_g, theta]) = self.read_rig();
+        // The envelope holds while flying too: leaving it by more than the margin disarms.
+        if let Some(why) = rules::left_envelope(self.safe.safety, theta, self.cfg.envelope_deg) {
+            self.fail_safe(why);
+        }
+        let r = self.reference.at(t_rig);
+        let o = self.law.step(r, y_a, y_g);
+        self.settle.update(o.est.theta, y_a, self.cfg.ts);
+        self.sync_rig_arming();
+        let (u, pwm) = self.outputs(t_rig, o.out.u, [o.out.u_r, o.out.u_l]);
+        if let Err(e) = self.rig.command(pwm[0], pwm[1]) {
+            self.health.healthy = false;
+            self.rig_fault(e.to_string());
+        }
+        // The link's measurements, read once per period (sample and status share them).
+        self.health.link = self.rig.diagnostics().link;
+        let work = start.elapsed();
+        let sample = LoopSample {
+            t: t_rig,
+            seq: self.timing.seq,
+            theta_ref: r,
+            theta,
+            theta_hat: o.est.theta,
+            y_a,
+            y_g,
+            u,
+            u_r: pwm[0],
+            u_l: pwm[1],
+            bias_hat: o.est.bias,
+            filter: Some(self.law.config().filter.kind),
+            safety: self.safe.safety,
+            work_us: work.as_secs_f64() * 1e6,
+            late_periods: self.timing.late_periods,
+            late_us: late.as_secs_f64() * 1e6,
+            wall_ns: wall_ns(),
+            healthy: self.health.healthy,
+            link_rtt_us: self
+                .health
+                .link
+                .as_ref()
+                .map_or(0.0, |l| l.timing.rtt_last_us),
+        };
+        self.publish(sample, pwm);
+        work
+    }
+
+    /// Hands the period's sample to the runs, telemetry, the recording and the status.
+    fn publish(&mut self, sample: LoopSample, pwm: [f64; 2]) {
+        self.motors.report(ThrustPoint {
+            t: sample.t,
+            pwm,
+            theta: sample.theta,
+            y_g: sample.y_g,
+            done: false,
+        });
+        self.reference.bookkeeping(&sample, self.cfg.ts);
+        let _ = self.telemetry.send(sample);
+        if let Some(rec) = &self.recorder {
+            let _ = rec.send(sample);
+        }
+        self.publish_status(&sample);
+        self.last = sample;
+        self.timing.seq += 1;
+    }
+
+    /// Counts an overrun (work past the period); too many in a row is a fail-safe.
+    fn count_overrun(&mut self, overran: bool) {
+        if !overran {
+            self.timing.overrun_run = 0;
+            return;
+        }
+        self.timing.overruns += 1;
+        self.timing.overrun_run += 1;
+        if let Some(why) = rules::overran(self.timing.overrun_run, self.cfg.max_overruns) {
+            self.fail_safe(why);
         }
     }
 }
@@ -363,7 +392,7 @@ pub fn spawn(
     cfg: LoopConfig,
     rig: Box<dyn Rig>,
     mut law: LawConfig,
-    recorder: Option<mpsc::Sender<Sample>>,
+    recorder: Option<mpsc::Sender<LoopSample>>,
 ) -> Result<LoopHandle, tworotor_core::ConfigError> {
     // The rig's operating point and PWM range, not the core's defaults: a rig calibrated at
     // u_nom = 42 flies at 42.
@@ -387,12 +416,12 @@ pub fn spawn(
             rig_armed: false,
             link: None,
         },
-        reference: Reference::default(),
-        motors: Motors::new(safe),
+        reference: ReferenceState::default(),
+        motors: MotorCommands::new(safe),
         calibrating: None,
         settle: Settle::default(),
         timing: Timing::default(),
-        last: Sample::default(),
+        last: LoopSample::default(),
     };
     let thread = std::thread::Builder::new()
         .name("tworotor-control".into())

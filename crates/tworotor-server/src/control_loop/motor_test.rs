@@ -1,7 +1,7 @@
 //! Motor test: direct PWM per motor (slew-limited, each target with a time to live) and the
 //! thrust test (a hold at a base PWM, then a step on one motor).
 
-use super::cmd::{MotorId, ThrustPoint};
+use super::messages::{MotorId, ThrustPoint};
 use std::time::{Duration, Instant};
 
 /// Settling time of the hold phase before a thrust test's step (rig seconds).
@@ -20,7 +20,7 @@ struct ThrustRun {
 
 /// The motors' commanded PWM (in every state) and the motor test's targets.
 #[derive(Debug)]
-pub(super) struct Motors {
+pub(super) struct MotorCommands {
     /// The PWM pair commanded this period.
     pub cmd: [f64; 2],
     /// Direct-PWM targets that `cmd` slews to.
@@ -29,9 +29,9 @@ pub(super) struct Motors {
     thrust: Option<ThrustRun>,
 }
 
-impl Motors {
+impl MotorCommands {
     pub fn new(safe: f64) -> Self {
-        Motors {
+        MotorCommands {
             cmd: [safe; 2],
             target: [safe; 2],
             expires: [None; 2],

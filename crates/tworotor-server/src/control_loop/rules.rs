@@ -2,7 +2,7 @@
 //! published status and the loop checks again when it acts, and the conditions that make the
 //! loop disarm on its own (checked every period).
 
-use super::cmd::{LoopError, Safety};
+use super::messages::{LoopError, Safety};
 use std::time::Duration;
 
 /// How far beyond the envelope an armed bar may swing (overshoot) before the loop disarms.
@@ -66,6 +66,102 @@ pub fn sequence(safety: Safety, sequence_running: bool) -> Result<(), LoopError>
         ))
     } else {
         Ok(())
+    }
+}
+
+/// Clearing the e-stop needs one latched (the lease holder asks, the handler checked that).
+pub fn clear_estop(safety: Safety) -> Result<(), LoopError> {
+    if safety == Safety::EStop {
+        Ok(())
+    } else {
+        Err(LoopError::Precondition(
+            "no emergency stop is latched".into(),
+        ))
+    }
+}
+
+/// Leaving motor test needs the rig in it.
+pub fn exit_test(safety: Safety) -> Result<(), LoopError> {
+    if safety == Safety::MotorTest {
+        Ok(())
+    } else {
+        Err(LoopError::Precondition(format!(
+            "not in motor test (the rig is {safety:?})"
+        )))
+    }
+}
+
+/// A direct PWM target needs motor test and no thrust test (which owns the motors).
+pub fn direct_pwm(safety: Safety, thrust_running: bool) -> Result<(), LoopError> {
+    if safety != Safety::MotorTest {
+        Err(LoopError::Precondition(format!(
+            "direct PWM refused: the rig is {safety:?}, not MotorTest"
+        )))
+    } else if thrust_running {
+        Err(LoopError::Precondition(
+            "direct PWM refused: a thrust test is running".into(),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// A thrust test needs motor test and no other thrust test.
+pub fn thrust_test(safety: Safety, thrust_running: bool) -> Result<(), LoopError> {
+    if safety != Safety::MotorTest {
+        Err(LoopError::Precondition(format!(
+            "thrust test refused: the rig is {safety:?}, not MotorTest"
+        )))
+    } else if thrust_running {
+        Err(LoopError::Precondition(
+            "thrust test refused: another one is running".into(),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// Whether the estimator has settled since its last change: the smoothed |theta_hat - y_a|,
+/// which arming needs under 3 deg after at least 1 s.
+#[derive(Debug, Default)]
+pub(super) struct Settle {
+    pub err: f64,
+    pub samples: u64,
+}
+
+impl Settle {
+    pub fn settled(&self, ts: f64) -> bool {
+        self.samples as f64 * ts >= 1.0 && self.err < 3.0
+    }
+
+    pub fn update(&mut self, theta_hat: f64, y_a: f64, ts: f64) {
+        if y_a.is_finite() {
+            let e = (theta_hat - y_a).abs();
+            self.err += (e - self.err) * (ts / 0.5).min(1.0);
+            self.samples += 1;
+        }
+    }
+
+    /// Arming needs a settled estimator.
+    pub fn arm(&self, ts: f64) -> Result<(), LoopError> {
+        if self.settled(ts) {
+            Ok(())
+        } else {
+            Err(LoopError::Precondition(format!(
+                "arm refused: the estimator has not settled (mean |theta_hat - y_a| = {:.2} deg, limit 3 deg, after at least 1 s)",
+                self.err
+            )))
+        }
+    }
+}
+
+/// Arming needs a valid control lease.
+pub fn arm_lease(remaining: Option<Duration>) -> Result<(), LoopError> {
+    match remaining {
+        Some(_) => Ok(()),
+        None => Err(LoopError::Precondition(
+            "arm refused: no valid control lease".into(),
+        )),
     }
 }
 

@@ -1,8 +1,8 @@
 //! The reference the closed loop tracks: a setpoint (with its time to live) or a running step
 //! sequence, whose steps are summarized (overshoot, settling, error) as each one ends.
 
-use super::Sample;
-use super::cmd::{Cut, Progress};
+use super::LoopSample;
+use super::messages::{Cut, Progress};
 use std::time::Instant;
 use tworotor_core::metrics::{StepMetrics, step_metrics};
 
@@ -26,7 +26,7 @@ pub(super) struct SequenceRun {
 
 /// The reference state of the closed loop.
 #[derive(Debug, Default)]
-pub(super) struct Reference {
+pub(super) struct ReferenceState {
     pub theta_ref: f64,
     /// When a setpoint with a time to live falls back to 0.
     pub expires: Option<Instant>,
@@ -52,7 +52,7 @@ impl SequenceRun {
     pub fn cut(self, why: Cut) {
         let _ = self.progress.send(Progress {
             step: self.idx as u32,
-            sample: Sample::default(),
+            sample: LoopSample::default(),
             summary: None,
             done: false,
             cut: Some(why),
@@ -60,7 +60,7 @@ impl SequenceRun {
     }
 }
 
-impl Reference {
+impl ReferenceState {
     /// Holds `deg` (for `ttl`, then 0).
     pub fn set(&mut self, deg: f64, ttl: Option<std::time::Duration>) {
         self.theta_ref = deg;
@@ -112,7 +112,7 @@ impl Reference {
 
     /// Records this period's sample in a running sequence: progress every `every` periods and
     /// a summary when a step ends (`ts`: the period, for the error integral).
-    pub fn bookkeeping(&mut self, sample: &Sample, ts: f64) {
+    pub fn bookkeeping(&mut self, sample: &LoopSample, ts: f64) {
         let Some(s) = &mut self.run else { return };
         let idx = step_index(&s.steps, sample.t - s.t0);
         if idx != s.idx {

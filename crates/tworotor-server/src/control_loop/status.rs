@@ -1,8 +1,8 @@
 //! What the loop publishes for the handlers: the status snapshot (refreshed every period without
 //! blocking) and the lease deadline, in one [`Shared`].
 
-use super::cmd::Safety;
-use super::{Loop, Sample};
+use super::messages::Safety;
+use super::{Loop, LoopSample};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -17,7 +17,7 @@ pub struct StatusSnap {
     pub estop: bool,
     pub rig: String,
     pub rig_healthy: bool,
-    pub last: Sample,
+    pub last: LoopSample,
     pub settled: bool,
     pub overruns: u64,
     pub late_periods: u64,
@@ -81,7 +81,7 @@ impl Shared {
 impl Loop {
     /// Publishes the status with `last` as the latest sample (skipped if a reader holds the
     /// lock: the loop never waits; the next period publishes again).
-    pub(super) fn publish_status(&self, last: &Sample) {
+    pub(super) fn publish_status(&self, last: &LoopSample) {
         if let Ok(mut s) = self.shared.status.try_lock() {
             s.safety = self.safe.safety;
             s.latched_cause.clone_from(&self.safe.cause);

@@ -10,14 +10,11 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
-/// The paper's sequence (Fig. 6): 0, -15, 0, 15, 0 deg, 10 s each.
-const PAPER_STEPS: [f64; 5] = [0.0, -15.0, 0.0, 15.0, 0.0];
-
 impl Api {
     /// The steps of a sequence request, each checked.
     fn steps(&self, r: &pb::SequenceRequest) -> Result<Vec<(f64, f64)>, ServerError> {
         if r.paper {
-            return Ok(PAPER_STEPS.iter().map(|&v| (v, 10.0)).collect());
+            return Ok(tworotor_core::scenario::PAPER_STEPS.to_vec());
         }
         if r.steps.is_empty() || r.steps.len() > 1000 {
             return Err(ServerError::InvalidArgument(format!(
@@ -124,5 +121,19 @@ impl pb::attitude_server::Attitude for Api {
             "cancelled by its client '{who}'"
         ))))?;
         Ok(Response::new(pb::Empty {}))
+    }
+
+    async fn get_paper_steps(
+        &self,
+        _req: Request<pb::Empty>,
+    ) -> Result<Response<pb::PaperSteps>, Status> {
+        let steps = tworotor_core::scenario::PAPER_STEPS
+            .iter()
+            .map(|&(theta_ref_deg, hold_s)| pb::SequenceStep {
+                theta_ref_deg,
+                hold_s,
+            })
+            .collect();
+        Ok(Response::new(pb::PaperSteps { steps }))
     }
 }

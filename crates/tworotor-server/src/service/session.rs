@@ -32,6 +32,7 @@ impl pb::session_server::Session for Api {
         Ok(Response::new(pb::Lease {
             lease_id: id,
             lease_timeout_ms: self.inner.lease.timeout().as_millis() as u32,
+            heartbeat_interval_ms: self.inner.lease.heartbeat_interval().as_millis() as u32,
         }))
     }
 

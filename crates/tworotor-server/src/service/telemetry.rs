@@ -2,7 +2,7 @@
 //! bounded in lag behind the loop; `Follow` adds credit-based flow control.
 
 use crate::api::{Api, Stream2};
-use crate::control_loop::{self, Sample};
+use crate::control_loop::{self, LoopSample};
 use crate::convert;
 use crate::error::ServerError;
 use crate::pb;
@@ -99,7 +99,7 @@ struct Feed {
 impl Feed {
     async fn run(
         self,
-        mut sub: broadcast::Receiver<Sample>,
+        mut sub: broadcast::Receiver<LoopSample>,
         tx: mpsc::Sender<Result<pb::TelemetrySample, Status>>,
         mut shutdown: watch::Receiver<bool>,
     ) {
@@ -142,7 +142,7 @@ impl Feed {
     }
 
     /// Whether a sample is within the subscription's lag bound of the wall clock now.
-    fn fresh(&self, s: &Sample) -> bool {
+    fn fresh(&self, s: &LoopSample) -> bool {
         self.max_lag_ns
             .is_none_or(|max| control_loop::wall_ns().saturating_sub(s.wall_ns) <= max)
     }

@@ -1,7 +1,7 @@
 //! The loop's vocabulary: the commands handlers send it, their replies and refusals, and what
 //! runs report back (sequence progress, thrust-test points, calibrations).
 
-use super::Sample;
+use super::LoopSample;
 use std::time::Duration;
 use tokio::sync::oneshot;
 use tworotor_core::controller::ControllerConfig;
@@ -47,11 +47,16 @@ impl MotorId {
     }
 }
 
-/// A refused command.
+/// A refused or failed command. Every `Precondition` is a rule of `rules.rs` (`tests/tidy.rs`
+/// checks that no other file builds one).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LoopError {
+    /// A safety rule refused it.
     #[error("{0}")]
     Precondition(String),
+    /// It ran and failed (a calibration that could not be fitted).
+    #[error("{0}")]
+    Failed(String),
     #[error("{0}")]
     Invalid(String),
     #[error("{0}")]
@@ -65,7 +70,7 @@ pub type Reply<T> = oneshot::Sender<Result<T, LoopError>>;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Progress {
     pub step: u32,
-    pub sample: Sample,
+    pub sample: LoopSample,
     pub summary: Option<StepMetrics>,
     pub done: bool,
     /// The sequence was cut short, and why (it then ends with no `done` message).

@@ -1,13 +1,12 @@
-//! The hardware subcommands: `firmware-emulator` and `calibrate`.
+//! `tworotor firmware-emulator`: the firmware core on a pseudo-terminal with the core's plant
+//! behind it and fault injection (`tworotor_rig::emulator`), its events as JSON lines.
 
 use super::CliError;
 use clap::Args;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use tworotor_rig::calib::{Calibration, Standstill};
+use tworotor_rig::calib::Calibration;
 use tworotor_rig::emulator::{Emulator, EmulatorConfig, Fault};
-use tworotor_rig::serial::{LinkConfig, SerialRig};
-use tworotor_rig::{Rig, RigError};
 
 #[derive(Debug, Args)]
 pub struct EmulatorArgs {
@@ -36,7 +35,7 @@ pub struct EmulatorArgs {
 }
 
 /// Runs the emulator, printing its events as JSON lines on stdout.
-pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
+pub fn run(a: &EmulatorArgs) -> Result<(), CliError> {
     let usage = CliError::Usage;
     let hardware = match &a.hardware {
         Some(p) => Calibration::load(p).map_err(|e| CliError::File(e.to_string()))?,
@@ -97,100 +96,6 @@ pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
     }
     emu.stop();
     say!("{}", serde_json::json!({"event": "stopped"}));
-    Ok(())
-}
-
-#[derive(Debug, Args)]
-pub struct CalibrateArgs {
-    /// The serial device of the rig (or an emulator's link).
-    #[arg(long)]
-    pub device: PathBuf,
-    /// Calibration file to start from and (with --write) to update.
-    #[arg(long)]
-    pub calibration: PathBuf,
-    /// Averaging time at standstill (s).
-    #[arg(long, default_value_t = 2.0)]
-    pub seconds: f64,
-    /// Write the new offsets back to the calibration file.
-    #[arg(long)]
-    pub write: bool,
-    /// Create the calibration file from the nominal one if it does not exist.
-    #[arg(long)]
-    pub init: bool,
-    /// The bar is held level during the calibration: also set the encoder offset, so that this
-    /// position reads theta = 0 (without it, the encoder's offset is kept).
-    #[arg(long)]
-    pub level: bool,
-    /// How long to wait for the MCU's answer to each PWM frame (ms, 1 to 10000; raise it for a
-    /// slow link such as the QEMU board on a loaded host).
-    #[arg(long, default_value_t = 50)]
-    pub reply_timeout_ms: u64,
-    /// Watchdog deadline each PWM frame carries (ms); must exceed the reply timeout.
-    #[arg(long, default_value_t = 100)]
-    pub watchdog_ms: u16,
-}
-
-/// Standstill calibration straight over the link (no server): motors off, raw frames averaged.
-pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
-    let usage = CliError::Usage;
-    if !(a.seconds.is_finite() && (0.25..=60.0).contains(&a.seconds)) {
-        return Err(usage(format!(
-            "--seconds {}: must be in [0.25, 60]",
-            a.seconds
-        )));
-    }
-    let old = if a.init && !a.calibration.exists() {
-        Calibration::default()
-    } else {
-        Calibration::load(&a.calibration).map_err(|e| CliError::File(e.to_string()))?
-    };
-    if !(1..=10_000).contains(&a.reply_timeout_ms) {
-        return Err(usage(format!(
-            "--reply-timeout-ms {}: must be in [1, 10000]",
-            a.reply_timeout_ms
-        )));
-    }
-    let cfg = LinkConfig {
-        reply_timeout: Duration::from_millis(a.reply_timeout_ms),
-        watchdog_ms: a.watchdog_ms,
-        ..LinkConfig::default()
-    };
-    let link_err = |e: RigError| CliError::Link(e.to_string());
-    let mut rig = SerialRig::open(&a.device, old, cfg, Duration::from_secs(3)).map_err(link_err)?;
-    let mut run = Standstill::new((a.seconds / cfg.ts).ceil() as usize);
-    if a.level {
-        run = run.level_encoder();
-    }
-    let period = Duration::from_secs_f64(cfg.ts);
-    let mut next = Instant::now();
-    while !run.done() {
-        rig.read().map_err(link_err)?;
-        run.push(rig.diagnostics().raw);
-        rig.command(rig.safe_pwm(), rig.safe_pwm())
-            .map_err(link_err)?;
-        next += period;
-        std::thread::sleep(next.saturating_duration_since(Instant::now()));
-    }
-    let new = run
-        .finish(&old)
-        .map_err(|e| CliError::Link(e.to_string()))?;
-    say!(
-        "calibrated from {} frames: gyro offset {:.2} -> {:.2} counts, accelerometer offset x {:.2} -> {:.2}, z {:.2} -> {:.2}, encoder offset {:.2} -> {:.2}",
-        run.len(),
-        old.gyro.offset,
-        new.gyro.offset,
-        old.accelerometer.offset_x,
-        new.accelerometer.offset_x,
-        old.accelerometer.offset_z,
-        new.accelerometer.offset_z,
-        old.encoder.offset,
-        new.encoder.offset
-    );
-    if a.write {
-        new.save(&a.calibration)
-            .map_err(|e| CliError::File(e.to_string()))?;
-        say!("wrote {}", a.calibration.display());
-    }
     Ok(())
 }
 
