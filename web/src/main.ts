@@ -1,12 +1,13 @@
 // The console page: wires the controls to the gRPC-Web clients, keeps the lease alive, streams
-// telemetry into fixed rings, and redraws the plots once per animation frame.
+// telemetry into fixed rings, and repaints the plots and readouts at a bounded rate (redraw.ts).
 import "uplot/dist/uPlot.min.css";
 import "./style.css";
-import uPlot from "uplot";
 import { createClient, type Client, type Interceptor, type Transport } from "@connectrpc/connect";
 import { createGrpcWebTransport } from "@connectrpc/connect-web";
 import { Session } from "./gen/tworotor/v1/session_pb";
 import type { Status } from "./gen/tworotor/v1/session_pb";
+import type { FilterConfig } from "./gen/tworotor/v1/estimator_pb";
+import type { Gains } from "./gen/tworotor/v1/controller_pb";
 import { Attitude } from "./gen/tworotor/v1/attitude_pb";
 import type { StepSummary } from "./gen/tworotor/v1/attitude_pb";
 import { Estimator } from "./gen/tworotor/v1/estimator_pb";
@@ -18,14 +19,26 @@ import type { TelemetrySample } from "./gen/tworotor/v1/telemetry_pb";
 import { Structure, FilterKind } from "./gen/tworotor/v1/common_pb";
 import { Ring, COL, COLUMNS, capacityFor } from "./ring";
 import { toCsv } from "./csv";
-import { describe, sequenceEnd, type Failure } from "./messages";
+import { describe, connectFailure, sequenceEnd, type Failure } from "./messages";
 import { safetyText } from "./safety";
 import { parseSteps, checkSetpoint, fmt } from "./steps";
 import type { Report, Start } from "./heartbeat.worker";
+import { Plots, P, plotRow, plotWindow } from "./plots";
+import { Redraw } from "./redraw";
+import { Readouts } from "./readouts";
 
 const WINDOW_S = 20; // rig seconds on the plots
 const RUN_ROWS = 60_000; // the CSV's run: 10 rig minutes at 100 Hz, then the oldest rows go
 const TOKEN_KEY = "tworotor.token";
+// At most eight repaints a second: each is a frame the browser composites, about a millisecond
+// of CPU under software rendering (BENCHMARKS.md: 10, 8 and 5 Hz measured), and the console's
+// budget is 15 % of a core; the plotted data stays a few tens of ms old.
+const REDRAW_MS = 125;
+// The angle and plot-lag numbers change in every repaint; written twice a second they stay
+// readable, and a repaint without a text change skips the page's layout and paint.
+const NUMBERS_MS = 500;
+// Status once a second; a change of the safety state seen in the telemetry asks at once.
+const STATUS_MS = 1000;
 
 const $ = <T extends HTMLElement>(id: string): T => {
   const e = document.getElementById(id);
@@ -50,12 +63,19 @@ const state = {
   ts: 0.01,
   lease: null as { id: string; timeoutMs: number } | null,
   beats: 0,
-  plot: new Ring(capacityFor(WINDOW_S, 0.01)),
+  plot: plotWindow(capacityFor(WINDOW_S, 0.01)),
   run: new Ring(RUN_ROWS),
   row: new Float64Array(COLUMNS.length),
+  plotRow: new Float64Array(Object.keys(P).length),
   lastWallMs: NaN,
   lagMs: NaN,
   drawn: 0,
+  lost: 0, // samples missing between consecutive seq numbers received
+  refit: true, // the plots' boxes changed size
+  numbersWrittenAt: -Infinity, // when the angle and lag numbers were last written
+  numbersAt: NaN, // the wall time of the sample they show
+  statusSafety: -1, // the safety state of the last Status
+  wakeStatus: null as (() => void) | null,
   telemetryUp: false,
   newestSub: 0,
   lastSeq: -1,
@@ -106,35 +126,43 @@ async function connect(): Promise<void> {
   state.lastSeq = -1;
   dropLease("");
   state.clients = makeClients(token);
-  $("conn").textContent = "connecting…";
+  show("conn", "connecting…");
   try {
     const st = await state.clients.session.getStatus({}, { timeoutMs: 3000 });
     showStatus(st);
     say("Connected.");
+    void fillForms(gen, st);
   } catch (e) {
-    const f = fail("Connect", e);
-    $("conn").textContent = f.kind === "token" ? "wrong token" : "unreachable";
+    const f = connectFailure(e, token);
+    say(f.text, f.kind);
+    show("conn", f.kind === "token" ? (token ? "wrong token" : "no token") : "unreachable");
     if (f.kind === "token") return; // retrying a wrong token would only repeat the refusal
   }
   void statusLoop(gen);
   subscribe(gen);
 }
 
+/** Writes a readout in the next repaint (readouts.ts). */
+function show(id: string, text: string): void {
+  readouts.text($(id), text);
+}
+
 function showStatus(st: Status): void {
   state.envelope = st.envelopeDeg;
+  state.statusSafety = st.safety;
   if (st.loopPeriodS > 0 && st.loopPeriodS !== state.ts) {
     state.ts = st.loopPeriodS;
-    state.plot = new Ring(capacityFor(WINDOW_S, state.ts));
+    state.plot = plotWindow(capacityFor(WINDOW_S, state.ts));
   }
-  $("conn").textContent = "connected";
-  $("safety").textContent = safetyText(st.safety, st.latchedCause);
-  $("safety").dataset.state = String(st.safety);
-  $("holder").textContent = st.leaseHolder || "none";
-  $("envelope").textContent = String(st.envelopeDeg);
-  $("period").textContent = (st.loopPeriodS * 1000).toFixed(1);
-  $("overruns").textContent = String(st.overruns);
+  show("conn", "connected");
+  show("safety", safetyText(st.safety, st.latchedCause));
+  readouts.data($("safety"), "state", String(st.safety));
+  show("holder", st.leaseHolder || "none");
+  show("envelope", String(st.envelopeDeg));
+  show("period", (st.loopPeriodS * 1000).toFixed(1));
+  show("overruns", String(st.overruns));
   const l = st.link;
-  $("link").textContent = l
+  show("link", l
     ? `${l.connected ? "up" : `down (${l.downCause})`}, RTT ${l.rttLastUs.toFixed(0)} us ` +
       `(median ${l.rttP50Us.toFixed(0)}, max ${l.rttMaxUs.toFixed(0)}), frames tx ${l.framesTx} ` +
       `rx ${l.framesRx} lost ${l.framesLost}, corrupt ${l.corruptFrames}, timeouts ${l.timeouts}, ` +
@@ -142,44 +170,93 @@ function showStatus(st: Status): void {
       `down ${l.downlinkLatencyUs.toFixed(0)} us, MCU period ${l.mcuPeriodUs.toFixed(0)} us ` +
       `(jitter ${l.mcuPeriodJitterUs.toFixed(0)}), ` +
       `reconnects ${l.reconnects}, MCU ${l.mcuState || "?"} ${l.firmware}`
-    : "no serial link (simulated rig)";
+    : `no serial link (rig: ${st.rig})`);
 }
 
-/** Status four times a second; when the server goes away, says so and keeps trying. */
+/** The setpoint, gain and filter fields as the server has them, after a (re)connect. */
+async function fillForms(gen: number, st: Status): Promise<void> {
+  const c = state.clients;
+  if (!c) return;
+  try {
+    const [g, f] = await Promise.all([
+      c.controller.getGains({}, { timeoutMs: 3000 }),
+      c.estimator.getFilter({}, { timeoutMs: 3000 }),
+    ]);
+    if (gen !== state.generation) return;
+    $<HTMLInputElement>("setpoint").value = String(st.thetaRefDeg);
+    showGains(g);
+    showFilter(f);
+  } catch (e) {
+    if (gen === state.generation) fail("Read the gains and filter", e);
+  }
+}
+
+function showGains(g: Gains): void {
+  $<HTMLInputElement>("kd").value = String(g.kd);
+  $<HTMLInputElement>("kp").value = String(g.kp);
+  $<HTMLInputElement>("ki").value = String(g.ki);
+  $<HTMLSelectElement>("structure").value = String(g.structure);
+}
+
+function showFilter(f: FilterConfig): void {
+  $<HTMLSelectElement>("filter").value = String(f.kind);
+  const field = (id: string, v: number | undefined) => ($<HTMLInputElement>(id).value = v === undefined ? "" : String(v));
+  field("a_c", f.aC);
+  field("q", f.q);
+  field("r_a", f.rA);
+  field("r_g", f.rG);
+  field("q_bias", f.qBias);
+}
+
+/** Status once a second, or at once when woken; when the server goes away, says so and keeps
+ *  trying. */
 async function statusLoop(gen: number): Promise<void> {
   let down = false;
   while (gen === state.generation && state.clients) {
     try {
       const st = await state.clients.session.getStatus({}, { timeoutMs: 2000 });
       showStatus(st);
-      if (down) say("Reconnected to the server.");
+      if (down) {
+        say("Reconnected to the server.");
+        void fillForms(gen, st); // a restarted server has its defaults again
+      }
       down = false;
     } catch (e) {
       const f = describe("Status", e);
       if (f.kind === "token") {
         fail("Status", e);
-        $("conn").textContent = "wrong token";
+        show("conn", "wrong token");
         return;
       }
       if (!down) say(f.text, f.kind);
       down = true;
-      $("conn").textContent = "unreachable, retrying";
+      show("conn", "unreachable, retrying");
       if (state.lease) dropLease("");
     }
-    await sleep(down ? 1000 : 250);
+    await new Promise<void>((r) => {
+      const t = setTimeout(r, STATUS_MS);
+      state.wakeStatus = down
+        ? null
+        : () => {
+            clearTimeout(t);
+            r();
+          };
+    });
+    state.wakeStatus = null;
   }
 }
 
 function pushSample(s: TelemetrySample): void {
   const r = state.row;
   const t = s.tS;
-  if (state.plot.length > 0 && t < state.plot.last(COL.t_s)) {
+  if (state.plot.length > 0 && t < state.plot.last(P.t)) {
     state.plot.clear(); // the server restarted: a new time line
     state.run.clear();
   }
+  const wallMs = Number(s.wallTimeUnixNs / 1000n) / 1000;
   r[COL.t_s] = t;
   r[COL.seq] = Number(s.seq);
-  r[COL.wall_ms] = Number(s.wallTimeUnixNs / 1000n) / 1000;
+  r[COL.wall_ms] = wallMs;
   r[COL.theta_ref_deg] = s.thetaRefDeg;
   r[COL.theta_deg] = s.thetaDeg;
   r[COL.theta_hat_deg] = s.thetaHatDeg;
@@ -189,8 +266,12 @@ function pushSample(s: TelemetrySample): void {
   r[COL.y_a_deg] = s.yADeg;
   r[COL.y_g_dps] = s.yGDps;
   r[COL.safety] = s.safety;
-  state.plot.push(r);
+  state.plot.push(plotRow(s, wallMs, state.plotRow));
   state.run.push(r);
+  redraw.request();
+  // The loop changed the safety state (a lease ran out, another client armed): the status
+  // readouts and the latched cause follow now rather than within the second.
+  if (s.safety !== state.statusSafety) state.wakeStatus?.();
 }
 
 // A telemetry stream is handed over to a fresh one every ROTATE samples: a long-lived stream
@@ -216,6 +297,7 @@ function subscribe(gen: number): void {
         const seq = Number(s.seq);
         if (seq + 1000 < state.lastSeq) state.lastSeq = -1; // the server restarted
         if (seq > state.lastSeq) {
+          if (state.lastSeq >= 0) state.lost += seq - state.lastSeq - 1;
           state.lastSeq = seq;
           pushSample(s);
         }
@@ -235,7 +317,7 @@ function subscribe(gen: number): void {
 function dropLease(why: string): void {
   if (state.lease) heart.postMessage(null);
   state.lease = null;
-  $("heartbeat").textContent = why || "not holding control";
+  show("heartbeat", why || "not holding control");
 }
 
 async function acquire(): Promise<void> {
@@ -265,7 +347,7 @@ heart.onmessage = (e: MessageEvent<Report>) => {
     return;
   }
   state.beats = r.beats;
-  $("heartbeat").textContent = `ok #${r.beats}, ${r.remainingMs} ms left`;
+  show("heartbeat", `ok #${r.beats}, ${r.remainingMs} ms left`);
 };
 
 function startHeartbeat(id: string, timeoutMs: number): void {
@@ -333,12 +415,11 @@ async function runSequence(paper: boolean): Promise<void> {
       { paper, steps, progressRateHz: 20 },
       { signal: ac.signal },
     )) {
-      $<HTMLProgressElement>("progress").value = Math.min(1, (p.step + (p.done ? 1 : 0)) / total);
-      $("progress-text").textContent =
-        `step ${p.step + 1} of ${total}, t ${p.tS.toFixed(1)} s, ref ${p.thetaRefDeg.toFixed(1)} deg`;
+      readouts.value($<HTMLProgressElement>("progress"), Math.min(1, (p.step + (p.done ? 1 : 0)) / total));
+      show("progress-text", `step ${p.step + 1} of ${total}, t ${p.tS.toFixed(1)} s, ref ${p.thetaRefDeg.toFixed(1)} deg`);
       if (p.summary) rows.append(summaryRow(p.summary));
       if (p.done) {
-        $<HTMLProgressElement>("progress").value = 1;
+        readouts.value($<HTMLProgressElement>("progress"), 1);
         say(`${name}: finished.`);
       }
     }
@@ -386,58 +467,45 @@ function downloadCsv(): void {
   setTimeout(() => URL.revokeObjectURL(a.href), 10_000);
 }
 
-// Plots: three charts over the same ring, redrawn at most once per animation frame.
-function chart(el: HTMLElement, title: string, series: { label: string; stroke: string }[]): uPlot {
-  const opts: uPlot.Options = {
-    title,
-    width: Math.max(300, el.clientWidth || 600),
-    height: 170,
-    scales: { x: { time: false } },
-    axes: [{ label: "t (s)" }, {}],
-    series: [{ label: "t" }, ...series.map((s) => ({ ...s, width: 1.5 }))],
-    legend: { live: false },
-    cursor: { show: false },
-  };
-  return new uPlot(opts, [[], ...series.map(() => [])], el);
-}
-
-const plots = {
-  angle: chart($("plot-angle"), "theta, theta_ref, theta_hat (deg)", [
-    { label: "theta", stroke: "#1f77b4" },
-    { label: "theta_ref", stroke: "#d62728" },
-    { label: "theta_hat", stroke: "#2ca02c" },
-  ]),
-  motors: chart($("plot-motors"), "u_R, u_L (PWM)", [
-    { label: "u_R", stroke: "#9467bd" },
-    { label: "u_L", stroke: "#ff7f0e" },
-  ]),
-  error: chart($("plot-error"), "estimation error theta_hat - theta (deg)", [
-    { label: "error", stroke: "#8c564b" },
-  ]),
-};
-let errBuf = new Float64Array(0);
-
-function draw(): void {
-  const r = state.plot;
-  if (r.length > 0 && r.last(COL.wall_ms) !== state.lastWallMs) {
-    const t = r.ordered(COL.t_s);
-    const th = r.ordered(COL.theta_deg);
-    const hat = r.ordered(COL.theta_hat_deg);
-    if (errBuf.length !== r.capacity) errBuf = new Float64Array(r.capacity);
-    const err = errBuf.subarray(0, r.length);
-    for (let i = 0; i < err.length; i++) err[i] = hat[i] - th[i];
-    plots.angle.setData([t, th, r.ordered(COL.theta_ref_deg), hat] as unknown as uPlot.AlignedData);
-    plots.motors.setData([t, r.ordered(COL.u_r), r.ordered(COL.u_l)] as unknown as uPlot.AlignedData);
-    plots.error.setData([t, err] as unknown as uPlot.AlignedData);
-    state.lastWallMs = r.last(COL.wall_ms);
+// The repaint: readouts, then the plots if a sample came in or their boxes changed size.
+function paint(): void {
+  readouts.flush();
+  let resized = false;
+  if (state.refit) {
+    state.refit = false;
+    resized = plots.fit();
+  }
+  const w = state.plot;
+  const fresh = w.length > 0 && w.last(P.wallMs) !== state.lastWallMs;
+  if (fresh || resized) plots.draw(w);
+  if (fresh) {
+    state.lastWallMs = w.last(P.wallMs);
     state.lagMs = Date.now() - state.lastWallMs;
     state.drawn++;
-    $("angle").textContent = r.last(COL.theta_deg).toFixed(2);
-    $("lag").textContent = state.lagMs.toFixed(0);
   }
-  requestAnimationFrame(draw);
+  if (w.length > 0 && state.lastWallMs !== state.numbersAt) {
+    const now = performance.now();
+    if (now - state.numbersWrittenAt >= NUMBERS_MS) {
+      state.numbersWrittenAt = now;
+      state.numbersAt = state.lastWallMs;
+      $("angle").textContent = w.last(P.theta).toFixed(2);
+      $("lag").textContent = state.lagMs.toFixed(0);
+    } else redraw.request(); // the newest numbers are written in a later repaint
+  }
 }
-requestAnimationFrame(draw);
+
+const redraw = new Redraw(paint, REDRAW_MS, {
+  now: () => performance.now(),
+  later: (f, ms) => void setTimeout(f, ms),
+  hidden: () => document.visibilityState === "hidden",
+});
+const readouts = new Readouts(() => redraw.request());
+const plots = new Plots({ angle: $("plot-angle"), motors: $("plot-motors"), error: $("plot-error") });
+document.addEventListener("visibilitychange", () => redraw.visibilityChanged());
+new ResizeObserver(() => {
+  state.refit = true;
+  redraw.request();
+}).observe($("plot-angle"));
 
 // The test and benchmark hook: read-only figures of what is on the plots.
 declare global {
@@ -447,14 +515,16 @@ declare global {
 }
 window.tworotorConsole = {
   plotted: () => ({
-    t: Array.from(state.plot.ordered(COL.t_s)),
-    thetaRef: Array.from(state.plot.ordered(COL.theta_ref_deg)),
-    theta: Array.from(state.plot.ordered(COL.theta_deg)),
-    safety: Array.from(state.plot.ordered(COL.safety)),
+    t: Array.from(state.plot.column(P.t)),
+    thetaRef: Array.from(state.plot.column(P.thetaRef)),
+    theta: Array.from(state.plot.column(P.theta)),
+    safety: Array.from(state.plot.column(P.safety)),
   }),
   figures: () => ({
     lagMs: state.lagMs,
     drawn: state.drawn,
+    repaints: redraw.count,
+    lost: state.lost,
     rows: state.plot.length,
     capacity: state.plot.capacity,
     runRows: state.run.length,
@@ -507,7 +577,7 @@ on("apply-filter", () =>
       rG: num("r_g"),
       qBias: num("q_bias"),
     }),
-  ),
+  ).then((f) => f && showFilter(f)), // the fields left empty show the defaults the server took
 );
 on("apply-gains", () =>
   cmd("Apply gains", (c) =>
@@ -517,7 +587,7 @@ on("apply-gains", () =>
       ki: num("ki") ?? NaN,
       structure: Number($<HTMLSelectElement>("structure").value) as Structure,
     }),
-  ),
+  ).then((g) => g && showGains(g)),
 );
 const design = (apply: boolean) =>
   cmd(apply ? "Design and apply" : "Design gains", (c) =>

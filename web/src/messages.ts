@@ -34,6 +34,16 @@ export function describe(action: string, e: unknown): Failure {
   }
 }
 
+/** Why Connect failed; an empty Token field refused by the server is said as the page sees it
+ *  (the server's own advice names the gRPC metadata header, which a console user never types). */
+export function connectFailure(e: unknown, token: string): Failure {
+  const f = describe("Connect", e);
+  if (f.kind === "token" && token === "") {
+    return { kind: "token", text: "The Token field is empty and this server needs its token: enter it and press Connect." };
+  }
+  return f;
+}
+
 /** How a running sequence's stream ended in error: a server-side CANCELLED is the sequence
  *  being cancelled (by this page or another client), not a lost server. */
 export function sequenceEnd(action: string, e: unknown): Failure {

@@ -1,5 +1,6 @@
-// A fixed-capacity ring of telemetry rows, column by column: the plots and the CSV read it, and
-// it never grows (an hour-long page holds as much memory as a minute-long one).
+// A fixed-capacity ring of telemetry rows, column by column: the CSV reads it, and it never grows
+// (an hour-long page holds as much memory as a minute-long one). The plots have their own
+// window (plots.ts).
 
 export const COLUMNS = [
   "t_s",
@@ -24,7 +25,6 @@ export const COL: Record<Column, number> = Object.fromEntries(
 export class Ring {
   readonly capacity: number;
   private readonly cols: Float64Array[];
-  private readonly scratch: Float64Array[];
   private head = 0; // index of the next write
   private len = 0;
 
@@ -34,7 +34,6 @@ export class Ring {
     }
     this.capacity = capacity;
     this.cols = COLUMNS.map(() => new Float64Array(capacity));
-    this.scratch = COLUMNS.map(() => new Float64Array(capacity));
   }
 
   get length(): number {
@@ -63,20 +62,6 @@ export class Ring {
   at(col: number, i: number): number {
     const start = (this.head - this.len + this.capacity) % this.capacity;
     return this.cols[col][(start + i) % this.capacity];
-  }
-
-  /**
-   * A column oldest-first, as a view of a buffer the ring owns (valid until the next call for the
-   * same column): the plots redraw from it without allocating.
-   */
-  ordered(col: number): Float64Array {
-    const src = this.cols[col];
-    const dst = this.scratch[col];
-    const start = (this.head - this.len + this.capacity) % this.capacity;
-    const first = Math.min(this.len, this.capacity - start);
-    dst.set(src.subarray(start, start + first), 0);
-    if (first < this.len) dst.set(src.subarray(0, this.len - first), first);
-    return dst.subarray(0, this.len);
   }
 }
 

@@ -9,6 +9,9 @@ import { parseSteps, checkSetpoint, fmt } from "../../src/steps";
 import { safetyText } from "../../src/safety";
 import { heartbeatIntervalMs } from "../../src/lease";
 
+/** A column of the ring, oldest first. */
+const col = (r: Ring, c: number) => Array.from({ length: r.length }, (_, i) => r.at(c, i));
+
 const row = (t: number, theta = 0) => {
   const r = new Array<number>(COLUMNS.length).fill(0);
   r[COL.t_s] = t;
@@ -22,8 +25,8 @@ suite("Ring", () => {
     const r = new Ring(4);
     for (let i = 0; i < 10; i++) r.push(row(i, 10 * i));
     expect(r.length).toBe(4);
-    expect(Array.from(r.ordered(COL.t_s))).toEqual([6, 7, 8, 9]);
-    expect(Array.from(r.ordered(COL.theta_deg))).toEqual([60, 70, 80, 90]);
+    expect(col(r, COL.t_s)).toEqual([6, 7, 8, 9]);
+    expect(col(r, COL.theta_deg)).toEqual([60, 70, 80, 90]);
     expect(r.last(COL.t_s)).toBe(9);
     expect(r.at(COL.t_s, 0)).toBe(6);
   });
@@ -32,19 +35,18 @@ suite("Ring", () => {
     const r = new Ring(5);
     r.push(row(1));
     r.push(row(2));
-    expect(Array.from(r.ordered(COL.t_s))).toEqual([1, 2]);
+    expect(col(r, COL.t_s)).toEqual([1, 2]);
     r.clear();
     expect(r.length).toBe(0);
     expect(r.last(COL.t_s)).toBeNaN();
   });
 
-  test("an hour of samples at 1 kHz leaves its buffers the same size", () => {
+  test("an hour of samples at 1 kHz: the newest window, oldest first", () => {
     const r = new Ring(capacityFor(20, 0.001));
-    const before = r.ordered(COL.t_s).buffer;
     for (let i = 0; i < 3_600_000; i++) r.push(row(i * 0.001));
     expect(r.length).toBe(20_001);
-    expect(r.ordered(COL.t_s).buffer).toBe(before); // no reallocation
-    expect(r.ordered(COL.t_s)[0]).toBeCloseTo(3_599_999 * 0.001 - 20, 9);
+    expect(r.at(COL.t_s, 0)).toBeCloseTo(3_599_999 * 0.001 - 20, 9);
+    expect(r.last(COL.t_s)).toBeCloseTo(3_599_999 * 0.001, 9);
   });
 
   test("capacity covers the window at the loop period", () => {
