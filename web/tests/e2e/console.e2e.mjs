@@ -1,6 +1,8 @@
 // End to end: Debian's chromium (driven by playwright-core, no browser download) against a real
 // `tworotor serve --time-scale 5`, with grpcio (probe.py) checking on the server what the page
-// did. Screenshots go to $ARTIFACTS (target/web-e2e). Exits non-zero on the first failed check.
+// did, and axe-core (npm, pinned) checking the page's accessibility before and after connecting
+// at 1400 and 320 px. Screenshots go to $ARTIFACTS (target/web-e2e). Exits non-zero on the first
+// failed check.
 //
 //   TWOROTOR=target/release/tworotor PYTHON=.venv/bin/python node web/tests/e2e/console.e2e.mjs
 import { chromium } from "playwright-core";
@@ -11,6 +13,7 @@ import { join, dirname, resolve } from "node:path";
 import { fileURLToPath } from "node:url";
 import { once } from "node:events";
 import { createInterface } from "node:readline";
+import axe from "axe-core";
 
 const here = dirname(fileURLToPath(import.meta.url));
 const root = resolve(here, "../../..");
@@ -62,7 +65,7 @@ async function serve(listen = "127.0.0.1:0") {
 }
 
 function probe(cmd, addr) {
-  const p = spawn(PY, [join(here, "probe.py"), cmd, addr, tokenFile], { stdio: ["ignore", "pipe", "inherit"] });
+  const p = spawn(PY, [join(here, "probe.py"), cmd, addr, tokenFile], { stdio: ["pipe", "pipe", "inherit"] });
   const lines = [];
   const waiters = [];
   createInterface({ input: p.stdout }).on("line", (l) => {
@@ -97,6 +100,51 @@ async function waitText(loc, re, ms = 10000, what = String(re)) {
 }
 
 const shot = (page, name) => page.screenshot({ path: join(ART, `${name}.png`), fullPage: true });
+const figures = (page) => page.evaluate(() => window.tworotorConsole.figures());
+
+/** Forces the page's visibility (headless Chromium never hides a tab) and tells it. */
+const setHidden = (page, hidden) => page.evaluate((h) => {
+  Object.defineProperty(document, "visibilityState", { configurable: true, get: () => (h ? "hidden" : "visible") });
+  Object.defineProperty(document, "hidden", { configurable: true, get: () => h });
+  document.dispatchEvent(new Event("visibilitychange"));
+}, hidden);
+
+/** axe-core finds no violation at 1400 and at 320 px, and at 320 px the page reflows: no
+ *  horizontal scroll, no control past the right edge, the plots sized to their boxes. */
+async function accessible(page, when) {
+  for (const width of [1400, 320]) {
+    await page.setViewportSize({ width, height: width === 320 ? 800 : 1000 });
+    const end = Date.now() + 5000;
+    let widths = [];
+    while (Date.now() < end) {
+      widths = await page.evaluate(() => [...document.querySelectorAll(".uplot")].map((u) => [u.offsetWidth, u.parentElement.clientWidth]));
+      if (widths.length === 3 && widths.every(([w, box]) => w === box)) break;
+      await new Promise((r) => setTimeout(r, 50));
+    }
+    check(widths.length === 3 && widths.every(([w, box]) => w === box), `${when}, ${width} px: the plots fit their boxes (${JSON.stringify(widths)})`);
+    if (!(await page.evaluate(() => "axe" in window))) await page.evaluate(axe.source);
+    const r = await page.evaluate(() => window.axe.run(document, { resultTypes: ["violations", "incomplete"] }));
+    const list = (rs) => rs.map((v) => `${v.id}: ${v.nodes.map((n) => n.target.join(" ")).join(", ")}`);
+    check(r.violations.length === 0 && r.passes.length > 20, `${when}, ${width} px: axe-core ${axe.version}, ${r.passes.length} rules passed, no violations ${JSON.stringify(list(r.violations))}`);
+    // What axe leaves for review must be reviewed too (an aria-label on a span is one of them);
+    // only th-has-data-cells is expected: the step table before a run has no rows, and uPlot's
+    // legends are header-only tables inside the plots' role="img" boxes.
+    const review = r.incomplete.filter((v) => v.id !== "th-has-data-cells");
+    check(review.length === 0, `${when}, ${width} px: nothing else left for review ${JSON.stringify(list(review))}`);
+    if (width === 320) {
+      const [sw, cw, past] = await page.evaluate(() => {
+        const cw = document.documentElement.clientWidth;
+        const past = [...document.querySelectorAll("button, input, select, output, progress, table, h1, h2, p")]
+          .filter((e) => e.getBoundingClientRect().right > cw + 0.5)
+          .map((e) => e.id || e.tagName);
+        return [document.documentElement.scrollWidth, cw, past];
+      });
+      check(sw <= cw && past.length === 0, `${when}, 320 px: no horizontal scroll (page ${sw} px in ${cw}), nothing past the edge (${past})`);
+      await shot(page, `00-320px-${when.replace(/\W+/g, "-")}`);
+    }
+  }
+  await page.setViewportSize({ width: 1400, height: 1000 });
+}
 
 const userDir = mkdtempSync(join(tmpdir(), "tworotor-chromium-"));
 let srv = await serve();
@@ -146,6 +194,17 @@ try {
   check((await page.getByLabel("Token", { exact: true }).count()) === 1, "field 'Token'");
   check((await page.getByLabel("Safety state", { exact: true }).count()) === 1, "readout 'Safety state'");
   check((await page.getByLabel("Angle", { exact: true }).count()) === 1, "readout 'Angle'");
+  check((await page.getByLabel("Connection state", { exact: true }).textContent()) === "disconnected", "readout 'Connection state'");
+  // Before connecting the page cannot know the rig's link.
+  const link0 = await page.getByLabel("Link health", { exact: true }).textContent();
+  check(link0 === "unknown (not connected)", `link before connecting: '${link0}'`);
+  await accessible(page, "before connecting");
+
+  // An empty Token field: the page says so in its words, not the server's gRPC metadata advice.
+  await page.getByLabel("Token", { exact: true }).fill("");
+  await page.getByRole("button", { name: "Connect", exact: true }).click();
+  const empty = await waitText(alert(page), /Token field is empty/, 5000, "the empty-token message");
+  check(!/Bearer|metadata/.test(empty), `the empty-token message names no header: '${empty}'`);
 
   // Wrong token: a clear message, and the server still refuses it.
   await page.getByLabel("Token", { exact: true }).fill("not-the-token");
@@ -154,11 +213,32 @@ try {
   check(/invalid bearer token/.test(await alert(page).textContent()), "the server's reason is shown");
   await shot(page, "01-wrong-token");
 
+  // Another client flies the rig at 10 deg with the Kalman filter; the page, connecting, fills
+  // its setpoint, gain and filter fields with what the server has.
+  const holder = probe("hold-configured", srv.addr);
+  const configured = JSON.parse(await holder.next(0, 30000));
+  check(configured.status.theta_ref_deg === 10 && configured.status.safety === "ARMED", `the probe flies at ${configured.status.theta_ref_deg} deg`);
+
   // Right token: connected, token in sessionStorage and never in a URL.
   await page.getByLabel("Token", { exact: true }).fill(TOKEN);
   await page.getByRole("button", { name: "Connect", exact: true }).click();
   await waitText(alert(page), /^Connected\./, 5000, "Connected");
   check((await page.evaluate(() => sessionStorage.getItem("tworotor.token"))) === TOKEN, "token kept in sessionStorage");
+  const field = (id) => page.locator(`#${id}`).inputValue();
+  const endFill = Date.now() + 5000;
+  while ((await field("kd")) === "" && Date.now() < endFill) await new Promise((r) => setTimeout(r, 50));
+  const g = configured.gains, f = configured.filter;
+  const shown = { setpoint: await field("setpoint"), kd: await field("kd"), kp: await field("kp"), ki: await field("ki"),
+    filter: await field("filter"), a_c: await field("a_c"), q: await field("q"), r_a: await field("r_a"), r_g: await field("r_g"), q_bias: await field("q_bias") };
+  check(Number(shown.setpoint) === 10, `setpoint field from the server: ${shown.setpoint}`);
+  check(Number(shown.kd) === g.kd && Number(shown.kp) === g.kp && Number(shown.ki) === g.ki,
+    `gain fields from the server: ${shown.kd} ${shown.kp} ${shown.ki} (server ${g.kd} ${g.kp} ${g.ki})`);
+  check(shown.filter === "2" && Number(shown.q) === 40000 && ["a_c", "r_a", "r_g", "q_bias"].every((k) => Number(shown[k]) === f[k]),
+    `filter fields from the server: ${JSON.stringify(shown)} (server ${JSON.stringify(f)})`);
+  await waitText(page.getByLabel("Link health", { exact: true }), /^no serial link \(rig: sim\)$/, 5000, "the link readout from the server");
+  await accessible(page, "connected");
+  holder.p.stdin.end("\n");
+  check((await holder.next(1, 30000)) === "done", "the probe flew back, disarmed and released");
   await waitText(page.getByLabel("Safety state", { exact: true }), /^Disarmed/, 5000, "Safety state Disarmed");
 
   // A refused command: Arm without the lease.
@@ -228,6 +308,30 @@ try {
   await dl.saveAs(csvPath);
   const csv = readFileSync(csvPath, "utf8").trim().split("\n");
   check(csv[0].startsWith("t_s,seq,wall_ms,theta_ref_deg") && csv.length > 50 / TS * 0.9, `CSV of the run (${csv.length - 1} rows)`);
+  const seqs = csv.slice(1).map((l) => Number(l.split(",")[1]));
+  const gaps = seqs.filter((q, i) => i > 0 && q !== seqs[i - 1] + 1).length;
+  check(gaps === 0 && (await figures(page)).lost === 0, `no sample lost: the CSV's seq runs ${seqs[0]}..${seqs[seqs.length - 1]} without a gap`);
+
+  // Repaints are bounded (8 a second), none while the tab is hidden, and the one when it shows
+  // again draws the newest sample; no sample is lost meanwhile.
+  const v0 = await figures(page);
+  await new Promise((r) => setTimeout(r, 2000));
+  const v1 = await figures(page);
+  check(v1.drawn > v0.drawn && v1.drawn - v0.drawn <= 2000 / 125 + 1, `${v1.drawn - v0.drawn} repaints of the plots in 2 s (at most 17)`);
+  await setHidden(page, true);
+  const h0 = await figures(page);
+  await new Promise((r) => setTimeout(r, 2000));
+  const h1 = await figures(page);
+  const perS = 1 / PERIOD_WALL_MS * 1000;
+  check(h1.drawn === h0.drawn && h1.runRows - h0.runRows > 2 * perS * 0.8 && h1.lost === 0,
+    `hidden 2 s: ${h1.drawn - h0.drawn} repaints, ${h1.runRows - h0.runRows} samples taken, none lost`);
+  await setHidden(page, false);
+  let h2 = h1;
+  for (const endShow = Date.now() + 2000; h2.drawn === h1.drawn && Date.now() < endShow;) {
+    await new Promise((r) => setTimeout(r, 20));
+    h2 = await figures(page);
+  }
+  check(h2.drawn > h1.drawn && h2.lagMs < 1000, `shown again: repainted with the newest sample (${h2.lagMs.toFixed(0)} ms old; hidden 2000 ms)`);
 
   // Emergency stop: the page says it, and the server latched it (grpcio).
   await page.getByRole("button", { name: "Emergency stop", exact: true }).click();
