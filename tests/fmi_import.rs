@@ -42,7 +42,10 @@ typedef struct {
     char name[64];
 } gain_t;
 
-static int live = 0, terminated = 0, freed = 0;
+static int live = 0, terminated = 0, freed = 0, resets = 0;
+
+/* For the test: fmi2Reset calls. */
+EXPORT int gain_resets(void) { return resets; }
 
 /* For the test: live instances, fmi2Terminate calls, fmi2FreeInstance calls. */
 EXPORT void gain_counters(int *l, int *t, int *f) { *l = live; *t = terminated; *f = freed; }
@@ -87,7 +90,17 @@ EXPORT int fmi2ExitInitializationMode(void *c) {
     return OK;
 }
 EXPORT int fmi2Terminate(void *c) { terminated++; return OK; }
-EXPORT int fmi2Reset(void *c) { return ERR; }
+/* Back to the values after fmi2Instantiate; the counters see one reset more. */
+EXPORT int fmi2Reset(void *c) {
+    gain_t *g = c;
+    g->u = 0.0;
+    g->k = 2.0;
+    g->y = 0.0;
+    g->n = 0;
+    g->on = 1;
+    resets++;
+    return OK;
+}
 
 EXPORT int fmi2GetReal(void *c, const unsigned int *vr, size_t n, double *v) {
     gain_t *g = c;
@@ -307,6 +320,18 @@ fn counters(fmu: &Fmu) -> (i32, i32, i32) {
     }
 }
 
+/// fmi2Reset calls the C library has seen (as `counters`).
+fn resets(fmu: &Fmu) -> i32 {
+    let so = fmu.dir().join("binaries/linux64/Gain.so");
+    // SAFETY: the same library the importer loaded; gain_resets has this C signature.
+    unsafe {
+        let lib = libloading::Library::new(&so).expect("dlopen Gain.so");
+        let f: libloading::Symbol<'_, unsafe extern "C" fn() -> i32> =
+            lib.get(b"gain_resets").expect("gain_resets");
+        f()
+    }
+}
+
 /// A tracing writer that appends to a shared buffer.
 #[derive(Clone, Default)]
 struct Captured(Arc<std::sync::Mutex<Vec<u8>>>);
@@ -429,6 +454,46 @@ fn gain_fmu_loads_steps_and_computes_y_equals_k_u() {
         !dir.exists(),
         "the unpacked directory is removed with the Fmu"
     );
+}
+
+#[test]
+fn a_reset_instance_runs_again_from_its_start_values() {
+    let tmp = TempDir::new("reset");
+    let path = build_fmu(&tmp, &Spec::default());
+    let fmu = Fmu::load(&path).expect("load Gain.fmu");
+    {
+        let mut inst = Instance::new(&fmu, "gain").expect("instantiate");
+        inst.set_real("k", 4.0).expect("set k");
+        inst.set_real("u", 1.5).expect("set u");
+        inst.enter_initialization(0.0, None).expect("enter init");
+        inst.exit_initialization().expect("exit init");
+        inst.do_step(0.0, 0.1).expect("doStep");
+        inst.do_step(0.1, 0.1).expect("doStep");
+        assert_eq!(inst.get_real("y").expect("y"), 6.0);
+        assert_eq!(inst.get_integer("n").expect("n"), 2);
+        inst.reset().expect("reset");
+        assert_eq!(resets(&fmu), 1);
+        // The parameter is back at its start value and the step count at zero.
+        assert_eq!(inst.get_real("k").expect("k"), 2.0);
+        assert_eq!(inst.get_integer("n").expect("n"), 0);
+        // A reset instance initializes and steps again, as a new one would.
+        inst.set_real("u", 3.0).expect("set u");
+        inst.enter_initialization(0.0, None)
+            .expect("enter init again");
+        inst.exit_initialization().expect("exit init again");
+        inst.do_step(0.0, 0.1).expect("doStep");
+        assert_eq!(inst.get_real("y").expect("y"), 6.0);
+        assert_eq!(inst.get_integer("n").expect("n"), 1);
+        assert_eq!(counters(&fmu), (1, 0, 0), "one instance throughout");
+        // Reset out of step mode and dropped: nothing to terminate.
+        inst.reset().expect("second reset");
+    }
+    assert_eq!(
+        counters(&fmu),
+        (0, 0, 1),
+        "(live, terminated, freed): a reset instance is freed without fmi2Terminate"
+    );
+    assert_eq!(resets(&fmu), 2);
 }
 
 #[test]

@@ -30,7 +30,7 @@ fn key(path: &Path) -> Result<Key, FmiError> {
 }
 
 /// The loaded FMU at `path`, unpacked and loaded on first use in this process.
-fn load(path: &Path) -> Result<Arc<Fmu>, FmiError> {
+pub(crate) fn load(path: &Path) -> Result<Arc<Fmu>, FmiError> {
     let k = key(path)?;
     if let Some(f) = CACHE
         .lock()
@@ -88,11 +88,9 @@ pub enum Reference {
 
 fn inputs(r: Reference) -> PyResult<Inputs> {
     match r {
-        Reference::Name(s) if s == "paper-steps" || s.starts_with("step:") => {
-            Scenario::parse(&s, 1)
-                .map(Inputs::Scenario)
-                .map_err(crate::convert::config_err)
-        }
+        Reference::Name(s) if crate::scenario::is_reference(&s) => Scenario::parse(&s, 1)
+            .map(Inputs::Scenario)
+            .map_err(crate::convert::config_err),
         Reference::Name(s) => Err(PyValueError::new_err(format!(
             "scenario '{s}': expected step:X, paper-steps or a table (a DataFrame or CSV path with column t)"
         ))),

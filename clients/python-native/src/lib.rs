@@ -6,10 +6,14 @@
 //! the GIL released, and hands back numpy arrays that own the result (no copy back). A panic
 //! never unwinds into the interpreter: PyO3 turns it into an exception at the boundary.
 
+mod batch;
 mod convert;
 mod cosim;
 mod design;
 mod estimate;
+mod metrics;
+mod params;
+mod scenario;
 mod simulate;
 
 use pyo3::prelude::*;
@@ -33,5 +37,11 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cosim::cosim, m)?)?;
     m.add_function(wrap_pyfunction!(cosim::variables, m)?)?;
     m.add_function(wrap_pyfunction!(cosim::clear_cache, m)?)?;
+    m.add("METRICS", metrics::NAMES.to_vec())?;
+    m.add_function(wrap_pyfunction!(scenario::scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario::reference, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::sweep_metrics, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::step_metrics_py, m)?)?;
+    m.add_class::<batch::SweepPlan>()?;
     Ok(())
 }

@@ -113,7 +113,8 @@ def _expected(grid, scenario="step:15", stop=None, engine="native"):
 
 
 def test_local_cluster_sweep_equals_in_process_points():
-    df = sweep.run_sweep(str(FMU_DIR), GRID, "step:15", workers=2, progress=False)
+    # dask=True: a LocalCluster even for a sweep this small (it would run in-process).
+    df = sweep.run_sweep(str(FMU_DIR), GRID, "step:15", workers=2, progress=False, dask=True)
     assert len(df) == 20
     assert list(df.columns) == ["kp", "a_c", "overshoot", "settling", "iae", "P"]
     # Grid order: the last parameter varies fastest.

@@ -4,8 +4,9 @@ from __future__ import annotations
 import importlib.util
 from typing import Sequence
 
-#: The modules each extra of pyproject.toml brings.
-EXTRAS = {"sweep": ("dask.distributed", "fmpy")}
+#: The top-level modules each extra of pyproject.toml brings (top-level: finding them imports
+#: nothing, so the check costs no import time).
+EXTRAS = {"sweep": ("dask", "distributed", "fmpy", "tworotor")}
 
 
 class MissingExtra(ImportError):

@@ -303,6 +303,33 @@ impl Instance {
         Ok(())
     }
 
+    /// Back to the state after instantiation (fmi2Reset / fmi3Reset): every variable at its
+    /// start value, ready for new parameters and a new initialization. A sweep reuses its
+    /// instances this way between points instead of freeing and instantiating new ones. After a
+    /// Fatal status nothing may be called, so that is an error here.
+    pub fn reset(&mut self) -> Result<(), FmiError> {
+        let func = match self.fmu.md.version {
+            Version::V2 => "fmi2Reset",
+            Version::V3 => "fmi3Reset",
+        };
+        if self.phase == Phase::Fatal {
+            return Err(FmiError::Call {
+                func: func.into(),
+                instance: self.name.clone(),
+                msg: "an earlier call returned Fatal: the instance may not be called again".into(),
+            });
+        }
+        // SAFETY: comp is a live instance of this library, not in the Fatal state.
+        let s = match self.fmu.api {
+            Api::V2(f) => unsafe { (f.reset)(self.comp) },
+            Api::V3(f) => unsafe { (f.reset)(self.comp) },
+        };
+        self.check(func, s)?;
+        self.phase = Phase::Instantiated;
+        self.time = 0.0;
+        Ok(())
+    }
+
     /// One communication step from `t` by `h`; an FMU that ends the simulation is an error
     /// here (see [`Instance::step`] for a master that stops normally).
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmiError> {

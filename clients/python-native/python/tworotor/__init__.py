@@ -5,6 +5,10 @@ The names follow the ``tworotor`` command line: ``estimate`` (``tworotor estimat
 ``cosim`` (``tworotor cosim``). Every function runs the same Rust code as the CLI, with the GIL
 released; a value the core refuses is a ``ValueError`` whose message names the parameter and
 its limit (the CLI's message), an FMU that cannot be loaded or stepped is ``FmiError``.
+
+For parameter sweeps (``tworotor_client.sweep`` builds on these): the core's reference
+scenarios (``scenario``, ``reference``), its metrics (``step_metrics``, ``sweep_metrics``) and
+``SweepPlan``, the native master over a batch of points in one call.
 """
 
 from __future__ import annotations
@@ -15,9 +19,12 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from . import _native
-from ._native import FmiError, TS_PAPER
+from ._native import METRICS, TS_PAPER, FmiError, SweepPlan
 
-__all__ = ["estimate", "design", "analyze", "simulate", "cosim", "variables", "FmiError", "TS_PAPER"]
+__all__ = [
+    "estimate", "design", "analyze", "simulate", "cosim", "variables", "scenario", "reference",
+    "step_metrics", "sweep_metrics", "SweepPlan", "FmiError", "TS_PAPER", "METRICS",
+]
 
 #: The run columns of ``simulate`` (the CLI's ``--out`` CSV).
 RUN_COLUMNS = ("t", "theta_ref", "theta", "theta_hat", "y_a", "y_g", "u", "u_R", "u_L")
@@ -158,3 +165,33 @@ def variables(path) -> list[dict]:
     """The variables of an FMU: dicts of name, type, causality, variability, start."""
     keys = ("name", "type", "causality", "variability", "start")
     return [dict(zip(keys, v)) for v in _native.variables(str(path))]
+
+
+def scenario(name: str) -> dict:
+    """The core's reference scenario ``name`` (``step:X``: 0 until 1 s, then X deg;
+    ``paper-steps``: the paper's sequence of Fig. 13): a dict of ``name``, ``duration`` (its
+    natural length, s) and ``steps``, each change of the reference as (time s, from deg, to
+    deg)."""
+    return _native.scenario(name)
+
+
+def reference(name: str, t) -> np.ndarray:
+    """theta_ref (deg) of the scenario ``name`` at the times ``t`` (s)."""
+    return _native.reference(name, _samples("t", t))
+
+
+def step_metrics(t, y, t_step: float, t_end: float, frm: float, to: float) -> dict:
+    """The core's metrics of the step ``frm -> to`` at ``t_step`` over the samples ``y`` at
+    times ``t`` in [t_step, t_end): ``overshoot`` (%, NaN for a step under 1 deg), ``settling``
+    (2 % settling time after the step, s; NaN if not settled) and ``iae`` (deg s); all NaN for
+    a zero step or an empty window."""
+    return _native.step_metrics(_samples("t", t), _samples("y", y), t_step, t_end, frm, to)
+
+
+def sweep_metrics(scenario: str, t, theta, theta_hat) -> dict:
+    """The metrics of one closed-loop run of ``scenario`` sampled at ``t``: those of
+    ``step_metrics`` for the scenario's first step over its window (until the next step or
+    the end of the run), and ``P`` (eq. 6, sum of (theta_hat - theta)^2 over the run)."""
+    return _native.sweep_metrics(
+        scenario, _samples("t", t), _samples("theta", theta), _samples("theta_hat", theta_hat)
+    )
