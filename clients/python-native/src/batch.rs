@@ -17,6 +17,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use tworotor_core::scenario::Scenario;
 use tworotor_fmi::master::{Inputs, Master, RunEnd};
@@ -104,6 +105,8 @@ pub struct SweepPlan {
     ts_target: Option<usize>,
     cols: Columns,
     pool: Mutex<Vec<Loop>>,
+    /// Loops instantiated so far (each is two FMU instances).
+    made: AtomicUsize,
 }
 
 fn other(msg: String) -> FmiError {
@@ -162,21 +165,25 @@ impl SweepPlan {
         Ok((sc, stop))
     }
 
-    /// Typed values of every point, or a `ValueError` naming the point and the parameter.
-    fn typed(&self, points: &[Vec<GridValue>]) -> PyResult<Vec<Vec<Value>>> {
+    /// Typed values and the grid of every point, or a `ValueError` naming the point and the
+    /// problem: all checked before anything runs.
+    fn typed(
+        &self,
+        points: &[Vec<GridValue>],
+        stop: f64,
+    ) -> PyResult<(Vec<Vec<Value>>, Vec<Grid>)> {
         let fmus = [&*self.fmus[0], &*self.fmus[1]];
-        points
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                point_values(&self.names, &self.targets, &fmus, p).map_err(|msg| {
-                    PyValueError::new_err(format!(
-                        "point {i} ({}): {msg}",
-                        describe(&self.names, p)
-                    ))
-                })
-            })
-            .collect()
+        let mut values = Vec::with_capacity(points.len());
+        let mut grids = Vec::with_capacity(points.len());
+        for (i, p) in points.iter().enumerate() {
+            let named = |msg: String| {
+                PyValueError::new_err(format!("point {i} ({}): {msg}", describe(&self.names, p)))
+            };
+            let v = point_values(&self.names, &self.targets, &fmus, p).map_err(named)?;
+            grids.push(self.grid(&v, stop).map_err(named)?);
+            values.push(v);
+        }
+        Ok((values, grids))
     }
 
     /// A loop from the pool, or a new one.
@@ -186,7 +193,13 @@ impl SweepPlan {
             .lock()
             .map_err(|_| other("the sweep's loop pool lock is poisoned".into()))?
             .pop();
-        pooled.map_or_else(|| Loop::new(&self.fmus), Ok)
+        match pooled {
+            Some(lp) => Ok(lp),
+            None => {
+                self.made.fetch_add(1, Ordering::Relaxed);
+                Loop::new(&self.fmus)
+            }
+        }
     }
 
     fn give_back(&self, lp: Loop) {
@@ -248,24 +261,22 @@ impl SweepPlan {
     fn run_all(
         &self,
         sc: &Scenario,
-        stop: f64,
         points: &[Vec<GridValue>],
         values: &[Vec<Value>],
+        grids: &[Grid],
     ) -> Result<Vec<f64>, FmiError> {
         let inputs = Inputs::Scenario(sc.clone());
         let mut lp = self.take()?;
         let mut trace = Trace::default();
         let mut out = Vec::with_capacity(values.len() * crate::metrics::NAMES.len());
-        for (i, v) in values.iter().enumerate() {
-            let named = |msg: String| {
-                other(format!(
-                    "point {i} ({}): {msg}",
-                    describe(&self.names, &points[i])
-                ))
-            };
-            let grid = self.grid(v, stop).map_err(named)?;
+        for (i, (v, &grid)) in values.iter().zip(grids).enumerate() {
             self.run_point(&mut lp, &inputs, grid, v, &mut trace)
-                .map_err(|e| named(e.to_string()))?;
+                .map_err(|e| {
+                    other(format!(
+                        "point {i} ({}): {e}",
+                        describe(&self.names, &points[i])
+                    ))
+                })?;
             let n = grid.n;
             out.extend(crate::metrics::of_run(
                 sc,
@@ -356,6 +367,7 @@ impl SweepPlan {
             ts_target,
             cols,
             pool: Mutex::new(vec![lp]),
+            made: AtomicUsize::new(1),
         })
     }
 
@@ -371,9 +383,9 @@ impl SweepPlan {
         points: Vec<Vec<GridValue>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let (sc, stop) = Self::scenario(scenario, stop)?;
-        let values = self.typed(&points)?;
+        let (values, grids) = self.typed(&points, stop)?;
         let out = py
-            .detach(|| self.run_all(&sc, stop, &points, &values))
+            .detach(|| self.run_all(&sc, &points, &values, &grids))
             .map_err(crate::convert::fmi_err)?;
         let width = crate::metrics::NAMES.len();
         let a = numpy::ndarray::Array2::from_shape_vec((points.len(), width), out)
@@ -393,14 +405,14 @@ impl SweepPlan {
         point: Vec<GridValue>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (sc, stop) = Self::scenario(scenario, stop)?;
-        let values = self.typed(std::slice::from_ref(&point))?.remove(0);
-        let grid = self.grid(&values, stop).map_err(PyValueError::new_err)?;
+        let (values, grids) = self.typed(std::slice::from_ref(&point), stop)?;
+        let (values, grid) = (&values[0], grids[0]);
         let inputs = Inputs::Scenario(sc.clone());
         let trace = py
             .detach(|| -> Result<Trace, FmiError> {
                 let mut lp = self.take()?;
                 let mut trace = Trace::default();
-                self.run_point(&mut lp, &inputs, grid, &values, &mut trace)?;
+                self.run_point(&mut lp, &inputs, grid, values, &mut trace)?;
                 self.give_back(lp);
                 Ok(trace)
             })
@@ -433,12 +445,12 @@ impl SweepPlan {
         point: Vec<GridValue>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (_, stop) = Self::scenario(scenario, stop)?;
-        let values = self.typed(std::slice::from_ref(&point))?.remove(0);
-        let grid = self.grid(&values, stop).map_err(PyValueError::new_err)?;
+        let (values, grids) = self.typed(std::slice::from_ref(&point), stop)?;
+        let (values, grid) = (&values[0], grids[0]);
         let sets = self
             .targets
             .iter()
-            .zip(&values)
+            .zip(values)
             .map(|(t, v)| -> PyResult<SetRow> {
                 let version = self.fmus[t.comp].md.version;
                 Ok((
@@ -455,6 +467,13 @@ impl SweepPlan {
         d.set_item("n", grid.n)?;
         d.set_item("sets", sets)?;
         Ok(d)
+    }
+
+    /// How many loops (pairs of FMU instances) this plan has instantiated: one per thread that
+    /// ran points at the same time, however many points they ran.
+    #[getter]
+    fn loops_made(&self) -> usize {
+        self.made.load(Ordering::Relaxed)
     }
 
     /// The swept parameter names, in the order of a point's values.

@@ -308,3 +308,127 @@ def test_variables_lists_the_fmu_table():
     assert v["kp"]["causality"] == "parameter" and v["kp"]["type"] == "Real"
     assert v["filter"]["type"] == "Integer" and v["theta_ref"]["causality"] == "input"
     assert float(v["Ts"]["start"]) == 0.0243
+
+
+# ------------------------------------------------------------------------------------------
+# scenarios, metrics and SweepPlan (the sweep's engine)
+
+
+def test_scenarios_are_the_papers():
+    s = tworotor.scenario("paper-steps")
+    # The paper's Fig. 13: 0, -15, 0, 15, 0 deg, 10 s each.
+    assert s["duration"] == 50.0
+    assert s["steps"] == [(10.0, 0.0, -15.0), (20.0, -15.0, 0.0), (30.0, 0.0, 15.0), (40.0, 15.0, 0.0)]
+    assert tworotor.scenario("step:7.5") == {"name": "step:7.5", "duration": 10.0, "steps": [(1.0, 0.0, 7.5)]}
+    ref = tworotor.reference("paper-steps", [0.0, 9.99, 10.0, 25.0, 35.0, 49.0])
+    assert ref.tolist() == [0.0, 0.0, -15.0, 0.0, 15.0, 0.0]
+    with pytest.raises(ValueError, match="expected step:X or paper-steps"):
+        tworotor.scenario("handshake")
+    with pytest.raises(ValueError, match=r"\|X\| <= 90"):
+        tworotor.scenario("step:100")
+
+
+def _metrics_here(t, y, theta_hat, t0, t1, frm, to):
+    """The sweep's metrics computed here with numpy, from their definitions: overshoot (% of
+    the step), 2 % settling time, IAE (rectangle rule) over [t0, t1), and P over the run."""
+    w = np.nonzero((t >= t0 - 1e-12) & (t < t1 - 1e-12))[0]
+    z = (y[w] - frm) / (to - frm)
+    out = np.nonzero(np.abs(z - 1.0) > 0.02)[0]
+    settling = 0.0 if out.size == 0 else (
+        float(t[w[out[-1] + 1]] - t0) if out[-1] + 1 < w.size else math.nan)
+    iae = float(np.sum(np.abs(to - y[w[:-1]]) * np.diff(t[w])))
+    return [max((z.max() - 1.0) * 100.0, 0.0), settling, iae, float(np.sum((theta_hat - y) ** 2))]
+
+
+def test_sweep_plan_metrics_equal_the_definitions_on_cosim_runs():
+    plan = tworotor.SweepPlan(CONTROLLER, PLANT, ["kp", "plant.viscous"])
+    points = [[0.3, 0.0], [0.6, 0.4], [0.9, 0.1]]
+    got = plan.run("paper-steps", 25.0, points)
+    assert got.shape == (3, 4) and list(tworotor.METRICS) == ["overshoot", "settling", "iae", "P"]
+    n = round(25.0 / 0.0243)
+    for (kp, visc), row in zip(points, got):
+        names, data = tworotor.cosim(CONTROLLER, PLANT, scenario="paper-steps", stop=n * 0.0243,
+                                     set={"controller.kp": kp, "plant.viscous": visc}, frame=False)
+        col = {c: i for i, c in enumerate(names)}
+        # Row k: the plant at t_k; the controller's outputs of row k + 1 were computed at t_k.
+        t, y = data[:n, 0], data[:n, col["plant.theta"]]
+        theta_hat = data[1:, col["controller.theta_hat"]]
+        want = _metrics_here(t, y, theta_hat, 10.0, 20.0, 0.0, -15.0)
+        np.testing.assert_allclose(row, want, rtol=1e-12, atol=1e-12)
+    assert len(set(got[:, 0])) == 3  # the points differ
+
+
+def test_a_reused_loop_runs_each_point_as_a_fresh_one():
+    """Points run one after another on one pair of instances, reset in between: a point's
+    metrics do not depend on the points before it (sensor noise and its seed included)."""
+    names = ["kp", "plant.noise", "plant.seed", "filter"]
+    a, b = [0.4, True, 3, 1], [0.8, True, 4, 3]
+    plan = tworotor.SweepPlan(CONTROLLER, PLANT, names)
+    rows = plan.run("step:15", 10.0, [a, b, a, b, a])
+    same = lambda x, y: np.array_equal(x, y, equal_nan=True)  # noqa: E731 (settling may be NaN)
+    assert same(rows[0], rows[2]) and same(rows[0], rows[4])
+    assert same(rows[1], rows[3]) and not same(rows[0], rows[1])
+    # One pair of instances for all five points.
+    assert plan.loops_made == 1
+    fresh = tworotor.SweepPlan(CONTROLLER, PLANT, list(reversed(names)))
+    np.testing.assert_array_equal(fresh.run("step:15", 10.0, [list(reversed(a))])[0], rows[0])
+    # And a point of the plan is the same run as its trajectory.
+    tr = plan.trajectory("step:15", 10.0, a)
+    m = tworotor.sweep_metrics("step:15", tr["t"], tr["theta"], tr["theta_hat"])
+    assert same(np.array([m[k] for k in tworotor.METRICS]), rows[0])
+
+
+def test_sweep_plan_types_values_and_names_the_bad_ones():
+    plan = tworotor.SweepPlan(CONTROLLER, PLANT, ["filter", "noise", "r_a"])
+    # A whole float is an Integer, 1.0 a Boolean; r_a exists in both FMUs and is set in both.
+    p = plan.point("step:15", None, [1.0, 1.0, 0.5])
+    assert p["ts"] == 0.0243 and p["n"] == round(10.0 / 0.0243)
+    assert p["sets"] == [("controller", "filter", p["sets"][0][2], "Integer", 1),
+                         ("plant", "noise", p["sets"][1][2], "Boolean", True),
+                         ("controller", "r_a", p["sets"][2][2], "Real", 0.5),
+                         ("plant", "r_a", p["sets"][3][2], "Real", 0.5)]
+    with pytest.raises(ValueError, match=r"point 1 \(filter = 1.5, noise = 1, r_a = 0.5\): parameter filter \(Integer\): '1.5' is not an integer"):
+        plan.run("step:15", 10.0, [[1, 1, 0.5], [1.5, 1, 0.5]])
+    with pytest.raises(ValueError, match="parameter noise \\(Boolean\\): '2' is not true, false, 1 or 0"):
+        plan.point("step:15", None, [1, 2, 0.5])
+    with pytest.raises(ValueError, match="unknown parameter 'no_such'"):
+        tworotor.SweepPlan(CONTROLLER, PLANT, ["no_such"])
+    with pytest.raises(ValueError, match="controller.theta_ref is a input variable, not a parameter"):
+        tworotor.SweepPlan(CONTROLLER, PLANT, ["theta_ref"])
+    with pytest.raises(ValueError, match="unknown instance 'rotor' \\(expected controller or plant\\)"):
+        tworotor.SweepPlan(CONTROLLER, PLANT, ["rotor.kp"])
+    with pytest.raises(ValueError, match="3 values for 2 parameters"):
+        tworotor.SweepPlan(CONTROLLER, PLANT, ["kp", "kd"]).run("step:15", None, [[1, 2, 3]])
+    # The FMU refuses a value: the point is named, and the plan still runs afterwards.
+    kp = tworotor.SweepPlan(CONTROLLER, PLANT, ["kp"])
+    with pytest.raises(tworotor.FmiError, match=r"point 1 \(kp = NaN\): fmi2SetReal of instance 'controller'"):
+        kp.run("step:15", 1.0, [[0.5], [math.nan]])
+    assert kp.run("step:15", 1.0, [[0.5]]).shape == (1, 4)
+    with pytest.raises(ValueError, match=r"point 0 \(Ts = -1\): Ts = -1: must be positive"):
+        tworotor.SweepPlan(CONTROLLER, PLANT, ["Ts"]).run("step:15", 1.0, [[-1.0]])
+
+
+def test_sweep_plan_releases_the_gil():
+    """As for estimate: a Python thread counts while one call runs 400 points."""
+    plan = tworotor.SweepPlan(CONTROLLER, PLANT, ["kp"])
+    points = [[0.2 + 0.001 * i] for i in range(400)]
+    count, stop = [0], threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            count[0] += 1
+
+    t = threading.Thread(target=spin)
+    t.start()
+    try:
+        time.sleep(0.05)
+        c0 = count[0]
+        t0 = time.perf_counter()
+        plan.run("step:15", 10.0, points)
+        dt = time.perf_counter() - t0
+        c1 = count[0]
+    finally:
+        stop.set()
+        t.join()
+    assert dt > 0.02, dt
+    assert c1 - c0 > 10_000, (c1 - c0, dt)

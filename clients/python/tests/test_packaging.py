@@ -2,9 +2,11 @@
 without the sweep extra the sweep says which extra to install."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from importlib import metadata
+from pathlib import Path
 
 from packaging.requirements import Requirement
 
@@ -12,6 +14,19 @@ from packaging.requirements import Requirement
 def test_pip_check_is_clean():
     r = subprocess.run([sys.executable, "-m", "pip", "check"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_sweep_extra_installs_the_tworotor_module():
+    """One install for the default engine: the [sweep] extra names the tworotor module by its
+    directory in this repository, and the module installed here came from that directory."""
+    native = (Path(__file__).resolve().parents[2] / "python-native").as_uri()
+    reqs = [Requirement(r) for r in metadata.requires("tworotor-client") or []]
+    mod = [r for r in reqs if r.name == "tworotor"]
+    assert len(mod) == 1 and mod[0].url == native, mod
+    assert mod[0].marker is not None and mod[0].marker.evaluate({"extra": "sweep"})
+    assert not mod[0].marker.evaluate({"extra": "dev"})
+    installed = json.loads(metadata.distribution("tworotor").read_text("direct_url.json") or "{}")
+    assert installed.get("url") == native, installed
 
 
 def test_the_dev_and_sweep_extras_are_satisfied():
@@ -52,3 +67,10 @@ def test_without_the_sweep_extra_the_sweep_names_it():
     code = BLOCK + "import tworotor_client, tworotor_client.cli\nprint(tworotor_client.Rig.__name__)\n"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == "Rig", r.stderr
+
+
+def test_without_the_tworotor_module_the_sweep_names_it():
+    code = BLOCK.replace('{"dask", "fmpy", "distributed"}', '{"tworotor"}') + "import tworotor_client.sweep\n"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0
+    assert "MissingExtra" in r.stderr and "missing: tworotor" in r.stderr and "[sweep]" in r.stderr, r.stderr

@@ -144,6 +144,60 @@ def test_sweep_on_an_existing_scheduler(cluster, capsys):
         assert len(c.scheduler_info()["workers"]) == 2
 
 
+def test_workers_get_the_fmus_from_the_client(cluster, tmp_path):
+    """The FMUs go to the workers as bytes: the workers load their own copies, never the
+    client's path, and give the same metrics."""
+    import shutil
+
+    mine = tmp_path / "client-only"
+    mine.mkdir()
+    for f in (sweep.CONTROLLER_FILE, sweep.PLANT_FILE):
+        shutil.copy(FMU_DIR / f, mine / f)
+    grid = {"kp": [0.3, 0.6], "kd": [0.7, 1.1]}
+    df = sweep.run_sweep(str(mine), grid, "step:15", scheduler=cluster, progress=False, batch=1)
+    pd.testing.assert_frame_equal(df, _expected(grid), check_exact=True)
+    from dask.distributed import Client
+
+    def loaded():
+        from tworotor_client.sweep import engines
+
+        return [(k[0], k[1], open(k[0], "rb").read() == open(k[1], "rb").read()) for k in engines._PLANS
+                if k[2] == ("kp", "kd")]
+
+    with Client(cluster) as c:
+        per_worker = c.run(loaded)
+    assert len(per_worker) == 2
+    paths = [p for plans in per_worker.values() for p in plans]
+    assert paths, per_worker  # the 3 points after the client's first ran on the workers
+    for ctrl, plant, same in paths:
+        assert not ctrl.startswith(str(mine)) and not plant.startswith(str(mine)), (ctrl, plant)
+        assert Path(ctrl).name == sweep.CONTROLLER_FILE and not same
+        assert Path(ctrl).read_bytes() == (mine / sweep.CONTROLLER_FILE).read_bytes()
+        assert Path(plant).read_bytes() == (mine / sweep.PLANT_FILE).read_bytes()
+
+
+def test_a_small_sweep_runs_in_this_process_without_dask_or_pandas(tmp_path):
+    """200 points on 2 workers is about 0.1 s of work: no cluster is started (Dask is not even
+    imported) and the CSV is written without pandas."""
+    out = tmp_path / "small.csv"
+    code = (
+        "import sys\n"
+        "from tworotor_client.sweep import cli\n"
+        f"rc = cli.main(['--fmu-dir', {str(FMU_DIR)!r}, '--param', 'kp=0.2:0.8:10', '--param', 'a_c=2:8:20', "
+        f"'--workers', '2', '--out', {str(out)!r}, '--no-progress'])\n"
+        "print(rc, 'distributed' in sys.modules, 'pandas' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       cwd=PKG_ROOT)
+    assert r.returncode == 0 and r.stdout.split() == ["0", "False", "False"], r.stdout + r.stderr
+    # round_trip: pandas' default float parser is not exact in the last digit.
+    df = pd.read_csv(out, float_precision="round_trip")
+    grid = {"kp": [float(f"{v:.12g}") for v in np.linspace(0.2, 0.8, 10)],
+            "a_c": [float(f"{v:.12g}") for v in np.linspace(2, 8, 20)]}
+    pd.testing.assert_frame_equal(df, sweep.run_sweep(str(FMU_DIR), grid, progress=False, dask=False),
+                                  check_exact=True)
+
+
 def test_native_and_fmpy_engines_agree_on_the_same_grid(cluster):
     grid = {"kp": [0.2, 0.5, 0.8], "a_c": [2.0, 6.0], "plant.viscous": [0.0, 0.4],
             "filter": [0, 3]}  # 24 points, every filter kind's code path in two of them
@@ -335,6 +389,13 @@ def test_parameter_names_and_types():
     # A metric subset returns only those.
     only = sweep.run_point(str(FMU_DIR), {"kd": 1.0}, "step:15", metrics="P")
     assert set(only) == {"kd", "P"}
+
+
+def test_a_step_under_one_degree_reports_no_overshoot_percentage():
+    # The core's rule (metrics::MIN_PERCENT_STEP): below a degree a percentage means nothing.
+    small = sweep.run_point(str(FMU_DIR), {}, "step:0.5")
+    assert math.isnan(small["overshoot"]) and small["iae"] > 0
+    assert math.isfinite(sweep.run_point(str(FMU_DIR), {}, "step:1")["overshoot"])
 
 
 def test_step_metrics_formulas():
