@@ -31,7 +31,7 @@ fn key(path: &Path) -> Result<Key, FmiError> {
 }
 
 /// The loaded FMU at `path`, unpacked and loaded on first use in this process.
-fn load(path: &Path) -> Result<Arc<Fmu>, FmiError> {
+pub(crate) fn load(path: &Path) -> Result<Arc<Fmu>, FmiError> {
     let k = key(path)?;
     if let Some(f) = CACHE
         .lock()
