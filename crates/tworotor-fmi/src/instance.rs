@@ -322,8 +322,8 @@ impl Instance {
         }
         // SAFETY: comp is a live instance of this library, not in the Fatal state.
         let s = match self.fmu.api {
-            Api::V2(f) => unsafe { (f.reset)(self.comp) },
-            Api::V3(f) => unsafe { (f.reset)(self.comp) },
+            Bindings::V2(f) => unsafe { (f.reset)(self.comp) },
+            Bindings::V3(f) => unsafe { (f.reset)(self.comp) },
         };
         self.check(func, s)?;
         self.phase = Phase::Instantiated;
