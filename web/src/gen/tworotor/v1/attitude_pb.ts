@@ -14,7 +14,24 @@ import type { Message } from "@bufbuild/protobuf";
  * Describes the file tworotor/v1/attitude.proto.
  */
 export const file_tworotor_v1_attitude: GenFile = /*@__PURE__*/
-  fileDesc("Chp0d29yb3Rvci92MS9hdHRpdHVkZS5wcm90bxILdHdvcm90b3IudjEiOAoPU2V0cG9pbnRSZXF1ZXN0EhUKDXRoZXRhX3JlZl9kZWcYASABKAESDgoGdHRsX21zGAIgASgNIjUKDFNlcXVlbmNlU3RlcBIVCg10aGV0YV9yZWZfZGVnGAEgASgBEg4KBmhvbGRfcxgCIAEoASJkCg9TZXF1ZW5jZVJlcXVlc3QSDQoFcGFwZXIYASABKAgSKAoFc3RlcHMYAiADKAsyGS50d29yb3Rvci52MS5TZXF1ZW5jZVN0ZXASGAoQcHJvZ3Jlc3NfcmF0ZV9oehgDIAEoASKaAQoLU3RlcFN1bW1hcnkSDAoEc3RlcBgBIAEoDRIQCghmcm9tX2RlZxgCIAEoARIOCgZ0b19kZWcYAyABKAESFQoNb3ZlcnNob290X3BjdBgEIAEoARIXCg9zZXR0bGluZ190aW1lX3MYBSABKAESHgoWc3RlYWR5X3N0YXRlX2Vycm9yX2RlZxgGIAEoARILCgNpYWUYByABKAEiwwEKEFNlcXVlbmNlUHJvZ3Jlc3MSDAoEc3RlcBgBIAEoDRILCgN0X3MYAiABKAESFQoNdGhldGFfcmVmX2RlZxgDIAEoARIRCgl0aGV0YV9kZWcYBCABKAESFQoNdGhldGFfaGF0X2RlZxgFIAEoARIaChJ0cmFja2luZ19lcnJvcl9kZWcYBiABKAESKQoHc3VtbWFyeRgHIAEoCzIYLnR3b3JvdG9yLnYxLlN0ZXBTdW1tYXJ5EgwKBGRvbmUYCCABKAgy0wEKCEF0dGl0dWRlEj8KC1NldFNldHBvaW50EhwudHdvcm90b3IudjEuU2V0cG9pbnRSZXF1ZXN0GhIudHdvcm90b3IudjEuRW1wdHkSTAoLUnVuU2VxdWVuY2USHC50d29yb3Rvci52MS5TZXF1ZW5jZVJlcXVlc3QaHS50d29yb3Rvci52MS5TZXF1ZW5jZVByb2dyZXNzMAESOAoOQ2FuY2VsU2VxdWVuY2USEi50d29yb3Rvci52MS5FbXB0eRoSLnR3b3JvdG9yLnYxLkVtcHR5YgZwcm90bzM", [file_tworotor_v1_common]);
+  fileDesc("Chp0d29yb3Rvci92MS9hdHRpdHVkZS5wcm90bxILdHdvcm90b3IudjEiNgoKUGFwZXJTdGVwcxIoCgVzdGVwcxgBIAMoCzIZLnR3b3JvdG9yLnYxLlNlcXVlbmNlU3RlcCI4Cg9TZXRwb2ludFJlcXVlc3QSFQoNdGhldGFfcmVmX2RlZxgBIAEoARIOCgZ0dGxfbXMYAiABKA0iNQoMU2VxdWVuY2VTdGVwEhUKDXRoZXRhX3JlZl9kZWcYASABKAESDgoGaG9sZF9zGAIgASgBImQKD1NlcXVlbmNlUmVxdWVzdBINCgVwYXBlchgBIAEoCBIoCgVzdGVwcxgCIAMoCzIZLnR3b3JvdG9yLnYxLlNlcXVlbmNlU3RlcBIYChBwcm9ncmVzc19yYXRlX2h6GAMgASgBIpoBCgtTdGVwU3VtbWFyeRIMCgRzdGVwGAEgASgNEhAKCGZyb21fZGVnGAIgASgBEg4KBnRvX2RlZxgDIAEoARIVCg1vdmVyc2hvb3RfcGN0GAQgASgBEhcKD3NldHRsaW5nX3RpbWVfcxgFIAEoARIeChZzdGVhZHlfc3RhdGVfZXJyb3JfZGVnGAYgASgBEgsKA2lhZRgHIAEoASLDAQoQU2VxdWVuY2VQcm9ncmVzcxIMCgRzdGVwGAEgASgNEgsKA3RfcxgCIAEoARIVCg10aGV0YV9yZWZfZGVnGAMgASgBEhEKCXRoZXRhX2RlZxgEIAEoARIVCg10aGV0YV9oYXRfZGVnGAUgASgBEhoKEnRyYWNraW5nX2Vycm9yX2RlZxgGIAEoARIpCgdzdW1tYXJ5GAcgASgLMhgudHdvcm90b3IudjEuU3RlcFN1bW1hcnkSDAoEZG9uZRgIIAEoCDKRAgoIQXR0aXR1ZGUSPwoLU2V0U2V0cG9pbnQSHC50d29yb3Rvci52MS5TZXRwb2ludFJlcXVlc3QaEi50d29yb3Rvci52MS5FbXB0eRJMCgtSdW5TZXF1ZW5jZRIcLnR3b3JvdG9yLnYxLlNlcXVlbmNlUmVxdWVzdBodLnR3b3JvdG9yLnYxLlNlcXVlbmNlUHJvZ3Jlc3MwARI4Cg5DYW5jZWxTZXF1ZW5jZRISLnR3b3JvdG9yLnYxLkVtcHR5GhIudHdvcm90b3IudjEuRW1wdHkSPAoNR2V0UGFwZXJTdGVwcxISLnR3b3JvdG9yLnYxLkVtcHR5GhcudHdvcm90b3IudjEuUGFwZXJTdGVwc2IGcHJvdG8z", [file_tworotor_v1_common]);
+
+/**
+ * @generated from message tworotor.v1.PaperSteps
+ */
+export type PaperSteps = Message<"tworotor.v1.PaperSteps"> & {
+  /**
+   * @generated from field: repeated tworotor.v1.SequenceStep steps = 1;
+   */
+  steps: SequenceStep[];
+};
+
+/**
+ * Describes the message tworotor.v1.PaperSteps.
+ * Use `create(PaperStepsSchema)` to create a new message.
+ */
+export const PaperStepsSchema: GenMessage<PaperSteps> = /*@__PURE__*/
+  messageDesc(file_tworotor_v1_attitude, 0);
 
 /**
  * @generated from message tworotor.v1.SetpointRequest
@@ -36,7 +53,7 @@ export type SetpointRequest = Message<"tworotor.v1.SetpointRequest"> & {
  * Use `create(SetpointRequestSchema)` to create a new message.
  */
 export const SetpointRequestSchema: GenMessage<SetpointRequest> = /*@__PURE__*/
-  messageDesc(file_tworotor_v1_attitude, 0);
+  messageDesc(file_tworotor_v1_attitude, 1);
 
 /**
  * @generated from message tworotor.v1.SequenceStep
@@ -60,14 +77,14 @@ export type SequenceStep = Message<"tworotor.v1.SequenceStep"> & {
  * Use `create(SequenceStepSchema)` to create a new message.
  */
 export const SequenceStepSchema: GenMessage<SequenceStep> = /*@__PURE__*/
-  messageDesc(file_tworotor_v1_attitude, 1);
+  messageDesc(file_tworotor_v1_attitude, 2);
 
 /**
  * @generated from message tworotor.v1.SequenceRequest
  */
 export type SequenceRequest = Message<"tworotor.v1.SequenceRequest"> & {
   /**
-   * The paper's sequence 0, -15, 0, 15, 0 deg, 10 s each (ignores steps).
+   * The paper's sequence (GetPaperSteps; ignores steps).
    *
    * @generated from field: bool paper = 1;
    */
@@ -91,7 +108,7 @@ export type SequenceRequest = Message<"tworotor.v1.SequenceRequest"> & {
  * Use `create(SequenceRequestSchema)` to create a new message.
  */
 export const SequenceRequestSchema: GenMessage<SequenceRequest> = /*@__PURE__*/
-  messageDesc(file_tworotor_v1_attitude, 2);
+  messageDesc(file_tworotor_v1_attitude, 3);
 
 /**
  * For steps smaller than 1 deg overshoot_pct is NaN; for steps smaller than 0.5 deg
@@ -143,7 +160,7 @@ export type StepSummary = Message<"tworotor.v1.StepSummary"> & {
  * Use `create(StepSummarySchema)` to create a new message.
  */
 export const StepSummarySchema: GenMessage<StepSummary> = /*@__PURE__*/
-  messageDesc(file_tworotor_v1_attitude, 3);
+  messageDesc(file_tworotor_v1_attitude, 4);
 
 /**
  * @generated from message tworotor.v1.SequenceProgress
@@ -197,7 +214,7 @@ export type SequenceProgress = Message<"tworotor.v1.SequenceProgress"> & {
  * Use `create(SequenceProgressSchema)` to create a new message.
  */
 export const SequenceProgressSchema: GenMessage<SequenceProgress> = /*@__PURE__*/
-  messageDesc(file_tworotor_v1_attitude, 4);
+  messageDesc(file_tworotor_v1_attitude, 5);
 
 /**
  * @generated from service tworotor.v1.Attitude
@@ -242,6 +259,17 @@ export const Attitude: GenService<{
     methodKind: "unary";
     input: typeof EmptySchema;
     output: typeof EmptySchema;
+  },
+  /**
+   * The paper's step sequence (Fig. 13), as RunSequence with paper set runs it: clients ask
+   * for it instead of keeping a copy.
+   *
+   * @generated from rpc tworotor.v1.Attitude.GetPaperSteps
+   */
+  getPaperSteps: {
+    methodKind: "unary";
+    input: typeof EmptySchema;
+    output: typeof PaperStepsSchema;
   },
 }> = /*@__PURE__*/
   serviceDesc(file_tworotor_v1_attitude, 0);

@@ -14,28 +14,28 @@ import type { Message } from "@bufbuild/protobuf";
  * Describes the file tworotor/v1/controller.proto.
  */
 export const file_tworotor_v1_controller: GenFile = /*@__PURE__*/
-  fileDesc("Chx0d29yb3Rvci92MS9jb250cm9sbGVyLnByb3RvEgt0d29yb3Rvci52MSJWCgVHYWlucxIKCgJrZBgBIAEoARIKCgJrcBgCIAEoARIKCgJraRgDIAEoARIpCglzdHJ1Y3R1cmUYBCABKA4yFi50d29yb3Rvci52MS5TdHJ1Y3R1cmUicwoNRGVzaWduUmVxdWVzdBIOCgZhbHBoYTEYASABKAESEAoDdGF1GAIgASgBSACIAQESDQoFYXBwbHkYAyABKAgSKQoJc3RydWN0dXJlGAQgASgOMhYudHdvcm90b3IudjEuU3RydWN0dXJlQgYKBF90YXUi+gEKC0Rlc2lnblJlcGx5EiEKBWdhaW5zGAEgASgLMhIudHdvcm90b3IudjEuR2FpbnMSCwoDdGF1GAIgASgBEg4KBmFscGhhcxgDIAMoARIOCgZzdGFibGUYBCABKAgSGgoSb3ZlcnNob290X2ZpZzRfcGN0GAUgASgBEhkKEW92ZXJzaG9vdF9pcGRfcGN0GAYgASgBEhcKD3NldHRsaW5nX2ZpZzRfcxgHIAEoARIWCg5zZXR0bGluZ19pcGRfcxgIIAEoARIQCghwb2xlc19yZRgJIAMoARIQCghwb2xlc19pbRgKIAMoARIPCgdhcHBsaWVkGAsgASgIMrkBCgpDb250cm9sbGVyEjIKCFNldEdhaW5zEhIudHdvcm90b3IudjEuR2FpbnMaEi50d29yb3Rvci52MS5HYWlucxIyCghHZXRHYWlucxISLnR3b3JvdG9yLnYxLkVtcHR5GhIudHdvcm90b3IudjEuR2FpbnMSQwoLRGVzaWduR2FpbnMSGi50d29yb3Rvci52MS5EZXNpZ25SZXF1ZXN0GhgudHdvcm90b3IudjEuRGVzaWduUmVwbHliBnByb3RvMw", [file_tworotor_v1_common]);
+  fileDesc("Chx0d29yb3Rvci92MS9jb250cm9sbGVyLnByb3RvEgt0d29yb3Rvci52MSJWCgVHYWlucxIKCgJrZBgBIAEoARIKCgJrcBgCIAEoARIKCgJraRgDIAEoARIpCglzdHJ1Y3R1cmUYBCABKA4yFi50d29yb3Rvci52MS5TdHJ1Y3R1cmUicwoNRGVzaWduUmVxdWVzdBIOCgZhbHBoYTEYASABKAESEAoDdGF1GAIgASgBSACIAQESDQoFYXBwbHkYAyABKAgSKQoJc3RydWN0dXJlGAQgASgOMhYudHdvcm90b3IudjEuU3RydWN0dXJlQgYKBF90YXUi/AEKC0Rlc2lnblJlcGx5EiEKBWdhaW5zGAEgASgLMhIudHdvcm90b3IudjEuR2FpbnMSCwoDdGF1GAIgASgBEg4KBmFscGhhcxgDIAMoARIOCgZzdGFibGUYBCABKAgSGgoSb3ZlcnNob290X3BpX2RfcGN0GAUgASgBEhoKEm92ZXJzaG9vdF9pX3BkX3BjdBgGIAEoARIXCg9zZXR0bGluZ19waV9kX3MYByABKAESFwoPc2V0dGxpbmdfaV9wZF9zGAggASgBEhAKCHBvbGVzX3JlGAkgAygBEhAKCHBvbGVzX2ltGAogAygBEg8KB2FwcGxpZWQYCyABKAgyuQEKCkNvbnRyb2xsZXISMgoIU2V0R2FpbnMSEi50d29yb3Rvci52MS5HYWlucxoSLnR3b3JvdG9yLnYxLkdhaW5zEjIKCEdldEdhaW5zEhIudHdvcm90b3IudjEuRW1wdHkaEi50d29yb3Rvci52MS5HYWlucxJDCgtEZXNpZ25HYWlucxIaLnR3b3JvdG9yLnYxLkRlc2lnblJlcXVlc3QaGC50d29yb3Rvci52MS5EZXNpZ25SZXBseWIGcHJvdG8z", [file_tworotor_v1_common]);
 
 /**
  * @generated from message tworotor.v1.Gains
  */
 export type Gains = Message<"tworotor.v1.Gains"> & {
   /**
-   * b2: derivative (gyro) gain.
+   * Derivative (gyro) gain.
    *
    * @generated from field: double kd = 1;
    */
   kd: number;
 
   /**
-   * b1: proportional gain.
+   * Proportional gain.
    *
    * @generated from field: double kp = 2;
    */
   kp: number;
 
   /**
-   * b0: integral gain.
+   * Integral gain.
    *
    * @generated from field: double ki = 3;
    */
@@ -113,24 +113,26 @@ export type DesignReply = Message<"tworotor.v1.DesignReply"> & {
   stable: boolean;
 
   /**
-   * @generated from field: double overshoot_fig4_pct = 5;
+   * Predicted (continuous-time, linear) step overshoot and settling time of each structure.
+   *
+   * @generated from field: double overshoot_pi_d_pct = 5;
    */
-  overshootFig4Pct: number;
+  overshootPiDPct: number;
 
   /**
-   * @generated from field: double overshoot_ipd_pct = 6;
+   * @generated from field: double overshoot_i_pd_pct = 6;
    */
-  overshootIpdPct: number;
+  overshootIPdPct: number;
 
   /**
-   * @generated from field: double settling_fig4_s = 7;
+   * @generated from field: double settling_pi_d_s = 7;
    */
-  settlingFig4S: number;
+  settlingPiDS: number;
 
   /**
-   * @generated from field: double settling_ipd_s = 8;
+   * @generated from field: double settling_i_pd_s = 8;
    */
-  settlingIpdS: number;
+  settlingIPdS: number;
 
   /**
    * @generated from field: repeated double poles_re = 9;
