@@ -15,23 +15,25 @@ _sym_db = _symbol_database.Default()
 from tworotor_client._pb.tworotor.v1 import common_pb2 as tworotor_dot_v1_dot_common__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1atworotor/v1/attitude.proto\x12\x0btworotor.v1\x1a\x18tworotor/v1/common.proto\"8\n\x0fSetpointRequest\x12\x15\n\rtheta_ref_deg\x18\x01 \x01(\x01\x12\x0e\n\x06ttl_ms\x18\x02 \x01(\r\"5\n\x0cSequenceStep\x12\x15\n\rtheta_ref_deg\x18\x01 \x01(\x01\x12\x0e\n\x06hold_s\x18\x02 \x01(\x01\"d\n\x0fSequenceRequest\x12\r\n\x05paper\x18\x01 \x01(\x08\x12(\n\x05steps\x18\x02 \x03(\x0b\x32\x19.tworotor.v1.SequenceStep\x12\x18\n\x10progress_rate_hz\x18\x03 \x01(\x01\"\x9a\x01\n\x0bStepSummary\x12\x0c\n\x04step\x18\x01 \x01(\r\x12\x10\n\x08\x66rom_deg\x18\x02 \x01(\x01\x12\x0e\n\x06to_deg\x18\x03 \x01(\x01\x12\x15\n\rovershoot_pct\x18\x04 \x01(\x01\x12\x17\n\x0fsettling_time_s\x18\x05 \x01(\x01\x12\x1e\n\x16steady_state_error_deg\x18\x06 \x01(\x01\x12\x0b\n\x03iae\x18\x07 \x01(\x01\"\xc3\x01\n\x10SequenceProgress\x12\x0c\n\x04step\x18\x01 \x01(\r\x12\x0b\n\x03t_s\x18\x02 \x01(\x01\x12\x15\n\rtheta_ref_deg\x18\x03 \x01(\x01\x12\x11\n\ttheta_deg\x18\x04 \x01(\x01\x12\x15\n\rtheta_hat_deg\x18\x05 \x01(\x01\x12\x1a\n\x12tracking_error_deg\x18\x06 \x01(\x01\x12)\n\x07summary\x18\x07 \x01(\x0b\x32\x18.tworotor.v1.StepSummary\x12\x0c\n\x04\x64one\x18\x08 \x01(\x08\x32\xd3\x01\n\x08\x41ttitude\x12?\n\x0bSetSetpoint\x12\x1c.tworotor.v1.SetpointRequest\x1a\x12.tworotor.v1.Empty\x12L\n\x0bRunSequence\x12\x1c.tworotor.v1.SequenceRequest\x1a\x1d.tworotor.v1.SequenceProgress0\x01\x12\x38\n\x0e\x43\x61ncelSequence\x12\x12.tworotor.v1.Empty\x1a\x12.tworotor.v1.Emptyb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1atworotor/v1/attitude.proto\x12\x0btworotor.v1\x1a\x18tworotor/v1/common.proto\"6\n\nPaperSteps\x12(\n\x05steps\x18\x01 \x03(\x0b\x32\x19.tworotor.v1.SequenceStep\"8\n\x0fSetpointRequest\x12\x15\n\rtheta_ref_deg\x18\x01 \x01(\x01\x12\x0e\n\x06ttl_ms\x18\x02 \x01(\r\"5\n\x0cSequenceStep\x12\x15\n\rtheta_ref_deg\x18\x01 \x01(\x01\x12\x0e\n\x06hold_s\x18\x02 \x01(\x01\"d\n\x0fSequenceRequest\x12\r\n\x05paper\x18\x01 \x01(\x08\x12(\n\x05steps\x18\x02 \x03(\x0b\x32\x19.tworotor.v1.SequenceStep\x12\x18\n\x10progress_rate_hz\x18\x03 \x01(\x01\"\x9a\x01\n\x0bStepSummary\x12\x0c\n\x04step\x18\x01 \x01(\r\x12\x10\n\x08\x66rom_deg\x18\x02 \x01(\x01\x12\x0e\n\x06to_deg\x18\x03 \x01(\x01\x12\x15\n\rovershoot_pct\x18\x04 \x01(\x01\x12\x17\n\x0fsettling_time_s\x18\x05 \x01(\x01\x12\x1e\n\x16steady_state_error_deg\x18\x06 \x01(\x01\x12\x0b\n\x03iae\x18\x07 \x01(\x01\"\xc3\x01\n\x10SequenceProgress\x12\x0c\n\x04step\x18\x01 \x01(\r\x12\x0b\n\x03t_s\x18\x02 \x01(\x01\x12\x15\n\rtheta_ref_deg\x18\x03 \x01(\x01\x12\x11\n\ttheta_deg\x18\x04 \x01(\x01\x12\x15\n\rtheta_hat_deg\x18\x05 \x01(\x01\x12\x1a\n\x12tracking_error_deg\x18\x06 \x01(\x01\x12)\n\x07summary\x18\x07 \x01(\x0b\x32\x18.tworotor.v1.StepSummary\x12\x0c\n\x04\x64one\x18\x08 \x01(\x08\x32\x91\x02\n\x08\x41ttitude\x12?\n\x0bSetSetpoint\x12\x1c.tworotor.v1.SetpointRequest\x1a\x12.tworotor.v1.Empty\x12L\n\x0bRunSequence\x12\x1c.tworotor.v1.SequenceRequest\x1a\x1d.tworotor.v1.SequenceProgress0\x01\x12\x38\n\x0e\x43\x61ncelSequence\x12\x12.tworotor.v1.Empty\x1a\x12.tworotor.v1.Empty\x12<\n\rGetPaperSteps\x12\x12.tworotor.v1.Empty\x1a\x17.tworotor.v1.PaperStepsb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'tworotor_client._pb.tworotor.v1.attitude_pb2', _globals)
 if _descriptor._USE_C_DESCRIPTORS == False:
   DESCRIPTOR._options = None
-  _globals['_SETPOINTREQUEST']._serialized_start=69
-  _globals['_SETPOINTREQUEST']._serialized_end=125
-  _globals['_SEQUENCESTEP']._serialized_start=127
-  _globals['_SEQUENCESTEP']._serialized_end=180
-  _globals['_SEQUENCEREQUEST']._serialized_start=182
-  _globals['_SEQUENCEREQUEST']._serialized_end=282
-  _globals['_STEPSUMMARY']._serialized_start=285
-  _globals['_STEPSUMMARY']._serialized_end=439
-  _globals['_SEQUENCEPROGRESS']._serialized_start=442
-  _globals['_SEQUENCEPROGRESS']._serialized_end=637
-  _globals['_ATTITUDE']._serialized_start=640
-  _globals['_ATTITUDE']._serialized_end=851
+  _globals['_PAPERSTEPS']._serialized_start=69
+  _globals['_PAPERSTEPS']._serialized_end=123
+  _globals['_SETPOINTREQUEST']._serialized_start=125
+  _globals['_SETPOINTREQUEST']._serialized_end=181
+  _globals['_SEQUENCESTEP']._serialized_start=183
+  _globals['_SEQUENCESTEP']._serialized_end=236
+  _globals['_SEQUENCEREQUEST']._serialized_start=238
+  _globals['_SEQUENCEREQUEST']._serialized_end=338
+  _globals['_STEPSUMMARY']._serialized_start=341
+  _globals['_STEPSUMMARY']._serialized_end=495
+  _globals['_SEQUENCEPROGRESS']._serialized_start=498
+  _globals['_SEQUENCEPROGRESS']._serialized_end=693
+  _globals['_ATTITUDE']._serialized_start=696
+  _globals['_ATTITUDE']._serialized_end=969
 # @@protoc_insertion_point(module_scope)

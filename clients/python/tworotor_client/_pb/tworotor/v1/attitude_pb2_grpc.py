@@ -30,6 +30,11 @@ class AttitudeStub(object):
                 request_serializer=tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
                 response_deserializer=tworotor_dot_v1_dot_common__pb2.Empty.FromString,
                 )
+        self.GetPaperSteps = channel.unary_unary(
+                '/tworotor.v1.Attitude/GetPaperSteps',
+                request_serializer=tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
+                response_deserializer=tworotor_dot_v1_dot_attitude__pb2.PaperSteps.FromString,
+                )
 
 
 class AttitudeServicer(object):
@@ -66,6 +71,14 @@ class AttitudeServicer(object):
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def GetPaperSteps(self, request, context):
+        """The paper's step sequence (Fig. 13), as RunSequence with paper set runs it: clients ask
+        for it instead of keeping a copy.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_AttitudeServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -83,6 +96,11 @@ def add_AttitudeServicer_to_server(servicer, server):
                     servicer.CancelSequence,
                     request_deserializer=tworotor_dot_v1_dot_common__pb2.Empty.FromString,
                     response_serializer=tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
+            ),
+            'GetPaperSteps': grpc.unary_unary_rpc_method_handler(
+                    servicer.GetPaperSteps,
+                    request_deserializer=tworotor_dot_v1_dot_common__pb2.Empty.FromString,
+                    response_serializer=tworotor_dot_v1_dot_attitude__pb2.PaperSteps.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -142,5 +160,22 @@ class Attitude(object):
         return grpc.experimental.unary_unary(request, target, '/tworotor.v1.Attitude/CancelSequence',
             tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
             tworotor_dot_v1_dot_common__pb2.Empty.FromString,
+            options, channel_credentials,
+            insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
+
+    @staticmethod
+    def GetPaperSteps(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(request, target, '/tworotor.v1.Attitude/GetPaperSteps',
+            tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
+            tworotor_dot_v1_dot_attitude__pb2.PaperSteps.FromString,
             options, channel_credentials,
             insecure, call_credentials, compression, wait_for_ready, timeout, metadata)

@@ -31,15 +31,15 @@ class DesignRequest(_message.Message):
     def __init__(self, alpha1: _Optional[float] = ..., tau: _Optional[float] = ..., apply: bool = ..., structure: _Optional[_Union[_common_pb2.Structure, str]] = ...) -> None: ...
 
 class DesignReply(_message.Message):
-    __slots__ = ("gains", "tau", "alphas", "stable", "overshoot_fig4_pct", "overshoot_ipd_pct", "settling_fig4_s", "settling_ipd_s", "poles_re", "poles_im", "applied")
+    __slots__ = ("gains", "tau", "alphas", "stable", "overshoot_pi_d_pct", "overshoot_i_pd_pct", "settling_pi_d_s", "settling_i_pd_s", "poles_re", "poles_im", "applied")
     GAINS_FIELD_NUMBER: _ClassVar[int]
     TAU_FIELD_NUMBER: _ClassVar[int]
     ALPHAS_FIELD_NUMBER: _ClassVar[int]
     STABLE_FIELD_NUMBER: _ClassVar[int]
-    OVERSHOOT_FIG4_PCT_FIELD_NUMBER: _ClassVar[int]
-    OVERSHOOT_IPD_PCT_FIELD_NUMBER: _ClassVar[int]
-    SETTLING_FIG4_S_FIELD_NUMBER: _ClassVar[int]
-    SETTLING_IPD_S_FIELD_NUMBER: _ClassVar[int]
+    OVERSHOOT_PI_D_PCT_FIELD_NUMBER: _ClassVar[int]
+    OVERSHOOT_I_PD_PCT_FIELD_NUMBER: _ClassVar[int]
+    SETTLING_PI_D_S_FIELD_NUMBER: _ClassVar[int]
+    SETTLING_I_PD_S_FIELD_NUMBER: _ClassVar[int]
     POLES_RE_FIELD_NUMBER: _ClassVar[int]
     POLES_IM_FIELD_NUMBER: _ClassVar[int]
     APPLIED_FIELD_NUMBER: _ClassVar[int]
@@ -47,11 +47,11 @@ class DesignReply(_message.Message):
     tau: float
     alphas: _containers.RepeatedScalarFieldContainer[float]
     stable: bool
-    overshoot_fig4_pct: float
-    overshoot_ipd_pct: float
-    settling_fig4_s: float
-    settling_ipd_s: float
+    overshoot_pi_d_pct: float
+    overshoot_i_pd_pct: float
+    settling_pi_d_s: float
+    settling_i_pd_s: float
     poles_re: _containers.RepeatedScalarFieldContainer[float]
     poles_im: _containers.RepeatedScalarFieldContainer[float]
     applied: bool
-    def __init__(self, gains: _Optional[_Union[Gains, _Mapping]] = ..., tau: _Optional[float] = ..., alphas: _Optional[_Iterable[float]] = ..., stable: bool = ..., overshoot_fig4_pct: _Optional[float] = ..., overshoot_ipd_pct: _Optional[float] = ..., settling_fig4_s: _Optional[float] = ..., settling_ipd_s: _Optional[float] = ..., poles_re: _Optional[_Iterable[float]] = ..., poles_im: _Optional[_Iterable[float]] = ..., applied: bool = ...) -> None: ...
+    def __init__(self, gains: _Optional[_Union[Gains, _Mapping]] = ..., tau: _Optional[float] = ..., alphas: _Optional[_Iterable[float]] = ..., stable: bool = ..., overshoot_pi_d_pct: _Optional[float] = ..., overshoot_i_pd_pct: _Optional[float] = ..., settling_pi_d_s: _Optional[float] = ..., settling_i_pd_s: _Optional[float] = ..., poles_re: _Optional[_Iterable[float]] = ..., poles_im: _Optional[_Iterable[float]] = ..., applied: bool = ...) -> None: ...

@@ -82,12 +82,14 @@ class AcquireControlRequest(_message.Message):
     def __init__(self, client_name: _Optional[str] = ..., takeover: bool = ...) -> None: ...
 
 class Lease(_message.Message):
-    __slots__ = ("lease_id", "lease_timeout_ms")
+    __slots__ = ("lease_id", "lease_timeout_ms", "heartbeat_interval_ms")
     LEASE_ID_FIELD_NUMBER: _ClassVar[int]
     LEASE_TIMEOUT_MS_FIELD_NUMBER: _ClassVar[int]
+    HEARTBEAT_INTERVAL_MS_FIELD_NUMBER: _ClassVar[int]
     lease_id: str
     lease_timeout_ms: int
-    def __init__(self, lease_id: _Optional[str] = ..., lease_timeout_ms: _Optional[int] = ...) -> None: ...
+    heartbeat_interval_ms: int
+    def __init__(self, lease_id: _Optional[str] = ..., lease_timeout_ms: _Optional[int] = ..., heartbeat_interval_ms: _Optional[int] = ...) -> None: ...
 
 class ReleaseControlRequest(_message.Message):
     __slots__ = ("lease_id",)

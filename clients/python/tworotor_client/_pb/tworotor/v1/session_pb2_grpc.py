@@ -83,7 +83,7 @@ class SessionServicer(object):
         raise NotImplementedError('Method not implemented!')
 
     def Heartbeat(self, request_iterator, context):
-        """Keeps the lease alive: send a message more often than lease_timeout_ms. Each message is
+        """Keeps the lease alive: send a message every Lease.heartbeat_interval_ms. Each message is
         answered with the lease state. Ends with ABORTED when the lease is lost.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
