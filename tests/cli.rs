@@ -282,7 +282,13 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
         // The serial link's limits are bad usage wherever they are found (the watchdog must
         // exceed two periods, 48.6 ms at the paper's Ts, and the reply timeout).
         (
-            vec!["serve", "--rig", "serial:/nonexistent/ttyX", "--watchdog-ms", "30"],
+            vec![
+                "serve",
+                "--rig",
+                "serial:/nonexistent/ttyX",
+                "--watchdog-ms",
+                "30",
+            ],
             2,
             "--watchdog-ms 30",
         ),
@@ -312,7 +318,11 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
             "--watchdog-ms 30",
         ),
         // One spelling per structure: the old aliases are not names.
-        (vec!["simulate", "--structure", "fig4"], 2, "unknown structure 'fig4'"),
+        (
+            vec!["simulate", "--structure", "fig4"],
+            2,
+            "unknown structure 'fig4'",
+        ),
         (
             vec!["simulate", "--structure", "PI_D", "--duration", "0.1"],
             0,

@@ -745,7 +745,13 @@ async fn cancel_sequence_ends_the_stream_and_holds_the_reference() {
     let listed: Vec<(f64, f64)> = paper.iter().map(|s| (s.theta_ref_deg, s.hold_s)).collect();
     assert_eq!(
         listed,
-        [(0.0, 10.0), (-15.0, 10.0), (0.0, 10.0), (15.0, 10.0), (0.0, 10.0)]
+        [
+            (0.0, 10.0),
+            (-15.0, 10.0),
+            (0.0, 10.0),
+            (15.0, 10.0),
+            (0.0, 10.0)
+        ]
     );
     // It ignores `steps`; a disarm (here from another connection with the same lease) ends it
     // ABORTED, naming who disarmed.
