@@ -78,7 +78,7 @@ impl Loop {
         let mut master = Master::new(comps)?;
         master.connect_by_name()?;
         // Any reference scenario drives the same input (theta_ref); each run passes its own.
-        master.drive_unconnected(&Inputs::Scenario(Scenario::paper_steps(10.0)))?;
+        master.drive_unconnected(&Inputs::Scenario(Scenario::paper_steps()))?;
         Ok(Loop {
             master,
             used: false,
