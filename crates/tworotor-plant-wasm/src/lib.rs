@@ -1,4 +1,4 @@
-//! The rig beside an emulated RP2040: the core's plant and sensors (`tworotor_core::sim::SimRig`,
+//! The rig beside an emulated RP2040: the core's plant and sensors (`tworotor_core::sim::RigModel`,
 //! the model every other rig flies) driven by the two ESC pulse widths that the emulator harness
 //! (firmware/rp2040/sim) measures on the PWM pins, stepped every millisecond of emulated time. It
 //! is built for wasm32 and called in the harness's process (`abi`), so a step costs a function
@@ -9,7 +9,7 @@ pub mod abi;
 use tworotor_core::ConfigError;
 use tworotor_core::plant::RigParams;
 use tworotor_core::sensors::SensorParams;
-use tworotor_core::sim::SimRig;
+use tworotor_core::sim::RigModel;
 
 /// The plant's settings.
 #[derive(Debug, Clone, Copy)]
@@ -58,7 +58,7 @@ pub struct PlantOut {
 /// The core's plant and sensors behind ESC pulse widths.
 #[derive(Debug, Clone)]
 pub struct Plant {
-    rig: SimRig,
+    rig: RigModel,
     params: RigParams,
     esc_us: (f64, f64),
     counts_per_rev: u32,
@@ -75,7 +75,7 @@ impl Plant {
             )));
         }
         Ok(Plant {
-            rig: SimRig::new(cfg.rig, cfg.sensors, cfg.dt, cfg.seed)?,
+            rig: RigModel::new(cfg.rig, cfg.sensors, cfg.dt, cfg.seed)?,
             params: cfg.rig,
             esc_us: cfg.esc_us,
             counts_per_rev: cfg.sensors.encoder_counts,

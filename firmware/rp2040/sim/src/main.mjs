@@ -129,7 +129,8 @@ class Harness {
    */
   reportEsc() {
     const w = this.esc.map((m) => m.width);
-    const moved = w.map((x, i) => Math.abs(x - this.reported[i]) > 0.5);
+    // Written so that the first width (beside the NaN of nothing reported yet) counts as moved.
+    const moved = w.map((x, i) => !(Math.abs(x - this.reported[i]) <= 0.5));
     if (!moved.some(Boolean)) return;
     this.reported = w;
     const ns = Math.max(...this.esc.map((m, i) => (moved[i] ? m.fallNs : -Infinity)));
