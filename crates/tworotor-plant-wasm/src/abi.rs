@@ -3,17 +3,17 @@
 //! on wasm32-unknown-unknown, a trap: the call ends with a JavaScript exception (which ends the
 //! harness's run with its message), never with undefined behaviour in the caller.
 
-use super::{Plant, PlantConfig, PlantOut};
+use super::{EscPlant, PlantConfig, PlantOut};
 
 /// A new plant at rest, its noise seeded by `seed`; null if the configuration is refused (the
 /// defaults never are).
 #[unsafe(no_mangle)]
-pub extern "C" fn plant_new(seed: u32) -> *mut Plant {
+pub extern "C" fn plant_new(seed: u32) -> *mut EscPlant {
     let cfg = PlantConfig {
         seed: u64::from(seed),
         ..Default::default()
     };
-    Plant::new(&cfg).map_or(std::ptr::null_mut(), |p| Box::into_raw(Box::new(p)))
+    EscPlant::new(&cfg).map_or(std::ptr::null_mut(), |p| Box::into_raw(Box::new(p)))
 }
 
 /// Steps the plant one millisecond with the two pulse widths (µs) held; returns its state, which
@@ -23,7 +23,7 @@ pub extern "C" fn plant_new(seed: u32) -> *mut Plant {
 /// `plant` is null or a pointer from [`plant_new`] not yet passed to [`plant_free`].
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn plant_step(
-    plant: *mut Plant,
+    plant: *mut EscPlant,
     right_us: f64,
     left_us: f64,
 ) -> *const PlantOut {
@@ -39,7 +39,7 @@ pub unsafe extern "C" fn plant_step(
 /// # Safety
 /// `plant` is null or a pointer from [`plant_new`] not yet passed here.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn plant_free(plant: *mut Plant) {
+pub unsafe extern "C" fn plant_free(plant: *mut EscPlant) {
     if !plant.is_null() {
         // SAFETY: a live pointer from `plant_new`'s `Box::into_raw`, freed once (the contract).
         drop(unsafe { Box::from_raw(plant) });

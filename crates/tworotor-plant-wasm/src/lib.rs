@@ -57,7 +57,7 @@ pub struct PlantOut {
 
 /// The core's plant and sensors behind ESC pulse widths.
 #[derive(Debug, Clone)]
-pub struct Plant {
+pub struct EscPlant {
     rig: RigModel,
     params: RigParams,
     esc_us: (f64, f64),
@@ -66,15 +66,22 @@ pub struct Plant {
     out: PlantOut,
 }
 
-impl Plant {
-    pub fn new(cfg: &PlantConfig) -> Result<Plant, ConfigError> {
+impl EscPlant {
+    pub fn new(cfg: &PlantConfig) -> Result<EscPlant, ConfigError> {
         let (lo, hi) = cfg.esc_us;
         if !(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo < hi) {
             return Err(ConfigError::Invalid(format!(
                 "esc_us = ({lo}, {hi}) µs: must be 0 < motors-off pulse < full-throttle pulse"
             )));
         }
-        Ok(Plant {
+        // The harness turns the count into quadrature edges: an unquantized encoder has none.
+        if cfg.sensors.encoder_counts == 0 {
+            return Err(ConfigError::Invalid(
+                "sensors.encoder_counts = 0: the emulated board's encoder needs counts per revolution"
+                    .into(),
+            ));
+        }
+        Ok(EscPlant {
             rig: RigModel::new(cfg.rig, cfg.sensors, cfg.dt, cfg.seed)?,
             params: cfg.rig,
             esc_us: cfg.esc_us,
@@ -106,11 +113,7 @@ impl Plant {
         self.rig.apply(u_r, u_l);
         let theta = self.rig.plant.state().theta;
         let r = self.rig.read();
-        let encoder = if self.counts_per_rev == 0 {
-            0.0
-        } else {
-            (r.theta_enc * f64::from(self.counts_per_rev) / 360.0).round()
-        };
+        let encoder = (r.theta_enc * f64::from(self.counts_per_rev) / 360.0).round();
         let a = r.y_a.to_radians();
         self.out = PlantOut {
             t: self.out.t + self.dt,
@@ -130,7 +133,7 @@ mod tests {
 
     #[test]
     fn pulses_map_onto_the_plants_pwm_range() {
-        let p = Plant::new(&PlantConfig::default()).expect("plant");
+        let p = EscPlant::new(&PlantConfig::default()).expect("plant");
         assert_eq!(p.pwm_of_pulse(1000.0), 0.0);
         assert_eq!(p.pwm_of_pulse(1500.0), 50.0);
         assert_eq!(p.pwm_of_pulse(2000.0), 100.0);
@@ -148,10 +151,13 @@ mod tests {
         // k = a/J, gives theta(t) = (2 l b u / (J k)) (t^2/2 - t/k + (1 - e^{-k t})/k^2), in
         // degrees (the model's units): the same plant the simulated rig and the FMU step.
         let cfg = PlantConfig {
-            sensors: SensorParams::ideal(),
+            sensors: SensorParams {
+                encoder_counts: 4096,
+                ..SensorParams::ideal()
+            },
             ..Default::default()
         };
-        let mut p = Plant::new(&cfg).expect("plant");
+        let mut p = EscPlant::new(&cfg).expect("plant");
         for _ in 0..499 {
             p.step(1510.0, 1490.0);
         }
@@ -177,7 +183,7 @@ mod tests {
     fn noise_is_the_cores_sensor_noise() {
         // At rest, with the default sensors: the inclination's and the rate's variances are the
         // paper's R_a = 3.42 deg^2 and R_g = 1.22 (deg/s)^2, per sample.
-        let mut p = Plant::new(&PlantConfig::default()).expect("plant");
+        let mut p = EscPlant::new(&PlantConfig::default()).expect("plant");
         let n = 20_000;
         let (mut sa, mut sg) = (0.0, 0.0);
         for _ in 0..n {
@@ -193,12 +199,18 @@ mod tests {
     }
 
     #[test]
-    fn a_bad_esc_range_is_refused_by_name() {
+    fn a_bad_esc_range_or_an_unquantized_encoder_is_refused_by_name() {
         let cfg = PlantConfig {
             esc_us: (2000.0, 1000.0),
             ..Default::default()
         };
-        let e = Plant::new(&cfg).expect_err("reversed range");
+        let e = EscPlant::new(&cfg).expect_err("reversed range");
         assert!(e.to_string().contains("esc_us"), "{e}");
+        let cfg = PlantConfig {
+            sensors: SensorParams::ideal(),
+            ..Default::default()
+        };
+        let e = EscPlant::new(&cfg).expect_err("no encoder counts");
+        assert!(e.to_string().contains("encoder_counts"), "{e}");
     }
 }
