@@ -45,7 +45,7 @@ pub fn run(data: &[u8]) {
     if let Some(m) = decode::<pb::FollowRequest>(data)
         && let Some(s) = m.subscribe
     {
-        let _ = convert::max_lag_ns(s.max_lag_ms);
+        let _ = convert::max_lag_ns("max_lag_ms", s.max_lag_ms);
     }
     decode::<pb::TelemetrySample>(data);
     // Sensor and command values to drive the configured objects with: the input read again.

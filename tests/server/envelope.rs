@@ -1,5 +1,6 @@
 //! The envelope holds while flying: an armed bar that swings more than 15 deg beyond the
-//! envelope disarms with the cause latched, and the motors go to their safe PWM.
+//! envelope disarms with the cause latched, and the motors go to their safe PWM; the simulated
+//! bar then returns to rest and the rig arms again.
 
 use crate::support::*;
 use std::time::Duration;
@@ -17,14 +18,14 @@ async fn leaving_the_envelope_while_armed_disarms() {
     let (id, hb) = acquire(&srv, "t").await;
     let mut s = srv.session();
     tokio::time::sleep(Duration::from_millis(200)).await;
-    // Badly damped gains: a 30 deg step overshoots far beyond 30 + 15 deg (the core predicts a
-    // peak above 100 deg for these).
+    // Badly damped but stable gains: a 30 deg step overshoots far beyond 30 + 15 deg (`tworotor
+    // design --analyze 0.3,3,3` predicts 93 % overshoot for the Fig. 4 structure, a 58 deg peak).
     let mut ctl = srv.controller();
     ctl.set_gains(with_lease(
         pb::Gains {
-            kd: 0.05,
+            kd: 0.3,
             kp: 3.0,
-            ki: 0.3,
+            ki: 3.0,
             structure: pb::Structure::PiD as i32,
         },
         &id,
@@ -88,6 +89,13 @@ async fn leaving_the_envelope_while_armed_disarms() {
         .await
         .expect_err("refused");
     assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{}", e.message());
+    // The simulated bar, motors off, returns to rest (tworotor_rig::REST_RATE), and the rig
+    // arms again without a restart.
+    wait_sample(&mut st, (5.0 / TS) as usize, "the bar back at rest", |m| {
+        m.theta_deg.abs() < 1.0
+    })
+    .await;
+    arm(&srv, &id).await;
     drop(hb);
     srv.stop().await;
 }

@@ -11,5 +11,6 @@ mod rpc;
 mod security;
 mod serial;
 mod smoke;
+mod stability;
 mod support;
 mod telemetry;

@@ -324,7 +324,19 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
         .expect("anyone may e-stop");
     let st = wait_status(&srv, D2, "estop", |s| s.estop_latched).await;
     assert_eq!(st.safety, ESTOP);
-    assert!(st.latched_cause.contains("red button 42"), "{st:?}");
+    assert_eq!(st.latched_cause, "emergency stop: red button 42", "{st:?}");
+    assert_eq!((st.later_estops, st.last_estop_reason.as_str()), (0, ""));
+    // Later stops do not replace the latched cause: they are counted, the newest one named.
+    for (k, why) in ["second button", "third button"].into_iter().enumerate() {
+        let st = SessionClient::new(srv.new_channel().await)
+            .emergency_stop(pb::EmergencyStopRequest { reason: why.into() })
+            .await
+            .expect("a later e-stop")
+            .into_inner();
+        assert_eq!(st.latched_cause, "emergency stop: red button 42", "{st:?}");
+        assert_eq!(st.later_estops, k as u32 + 1, "{st:?}");
+        assert_eq!(st.last_estop_reason, why, "{st:?}");
+    }
 
     // Telemetry: the first sample that is not ARMED is ESTOP with the motors off.
     let mut first = None;
@@ -386,9 +398,14 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
         .into_inner();
     assert_eq!(st.safety, DISARMED);
     assert!(!st.estop_latched);
-    assert!(
-        st.latched_cause.contains("red button 42"),
-        "the cause stays latched until the next arm: {st:?}"
+    assert_eq!(
+        (
+            st.latched_cause.as_str(),
+            st.later_estops,
+            st.last_estop_reason.as_str()
+        ),
+        ("", 0, ""),
+        "clearing the stop clears what it latched: {st:?}"
     );
     expect_err(
         srv.session()
@@ -398,7 +415,7 @@ async fn estop_latches_goes_safe_and_only_holder_clears() {
         &["no emergency stop"],
     );
     let st = arm(&srv, &id).await;
-    assert_eq!(st.latched_cause, "", "arming clears the latched cause");
+    assert_eq!(st.latched_cause, "");
 
     // An e-stop while disarmed latches too, with a default reason.
     srv.session()
@@ -1071,6 +1088,14 @@ async fn controller_gains_and_design() {
             &[field],
         );
     }
+    // A huge value is printed in its shortest round-trip form, not as 301 digits.
+    let st = expect_err(
+        c.set_gains(with_lease(pb::Gains { kp: 1e300, ..want }, &id))
+            .await,
+        Code::InvalidArgument,
+        &["kp = 1e300 is out of range"],
+    );
+    assert!(st.message().len() < 80, "{}", st.message());
     assert_eq!(
         c.get_gains(pb::Empty {}).await.expect("get").into_inner(),
         want

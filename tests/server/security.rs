@@ -31,8 +31,7 @@ async fn bearer_token_is_required_except_for_health() {
         "Bearer wrong".to_string(),
         format!("Bearer {TOKEN}x"),
         format!("Bearer {}", &TOKEN[..TOKEN.len() - 1]),
-        TOKEN.to_string(),
-        format!("Basic {TOKEN}"),
+        format!("bearer {}", TOKEN.to_uppercase()),
         "Bearer ".to_string(),
     ] {
         expect_err(
@@ -41,12 +40,45 @@ async fn bearer_token_is_required_except_for_health() {
             &["invalid bearer token"],
         );
     }
-    let st = s
-        .get_status(bearer(tonic::Request::new(pb::Empty {}), TOKEN))
-        .await
-        .expect("with the token")
-        .into_inner();
-    assert_eq!(st.rig, "sim");
+    // A wrong scheme is named as the problem (RFC 7235), not the token; a word that is not a
+    // registered scheme is not echoed (it may be the secret itself).
+    for (bad, parts) in [
+        (
+            format!("Basic {TOKEN}"),
+            &["scheme 'Basic'", "Bearer <token>"][..],
+        ),
+        (
+            format!("{TOKEN} {TOKEN}"),
+            &["scheme is not Bearer", "Bearer <token>"],
+        ),
+        (TOKEN.to_string(), &["no scheme", "Bearer <token>"]),
+    ] {
+        let st = expect_err(
+            s.get_status(with_auth(pb::Empty {}, &bad)).await,
+            Code::Unauthenticated,
+            parts,
+        );
+        assert!(
+            !st.message().contains("invalid bearer token"),
+            "{}",
+            st.message()
+        );
+        assert!(!st.message().contains(TOKEN), "{}", st.message());
+    }
+    // The scheme in any letter case, and more than one space before the token.
+    for good in [
+        format!("Bearer {TOKEN}"),
+        format!("bearer {TOKEN}"),
+        format!("BEARER {TOKEN}"),
+        format!("bEaReR   {TOKEN}"),
+    ] {
+        let st = s
+            .get_status(with_auth(pb::Empty {}, &good))
+            .await
+            .unwrap_or_else(|e| panic!("{good:?}: {e:?}"))
+            .into_inner();
+        assert_eq!(st.rig, "sim");
+    }
 
     // Every service is behind the token, streams and the e-stop included.
     expect_err(

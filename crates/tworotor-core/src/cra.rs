@@ -164,13 +164,40 @@ pub fn predict_step(num: &[f64], den: &[f64]) -> Option<StepMetrics> {
     step_metrics(&t, &y, 0.0, f64::INFINITY, 0.0, 1.0)
 }
 
+/// The closed loop's poles and whether it is stable: the part of [`analyze`] that needs no step
+/// response, so cheap (one 4x4 eigenvalue problem) that the server's control loop checks it
+/// whenever gains change while armed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stability {
+    /// Closed-loop poles (rad/s), as [re, im] pairs.
+    pub poles: Vec<[f64; 2]>,
+    /// All poles in the open left half plane.
+    pub stable: bool,
+}
+
+/// How far left of the imaginary axis (relative to the fastest pole, at least 1 rad/s) a pole
+/// must lie to count as stable. The eigenvalues put a pole that is exactly at the origin (no
+/// integral gain: the controller's integrator is left alone) a few 1e-17 to either side, and a
+/// multiple one some 1e-8 (a multiple root spreads as a root of the rounding error); below
+/// 1e-6 relative, the time constant is millions of times the slowest mode's anyway.
+pub const STABILITY_MARGIN: f64 = 1e-6;
+
+/// The stability verdict of a gain set on the rig's linear model, as [`analyze`] gives it.
+pub fn stability(rig: &RigParams, gains: &Gains) -> Stability {
+    let poles: Vec<Complex<f64>> = roots(&closed_loop_poly(rig, gains));
+    let fastest = poles.iter().map(|z| z.norm()).fold(1.0, f64::max);
+    Stability {
+        stable: !poles.is_empty() && poles.iter().all(|z| z.re < -STABILITY_MARGIN * fastest),
+        poles: poles.iter().map(|z| [z.re, z.im]).collect(),
+    }
+}
+
 /// Analyses a gain set on the rig's linear model.
 pub fn analyze(rig: &RigParams, gains: &Gains) -> Analysis {
     let p = closed_loop_poly(rig, gains);
     let lead = *p.last().unwrap_or(&1.0);
     let monic: Vec<f64> = p.iter().map(|c| c / lead).collect();
-    let poles: Vec<Complex<f64>> = roots(&p);
-    let stable = !poles.is_empty() && poles.iter().all(|z| z.re < 0.0);
+    let Stability { poles, stable } = stability(rig, gains);
     let (ipd, fig4) = if stable && gains.ki > 0.0 {
         (
             predict_step(&reference_numerator(rig, gains, false), &p),
@@ -188,7 +215,7 @@ pub fn analyze(rig: &RigParams, gains: &Gains) -> Analysis {
             f64::INFINITY
         },
         poly: monic,
-        poles: poles.iter().map(|z| [z.re, z.im]).collect(),
+        poles,
         stable,
         ipd,
         fig4,
@@ -233,7 +260,8 @@ pub fn design(rig: &RigParams, alpha1: f64, mode: Mode) -> Result<Design, Config
     };
     gains.validate().map_err(|e| {
         ConfigError::Invalid(format!(
-            "alpha1 = {alpha1} with {mode:?} needs gains outside the allowed range ({e})"
+            "alpha1 = {} with {mode:?} needs gains outside the allowed range ({e})",
+            super::Shortest(alpha1)
         ))
     })?;
     Ok(Design {
@@ -263,6 +291,31 @@ mod tests {
         let a = analyze(&rig, &g);
         assert!((a.poly[0] - 228.3105).abs() < 1e-4, "{}", a.poly[0]);
         assert!(a.stable);
+    }
+
+    #[test]
+    fn a_pole_on_the_imaginary_axis_is_not_stable_whichever_side_rounding_puts_it() {
+        let rig = RigParams::default();
+        let g = |kd, kp, ki| Gains { kd, kp, ki };
+        // No integral gain: a pole exactly at the origin (J s^4 + a s^3 + K kd s^2 + K kp s);
+        // no gain at all: a triple one, and -a/J.
+        for gains in [g(0.86, 0.38, 0.0), g(1.0, 2.0, 0.0), g(0.0, 0.0, 0.0)] {
+            let s = stability(&rig, &gains);
+            assert!(!s.stable, "{gains:?}: {:?}", s.poles);
+            assert_eq!(analyze(&rig, &gains).stable, s.stable);
+            let origin = s.poles.iter().filter(|p| p[0].abs() < 1e-6).count();
+            assert!(origin >= 1, "{:?}", s.poles);
+        }
+        let s = stability(&rig, &g(0.0, 0.0, 0.0));
+        assert!(
+            s.poles.iter().any(|p| (p[0] + rig.a / rig.j).abs() < 1e-9),
+            "{:?}",
+            s.poles
+        );
+        // Near the boundary, as Routh-Hurwitz puts it: ki = 5 is stable (poles -0.0028 +- 2.45i),
+        // ki = 10 is not.
+        assert!(stability(&rig, &g(0.86, 0.38, 5.0)).stable);
+        assert!(!stability(&rig, &g(0.86, 0.38, 10.0)).stable);
     }
 
     #[test]

@@ -103,13 +103,26 @@ pub trait Rig: Send {
     }
 }
 
+/// How fast the simulated bar returns to rest with its motors off (rad/s): the natural frequency
+/// of a critically damped return, so from 60 deg at 100 deg/s it is within 1 deg of level in
+/// about 2 s of rig time.
+pub const REST_RATE: f64 = 4.0;
+
 /// The core's plant and sensors as a rig, advanced one period per command.
+///
+/// With its motors off (before the first arm, and from every halt to the next arm) the bar
+/// returns to rest at 0 deg, as a real bar drops back onto its rest: the simulated plant has no
+/// gravity torque, so a bar disarmed far out (after leaving the envelope) would otherwise stop
+/// wherever its friction left it, its multi-turn encoder angle outside the envelope, and no arm
+/// would be possible again without a restart.
 #[derive(Debug)]
 pub struct SimRig {
     inner: sim::SimRig,
     params: RigParams,
     k: u64,
     ts: f64,
+    /// The motors are off: the bar is being returned to rest.
+    resting: bool,
 }
 
 impl SimRig {
@@ -125,7 +138,23 @@ impl SimRig {
             params,
             k: 0,
             ts,
+            resting: true,
         })
+    }
+
+    /// One period of the return to rest: the exact solution of the critically damped
+    /// theta'' = -2 w theta' - w^2 theta over Ts, from the state at the period's start (the
+    /// rotor thrusts keep following the plant's own lags).
+    fn settle(&mut self, theta: f64, omega: f64) {
+        let (w, t) = (REST_RATE, self.ts);
+        let c = omega + w * theta;
+        let e = (-w * t).exp();
+        let plant = &mut self.inner.plant;
+        let mut x = plant.raw_state();
+        x[0] = (theta + c * t) * e;
+        x[1] = (omega - w * c * t) * e;
+        let pwm = plant.last_pwm();
+        plant.set_raw_state(x, pwm);
     }
 }
 
@@ -145,8 +174,22 @@ impl Rig for SimRig {
     }
 
     fn command(&mut self, u_r: f64, u_l: f64) -> Result<(), RigError> {
+        let [theta, omega, ..] = self.inner.plant.raw_state();
         self.inner.apply(u_r, u_l);
+        if self.resting {
+            self.settle(theta, omega);
+        }
         self.k += 1;
+        Ok(())
+    }
+
+    fn halt(&mut self) -> Result<(), RigError> {
+        self.resting = true;
+        Ok(())
+    }
+
+    fn arm(&mut self) -> Result<(), RigError> {
+        self.resting = false;
         Ok(())
     }
 
@@ -305,5 +348,57 @@ impl Rig for FmuRig {
 
     fn u_nom(&self) -> f64 {
         self.u_nom
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rig() -> SimRig {
+        SimRig::new(SIM_RIG, SensorParams::default(), tworotor_core::TS_PAPER, 3).expect("rig")
+    }
+
+    #[test]
+    fn a_halted_bar_returns_to_rest_along_the_critically_damped_curve() {
+        let mut r = rig();
+        r.arm().expect("arm");
+        r.inner.plant.reset(240.0, 90.0);
+        r.halt().expect("halt");
+        let (th0, om0, w, ts) = (240.0, 90.0, REST_RATE, r.ts);
+        for k in 1..=200 {
+            r.command(0.0, 0.0).expect("command");
+            // The closed form at t = k Ts, not the per-period recursion the rig runs.
+            let t = k as f64 * ts;
+            let want = (th0 + (om0 + w * th0) * t) * (-w * t).exp();
+            let got = r.inner.plant.raw_state()[0];
+            assert!((got - want).abs() < 1e-9, "k {k}: {got} vs {want}");
+        }
+        // 200 periods (4.9 s of rig time): at rest, level.
+        let [theta, omega, ..] = r.inner.plant.raw_state();
+        assert!(theta.abs() < 0.01 && omega.abs() < 0.05, "{theta} {omega}");
+        // Arming again hands the bar back to the plant: equal thrusts, no torque, it stays.
+        r.arm().expect("arm");
+        r.inner.plant.reset(20.0, 0.0);
+        for _ in 0..50 {
+            r.command(50.0, 50.0).expect("command");
+        }
+        let theta = r.inner.plant.raw_state()[0];
+        assert!((theta - 20.0).abs() < 1e-6, "{theta}");
+    }
+
+    #[test]
+    fn an_armed_bar_follows_the_plant_alone() {
+        let mut a = rig();
+        let mut plant =
+            tworotor_core::plant::Plant::new(SIM_RIG, tworotor_core::TS_PAPER).expect("plant");
+        a.arm().expect("arm");
+        for k in 0..100 {
+            let u = if k < 50 { 55.0 } else { 45.0 };
+            a.command(u, 100.0 - u).expect("command");
+            plant.step(u, 100.0 - u);
+        }
+        assert_eq!(a.inner.plant.raw_state(), plant.raw_state());
+        assert!(plant.raw_state()[0].abs() > 1.0, "the bar moved");
     }
 }

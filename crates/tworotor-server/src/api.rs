@@ -14,6 +14,7 @@ use std::time::Duration;
 use tokio::sync::{oneshot, watch};
 use tokio_stream::Stream;
 use tonic::{Request, Status};
+use tworotor_core::Shortest;
 
 /// Slew limit of direct PWM (per rig second).
 pub const SLEW: f64 = 100.0;
@@ -104,7 +105,8 @@ impl Api {
         let e = self.inner.opts.envelope_deg;
         if !v.is_finite() || v.abs() > e {
             return Err(ServerError::InvalidArgument(format!(
-                "{name} = {v}: must be finite and within +-{e} deg (the envelope)"
+                "{name} = {}: must be finite and within +-{e} deg (the envelope)",
+                Shortest(v)
             )));
         }
         Ok(v)
@@ -115,7 +117,8 @@ impl Api {
         let (lo, hi) = self.inner.shared.status().pwm_range;
         if !v.is_finite() || v < lo || v > hi {
             return Err(ServerError::InvalidArgument(format!(
-                "{name} = {v}: must be within the PWM range [{lo}, {hi}]"
+                "{name} = {}: must be within the PWM range [{lo}, {hi}]",
+                Shortest(v)
             )));
         }
         Ok(v)

@@ -8,6 +8,7 @@ use super::pb;
 use tworotor_core::controller::{ControllerConfig, Gains, Structure};
 use tworotor_core::estimator::{FilterConfig, FilterKind, FilterParams};
 use tworotor_core::metrics::StepMetrics;
+use tworotor_core::{ConfigError, Shortest};
 
 /// A field that must be a finite number.
 pub fn finite(name: &str, v: f64) -> Result<f64, ServerError> {
@@ -15,7 +16,8 @@ pub fn finite(name: &str, v: f64) -> Result<f64, ServerError> {
         Ok(v)
     } else {
         Err(ServerError::InvalidArgument(format!(
-            "{name} = {v}: must be a finite number"
+            "{name} = {}: must be a finite number",
+            Shortest(v)
         )))
     }
 }
@@ -25,7 +27,8 @@ pub fn rate(name: &str, v: f64) -> Result<f64, ServerError> {
     let v = finite(name, v)?;
     if v < 0.0 {
         return Err(ServerError::InvalidArgument(format!(
-            "{name} = {v}: must be >= 0"
+            "{name} = {}: must be >= 0",
+            Shortest(v)
         )));
     }
     Ok(v)
@@ -36,13 +39,14 @@ pub const DEFAULT_MAX_LAG_MS: u32 = 250;
 /// The largest lag bound a subscription may ask for (ms).
 pub const MAX_MAX_LAG_MS: u32 = 600_000;
 
-/// A subscription's `max_lag_ms` as nanoseconds: unset gives the default, 0 no time bound.
-pub fn max_lag_ns(v: Option<u32>) -> Result<Option<u64>, ServerError> {
+/// A subscription's `max_lag_ms` (field `name`) as nanoseconds: unset gives the default, 0 no
+/// time bound.
+pub fn max_lag_ns(name: &str, v: Option<u32>) -> Result<Option<u64>, ServerError> {
     match v.unwrap_or(DEFAULT_MAX_LAG_MS) {
         0 => Ok(None),
         ms if ms <= MAX_MAX_LAG_MS => Ok(Some(u64::from(ms) * 1_000_000)),
         ms => Err(ServerError::InvalidArgument(format!(
-            "max_lag_ms = {ms}: must be at most {MAX_MAX_LAG_MS} (0: no time bound)"
+            "{name} = {ms}: must be at most {MAX_MAX_LAG_MS} (0: no time bound)"
         ))),
     }
 }
@@ -147,9 +151,36 @@ pub fn filter_core(p: &pb::FilterConfig) -> Result<FilterConfig, ServerError> {
             params: c.params,
         }
         .validate()
-        .map_err(|e| ServerError::InvalidArgument(e.to_string()))?;
+        .map_err(in_request_terms)?;
     }
     Ok(c)
+}
+
+/// Where the core's name of a parameter is not the request's field: (core, request). The core
+/// says `kf_q` (as the FMU's variable does, beside `a_c`); FilterConfig says `q`.
+const CORE_TO_REQUEST: &[(&str, &str)] = &[("kf_q", "q")];
+
+/// A core configuration error as INVALID_ARGUMENT, naming the request's own field.
+fn in_request_terms(e: ConfigError) -> ServerError {
+    let field = |name: &'static str| {
+        CORE_TO_REQUEST
+            .iter()
+            .find(|(core, _)| *core == name)
+            .map_or(name, |(_, request)| request)
+    };
+    let e = match e {
+        ConfigError::NonFinite { name, value } => ConfigError::NonFinite {
+            name: field(name),
+            value,
+        },
+        ConfigError::OutOfRange { name, value, limit } => ConfigError::OutOfRange {
+            name: field(name),
+            value,
+            limit,
+        },
+        other => other,
+    };
+    ServerError::InvalidArgument(e.to_string())
 }
 
 pub fn gains_pb(c: &ControllerConfig) -> pb::Gains {
@@ -170,9 +201,7 @@ pub fn gains_core(g: &pb::Gains, base: ControllerConfig) -> Result<ControllerCon
         ki: g.ki,
         kd: g.kd,
     };
-    gains
-        .validate()
-        .map_err(|e| ServerError::InvalidArgument(e.to_string()))?;
+    gains.validate().map_err(in_request_terms)?;
     Ok(ControllerConfig {
         gains,
         structure,
@@ -267,5 +296,7 @@ pub fn status_pb(s: StatusSnap, lease_holder: String, ts: f64, envelope_deg: f64
         envelope_deg,
         realtime: s.realtime,
         link: s.link.map(link_pb),
+        later_estops: s.later_estops,
+        last_estop_reason: s.last_estop_reason,
     }
 }

@@ -26,6 +26,9 @@ pub enum ServerError {
     Aborted(String),
     #[error("{0}")]
     Cancelled(String),
+    /// A call of a service or method the server does not have (named).
+    #[error("{0}")]
+    Unimplemented(String),
     /// The control lease is held by another live client (named): FAILED_PRECONDITION, with
     /// the holder also in the [`LEASE_HOLDER_KEY`] trailer so that a client can say how to take
     /// it in its own words without reading this message.
@@ -48,6 +51,7 @@ impl From<ServerError> for Status {
             ServerError::Unavailable(m) => Status::unavailable(m),
             ServerError::Aborted(m) => Status::aborted(m),
             ServerError::Cancelled(m) => Status::cancelled(m),
+            ServerError::Unimplemented(m) => Status::unimplemented(m),
             ServerError::LeaseHeld(who) => {
                 let mut md = tonic::metadata::MetadataMap::new();
                 md.insert_bin(

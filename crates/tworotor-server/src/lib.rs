@@ -7,7 +7,8 @@
 //! One job per file: `error` (refusals and their status codes), `options` (serve options and
 //! their checks), `convert` (protobuf <-> core, with the request value checks), `lease`,
 //! `auth`, `api` (the state every service shares), `service/` (one file per gRPC service),
-//! `control_loop/` (the real-time loop), `record` (MCAP), `web` (the console page and gRPC-Web);
+//! `control_loop/` (the real-time loop), `record` (MCAP), `web` (the console page and gRPC-Web),
+//! `reflection` (the served descriptors and reflection), `routes` (unknown calls named);
 //! this file starts and stops it all.
 
 mod api;
@@ -19,6 +20,8 @@ mod lease;
 pub mod options;
 pub mod pb;
 pub mod record;
+pub mod reflection;
+pub mod routes;
 mod service;
 pub mod web;
 
@@ -163,20 +166,14 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
             .await;
     }
     // Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
-    // v1alpha), listing the health service beside ours.
-    let reflection = || {
-        tonic_reflection::server::Builder::configure()
-            .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
-            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-    };
-    let reflection_v1alpha = reflection()
-        .build_v1alpha()
-        .map_err(|e| bad(format!("reflection: {e}")))?;
-    let reflection = reflection()
-        .build_v1()
-        .map_err(|e| bad(format!("reflection: {e}")))?;
+    // v1alpha), listing the health service beside ours; unknown calls are named from the same
+    // descriptors.
+    let sets = reflection::descriptor_sets()?;
+    let (reflection, reflection_v1alpha) = reflection::services(&sets)?;
+    let known = routes::KnownRoutesLayer::new(reflection::Routes::of(&sets));
     let a = auth::interceptor(token);
     let router = web::builder(builder)
+        .layer(known)
         .add_service(health)
         .add_service(tonic::service::interceptor::InterceptedService::new(
             reflection,

@@ -65,16 +65,15 @@ impl Loop {
                 self.reply(r, Ok(()));
             }
             Cmd::EStop(reason, r) => {
-                self.safe.safety = Safety::EStop;
-                self.safe.estop = true;
-                self.safe.cause = format!("emergency stop: {reason}");
-                self.end_runs(Cut::Aborted(self.safe.cause.clone()));
+                self.safe.estop(&reason);
+                self.end_runs(Cut::Aborted(format!("emergency stop: {reason}")));
                 self.reply(r, Ok(()));
             }
             Cmd::ClearEStop(r) => {
                 let res = if self.safe.safety == Safety::EStop {
                     self.safe.safety = Safety::Disarmed;
                     self.safe.estop = false;
+                    self.safe.clear_cause();
                     Ok(())
                 } else {
                     Err(LoopError::Precondition(
@@ -130,11 +129,17 @@ impl Loop {
                 // spawn), also when the request was built from a default before the first
                 // published status.
                 c.limits = self.law.config().controller.limits;
-                let res = self
-                    .law
-                    .set_controller(c)
-                    .map(|_| c)
-                    .map_err(|e| LoopError::Invalid(e.to_string()));
+                let res = if self.safe.safety == Safety::Armed {
+                    rules::stable_gains("gains change while armed", &c.gains)
+                } else {
+                    Ok(())
+                }
+                .and_then(|()| {
+                    self.law
+                        .set_controller(c)
+                        .map(|_| c)
+                        .map_err(|e| LoopError::Invalid(e.to_string()))
+                });
                 self.reply(r, res);
             }
             Cmd::EnterTest(r) => {
@@ -142,7 +147,7 @@ impl Loop {
                 if res.is_ok() {
                     self.motors.reset(self.rig.safe_pwm());
                     self.safe.safety = Safety::MotorTest;
-                    self.safe.cause.clear();
+                    self.safe.clear_cause();
                 }
                 self.reply(r, res);
             }
@@ -253,12 +258,13 @@ impl Loop {
         }
         let th = self.law.filter().estimate().theta;
         rules::arm_angle(th, self.last.theta, self.cfg.envelope_deg)?;
+        rules::stable_gains("arm", &self.law.config().controller.gains)?;
         self.law.controller_mut().reset();
         let env = self.cfg.envelope_deg;
         self.reference.theta_ref = th.clamp(-env, env);
         self.reference.expires = None;
         self.safe.safety = Safety::Armed;
-        self.safe.cause.clear();
+        self.safe.clear_cause();
         Ok(())
     }
 

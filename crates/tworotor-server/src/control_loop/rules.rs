@@ -4,6 +4,9 @@
 
 use super::cmd::{LoopError, Safety};
 use std::time::Duration;
+use tworotor_core::controller::Gains;
+use tworotor_core::cra;
+use tworotor_core::plant::RigParams;
 
 /// How far beyond the envelope an armed bar may swing (overshoot) before the loop disarms.
 pub const ENVELOPE_MARGIN_DEG: f64 = 15.0;
@@ -12,8 +15,12 @@ pub const ENVELOPE_MARGIN_DEG: f64 = 15.0;
 #[derive(Debug, Default)]
 pub(super) struct SafetyState {
     pub safety: Safety,
+    /// The first cause since the last arm, motor test or e-stop clear; never overwritten.
     pub cause: String,
     pub estop: bool,
+    /// E-stops that came while a cause was latched, and the newest one's reason.
+    pub later_estops: u32,
+    pub last_estop_reason: String,
 }
 
 impl SafetyState {
@@ -36,6 +43,26 @@ impl SafetyState {
         if !self.safety.driving() && self.cause.is_empty() {
             self.cause = format!("{cause} (while {:?})", self.safety);
         }
+    }
+
+    /// An emergency stop: latched from any state. Its reason becomes the cause only if none is
+    /// latched yet; a later one is counted, so that the first cause is what the status shows.
+    pub fn estop(&mut self, reason: &str) {
+        self.safety = Safety::EStop;
+        self.estop = true;
+        if self.cause.is_empty() {
+            self.cause = format!("emergency stop: {reason}");
+        } else {
+            self.later_estops = self.later_estops.saturating_add(1);
+            self.last_estop_reason = reason.to_string();
+        }
+    }
+
+    /// A fresh start (arm, motor test, e-stop cleared): nothing latched any more.
+    pub fn clear_cause(&mut self) {
+        self.cause.clear();
+        self.later_estops = 0;
+        self.last_estop_reason.clear();
     }
 }
 
@@ -155,6 +182,35 @@ pub fn arm_angle(theta_hat: f64, encoder: f64, envelope_deg: f64) -> Result<(), 
     } else {
         Ok(())
     }
+}
+
+/// Gains the closed loop may fly with: every pole of the linear loop in the open left half-plane,
+/// by the analysis that `tworotor design --analyze` prints and DesignGains reports (the paper's
+/// model of the rig, Table 2). `what` names the refused action: changing the gains while armed,
+/// or arming with the gains in force, so that no unstable loop ever flies.
+pub fn stable_gains(what: &str, g: &Gains) -> Result<(), LoopError> {
+    let s = cra::stability(&RigParams::default(), g);
+    if s.stable {
+        return Ok(());
+    }
+    // Three decimals, and no "-0.000" for a pole at the origin that the root finder put a hair
+    // to its left.
+    let d3 = |x: f64| format!("{:.3}", if x.abs() < 5e-4 { 0.0 } else { x });
+    let poles: Vec<String> = s
+        .poles
+        .iter()
+        .map(|&[re, im]| match d3(im.abs()).as_str() {
+            "0.000" => d3(re),
+            m if im > 0.0 => format!("{}+{m}i", d3(re)),
+            m => format!("{}-{m}i", d3(re)),
+        })
+        .collect();
+    let (kd, kp, ki) = (g.kd, g.kp, g.ki);
+    Err(LoopError::Precondition(format!(
+        "{what} refused: kd = {kd}, kp = {kp}, ki = {ki} give an unstable closed loop, poles {} rad/s \
+         (every pole needs a negative real part; see `tworotor design --analyze {kd},{kp},{ki}`)",
+        poles.join(", ")
+    )))
 }
 
 /// Fail-safe: a driving rig whose lease expired.

@@ -14,6 +14,8 @@ use tworotor_core::estimator::FilterConfig;
 pub struct StatusSnap {
     pub safety: Safety,
     pub latched_cause: String,
+    pub later_estops: u32,
+    pub last_estop_reason: String,
     pub estop: bool,
     pub rig: String,
     pub rig_healthy: bool,
@@ -85,6 +87,8 @@ impl Loop {
         if let Ok(mut s) = self.shared.status.try_lock() {
             s.safety = self.safe.safety;
             s.latched_cause.clone_from(&self.safe.cause);
+            s.later_estops = self.safe.later_estops;
+            s.last_estop_reason.clone_from(&self.safe.last_estop_reason);
             s.estop = self.safe.estop;
             s.rig_healthy = self.health.healthy;
             s.last = *last;

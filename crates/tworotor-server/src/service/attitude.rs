@@ -9,6 +9,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
+use tworotor_core::Shortest;
 
 /// The paper's sequence (Fig. 6): 0, -15, 0, 15, 0 deg, 10 s each.
 const PAPER_STEPS: [f64; 5] = [0.0, -15.0, 0.0, 15.0, 0.0];
@@ -31,7 +32,7 @@ impl Api {
             if !s.hold_s.is_finite() || s.hold_s <= 0.0 || s.hold_s > 3600.0 {
                 return Err(ServerError::InvalidArgument(format!(
                     "steps[{i}].hold_s = {}: must be in (0, 3600] s",
-                    s.hold_s
+                    Shortest(s.hold_s)
                 )));
             }
             v.push((deg, s.hold_s));

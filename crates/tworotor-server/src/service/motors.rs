@@ -10,6 +10,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
+use tworotor_core::Shortest;
 
 #[tonic::async_trait]
 impl pb::motors_server::Motors for Api {
@@ -74,11 +75,13 @@ impl pb::motors_server::Motors for Api {
         let r = req.into_inner();
         let m = convert::motor_core(r.motor)?;
         let base = self.pwm_in_range("base_pwm", r.base_pwm)?;
+        finite("step_pwm", r.step_pwm)?;
         self.pwm_in_range("base_pwm + step_pwm", r.base_pwm + r.step_pwm)?;
         let d = finite("duration_s", r.duration_s)?;
         if d <= 0.0 || d > 60.0 {
             return Err(ServerError::InvalidArgument(format!(
-                "duration_s = {d}: must be in (0, 60]"
+                "duration_s = {}: must be in (0, 60]",
+                Shortest(d)
             ))
             .into());
         }

@@ -10,6 +10,7 @@ use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
+use tworotor_core::Shortest;
 
 #[tonic::async_trait]
 impl pb::session_server::Session for Api {
@@ -138,7 +139,7 @@ impl pb::session_server::Session for Api {
         if !(0.25..=60.0).contains(&d) {
             return Err(ServerError::InvalidArgument(format!(
                 "duration_s = {}: must be 0 (2 s) or in [0.25, 60]",
-                r.duration_s
+                Shortest(r.duration_s)
             ))
             .into());
         }

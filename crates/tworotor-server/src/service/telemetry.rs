@@ -23,7 +23,7 @@ impl pb::telemetry_server::Telemetry for Api {
         &self,
         req: Request<pb::SubscribeRequest>,
     ) -> Result<Response<Self::SubscribeStream>, Status> {
-        let feed = self.feed(req.get_ref(), None)?;
+        let feed = self.feed(req.get_ref(), "", None)?;
         Ok(Response::new(feed))
     }
 
@@ -41,7 +41,7 @@ impl pb::telemetry_server::Telemetry for Api {
         })?;
         let credits = Arc::new(Semaphore::new(0));
         grant(&credits, first.credits);
-        let feed = self.feed(&sub, Some(credits.clone()))?;
+        let feed = self.feed(&sub, "subscribe.", Some(credits.clone()))?;
         // The client's later messages only add credits; its end (or an error) stops the grants,
         // and a `subscribe` there is refused by closing the credits, which ends the stream.
         tokio::spawn(async move {
@@ -64,14 +64,16 @@ fn grant(credits: &Semaphore, n: u32) {
 }
 
 impl Api {
-    /// A subscriber's stream: its own task feeds it from the loop's ring.
+    /// A subscriber's stream: its own task feeds it from the loop's ring. `field` is where the
+    /// request's SubscribeRequest sits (`subscribe.` in Follow), for the errors to name.
     fn feed(
         &self,
         req: &pb::SubscribeRequest,
+        field: &str,
         credits: Option<Arc<Semaphore>>,
     ) -> Result<Stream2<pb::TelemetrySample>, ServerError> {
-        let rate = convert::rate("rate_hz", req.rate_hz)?;
-        let max_lag_ns = convert::max_lag_ns(req.max_lag_ms)?;
+        let rate = convert::rate(&format!("{field}rate_hz"), req.rate_hz)?;
+        let max_lag_ns = convert::max_lag_ns(&format!("{field}max_lag_ms"), req.max_lag_ms)?;
         let every = convert::decimation(rate, self.inner.opts.loop_rate_hz());
         let sub = self.inner.telemetry.subscribe();
         // One slot: a sample is taken from the loop's ring only when the stream has room for
