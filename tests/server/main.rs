@@ -6,10 +6,14 @@ mod faults;
 mod firmware_qemu;
 mod fmu_rig;
 mod load;
+#[path = "../load_gen/mod.rs"]
+mod load_gen;
 mod loop_limits;
+mod reflection;
 mod rpc;
 mod security;
 mod serial;
+mod serve_load;
 mod smoke;
 mod stability;
 mod support;

@@ -54,8 +54,8 @@ class Server:
 @pytest.fixture(scope="session")
 def server():
     """The shared server (time scale 10). Tests that fly the rig use `fresh_server` instead:
-    the simulated bar has no friction, so after a disarm it coasts on and its multi-turn encoder
-    angle would make the next test's numbers depend on the previous one."""
+    after a disarm the simulated bar takes a few seconds of rig time to return to rest
+    (tworotor_rig::REST_RATE), and the next test's numbers would depend on the previous one."""
     s = Server()
     yield s
     s.stop()

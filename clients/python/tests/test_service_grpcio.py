@@ -1,11 +1,13 @@
 """The service as a raw grpcio user meets it (no tworotor_client wrapper): e-stop round trips
-on fresh connections, and reflection as grpcio-reflection's own client speaks it (v1alpha)."""
+on fresh connections, reflection as grpcio-reflection's own client speaks it (v1alpha), and
+calls of what the server does not have."""
 from __future__ import annotations
 
 import statistics
 import time
 
 import grpc
+import pytest
 from google.protobuf import descriptor_pool
 from grpc_reflection.v1alpha.proto_reflection_descriptor_database import ProtoReflectionDescriptorDatabase
 
@@ -26,7 +28,9 @@ def estop_round_trips(addr: str, tries: int) -> list[float]:
             t0 = time.perf_counter()
             st = s.EmergencyStop(session_pb2.EmergencyStopRequest(reason=f"try {k}"), timeout=5)
             out.append((time.perf_counter() - t0) * 1e3)
-            assert st.estop_latched and f"try {k}" in st.latched_cause
+            # The first stop stays the latched cause; the later ones are counted and the newest named.
+            assert st.estop_latched and st.latched_cause == "emergency stop: try 0", st
+            assert (st.later_estops, st.last_estop_reason) == (k, f"try {k}" if k else ""), st
         finally:
             ch.close()
     return out
@@ -55,5 +59,28 @@ def test_reflection_v1alpha_lists_our_services_and_health(server):
         assert estop.input_type.full_name == "tworotor.v1.EmergencyStopRequest"
         check = pool.FindMethodByName("grpc.health.v1.Health.Check")
         assert check.output_type.full_name == "grpc.health.v1.HealthCheckResponse"
+        # The canonical file name, which grpcio's own health stubs register too: one pool can
+        # hold both without a clash.
+        assert check.containing_service.file.name == "grpc/health/v1/health.proto"
+        assert "grpc.reflection.v1.ServerReflection" in services, sorted(services)
+    finally:
+        ch.close()
+
+
+@pytest.mark.parametrize(
+    "path, named",
+    [
+        ("/tworotor.v1.Session/Nope", "unknown method 'Nope' of service 'tworotor.v1.Session'"),
+        ("/tworotor.v9.Session/GetStatus", "unknown service 'tworotor.v9.Session'"),
+        ("/grpc.health.v1.Health/Nope", "unknown method 'Nope' of service 'grpc.health.v1.Health'"),
+    ],
+)
+def test_an_unknown_service_or_method_is_unimplemented_and_named(server, path, named):
+    ch = grpc.insecure_channel(server.addr)
+    try:
+        with pytest.raises(grpc.RpcError) as e:
+            ch.unary_unary(path)(b"", timeout=5)
+        assert e.value.code() == grpc.StatusCode.UNIMPLEMENTED
+        assert e.value.details().startswith(named), e.value.details()
     finally:
         ch.close()

@@ -116,7 +116,7 @@ class EmergencyStopRequest(_message.Message):
     def __init__(self, reason: _Optional[str] = ...) -> None: ...
 
 class Status(_message.Message):
-    __slots__ = ("safety", "latched_cause", "estop_latched", "lease_holder", "rig_healthy", "rig", "time_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "estimator_settled", "loop_period_s", "overruns", "sequence_running", "envelope_deg", "realtime", "link", "late_periods")
+    __slots__ = ("safety", "latched_cause", "estop_latched", "lease_holder", "rig_healthy", "rig", "time_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "estimator_settled", "loop_period_s", "overruns", "sequence_running", "envelope_deg", "realtime", "link", "late_periods", "later_estops", "last_estop_reason")
     SAFETY_FIELD_NUMBER: _ClassVar[int]
     LATCHED_CAUSE_FIELD_NUMBER: _ClassVar[int]
     ESTOP_LATCHED_FIELD_NUMBER: _ClassVar[int]
@@ -136,6 +136,8 @@ class Status(_message.Message):
     REALTIME_FIELD_NUMBER: _ClassVar[int]
     LINK_FIELD_NUMBER: _ClassVar[int]
     LATE_PERIODS_FIELD_NUMBER: _ClassVar[int]
+    LATER_ESTOPS_FIELD_NUMBER: _ClassVar[int]
+    LAST_ESTOP_REASON_FIELD_NUMBER: _ClassVar[int]
     safety: _common_pb2.SafetyState
     latched_cause: str
     estop_latched: bool
@@ -155,4 +157,6 @@ class Status(_message.Message):
     realtime: bool
     link: LinkStatus
     late_periods: int
-    def __init__(self, safety: _Optional[_Union[_common_pb2.SafetyState, str]] = ..., latched_cause: _Optional[str] = ..., estop_latched: bool = ..., lease_holder: _Optional[str] = ..., rig_healthy: bool = ..., rig: _Optional[str] = ..., time_s: _Optional[float] = ..., seq: _Optional[int] = ..., theta_ref_deg: _Optional[float] = ..., theta_deg: _Optional[float] = ..., theta_hat_deg: _Optional[float] = ..., estimator_settled: bool = ..., loop_period_s: _Optional[float] = ..., overruns: _Optional[int] = ..., sequence_running: bool = ..., envelope_deg: _Optional[float] = ..., realtime: bool = ..., link: _Optional[_Union[LinkStatus, _Mapping]] = ..., late_periods: _Optional[int] = ...) -> None: ...
+    later_estops: int
+    last_estop_reason: str
+    def __init__(self, safety: _Optional[_Union[_common_pb2.SafetyState, str]] = ..., latched_cause: _Optional[str] = ..., estop_latched: bool = ..., lease_holder: _Optional[str] = ..., rig_healthy: bool = ..., rig: _Optional[str] = ..., time_s: _Optional[float] = ..., seq: _Optional[int] = ..., theta_ref_deg: _Optional[float] = ..., theta_deg: _Optional[float] = ..., theta_hat_deg: _Optional[float] = ..., estimator_settled: bool = ..., loop_period_s: _Optional[float] = ..., overruns: _Optional[int] = ..., sequence_running: bool = ..., envelope_deg: _Optional[float] = ..., realtime: bool = ..., link: _Optional[_Union[LinkStatus, _Mapping]] = ..., late_periods: _Optional[int] = ..., later_estops: _Optional[int] = ..., last_estop_reason: _Optional[str] = ...) -> None: ...
