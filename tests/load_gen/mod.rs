@@ -12,7 +12,8 @@
 //! 4. idle again: the baseline after.
 //!
 //! Each phase ends with `fresh_estops` e-stops, each from a fresh connection (a GetStatus opens
-//! it, the EmergencyStop is timed) made by a client thread of its own, under the phase's load. Per phase it reports the loop's late
+//! it, the EmergencyStop is timed), under the phase's load. They run on this process's runtime,
+//! beside its load tasks, so under load their times include the client's own queueing. Per phase it reports the loop's late
 //! periods (`Status.late_periods` before and after), its lateness (an observer stream), every
 //! call's latency and errors, the telemetry delivered and dropped, e-stop replies that did not
 //! show the stop, and the server process's CPU and RSS from /proc.
@@ -326,7 +327,7 @@ impl Pilot {
             estop = c;
             stale += st;
         }
-        let (fresh_estop, st) = fresh_estops_apart(&self.url, plan.fresh_estops).await;
+        let (fresh_estop, st) = fresh_estops(&self.url, plan.fresh_estops).await;
         stale += st;
         stop.store(true, Ordering::SeqCst);
         let mut stream_errors = 0;
@@ -541,22 +542,6 @@ async fn estop_load(
     }
     all.span = t0.elapsed();
     (all, stale)
-}
-
-/// [`fresh_estops`] from a client of its own: an OS thread with its own runtime, so that its
-/// timings do not include waiting behind this process's load tasks.
-async fn fresh_estops_apart(url: &str, n: usize) -> (Calls, usize) {
-    let url = url.to_string();
-    let t = std::thread::spawn(move || {
-        tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .expect("runtime")
-            .block_on(fresh_estops(&url, n))
-    });
-    tokio::task::spawn_blocking(move || t.join().expect("e-stop thread"))
-        .await
-        .expect("join")
 }
 
 /// `n` e-stops, each from a fresh connection: a GetStatus opens it, the EmergencyStop (the
