@@ -10,9 +10,9 @@ from pathlib import Path
 
 import grpc
 import pytest
+from conftest import TOKEN
 from google.protobuf import descriptor_pb2, json_format
 
-from conftest import TOKEN
 from tworotor_client._pb.tworotor.v1 import (
     common_pb2,
     controller_pb2,

@@ -10,11 +10,11 @@ import re
 
 import grpc
 import pytest
+from conftest import Server
 from google.protobuf import json_format
 from google.protobuf.descriptor import FieldDescriptor as F
 from google.protobuf.message_factory import GetMessageClass
 
-from conftest import Server
 from tworotor_client import Rig
 from tworotor_client._pb.tworotor.v1 import (
     attitude_pb2,
