@@ -255,6 +255,7 @@ fn simulate_writes_the_run_and_reports_step_metrics() {
 fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
     let busy = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
     let busy = busy.local_addr().expect("addr").to_string();
+    let busy_link = format!("tcp:{busy}");
     let no_dev = tmp("no-such-tty").display().to_string();
     let no_file = tmp("no-such.mcap").display().to_string();
     let csv = tmp("exit-codes.csv").display().to_string();
@@ -279,6 +280,22 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
             "--rig carrier-pigeon",
         ),
         (vec!["serve", "--listen", &busy], 1, "cannot listen on"),
+        // A link endpoint: a malformed one is usage, one that cannot be opened fails the job.
+        (
+            vec!["serve", "--rig", "serial:tcp:127.0.0.1"],
+            2,
+            "'tcp:127.0.0.1': no port",
+        ),
+        (
+            vec!["calibrate", "--device", "tcp:x:99999", "--calibration", &cal],
+            2,
+            "the port must be a number in [0, 65535]",
+        ),
+        (
+            vec!["firmware-emulator", "--link", &busy_link],
+            1,
+            "cannot listen on tcp:127.0.0.1:",
+        ),
         (
             vec!["log", "export", &no_file, "--csv", &csv],
             1,

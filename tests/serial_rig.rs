@@ -1,6 +1,7 @@
 //! The serial rig against the firmware emulator over a pty, in process: the same closed loop as
 //! the simulated rig up to the raw readings' quantization, each injected fault reported with its
-//! cause and the motors made safe, and reconnection.
+//! cause and the motors made safe, and reconnection; the closed loop and reconnection over the
+//! emulator's TCP link too (the link Windows has).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -11,6 +12,7 @@ use tworotor_core::scenario::Scenario;
 use tworotor_core::sensors::SensorParams;
 use tworotor_rig::calib::Calibration;
 use tworotor_rig::emulator::{Emulator, EmulatorConfig, Fault, SensorKind};
+use tworotor_rig::link_endpoint::Endpoint;
 use tworotor_rig::serial::{LinkConfig, SerialRig};
 use tworotor_rig::wire::{self, MotorState};
 use tworotor_rig::{Rig, RigError, SimRig};
@@ -21,18 +23,32 @@ fn link_path(name: &str) -> PathBuf {
     d
 }
 
-fn emulator(name: &str, seed: u64) -> (Emulator, PathBuf) {
-    let link = link_path(name);
+/// The emulator's link on any free loopback port.
+fn tcp_link() -> Endpoint {
+    Endpoint::Tcp {
+        host: "127.0.0.1".into(),
+        port: 0,
+    }
+}
+
+/// An emulator on `link` and the endpoint the host opens.
+fn emulator_on(link: Endpoint, seed: u64) -> (Emulator, Endpoint) {
     let e = Emulator::start(EmulatorConfig {
-        link: link.clone(),
+        link,
         seed,
         ..Default::default()
     })
     .expect("emulator");
-    (e, link)
+    let ep = e.endpoint().clone();
+    (e, ep)
 }
 
-fn open(link: &std::path::Path, cfg: LinkConfig) -> SerialRig {
+/// An emulator on a pty linked from the temp dir.
+fn emulator(name: &str, seed: u64) -> (Emulator, Endpoint) {
+    emulator_on(link_path(name).into(), seed)
+}
+
+fn open(link: &Endpoint, cfg: LinkConfig) -> SerialRig {
     let rig =
         SerialRig::open(link, Calibration::default(), cfg, Duration::from_secs(3)).expect("open");
     assert!(rig.stats().connected, "no handshake: {:?}", rig.stats());
@@ -74,9 +90,18 @@ fn drive(rig: &mut dyn Rig, n: usize, quantize: bool) -> Vec<f64> {
 
 #[test]
 fn paper_steps_over_the_link_match_the_simulated_rig() {
+    paper_steps_match_the_simulated_rig(link_path("match").into());
+}
+
+#[test]
+fn paper_steps_over_the_tcp_link_match_the_simulated_rig() {
+    paper_steps_match_the_simulated_rig(tcp_link());
+}
+
+fn paper_steps_match_the_simulated_rig(link: Endpoint) {
     let _g = one_at_a_time();
     let n = 700; // 17 s: the first steps of the paper's sequence
-    let (emu, link) = emulator("match", 11);
+    let (emu, link) = emulator_on(link, 11);
     let mut serial = open(&link, test_link());
     let over_link = drive(&mut serial, n, false);
     let stats = serial.stats();
@@ -119,7 +144,7 @@ fn paper_steps_over_the_link_match_the_simulated_rig() {
         "{stats:?}"
     );
     eprintln!(
-        "serial vs sim over {n} periods: max |dtheta| {max_dev:.3} deg (peak {peak:.1} deg); rtt p50 {:.0} us",
+        "serial ({link}) vs sim over {n} periods: max |dtheta| {max_dev:.3} deg (peak {peak:.1} deg); rtt p50 {:.0} us",
         stats.timing.rtt_p50_us
     );
 }
@@ -174,7 +199,11 @@ fn outputs_when(
 }
 
 fn armed_rig(name: &str) -> (Emulator, SerialRig) {
-    let (emu, link) = emulator(name, 3);
+    armed_rig_on(link_path(name).into())
+}
+
+fn armed_rig_on(link: Endpoint) -> (Emulator, SerialRig) {
+    let (emu, link) = emulator_on(link, 3);
     let mut rig = open(&link, test_link());
     rig.arm().expect("arm");
     assert!(run_until_fault(&mut rig, Duration::from_millis(200)).is_none());
@@ -294,8 +323,17 @@ fn emulator_watchdog_cuts_the_motors_when_the_host_goes_silent() {
 
 #[test]
 fn disconnect_is_a_fault_and_the_link_comes_back_disarmed() {
+    disconnect_and_back(link_path("disconnect").into());
+}
+
+#[test]
+fn a_tcp_link_that_disconnects_comes_back_disarmed() {
+    disconnect_and_back(tcp_link());
+}
+
+fn disconnect_and_back(link: Endpoint) {
     let _g = one_at_a_time();
-    let (emu, mut rig) = armed_rig("disconnect");
+    let (emu, mut rig) = armed_rig_on(link);
     emu.inject(Fault::Disconnect(Duration::from_millis(700)));
     let (e, _) = run_until_fault(&mut rig, Duration::from_secs(2)).expect("fault");
     assert!(
@@ -336,7 +374,7 @@ fn disconnect_is_a_fault_and_the_link_comes_back_disarmed() {
 fn a_missing_device_is_reported_by_name() {
     let p = link_path("absent");
     let mut rig = SerialRig::open(
-        &p,
+        &p.clone().into(),
         Calibration::default(),
         LinkConfig::default(),
         Duration::from_millis(200),
@@ -358,7 +396,7 @@ fn identify_recovers_the_motor_model_from_a_thrust_test_over_the_link() {
         b: d.b * 0.8,
         ..d
     };
-    let link = link_path("thrust");
+    let link: Endpoint = link_path("thrust").into();
     let emu = Emulator::start(EmulatorConfig {
         link: link.clone(),
         rig: truth,
@@ -452,7 +490,7 @@ fn an_mcu_reset_behind_an_open_port_is_recovered_by_a_new_handshake() {
 
 #[test]
 fn inconsistent_link_timing_is_refused() {
-    let p = link_path("timing");
+    let p = link_path("timing").into();
     for (w, r) in [(40u16, 20u64), (100, 100), (100, 150)] {
         let cfg = LinkConfig {
             watchdog_ms: w,
@@ -610,7 +648,7 @@ fn calibrate_level_sets_the_encoder_offset_over_the_link() {
     // The emulated encoder reads 250 counts with the bar level (it was reset elsewhere).
     let mut hw = Calibration::default();
     hw.encoder.offset = 250.0;
-    let link = link_path("level");
+    let link: Endpoint = link_path("level").into();
     let emu = Emulator::start(EmulatorConfig {
         link: link.clone(),
         hardware: hw,
@@ -623,7 +661,7 @@ fn calibrate_level_sets_the_encoder_offset_over_the_link() {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_tworotor"))
         .arg("calibrate")
         .arg("--device")
-        .arg(&link)
+        .arg(link.to_string())
         .arg("--calibration")
         .arg(&file)
         .args(["--init", "--write", "--level", "--seconds", "0.5"])

@@ -6,14 +6,17 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tworotor_rig::calib::{Calibration, Standstill};
 use tworotor_rig::emulator::{Emulator, EmulatorConfig, Fault};
+use tworotor_rig::link_endpoint::Endpoint;
 use tworotor_rig::serial::{LinkConfig, SerialRig};
 use tworotor_rig::{Rig, RigError};
 
 #[derive(Debug, Args)]
 pub struct EmulatorArgs {
-    /// Create this symlink to the emulator's pseudo-terminal (the device the host opens).
-    #[arg(long)]
-    pub link: PathBuf,
+    /// The link the host opens: PATH, a symlink to the emulator's pseudo-terminal (Unix), or
+    /// tcp:HOST:PORT, a TCP listener (every platform; port 0 picks a free one, named in the
+    /// first event).
+    #[arg(long, value_parser = Endpoint::parse)]
+    pub link: Endpoint,
     /// Plant period per PWM frame (s).
     #[arg(long, default_value_t = tworotor_core::TS_PAPER)]
     pub ts: f64,
@@ -30,7 +33,8 @@ pub struct EmulatorArgs {
     /// Scheduled fault COMMAND@SECONDS (repeatable), e.g. --inject 'silence 500@3.0'.
     #[arg(long = "inject", value_name = "COMMAND@SECONDS")]
     pub inject: Vec<String>,
-    /// Stop after this many seconds (default: run until SIGINT or SIGTERM).
+    /// Stop after this many seconds (default: run until Ctrl-C, SIGTERM on Unix, or Ctrl-Break
+    /// or the console closing on Windows).
     #[arg(long)]
     pub duration: Option<f64>,
 }
@@ -65,7 +69,6 @@ pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
         ..Default::default()
     })
     .map_err(CliError::Link)?;
-    let stop = stop_flag();
     // Events carry the wall clock too, so another process can time them against its own.
     let wall0 = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -74,37 +77,48 @@ pub fn run_emulator(a: &EmulatorArgs) -> Result<(), CliError> {
     let t_end = a
         .duration
         .map(|d| Instant::now() + Duration::from_secs_f64(d));
-    let mut shown = 0;
-    loop {
-        let ev = emu.events();
-        for e in &ev[shown..] {
-            say!(
-                "{}",
-                serde_json::json!({
-                    "t_ms": e.t.as_secs_f64() * 1e3,
-                    "unix_ms": wall0 + e.t.as_secs_f64() * 1e3,
-                    "event": e.what
-                })
-            );
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::Link(format!("cannot start the signal watcher: {e}")))?;
+    let stopped = rt.block_on(async {
+        let stop = super::signals::stop_requested();
+        tokio::pin!(stop);
+        let mut shown = 0;
+        loop {
+            let ev = emu.events();
+            for e in &ev[shown..] {
+                say!(
+                    "{}",
+                    serde_json::json!({
+                        "t_ms": e.t.as_secs_f64() * 1e3,
+                        "unix_ms": wall0 + e.t.as_secs_f64() * 1e3,
+                        "event": e.what
+                    })
+                );
+            }
+            shown = ev.len();
+            if t_end.is_some_and(|t| Instant::now() >= t) {
+                return Ok(());
+            }
+            tokio::select! {
+                r = &mut stop => return r.map(|_| ()),
+                () = tokio::time::sleep(Duration::from_millis(10)) => {}
+            }
         }
-        shown = ev.len();
-        if stop.load(std::sync::atomic::Ordering::SeqCst)
-            || t_end.is_some_and(|t| Instant::now() >= t)
-        {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    });
     emu.stop();
+    stopped.map_err(CliError::Link)?;
     say!("{}", serde_json::json!({"event": "stopped"}));
     Ok(())
 }
 
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
-    /// The serial device of the rig (or an emulator's link).
-    #[arg(long)]
-    pub device: PathBuf,
+    /// The rig's link: its serial device (/dev/ttyACM0, COM3), an emulator's link, or
+    /// tcp:HOST:PORT.
+    #[arg(long, value_parser = Endpoint::parse)]
+    pub device: Endpoint,
     /// Calibration file to start from and (with --write) to update.
     #[arg(long)]
     pub calibration: PathBuf,
@@ -192,20 +206,4 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
         say!("wrote {}", a.calibration.display());
     }
     Ok(())
-}
-
-static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, std::sync::atomic::Ordering::SeqCst);
-}
-
-/// A flag that SIGINT and SIGTERM set, so the emulator stops cleanly (link removed).
-fn stop_flag() -> &'static std::sync::atomic::AtomicBool {
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
-    }
-    &STOP
 }

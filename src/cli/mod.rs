@@ -108,8 +108,8 @@ enum Cmd {
     /// Recorded logs.
     #[command(subcommand)]
     Log(LogCmd),
-    /// Emulate the rig's MCU firmware on a pseudo-terminal (docs/hardware-protocol.md), with
-    /// the core's plant behind it and fault injection.
+    /// Emulate the rig's MCU firmware on a pseudo-terminal or a TCP port
+    /// (docs/hardware-protocol.md), with the core's plant behind it and fault injection.
     FirmwareEmulator(hw::EmulatorArgs),
     /// Standstill calibration of the hardware rig over its serial link.
     Calibrate(hw::CalibrateArgs),
@@ -178,7 +178,8 @@ struct ServeArgs {
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: std::net::SocketAddr,
     /// Rig: sim (the built-in simulated rig), fmu:PATH (a plant FMU with inputs u_R, u_L and
-    /// outputs y_a, y_g, theta) or serial:DEV (the hardware, docs/hardware-protocol.md).
+    /// outputs y_a, y_g, theta) or serial:DEV (the hardware, docs/hardware-protocol.md; DEV is
+    /// a serial device such as /dev/ttyACM0 or COM3, or tcp:HOST:PORT).
     #[arg(long, default_value = "sim")]
     rig: String,
     /// Names of the plant FMU's variables, e.g. u_R=motorR,theta=angle (with --rig fmu:PATH).
@@ -435,6 +436,7 @@ macro_rules! say {
 
 // After `say!`, which it uses.
 mod hw;
+mod signals;
 
 fn print_json(v: &serde_json::Value) {
     say!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
@@ -990,7 +992,8 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
                 )));
             }
             RigSpec::Serial {
-                device: PathBuf::from(&other[7..]),
+                device: tworotor_rig::link_endpoint::Endpoint::parse(&other[7..])
+                    .map_err(|e| CliError::Usage(format!("--rig {other}: {e}")))?,
                 calibration: a.calibration.clone(),
                 link: tworotor_rig::serial::LinkConfig {
                     watchdog_ms: a.watchdog_ms,
@@ -1061,13 +1064,10 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
         if let Some(p) = &running.recording {
             say!("tworotor serve: recording to {}", p.display());
         }
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .map_err(|e| CliError::Serve(format!("cannot watch SIGTERM: {e}")))?;
-        tokio::select! {
-            _ = tokio::signal::ctrl_c() => {},
-            _ = term.recv() => {},
-        }
-        eprintln!("tworotor serve: stopping (motors safe, streams closed, recording flushed)");
+        let why = signals::stop_requested().await.map_err(CliError::Serve)?;
+        eprintln!(
+            "tworotor serve: stopping on {why} (motors safe, streams closed, recording flushed)"
+        );
         running
             .shutdown(std::time::Duration::from_secs(2))
             .await

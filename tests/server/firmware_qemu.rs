@@ -300,7 +300,7 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
     // 2. The paper's steps over the firmware, against the simulated rig in this run.
     let mut o = opts(2.0);
     o.rig = RigSpec::Serial {
-        device: link.clone(),
+        device: link.clone().into(),
         calibration: Some(cal.clone()),
         link: tworotor_rig::serial::LinkConfig {
             reply_timeout: Duration::from_millis(200),

@@ -111,7 +111,7 @@ fn unix_ms() -> f64 {
 fn serial_opts(link: &Path, cal: &Path) -> tworotor_server::ServeOptions {
     let mut o = opts(2.0);
     o.rig = RigSpec::Serial {
-        device: link.to_path_buf(),
+        device: link.to_path_buf().into(),
         calibration: Some(cal.to_path_buf()),
         // More room than the defaults so that a loaded machine does not fake a fault.
         link: tworotor_rig::serial::LinkConfig {

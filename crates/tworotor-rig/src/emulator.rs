@@ -1,15 +1,16 @@
-//! The firmware emulator (`tworotor firmware-emulator --link PATH`): the firmware core
-//! (firmware/core, `tworotor_firmware::Link`: link state machine, watchdog, fault bits) on a
-//! pseudo-terminal, with simulated peripherals behind its `Hardware` trait (the core's plant and
-//! sensor models, made into raw counts with the emulated hardware's calibration), plus fault
-//! injection on the transport.
+//! The firmware emulator (`tworotor firmware-emulator --link PATH|tcp:HOST:PORT`): the firmware
+//! core (firmware/core, `tworotor_firmware::Link`: link state machine, watchdog, fault bits) on
+//! a pseudo-terminal or a TCP listener (`emulator_link`), with simulated peripherals behind its
+//! `Hardware` trait (the core's plant and sensor models, made into raw counts with the emulated
+//! hardware's calibration), plus fault injection on the transport.
 //!
 //! The emulated plant advances one Ts per PWM frame the firmware answers, so a run is
 //! reproducible for a seed whatever the host's timing; the watchdog runs on the wall clock, as on
 //! the MCU.
 
 use super::calib::Calibration;
-use super::pty::Pty;
+use super::emulator_link::Uart;
+use super::link_endpoint::Endpoint;
 use super::wire::{self, FirmwareName, MotorState};
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -29,8 +30,10 @@ pub const FIRMWARE: &str = "tworotor-fw-core (emulator)";
 /// The emulator's configuration.
 #[derive(Debug, Clone)]
 pub struct EmulatorConfig {
-    /// Where the symlink to the pty slave goes (the "device" the host opens).
-    pub link: PathBuf,
+    /// The link the host opens: a path, where the symlink to the emulator's pty goes (Unix), or
+    /// a TCP address to listen on (`tcp:127.0.0.1:PORT`; port 0 picks a free one, which
+    /// [`Emulator::endpoint`] and the first event name).
+    pub link: Endpoint,
     /// Plant period per PWM frame (s).
     pub ts: f64,
     pub rig: RigParams,
@@ -47,7 +50,7 @@ pub struct EmulatorConfig {
 impl Default for EmulatorConfig {
     fn default() -> Self {
         EmulatorConfig {
-            link: PathBuf::from("tworotor-rig"),
+            link: Endpoint::Serial(PathBuf::from("tworotor-rig")),
             ts: tworotor_core::TS_PAPER,
             rig: RigParams::default(),
             sensors: SensorParams::default(),
@@ -80,7 +83,8 @@ pub enum Fault {
     Delay(Duration),
     /// The transmitter sends nothing for this long (the MCU keeps running, watchdog included).
     Silence(Duration),
-    /// The device disappears (pty closed, link removed) and comes back after this long.
+    /// The device disappears (pty closed and link removed, or the TCP listener and its host
+    /// connection closed) and comes back after this long.
     Disconnect(Duration),
     /// A sensor repeats its last raw reading until `Unstick`.
     Stuck(SensorKind),
@@ -157,7 +161,6 @@ struct Shared {
     inject: Mutex<VecDeque<Fault>>,
     /// Motor duties being output, and the state.
     outputs: Mutex<([u16; 2], Option<MotorState>)>,
-    link: Mutex<PathBuf>,
 }
 
 /// A running emulator; stops (and removes its link) on drop.
@@ -167,39 +170,48 @@ pub struct Emulator {
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
     start: Instant,
+    endpoint: Endpoint,
 }
 
 impl Emulator {
-    /// Creates the pty, links `cfg.link` to it and starts answering.
-    pub fn start(cfg: EmulatorConfig) -> Result<Emulator, String> {
+    /// Opens the link (a pty linked from `cfg.link`, or a TCP listener) and starts answering.
+    pub fn start(mut cfg: EmulatorConfig) -> Result<Emulator, String> {
         let rig = sim::SimRig::new(cfg.rig, cfg.sensors, cfg.ts, cfg.seed)
             .map_err(|e| format!("firmware emulator: {e}"))?;
         cfg.hardware
             .validate()
             .map_err(|e| format!("firmware emulator: {e}"))?;
-        let pty = Pty::open().map_err(|e| format!("firmware emulator: {e}"))?;
-        relink(&cfg.link, &pty)?;
+        let uart = Uart::open(&cfg.link).map_err(|e| format!("firmware emulator: {e}"))?;
+        // A reconnection opens the same endpoint again (a TCP port 0 is now the one it got).
+        cfg.link = uart.endpoint();
+        let endpoint = cfg.link.clone();
         let shared = Arc::new(Shared::default());
-        *shared.link.lock().map_err(|_| "poisoned")? = pty.slave_path.clone();
         let stop = Arc::new(AtomicBool::new(false));
         let start = Instant::now();
-        let mut m = Mcu::new(cfg, rig, pty, shared.clone(), start);
-        m.p.log(format!(
-            "linked {} to {}",
-            m.cfg.link.display(),
-            m.p.slave()
-        ));
+        let describe = uart.describe();
+        let mut m = Mcu::new(cfg, rig, uart, shared.clone(), start);
+        m.p.log(describe);
         let st = stop.clone();
         let thread = std::thread::Builder::new()
             .name("firmware-emulator".into())
-            .spawn(move || m.run(&st))
+            .spawn(move || {
+                // Its watchdog and its waits for the host's bytes keep time to the millisecond.
+                let _timer = crate::realtime::TimerResolution::one_ms();
+                m.run(&st)
+            })
             .map_err(|e| format!("firmware emulator: {e}"))?;
         Ok(Emulator {
             shared,
             stop,
             thread: Some(thread),
             start,
+            endpoint,
         })
+    }
+
+    /// The endpoint the host opens (for a TCP link on port 0, with the port it got).
+    pub fn endpoint(&self) -> &Endpoint {
+        &self.endpoint
     }
 
     /// Queues a fault to apply now.
@@ -265,20 +277,6 @@ impl Drop for Emulator {
     }
 }
 
-fn relink(link: &std::path::Path, pty: &Pty) -> Result<(), String> {
-    if let Ok(m) = std::fs::symlink_metadata(link) {
-        if !m.file_type().is_symlink() {
-            return Err(format!(
-                "firmware emulator: {} exists and is not a symlink; refusing to replace it",
-                link.display()
-            ));
-        }
-        let _ = std::fs::remove_file(link);
-    }
-    std::os::unix::fs::symlink(&pty.slave_path, link)
-        .map_err(|e| format!("firmware emulator: cannot link {}: {e}", link.display()))
-}
-
 /// The emulated MCU: the firmware core and its simulated peripherals.
 struct Mcu {
     cfg: EmulatorConfig,
@@ -291,11 +289,11 @@ struct Mcu {
 }
 
 /// The peripherals the firmware core drives: the simulated rig and sensors, the motor outputs,
-/// and the pty as its UART, with the injected transport faults.
+/// and the link as its UART (None while disconnected), with the injected transport faults.
 struct Periph {
     rig: sim::SimRig,
     hardware: Calibration,
-    pty: Option<Pty>,
+    uart: Option<Uart>,
     shared: Arc<Shared>,
     start: Instant,
     motors: [u16; 2],
@@ -314,7 +312,7 @@ impl Mcu {
     fn new(
         cfg: EmulatorConfig,
         rig: sim::SimRig,
-        pty: Pty,
+        uart: Uart,
         shared: Arc<Shared>,
         start: Instant,
     ) -> Mcu {
@@ -323,7 +321,7 @@ impl Mcu {
         let mut p = Periph {
             rig,
             hardware: cfg.hardware,
-            pty: Some(pty),
+            uart: Some(uart),
             shared,
             start,
             motors: [0; 2],
@@ -376,20 +374,10 @@ impl Mcu {
                     continue;
                 }
                 self.gone_until = None;
-                match Pty::open().and_then(|p| {
-                    relink(&self.cfg.link, &p).map_err(std::io::Error::other)?;
-                    Ok(p)
-                }) {
-                    Ok(p) => {
-                        if let Ok(mut l) = self.p.shared.link.lock() {
-                            l.clone_from(&p.slave_path);
-                        }
-                        self.p.pty = Some(p);
-                        self.p.log(format!(
-                            "reconnected: {} is {}",
-                            self.cfg.link.display(),
-                            self.p.slave()
-                        ));
+                match Uart::open(&self.cfg.link) {
+                    Ok(u) => {
+                        self.p.log(format!("reconnected: {}", u.describe()));
+                        self.p.uart = Some(u);
                     }
                     Err(e) => {
                         self.p.log(format!("reconnect failed: {e}"));
@@ -399,24 +387,25 @@ impl Mcu {
                 continue;
             }
             self.p.flush_outbox(now);
-            let n = match self.p.pty.as_ref().map(|p| p.read(&mut buf, 1)) {
+            let n = match self.p.uart.as_mut().map(|u| u.read(&mut buf, 1)) {
                 Some(Ok(n)) => n,
                 Some(Err(e)) => {
-                    self.p.log(format!("pty read failed: {e}"));
+                    self.p.log(format!("link read failed: {e}"));
                     std::thread::sleep(Duration::from_millis(5));
                     0
                 }
                 None => 0,
             };
+            if let Some(note) = self.p.uart.as_mut().and_then(Uart::take_note) {
+                self.p.log(note);
+            }
             if n > 0 {
                 let kept = self.p.lose_host_frames(&buf[..n]);
                 self.link.on_bytes(&kept, &mut self.p);
                 self.publish();
             }
         }
-        if std::fs::read_link(&self.cfg.link).is_ok() {
-            let _ = std::fs::remove_file(&self.cfg.link);
-        }
+        self.p.uart = None; // a pty's link goes with it
         self.p.log("stopped".into());
     }
 
@@ -485,12 +474,9 @@ impl Mcu {
             Fault::Delay(d) => p.delay = d,
             Fault::Silence(d) => p.silent_until = Some(now + d),
             Fault::Disconnect(d) => {
-                p.pty = None;
+                p.uart = None; // a pty's link goes with it
                 p.outbox.clear();
                 self.link.drop_partial_frame();
-                if std::fs::read_link(&self.cfg.link).is_ok() {
-                    let _ = std::fs::remove_file(&self.cfg.link);
-                }
                 self.gone_until = Some(now + d);
                 self.p.log("disconnected".into());
             }
@@ -506,13 +492,6 @@ impl Mcu {
 }
 
 impl Periph {
-    fn slave(&self) -> String {
-        self.pty
-            .as_ref()
-            .map(|p| p.slave_path.display().to_string())
-            .unwrap_or_default()
-    }
-
     fn log(&self, what: String) {
         if let Ok(mut e) = self.shared.events.lock() {
             e.push(Event {
@@ -545,11 +524,11 @@ impl Periph {
             let Some((_, bytes)) = self.outbox.pop_front() else {
                 break;
             };
-            if let Some(p) = &self.pty {
-                match p.write_frame(&bytes) {
+            if let Some(u) = self.uart.as_mut() {
+                match u.write_frame(&bytes) {
                     Ok(true) => {}
                     Ok(false) => {} // nobody is reading: the frame is lost, as on a real UART
-                    Err(e) => self.log(format!("pty write failed: {e}")),
+                    Err(e) => self.log(format!("link write failed: {e}")),
                 }
             }
         }

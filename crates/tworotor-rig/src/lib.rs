@@ -3,13 +3,19 @@
 //! A rig is read once per period (sensors at t_k) and then commanded (the PWM pair held until the
 //! next period). Three rigs implement it: the built-in simulation, a plant FMU, and the hardware
 //! over its serial link (`serial`, with its wire protocol in `wire`, its timing in `link_timing`,
-//! calibration in `calib`, and the firmware emulator in `emulator` on a pseudo-terminal from
-//! `pty`).
+//! where the link runs in `link_endpoint`: a serial device or TCP, calibration in `calib`, and
+//! the firmware emulator in `emulator`, on its end of the link from `emulator_link`: a
+//! pseudo-terminal from `pty` on Unix, or TCP). `realtime` is the thread priority and timer
+//! resolution of the threads that keep a rig's time.
 
 pub mod calib;
 pub mod emulator;
+mod emulator_link;
+pub mod link_endpoint;
 pub mod link_timing;
+#[cfg(unix)]
 pub mod pty;
+pub mod realtime;
 pub mod serial;
 pub mod spec;
 pub mod wire;

@@ -1,4 +1,5 @@
-//! The hardware rig over its serial link (`tworotor serve --rig serial:DEV`).
+//! The hardware rig over its serial link (`tworotor serve --rig serial:DEV`, where DEV is a
+//! serial device or `tcp:HOST:PORT`, see `link_endpoint`).
 //!
 //! A reader thread owns the receive side: it opens DEV, says Hello, checks the version, and then
 //! decodes frames into the shared [`LinkState`]; when the device goes away it retries every
@@ -10,11 +11,11 @@
 //! `halt`, i.e. send `Disarm`).
 
 use super::calib::Calibration;
+use super::link_endpoint::{Endpoint, Port};
 use super::link_timing::{LinkTiming, TimingStats};
 use super::wire::{self, Deframer, Frame, HostMsg, McuMsg, MotorState, SensorFrame, fault};
 use super::{Rig, RigError, RigReading};
 use std::io::{Read, Write};
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -82,7 +83,7 @@ pub struct LinkStats {
 
 #[derive(Debug, Default)]
 struct LinkState {
-    port: Option<Box<dyn tokio_serial::SerialPort>>,
+    port: Option<Box<dyn Port>>,
     /// Increments at each successful handshake.
     epoch: u64,
     tx_seq: u16,
@@ -118,7 +119,7 @@ impl Shared {
 /// The serial hardware rig.
 #[derive(Debug)]
 pub struct SerialRig {
-    path: PathBuf,
+    path: Endpoint,
     cal: Calibration,
     cfg: LinkConfig,
     shared: Arc<Shared>,
@@ -140,7 +141,7 @@ impl SerialRig {
     /// Starts the link to `path`; waits up to `wait` for the first handshake (the link keeps
     /// trying in the background either way, and `read` reports it down until it is up).
     pub fn open(
-        path: &Path,
+        path: &Endpoint,
         cal: Calibration,
         cfg: LinkConfig,
         wait: Duration,
@@ -165,13 +166,13 @@ impl SerialRig {
         }
         let shared = Arc::new(Shared::default());
         let stop = Arc::new(AtomicBool::new(false));
-        let (sh, st, p, baud) = (shared.clone(), stop.clone(), path.to_path_buf(), cfg.baud);
+        let (sh, st, p, baud) = (shared.clone(), stop.clone(), path.clone(), cfg.baud);
         let reader = std::thread::Builder::new()
             .name("serial-link".into())
             .spawn(move || reader(&p, baud, &sh, &st))
             .map_err(|e| RigError::LinkDown(format!("serial link: {e}")))?;
         let rig = SerialRig {
-            path: path.to_path_buf(),
+            path: path.clone(),
             cal,
             cfg,
             shared,
@@ -230,7 +231,7 @@ impl SerialRig {
             let c = g.stats.down_cause.clone();
             return Err(RigError::LinkDown(format!(
                 "serial {}: {c}",
-                self.path.display()
+                self.path
             )));
         };
         // Stamped before the write: the MCU may answer before a preempted host thread gets
@@ -244,7 +245,7 @@ impl SerialRig {
             self.shared.changed.notify_all();
             return Err(RigError::LinkDown(format!(
                 "serial {}: {cause}",
-                self.path.display()
+                self.path
             )));
         }
         g.tx_seq = seq.wrapping_add(1);
@@ -256,7 +257,7 @@ impl SerialRig {
     }
 
     fn fault(&self, what: String) -> RigError {
-        RigError::LinkDown(format!("serial {}: {what}", self.path.display()))
+        RigError::LinkDown(format!("serial {}: {what}", self.path))
     }
 
     /// Waits for the answer to the pending PWM frame (or the first frame after a handshake).
@@ -279,7 +280,7 @@ impl SerialRig {
                     // started: the calibrated offset holds only if that was its rest stop.
                     tracing::warn!(
                         "serial {}: new handshake (the MCU may have restarted): theta uses the calibrated encoder offset of {} counts, right only if the bar was on its rest stop when the MCU started; re-run `tworotor calibrate --level` if not",
-                        self.path.display(),
+                        self.path,
                         self.cal.encoder.offset
                     );
                 }
@@ -420,7 +421,7 @@ impl Drop for SerialRig {
 
 impl Rig for SerialRig {
     fn name(&self) -> String {
-        format!("serial:{}", self.path.display())
+        format!("serial:{}", self.path)
     }
 
     fn read(&mut self) -> Result<RigReading, RigError> {
@@ -516,19 +517,12 @@ fn mark_down(g: &mut LinkState, cause: &str) {
     g.stats.down_cause = cause.to_string();
 }
 
-fn open_port(path: &Path, baud: u32) -> Result<Box<dyn tokio_serial::SerialPort>, String> {
-    tokio_serial::new(path.to_string_lossy(), baud)
-        .timeout(Duration::from_millis(20))
-        .open()
-        .map_err(|e| format!("cannot open {}: {e}", path.display()))
-}
-
 /// The reader thread: connect, handshake, decode, and reconnect when the device goes.
-fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
+fn reader(path: &Endpoint, baud: u32, sh: &Shared, stop: &AtomicBool) {
     let mut first = true;
     let mut buf = [0u8; 512];
     while !stop.load(Ordering::SeqCst) {
-        let mut port = match open_port(path, baud) {
+        let mut port = match path.connect(baud) {
             Ok(p) => p,
             Err(e) => {
                 sh.down(&e);
@@ -536,7 +530,7 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
                 continue;
             }
         };
-        let writer = match port.try_clone() {
+        let writer = match port.try_clone_port() {
             Ok(w) => w,
             Err(e) => {
                 sh.down(&format!("cannot clone the port handle: {e}"));
@@ -597,8 +591,7 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
             }
             None => {
                 sh.down(&format!(
-                    "no Hello from the MCU on {} within {} ms",
-                    path.display(),
+                    "no Hello from the MCU on {path} within {} ms",
                     HELLO_TIMEOUT.as_millis()
                 ));
                 std::thread::sleep(RECONNECT_EVERY);
@@ -632,7 +625,7 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
         while !stop.load(Ordering::SeqCst) {
             match port.read(&mut buf) {
                 Ok(0) => {
-                    // EOF on a tty: the other end hung up.
+                    // EOF on a tty or a TCP link: the other end hung up.
                     sh.down("disconnected (end of file)");
                     break;
                 }
@@ -651,8 +644,8 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
                         break; // the loop thread asked for a new handshake
                     }
                     // Still there? A vanished device shows up as a failing read soon after.
-                    if std::fs::metadata(path).is_err() {
-                        sh.down(&format!("disconnected ({} is gone)", path.display()));
+                    if path.vanished() {
+                        sh.down(&format!("disconnected ({path} is gone)"));
                         break;
                     }
                 }

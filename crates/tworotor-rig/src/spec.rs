@@ -1,6 +1,7 @@
 //! Which rig to drive, and [`open`], which builds it (`tworotor serve --rig ...`).
 
 use super::calib::Calibration;
+use super::link_endpoint::Endpoint;
 use super::serial::{LinkConfig, SerialRig};
 use super::{FmuMapping, FmuRig, Rig, SimRig};
 use std::path::PathBuf;
@@ -18,10 +19,11 @@ pub enum RigSpec {
     Sim,
     /// A plant FMU with inputs u_R, u_L and outputs y_a, y_g, theta (or a mapping).
     Fmu(PathBuf, FmuMapping),
-    /// The hardware over its serial link (docs/hardware-protocol.md), with a calibration file
-    /// (None: the nominal calibration, and `Calibrate` cannot write back).
+    /// The hardware over its serial link (docs/hardware-protocol.md): a serial device or a TCP
+    /// endpoint, with a calibration file (None: the nominal calibration, and `Calibrate` cannot
+    /// write back).
     Serial {
-        device: PathBuf,
+        device: Endpoint,
         calibration: Option<PathBuf>,
         link: LinkConfig,
     },
@@ -93,7 +95,7 @@ pub fn open(spec: &RigSpec, ts: f64, seed: u64) -> Result<Box<dyn Rig>, String> 
                 // silence looks healthy to an operator who mistyped the device.
                 tracing::warn!(
                     "serial rig {}: no link after {} s ({}); retrying every {} ms, and Arm is refused until the link is up",
-                    device.display(),
+                    device,
                     FIRST_HANDSHAKE_WAIT.as_secs(),
                     if st.down_cause.is_empty() {
                         "no answer to Hello"

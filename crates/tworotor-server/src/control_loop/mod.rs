@@ -165,15 +165,6 @@ struct Loop {
     last: Sample,
 }
 
-/// Asks for SCHED_FIFO on the loop thread so that the async workers cannot delay a period.
-/// Without the privilege the loop runs at normal priority (the status says which).
-fn set_realtime_priority() -> bool {
-    let param = libc::sched_param { sched_priority: 50 };
-    // SAFETY: sched_setscheduler(0, ...) changes the calling thread's policy; `param` is a valid,
-    // initialized sched_param that outlives the call.
-    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
-}
-
 /// The wall clock now, in ns since the Unix epoch (what `Sample::wall_ns` holds).
 pub(crate) fn wall_ns() -> u64 {
     std::time::SystemTime::now()
@@ -207,7 +198,11 @@ impl Loop {
     }
 
     fn run(mut self, rx: mpsc::Receiver<Cmd>) {
-        self.timing.realtime = set_realtime_priority();
+        // A real-time priority (SCHED_FIFO, Windows' time-critical), so that the async workers
+        // cannot delay a period; without the privilege the loop runs at normal priority (the
+        // status says which). On Windows, timed waits end on a 1 ms tick while the loop runs.
+        self.timing.realtime = tworotor_rig::realtime::raise_current_thread().is_ok();
+        let _timer = tworotor_rig::realtime::TimerResolution::one_ms();
         let period = self.cfg.wall_period();
         let mut deadline = Instant::now();
         self.publish_rig();

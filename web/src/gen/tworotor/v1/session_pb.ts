@@ -433,7 +433,8 @@ export type Status = Message<"tworotor.v1.Status"> & {
   envelopeDeg: number;
 
   /**
-   * The loop thread runs with real-time (SCHED_FIFO) priority.
+   * The loop thread runs with a real-time priority (SCHED_FIFO on Linux, time-critical on
+   * Windows).
    *
    * @generated from field: bool realtime = 17;
    */
