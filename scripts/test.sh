@@ -82,6 +82,20 @@ FMI_HEADERS="$(.venv/bin/python -c 'import fmpy, os; print(os.path.join(os.path.
 .venv/bin/python -m pytest -q tests/fmu
 .venv/bin/python -m pytest -q clients/python/tests
 
+# --- Windows (issue 27) ----------------------------------------------------------------------
+# tworotor.exe from the same sources (x86_64-pc-windows-gnu, mingw-w64 and the rustup target
+# installed above) and the Python module's abi3 Windows wheel (maturin from PyPI; PyO3 makes the
+# python3.dll import library), each built once in release; then tests/windows runs the .exe
+# under Wine (wine64 above) beside the Linux release binary: the CLI's JSON, cosim on the FMUs'
+# Windows DLLs (cargo fmu above), serve with a grpcio client and Ctrl-C, the emulator's TCP link
+# and COM3, and what the .exe and the wheel import. Every Wine process there is bounded in time.
+cargo build --release --locked -p tworotor --target x86_64-pc-windows-gnu
+.venv/bin/pip install -q --disable-pip-version-check "maturin>=1.8,<2"
+.venv/bin/maturin build --quiet --release --locked --target x86_64-pc-windows-gnu \
+  -m clients/python-native/Cargo.toml --out target/wheels-windows
+.venv/bin/python -m pytest -q tests/windows
+# --- end of Windows ---------------------------------------------------------------------------
+
 # The web console (issue 14): Vitest unit tests, the committed web/dist and web/src/gen checked
 # against a fresh npm build, and the end-to-end run in Debian's chromium (installed if missing,
 # driven by playwright-core from npm; no browser download) against the release binary above,

@@ -287,7 +287,13 @@ fn exit_codes_are_1_for_a_failed_job_and_2_for_bad_usage() {
             "'tcp:127.0.0.1': no port",
         ),
         (
-            vec!["calibrate", "--device", "tcp:x:99999", "--calibration", &cal],
+            vec![
+                "calibrate",
+                "--device",
+                "tcp:x:99999",
+                "--calibration",
+                &cal,
+            ],
             2,
             "the port must be a number in [0, 65535]",
         ),

@@ -53,6 +53,7 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     ap.add_argument("--seconds", type=float, default=20.0)
     a = ap.parse_args()
+    load0 = Path("/proc/loadavg").read_text().split()[0]
     with tempfile.TemporaryDirectory() as d:
         wine = Wine(Path(d))
         rows = []
@@ -70,7 +71,8 @@ def main() -> None:
         f"Command: `.venv/bin/python scripts/bench/windows_loop.py --out target/bench/windows.md "
         f"--seconds {a.seconds:g}` (`tworotor serve` on the simulated rig at time scale 1, the "
         f"Linux binary and tworotor.exe under Wine one after the other; every loop sample's "
-        f"lateness from telemetry over {a.seconds:g} s).",
+        f"lateness from telemetry over {a.seconds:g} s; 1-minute load average {load0} at the "
+        f"start, {Path('/proc/loadavg').read_text().split()[0]} at the end).",
         "",
         "| Ts | binary | lateness p50 / p99 / max | late periods (of) | real-time priority |",
         "|---|---|---|---|---|",
@@ -80,6 +82,7 @@ def main() -> None:
             f"| {float(ts) * 1e3:g} ms | {name} | {m['p50']:.0f} / {m['p99']:.0f} / {m['max']:.0f} us "
             f"({m['n']} samples) | {m['late_periods']} ({m['periods']}) | "
             f"{'yes' if m['realtime'] else 'no'} |")
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text("\n".join(lines) + "\n")
 
 

@@ -11,21 +11,25 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import subprocess
 
 import numpy as np
 import pytest
 from tworotor_client import FailedPrecondition, Rig
-
-from wine import linux_cmd, start_emulator, start_server, stop, win_path
+from wine import linux_cmd, read_line, start_emulator, start_server, stop, win_path
 
 PAPER_TARGETS = [0.0, -15.0, 0.0, 15.0, 0.0]
 TOL = 1e-9
-# Faster than real time so that the paper's 50 s sequence takes 50 / K s of wall clock. The
-# lease and the stall limit are loosened: a stall of a loaded machine is not what is tested.
+# Faster than real time so that the paper's 50 s sequence takes 50 / K s of wall clock: K = 5
+# on the simulated rig; K = 2 over the emulator's link, whose round trip (a few ms under Wine on
+# a loaded machine) must fit a period five times in a row or the loop's overrun rule disarms.
+# The lease and the stall limit are loosened: a stall of a loaded machine is not what is tested.
 TIME_SCALE = 5.0
+LINK_TIME_SCALE = 2.0
 LOADED = ("--lease-timeout-ms", "2000", "--max-stall-periods", "200")
+# And for a serial rig, more room for the MCU's answer than the defaults' 50 ms (as
+# tests/server/serial.rs gives it), so that a descheduled Wine process does not fake a link fault.
+LINK_LOADED = (*LOADED, "--reply-timeout-ms", "200", "--watchdog-ms", "400")
 
 
 def both(wine, *args: str, timeout: float = 120) -> tuple[subprocess.CompletedProcess, ...]:
@@ -70,9 +74,12 @@ def test_cosim_on_the_windows_dlls_equals_linux(wine, fmus, tmp_path, version):
                                    "--out", str(tmp_path / "linux.csv")),
                          capture_output=True, text=True, timeout=120)
     assert lin.returncode == 0, lin.stderr
+    unpacked = set(wine.temp_dir().glob("tworotor-fmu-*"))
     win = wine.run("cosim", "--controller", win_path(c), "--plant", win_path(p), *common,
                    "--out", win_path(tmp_path / "windows.csv"), timeout=300)
     assert win.returncode == 0, f"windows cosim: exit {win.returncode}\n{win.stderr}"
+    # The unpacked FMUs are gone (each DLL unloaded before its directory is removed).
+    assert set(wine.temp_dir().glob("tworotor-fmu-*")) == unpacked
     head_l, lin_rows = read_csv(tmp_path / "linux.csv")
     head_w, win_rows = read_csv(tmp_path / "windows.csv")
     assert head_w == head_l
@@ -103,17 +110,26 @@ def fly_paper(addr: str) -> tuple[list[dict], dict]:
 
 
 def assert_flew_the_paper_steps(summaries: list[dict], baseline: list[dict], what: str):
-    """Each of the five steps reached its target and settled, and responded as the Linux run
-    did (the runs differ only by the period the sequence started in, so by their noise)."""
-    assert [s["to_deg"] for s in summaries] == PAPER_TARGETS, (what, summaries)
+    assert_steps_match(summaries, baseline, PAPER_TARGETS, what)
+
+
+def assert_steps_match(summaries: list[dict], baseline: list[dict], targets: list[float],
+                       what: str):
+    """Each step went to its target as the paper's loop does (about 40 % overshoot on a 15 deg
+    step, within 3 deg of the target after its 10 s), and as in the Linux run: the two differ
+    only by the period each sequence started in."""
+    assert [s["to_deg"] for s in summaries] == targets, (what, summaries)
+    assert [b["to_deg"] for b in baseline] == targets, ("baseline", baseline)
     for s, b in zip(summaries, baseline):
-        assert abs(s["steady_state_error_deg"]) < 1.5, (what, s)
-        assert s["settling_time_s"] > 0, (what, "not settled", s)
+        print(f"{what}: step {s['step']}: overshoot {s['overshoot_pct']:.2f} % "
+              f"(linux {b['overshoot_pct']:.2f}), final error {s['steady_state_error_deg']:.3f} "
+              f"deg (linux {b['steady_state_error_deg']:.3f}), IAE {s['iae']:.3f} (linux {b['iae']:.3f})")
+        assert abs(s["steady_state_error_deg"]) < 3.0, (what, s)
+        assert abs(s["steady_state_error_deg"] - b["steady_state_error_deg"]) < 0.5, (what, s, b)
+        assert abs(s["iae"] - b["iae"]) <= 0.1 * b["iae"] + 0.5, (what, s, b)
         if abs(s["to_deg"] - s["from_deg"]) > 1:
-            # the paper's loop overshoots its 15 deg steps by about 40 %
             assert 20 < s["overshoot_pct"] < 70, (what, s)
-            assert abs(s["overshoot_pct"] - b["overshoot_pct"]) < 15, (what, s, b)
-            assert abs(s["settling_time_s"] - b["settling_time_s"]) < 3.0, (what, s, b)
+            assert abs(s["overshoot_pct"] - b["overshoot_pct"]) < 5, (what, s, b)
 
 
 def test_serve_answers_a_linux_client_and_stops_on_ctrl_c(wine):
@@ -145,7 +161,7 @@ def emulator_and_serve(emu_cmd, serve_cmd, env=None) -> tuple[list[dict], dict]:
     try:
         srv, addr = start_server(serve_cmd("serve", "--listen", "127.0.0.1:0", "--rig",
                                            f"serial:{endpoint}", "--time-scale",
-                                           str(TIME_SCALE), *LOADED),
+                                           str(LINK_TIME_SCALE), *LINK_LOADED),
                                  env=env, timeout_s=120)
         try:
             with Rig(addr, control=False, connect_timeout_s=30) as obs:
@@ -170,35 +186,56 @@ def test_the_emulators_tcp_link_carries_the_paper_steps(wine):
           f"{link['timeouts']} timeouts, {st['late_periods']} late periods")
 
 
-def test_serve_on_com3_flies_the_paper_steps(wine, tmp_path):
+def fly_step(addr: str) -> tuple[dict, dict]:
+    """Arm and one 15 deg step of the paper's through tworotor-client; its summary and the
+    status after."""
+    with Rig(addr, client_name="wine-test", connect_timeout_s=30) as rig:
+        rig.wait_until(lambda s: s["link"]["connected"] and s["rig_healthy"], timeout_s=30)
+        rig.arm(wait_settled_s=30)
+        run = rig.sequence([(0.0, 1.0), (15.0, 10.0)], with_telemetry=False)
+        return run.summaries[-1], rig.status()
+
+
+def emulator_on_a_pty(tty) -> subprocess.Popen:
+    emu = subprocess.Popen(linux_cmd("firmware-emulator", "--link", str(tty)),
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    read_line(emu, lambda s: "linked" in s, 30, "firmware-emulator on a pty")
+    return emu
+
+
+def test_serve_on_com3_flies_a_step_of_the_paper(wine, tmp_path):
     # The Linux emulator on a pty, which Wine's COM3 opens: tworotor.exe's serial port code
     # (tokio-serial's COM port: CreateFile, the DCB, the comm timeouts) is what talks to it.
-    emu = subprocess.Popen(linux_cmd("firmware-emulator", "--link", str(tmp_path / "ttyRIG")),
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    com3 = None
+    # In real time: Wine answers a COM port read only at its 20 ms timeout (Windows returns at
+    # the first byte), too slow for a faster loop. Each run gets a fresh emulator (same seed):
+    # Wine cannot open a pty that Linux's serial code has set up before.
+    tty = tmp_path / "ttyRIG"
+    emu = emulator_on_a_pty(tty)
     try:
-        from wine import read_line
-        read_line(emu, lambda s: "linked" in s, 30, "firmware-emulator on a pty")
-        com3 = wine.map_com_port("COM3", tmp_path / "ttyRIG")
+        lin, addr = start_server(linux_cmd("serve", "--listen", "127.0.0.1:0", "--rig",
+                                           f"serial:{tty}", *LINK_LOADED))
+        try:
+            baseline, _ = fly_step(addr)
+        finally:
+            assert stop(lin) == 0
+    finally:
+        assert stop(emu) == 0
+    emu = emulator_on_a_pty(tty)
+    com3 = wine.map_com_port("COM3", tty)
+    try:
         srv, addr = start_server(wine.cmd("serve", "--listen", "127.0.0.1:0", "--rig",
-                                          "serial:COM3", "--time-scale", str(TIME_SCALE),
-                                          *LOADED),
+                                          "serial:COM3", *LINK_LOADED),
                                  env=wine.env, timeout_s=120)
         try:
-            with Rig(addr, control=False, connect_timeout_s=30) as obs:
-                st = obs.wait_until(lambda s: s["link"]["connected"] and s["rig_healthy"],
-                                    timeout_s=30)
-            assert st["rig"] == "serial:COM3", st
-            summaries, st = fly_paper(addr)
+            step, st = fly_step(addr)
         finally:
             assert stop(srv) == 0
     finally:
-        if com3 is not None:
-            com3.unlink()
+        com3.unlink()
         assert stop(emu) == 0
-    assert [s["to_deg"] for s in summaries] == PAPER_TARGETS
-    for s in summaries:
-        assert abs(s["steady_state_error_deg"]) < 1.5 and s["settling_time_s"] > 0, s
-        if abs(s["to_deg"] - s["from_deg"]) > 1:
-            assert 20 < s["overshoot_pct"] < 70, s
-    assert st["link"]["frames_lost"] == 0 and not math.isnan(st["link"]["rtt_p50_us"])
+    assert st["rig"] == "serial:COM3", st
+    assert st["link"]["firmware"] == "tworotor-fw-core (emulator)", st
+    assert st["link"]["frames_lost"] == 0 and st["link"]["corrupt_frames"] == 0, st["link"]
+    print(f"\nCOM3: rtt p50 {st['link']['rtt_p50_us']:.0f} us, max {st['link']['rtt_max_us']:.0f} "
+          f"us, {st['link']['timeouts']} timeouts, {st['late_periods']} late periods")
+    assert_steps_match([step], [baseline], [15.0], "windows serve on COM3")

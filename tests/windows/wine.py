@@ -10,6 +10,7 @@ Windows the system's own is always loaded first)."""
 
 from __future__ import annotations
 
+import getpass
 import json
 import os
 import re
@@ -86,6 +87,14 @@ class Wine:
     def popen(self, *args: str, **kw) -> subprocess.Popen:
         return subprocess.Popen(self.cmd(*args), env=self.env, stdin=subprocess.DEVNULL, text=True,
                                 **kw)
+
+    def temp_dir(self) -> Path:
+        """The prefix's %TEMP% (where the FMI importer unpacks FMUs)."""
+        home = PREFIX / "drive_c" / "users" / getpass.getuser()
+        for d in (home / "Temp", home / "AppData" / "Local" / "Temp"):
+            if d.is_dir():
+                return d
+        raise AssertionError(f"no Temp directory in {home}")
 
     def map_com_port(self, name: str, device: Path) -> Path:
         """Makes COM port `name` (COM3) of the prefix the Unix `device` (a tty or pty), as

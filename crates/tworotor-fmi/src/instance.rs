@@ -40,9 +40,27 @@ enum Phase {
 /// and non-ASCII names survive).
 pub fn fmi2_resource_uri(dir: &Path) -> String {
     let abs = std::path::absolute(dir.join("resources")).unwrap_or_else(|_| dir.join("resources"));
+    file_uri(abs.as_os_str().as_encoded_bytes(), cfg!(windows))
+}
+
+/// The `file:` URI of an absolute path's bytes. A Windows path is written as RFC 8089 does:
+/// separators as `/`, a drive after a `/` (`C:\a b` is `file:///C:/a%20b`), a UNC path's host as
+/// the authority (`\\host\share` is `file://host/share`).
+fn file_uri(path: &[u8], windows: bool) -> String {
     let mut uri = String::from("file://");
-    for &b in abs.as_os_str().as_encoded_bytes() {
-        if b.is_ascii_alphanumeric() || b"-._~/".contains(&b) {
+    let mut path = path.to_vec();
+    if windows {
+        for b in path.iter_mut().filter(|b| **b == b'\\') {
+            *b = b'/';
+        }
+        match path.strip_prefix(b"//") {
+            Some(unc) => path = unc.to_vec(),
+            None => uri.push('/'),
+        }
+    }
+    for (i, &b) in path.iter().enumerate() {
+        let drive_colon = windows && i == 1 && b == b':';
+        if b.is_ascii_alphanumeric() || b"-._~/".contains(&b) || drive_colon {
             uri.push(b as char);
         } else {
             uri.push_str(&format!("%{b:02X}"));
@@ -844,5 +862,28 @@ impl Drop for Instance {
         }
         self.phase = Phase::Terminated;
         let _ = &self.env;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::file_uri;
+
+    #[test]
+    fn resource_uris_follow_rfc_8089_on_each_platform() {
+        assert_eq!(
+            file_uri(b"/tmp/a b/100%/resources", false),
+            "file:///tmp/a%20b/100%25/resources"
+        );
+        assert_eq!(
+            file_uri(br"C:\Users\me\AppData\Local\Temp\fmu 1\resources", true),
+            "file:///C:/Users/me/AppData/Local/Temp/fmu%201/resources"
+        );
+        assert_eq!(
+            file_uri(br"\\host\share\fmu\resources", true),
+            "file://host/share/fmu/resources"
+        );
+        // A colon elsewhere is data, encoded as on Unix.
+        assert_eq!(file_uri(br"C:\a:b", true), "file:///C:/a%3Ab");
     }
 }

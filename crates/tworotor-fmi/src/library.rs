@@ -155,7 +155,8 @@ pub struct Fmu {
     /// Where the .fmu came from.
     pub path: PathBuf,
     pub(super) api: Api,
-    _lib: libloading::Library,
+    /// Taken (unloaded) first on drop.
+    lib: Option<libloading::Library>,
     pub(super) dir: PathBuf,
 }
 
@@ -170,6 +171,9 @@ impl std::fmt::Debug for Fmu {
 
 impl Drop for Fmu {
     fn drop(&mut self) {
+        // The library is unloaded before its directory goes: Windows cannot delete a DLL that is
+        // still loaded (the unpacked FMU would stay behind in the temp dir).
+        drop(self.lib.take());
         let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
@@ -197,20 +201,48 @@ pub fn unzip(path: &Path) -> Result<PathBuf, FmiError> {
     Ok(dir)
 }
 
-/// The binaries folder of a Linux FMU for the CPU `arch` (`std::env::consts::ARCH`): FMI 3's
-/// `<arch>-linux`; FMI 2 names only x86 (`linux32`, `linux64`), so other CPUs have none.
-fn platform_for(arch: &str, v: Version) -> Result<String, String> {
-    match (v, arch) {
-        (Version::V3, "x86_64" | "aarch64" | "x86") => Ok(format!("{arch}-linux")),
-        (Version::V2, "x86_64") => Ok("linux64".into()),
-        (Version::V2, "x86") => Ok("linux32".into()),
-        (Version::V2, _) => Err(format!(
-            "FMI 2.0 has no standard binaries folder for {arch} Linux (only linux32 and linux64): use an FMI 3.0 FMU ({arch}-linux)"
-        )),
-        (Version::V3, _) => Err(format!(
-            "FMI 3.0 defines no binaries folder for {arch} Linux (x86-linux, x86_64-linux, aarch64-linux)"
-        )),
+/// Where an FMU keeps its binary for this host.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Platform {
+    /// The folder under `binaries/`.
+    dir: String,
+    /// The shared library's extension.
+    ext: &'static str,
+}
+
+impl Platform {
+    /// The binary's path inside the FMU, for messages.
+    fn member(&self, model_identifier: &str) -> String {
+        format!("binaries/{}/{model_identifier}.{}", self.dir, self.ext)
     }
+}
+
+/// The binaries folder and library extension for the OS and CPU `os`, `arch`
+/// (`std::env::consts`): FMI 3's `<arch>-<os>` (`x86_64-windows`, `aarch64-linux`); FMI 2 names
+/// only x86 (`win64`, `linux32`, `darwin64`), so other CPUs have none.
+fn platform_for(os: &str, arch: &str, v: Version) -> Result<Platform, String> {
+    let (fmi3_os, fmi2_os, name, ext) = match os {
+        "linux" => ("linux", "linux", "Linux", "so"),
+        "windows" => ("windows", "win", "Windows", "dll"),
+        "macos" => ("darwin", "darwin", "macOS", "dylib"),
+        _ => return Err(format!("FMI defines no binaries folder for {os}")),
+    };
+    let dir = match (v, arch) {
+        (Version::V3, "x86_64" | "aarch64" | "x86") => format!("{arch}-{fmi3_os}"),
+        (Version::V2, "x86_64") => format!("{fmi2_os}64"),
+        (Version::V2, "x86") => format!("{fmi2_os}32"),
+        (Version::V2, _) => {
+            return Err(format!(
+                "FMI 2.0 has no standard binaries folder for {arch} {name} (only {fmi2_os}32 and {fmi2_os}64): use an FMI 3.0 FMU ({arch}-{fmi3_os})"
+            ));
+        }
+        (Version::V3, _) => {
+            return Err(format!(
+                "FMI 3.0 defines no binaries folder for {arch} {name} (x86-{fmi3_os}, x86_64-{fmi3_os}, aarch64-{fmi3_os})"
+            ));
+        }
+    };
+    Ok(Platform { dir, ext })
 }
 
 impl Fmu {
@@ -231,15 +263,16 @@ impl Fmu {
             msg: format!("no readable modelDescription.xml: {e}"),
         })?;
         let md = parse_model_description(&xml, path)?;
-        let plat =
-            platform_for(std::env::consts::ARCH, md.version).map_err(|msg| FmiError::File {
+        let plat = platform_for(std::env::consts::OS, std::env::consts::ARCH, md.version).map_err(
+            |msg| FmiError::File {
                 path: path.to_path_buf(),
                 msg,
-            })?;
+            },
+        )?;
         let lib_path = dir
             .join("binaries")
-            .join(&plat)
-            .join(format!("{}.so", md.model_identifier));
+            .join(&plat.dir)
+            .join(format!("{}.{}", md.model_identifier, plat.ext));
         if !lib_path.is_file() {
             let have: Vec<String> = std::fs::read_dir(dir.join("binaries"))
                 .map(|rd| {
@@ -249,7 +282,7 @@ impl Fmu {
                 .unwrap_or_default();
             return Err(FmiError::Platform {
                 path: path.to_path_buf(),
-                want: format!("binaries/{plat}/{}.so", md.model_identifier),
+                want: plat.member(&md.model_identifier),
                 have: have.join(", "),
             });
         }
@@ -259,7 +292,7 @@ impl Fmu {
             path: path.to_path_buf(),
             msg: format!("cannot load {}: {e}", lib_path.display()),
         })?;
-        let libname = format!("binaries/{plat}/{}.so", md.model_identifier);
+        let libname = plat.member(&md.model_identifier);
         let missing = |func: &str| FmiError::MissingFunction {
             path: path.to_path_buf(),
             lib: libname.clone(),
@@ -348,7 +381,7 @@ impl Fmu {
             md,
             path: path.to_path_buf(),
             api,
-            _lib: lib,
+            lib: Some(lib),
             dir: dir.to_path_buf(),
         }))
     }
@@ -364,13 +397,42 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_binaries_folder_follows_the_cpu() {
-        let p = |arch, v| platform_for(arch, v);
-        assert_eq!(p("x86_64", Version::V2).as_deref(), Ok("linux64"));
-        assert_eq!(p("x86_64", Version::V3).as_deref(), Ok("x86_64-linux"));
-        assert_eq!(p("aarch64", Version::V3).as_deref(), Ok("aarch64-linux"));
-        let e = p("aarch64", Version::V2).expect_err("FMI 2 names no aarch64 folder");
-        assert!(e.contains("no standard binaries folder for aarch64"), "{e}");
-        assert!(p("riscv64", Version::V3).is_err());
+    fn the_binaries_folder_follows_the_os_and_cpu() {
+        let p = |os, arch, v| platform_for(os, arch, v).map(|p| p.member("M"));
+        let ok = |s: &str| Ok(s.to_string());
+        assert_eq!(
+            p("linux", "x86_64", Version::V2),
+            ok("binaries/linux64/M.so")
+        );
+        assert_eq!(
+            p("linux", "x86_64", Version::V3),
+            ok("binaries/x86_64-linux/M.so")
+        );
+        assert_eq!(
+            p("linux", "aarch64", Version::V3),
+            ok("binaries/aarch64-linux/M.so")
+        );
+        assert_eq!(
+            p("windows", "x86_64", Version::V2),
+            ok("binaries/win64/M.dll")
+        );
+        assert_eq!(p("windows", "x86", Version::V2), ok("binaries/win32/M.dll"));
+        assert_eq!(
+            p("windows", "x86_64", Version::V3),
+            ok("binaries/x86_64-windows/M.dll")
+        );
+        assert_eq!(
+            p("macos", "aarch64", Version::V3),
+            ok("binaries/aarch64-darwin/M.dylib")
+        );
+        let e = p("linux", "aarch64", Version::V2).expect_err("FMI 2 names no aarch64 folder");
+        assert!(
+            e.contains("no standard binaries folder for aarch64 Linux"),
+            "{e}"
+        );
+        let e = p("windows", "aarch64", Version::V2).expect_err("nor on Windows");
+        assert!(e.contains("(only win32 and win64)"), "{e}");
+        assert!(p("linux", "riscv64", Version::V3).is_err());
+        assert!(p("freebsd", "x86_64", Version::V3).is_err());
     }
 }

@@ -39,7 +39,10 @@ impl Endpoint {
         };
         let bad = |why: &str| format!("link endpoint '{s}': {why} (expected tcp:HOST:PORT)");
         let (host, port) = rest.rsplit_once(':').ok_or_else(|| bad("no port"))?;
-        let host = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host);
+        let host = host
+            .strip_prefix('[')
+            .and_then(|h| h.strip_suffix(']'))
+            .unwrap_or(host);
         if host.is_empty() {
             return Err(bad("no host"));
         }
@@ -177,7 +180,10 @@ mod tests {
             host: h.into(),
             port,
         };
-        assert_eq!(Endpoint::parse("tcp:127.0.0.1:5555"), Ok(tcp("127.0.0.1", 5555)));
+        assert_eq!(
+            Endpoint::parse("tcp:127.0.0.1:5555"),
+            Ok(tcp("127.0.0.1", 5555))
+        );
         assert_eq!(Endpoint::parse("tcp:[::1]:7"), Ok(tcp("::1", 7)));
         assert_eq!(Endpoint::parse("tcp:rig.local:0"), Ok(tcp("rig.local", 0)));
         assert_eq!(

@@ -229,10 +229,7 @@ impl SerialRig {
         let bytes = wire::encode(seq, msg);
         let Some(port) = g.port.as_mut() else {
             let c = g.stats.down_cause.clone();
-            return Err(RigError::LinkDown(format!(
-                "serial {}: {c}",
-                self.path
-            )));
+            return Err(RigError::LinkDown(format!("serial {}: {c}", self.path)));
         };
         // Stamped before the write: the MCU may answer before a preempted host thread gets
         // back from it, and a send time after the MCU's sample would make the one-way latency
@@ -243,10 +240,7 @@ impl SerialRig {
             mark_down(&mut g, &cause);
             drop(g);
             self.shared.changed.notify_all();
-            return Err(RigError::LinkDown(format!(
-                "serial {}: {cause}",
-                self.path
-            )));
+            return Err(RigError::LinkDown(format!("serial {}: {cause}", self.path)));
         }
         g.tx_seq = seq.wrapping_add(1);
         g.stats.frames_tx += 1;
