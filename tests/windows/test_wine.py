@@ -12,9 +12,11 @@ from __future__ import annotations
 import csv
 import json
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
 from tworotor_client import FailedPrecondition, Rig
 from wine import linux_cmd, read_line, start_emulator, start_server, stop, win_path
 
@@ -51,6 +53,95 @@ def test_cli_json_equals_the_linux_binary(wine, args):
     # Byte for byte: the same numbers, printed the same way (Windows' CRLF aside).
     assert win.stdout.replace("\r\n", "\n") == lin.stdout
     assert json.loads(lin.stdout)  # and it is the JSON the command promises
+
+
+def test_dataset_and_estimate_equal_the_linux_binary(wine, tmp_path):
+    # The same synthetic log from both, then each binary's estimate of the same file.
+    args = ("dataset", "--scenario", "handshake", "--seed", "1", "--duration", "30", "--out")
+    both(wine, *args, str(tmp_path / "linux.csv"))
+    wine.run(*args, win_path(tmp_path / "windows.csv"))
+    assert (tmp_path / "windows.csv").read_bytes() == (tmp_path / "linux.csv").read_bytes()
+    for f in ("kf", "bkf"):
+        lin = subprocess.run(linux_cmd("estimate", "--input", str(tmp_path / "linux.csv"),
+                                       "--filter", f, "--json"),
+                             capture_output=True, text=True, timeout=60)
+        win = wine.run("estimate", "--input", win_path(tmp_path / "linux.csv"), "--filter", f,
+                       "--json")
+        assert lin.returncode == 0 and win.returncode == 0, (lin.stderr, win.stderr)
+        assert win.stdout.replace("\r\n", "\n") == lin.stdout, f
+
+
+def test_reproduce_writes_the_linux_report_and_tables(wine, tmp_path):
+    lin = subprocess.run(linux_cmd("reproduce", "--out", str(tmp_path / "linux"), "--seed", "1",
+                                   "--quiet"), capture_output=True, text=True, timeout=120)
+    assert lin.returncode == 0, lin.stderr
+    win = wine.run("reproduce", "--out", win_path(tmp_path / "windows"), "--seed", "1", "--quiet",
+                   timeout=300)
+    assert win.returncode == 0, win.stderr
+    files = sorted(p.relative_to(tmp_path / "linux") for p in (tmp_path / "linux").rglob("*")
+                   if p.is_file())
+    assert any(f.suffix == ".csv" for f in files) and any(f.suffix == ".svg" for f in files)
+    assert files == sorted(p.relative_to(tmp_path / "windows")
+                           for p in (tmp_path / "windows").rglob("*") if p.is_file())
+    for f in files:
+        lin_f, win_f = tmp_path / "linux" / f, tmp_path / "windows" / f
+        if f.suffix != ".csv":
+            # report.md and the figures: every printed number and every plotted point the same
+            assert win_f.read_bytes() == lin_f.read_bytes(), f
+            continue
+        # The tables print shortest round-trip floats, so the last bit of a value shows: the C
+        # runtime's exp, pow and sin (glibc's here, Wine's msvcrt there) may round differently
+        # in it. Equal to 1e-12, relative (absolute for values that are round-off about zero).
+        with open(lin_f, newline="") as fl, open(win_f, newline="") as fw:
+            rows_l, rows_w = list(csv.reader(fl)), list(csv.reader(fw))
+        assert rows_w[0] == rows_l[0] and len(rows_w) == len(rows_l), f
+        for k, (rl, rw) in enumerate(zip(rows_l[1:], rows_w[1:]), start=1):
+            for name, x, y in zip(rows_l[0], rl, rw, strict=True):
+                if x != y:  # a number then (a label must be the same text)
+                    d = abs(float(x) - float(y))
+                    assert d <= 1e-12 * max(abs(float(x)), 1.0), f"{f} row {k} {name}: {x} vs {y}"
+
+
+def test_identify_fits_a_recorded_thrust_test_as_on_linux(wine, tmp_path):
+    # A thrust test recorded from the Linux service by the client, fitted by both binaries.
+    from tworotor_client.cli import write_thrust_csv
+
+    srv, addr = start_server(linux_cmd("serve", "--listen", "127.0.0.1:0", "--time-scale", "10",
+                                       *LOADED))
+    try:
+        with Rig(addr, client_name="wine-test") as rig:
+            rig.enter_test_mode()
+            samples = rig.thrust_test("right", 50.0, 8.0, 1.5)
+            rig.exit_test_mode()
+    finally:
+        assert stop(srv) == 0
+    csv_path = tmp_path / "thrust.csv"
+    with open(csv_path, "w", newline="", encoding="utf-8") as f:
+        assert write_thrust_csv(f, samples) > 80
+    lin = subprocess.run(linux_cmd("identify", "--input", str(csv_path), "--json"),
+                         capture_output=True, text=True, timeout=60)
+    win = wine.run("identify", "--input", win_path(csv_path), "--json")
+    assert lin.returncode == 0 and win.returncode == 0, (lin.stderr, win.stderr)
+    fit_l, fit_w = json.loads(lin.stdout), json.loads(win.stdout)
+    # The fit minimizes over the motor pole where the cost is flat to the last bits, which the
+    # C runtimes' exp rounds differently: the optimum moves by about 1e-7, relative. Equal to
+    # 1e-5 relative, and a and b to a thousandth of their standard errors.
+    for key in ("a", "b"):
+        assert abs(fit_w[key] - fit_l[key]) < 1e-3 * fit_l[f"se_{key}"], (key, fit_w, fit_l)
+
+    def same(x, y, where):
+        if isinstance(x, dict):
+            assert x.keys() == y.keys(), where
+            for k in x:
+                if k != "input":  # the CSV's path, as each platform writes it
+                    same(x[k], y[k], f"{where}.{k}")
+        elif isinstance(x, float):
+            assert abs(x - y) <= 1e-5 * max(abs(x), 1e-9), (where, x, y)
+        else:
+            assert x == y, (where, x, y)
+
+    same(fit_w, fit_l, "identify")
+    assert fit_l["method"] == fit_w["method"] and fit_l["a"] > 0 and fit_l["b"] > 0, fit_l
 
 
 def test_a_device_link_is_refused_on_windows_naming_tcp(wine):
@@ -132,14 +223,16 @@ def assert_steps_match(summaries: list[dict], baseline: list[dict], targets: lis
             assert abs(s["overshoot_pct"] - b["overshoot_pct"]) < 5, (what, s, b)
 
 
-def test_serve_answers_a_linux_client_and_stops_on_ctrl_c(wine):
+def test_serve_answers_a_linux_client_and_stops_on_ctrl_c(wine, tmp_path):
     args = ("serve", "--listen", "127.0.0.1:0", "--time-scale", str(TIME_SCALE), *LOADED)
     lin, lin_addr = start_server(linux_cmd(*args))
     try:
         baseline, lin_st = fly_paper(lin_addr)
     finally:
         assert stop(lin) == 0
-    win, addr = start_server(wine.cmd(*args), env=wine.env, timeout_s=120)
+    rec = tmp_path / "rec"
+    win, addr = start_server(wine.cmd(*args, "--record", win_path(rec)), env=wine.env,
+                             timeout_s=120)
     try:
         summaries, st = fly_paper(addr)
         assert st["rig"] == "sim"
@@ -152,16 +245,34 @@ def test_serve_answers_a_linux_client_and_stops_on_ctrl_c(wine):
     print(f"\nlate periods at time scale {TIME_SCALE:g}: linux {lin_st['late_periods']} "
           f"(realtime {lin_st['realtime']}), windows {st['late_periods']} "
           f"(realtime {st['realtime']}) of {st['seq']} periods")
+    # The recording, flushed on the way out, exported by both binaries to the same CSV, with a
+    # row for every period the loop ran.
+    [mcap] = rec.glob("tworotor-*.mcap")
+    lin_x = subprocess.run(linux_cmd("log", "export", str(mcap), "--csv", str(tmp_path / "l.csv")),
+                           capture_output=True, text=True, timeout=60)
+    win_x = wine.run("log", "export", win_path(mcap), "--csv", win_path(tmp_path / "w.csv"))
+    assert lin_x.returncode == 0 and win_x.returncode == 0, (lin_x.stderr, win_x.stderr)
+    assert (tmp_path / "w.csv").read_bytes() == (tmp_path / "l.csv").read_bytes()
+    rows = (tmp_path / "l.csv").read_text().count("\n") - 1
+    assert st["seq"] <= rows <= st["seq"] + 100, (rows, st["seq"])
 
 
-def emulator_and_serve(emu_cmd, serve_cmd, env=None) -> tuple[list[dict], dict]:
-    """The emulator on a free loopback port, `serve --rig serial:tcp:...` on it, the paper."""
-    emu, endpoint = start_emulator(emu_cmd("firmware-emulator", "--link", "tcp:127.0.0.1:0"),
+def emulator_and_serve(cmd, cal: Path, cal_arg: str, env=None) -> tuple[list[dict], dict]:
+    """The emulator on a free loopback port; a standstill calibration over the link into `cal`
+    (named `cal_arg` to the binary); `serve --rig serial:tcp:...` on it with that calibration;
+    the paper's steps."""
+    emu, endpoint = start_emulator(cmd("firmware-emulator", "--link", "tcp:127.0.0.1:0"),
                                    env=env, timeout_s=120)
     try:
-        srv, addr = start_server(serve_cmd("serve", "--listen", "127.0.0.1:0", "--rig",
-                                           f"serial:{endpoint}", "--time-scale",
-                                           str(LINK_TIME_SCALE), *LINK_LOADED),
+        c = subprocess.run(cmd("calibrate", "--device", endpoint, "--calibration", cal_arg,
+                               "--init", "--write", "--seconds", "1", "--reply-timeout-ms", "200",
+                               "--watchdog-ms", "400"),
+                           capture_output=True, text=True, env=env, timeout=120)
+        assert c.returncode == 0, f"calibrate over {endpoint}: exit {c.returncode}\n{c.stderr}"
+        assert "calibrated from 42 frames" in c.stdout and cal.is_file(), c.stdout
+        srv, addr = start_server(cmd("serve", "--listen", "127.0.0.1:0", "--rig",
+                                     f"serial:{endpoint}", "--calibration", cal_arg,
+                                     "--time-scale", str(LINK_TIME_SCALE), *LINK_LOADED),
                                  env=env, timeout_s=120)
         try:
             with Rig(addr, control=False, connect_timeout_s=30) as obs:
@@ -176,14 +287,23 @@ def emulator_and_serve(emu_cmd, serve_cmd, env=None) -> tuple[list[dict], dict]:
         assert stop(emu) == 0
 
 
-def test_the_emulators_tcp_link_carries_the_paper_steps(wine):
-    baseline, _ = emulator_and_serve(linux_cmd, linux_cmd)
-    summaries, st = emulator_and_serve(wine.cmd, wine.cmd, env=wine.env)
+def test_the_emulators_tcp_link_carries_the_paper_steps(wine, tmp_path):
+    lin_cal, win_cal = tmp_path / "linux.toml", tmp_path / "windows.toml"
+    baseline, _ = emulator_and_serve(linux_cmd, lin_cal, str(lin_cal))
+    summaries, st = emulator_and_serve(wine.cmd, win_cal, win_path(win_cal), env=wine.env)
     assert_flew_the_paper_steps(summaries, baseline, "windows emulator and serve over TCP")
     link = st["link"]
     assert link["frames_lost"] == 0 and link["corrupt_frames"] == 0, link
     print(f"\nwindows over TCP: rtt p50 {link['rtt_p50_us']:.0f} us, {link['frames_rx']} frames, "
           f"{link['timeouts']} timeouts, {st['late_periods']} late periods")
+    # The two calibrations averaged the same 42 standstill frames of the same emulated MCU (a
+    # seeded plant, one step per frame), so they wrote the same file; and the nominal hardware's
+    # offsets are 0 up to the mean noise (1 sigma: 22 gyro counts / sqrt(42) = 3.4, 32
+    # accelerometer counts / sqrt(42) = 4.9; bounds of 3 sigma).
+    assert win_cal.read_text() == lin_cal.read_text()
+    cal = tomllib.loads(lin_cal.read_text())
+    assert abs(cal["gyro"]["offset"]) < 10.5, cal
+    assert abs(cal["accelerometer"]["offset_x"]) < 15 and abs(cal["accelerometer"]["offset_z"]) < 15, cal
 
 
 def fly_step(addr: str) -> tuple[dict, dict]:
