@@ -306,6 +306,30 @@ def test_the_emulators_tcp_link_carries_the_paper_steps(wine, tmp_path):
     assert abs(cal["accelerometer"]["offset_x"]) < 15 and abs(cal["accelerometer"]["offset_z"]) < 15, cal
 
 
+def test_the_windows_emulator_comes_back_after_a_disconnect(wine):
+    # Its listener and the host's connection close, and after 500 ms it binds the same port
+    # again (std sets no SO_REUSEADDR on Windows); the host, here the Linux service, reconnects
+    # by itself and says Hello.
+    emu, endpoint = start_emulator(wine.cmd("firmware-emulator", "--link", "tcp:127.0.0.1:0",
+                                            "--inject", "disconnect 500@3"),
+                                   env=wine.env, timeout_s=120)
+    try:
+        srv, addr = start_server(linux_cmd("serve", "--listen", "127.0.0.1:0", "--rig",
+                                           f"serial:{endpoint}", *LINK_LOADED))
+        try:
+            with Rig(addr, control=False, connect_timeout_s=30) as obs:
+                st = obs.wait_until(lambda s: s["link"]["reconnects"] == 1
+                                    and s["link"]["connected"] and s["rig_healthy"],
+                                    timeout_s=30)
+        finally:
+            assert stop(srv) == 0
+    finally:
+        assert stop(emu) == 0
+    events = [json.loads(line)["event"] for line in emu.stdout.read().splitlines() if line]
+    assert f"reconnected: listening on {endpoint}" in events, events
+    assert st["link"]["frames_lost"] == 0, st["link"]
+
+
 def fly_step(addr: str) -> tuple[dict, dict]:
     """Arm and one 15 deg step of the paper's through tworotor-client; its summary and the
     status after."""
