@@ -30,10 +30,11 @@ import { Readouts } from "./readouts";
 const WINDOW_S = 20; // rig seconds on the plots
 const RUN_ROWS = 60_000; // the CSV's run: 10 rig minutes at 100 Hz, then the oldest rows go
 const TOKEN_KEY = "tworotor.token";
-// At most eight repaints a second: each is a frame the browser composites, about a millisecond
-// of CPU under software rendering (BENCHMARKS.md: 10, 8 and 5 Hz measured), and the console's
-// budget is 15 % of a core; the plotted data stays a few tens of ms old.
-const REDRAW_MS = 125;
+// At most five repaints a second: each is a frame the browser composites, a millisecond or more
+// of CPU under software rendering whatever it shows, and the console's budget is 15 % of a core
+// on a loaded machine (BENCHMARKS.md: 10, 8 and 5 Hz measured); the newest plotted sample is
+// still a few tens of ms old when drawn, since a sample after a quiet interval is drawn at once.
+const REDRAW_MS = 200;
 // The angle and plot-lag numbers change in every repaint; written twice a second they stay
 // readable, and a repaint without a text change skips the page's layout and paint.
 const NUMBERS_MS = 500;

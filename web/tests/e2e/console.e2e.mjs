@@ -312,12 +312,12 @@ try {
   const gaps = seqs.filter((q, i) => i > 0 && q !== seqs[i - 1] + 1).length;
   check(gaps === 0 && (await figures(page)).lost === 0, `no sample lost: the CSV's seq runs ${seqs[0]}..${seqs[seqs.length - 1]} without a gap`);
 
-  // Repaints are bounded (8 a second), none while the tab is hidden, and the one when it shows
+  // Repaints are bounded (5 a second), none while the tab is hidden, and the one when it shows
   // again draws the newest sample; no sample is lost meanwhile.
   const v0 = await figures(page);
   await new Promise((r) => setTimeout(r, 2000));
   const v1 = await figures(page);
-  check(v1.drawn > v0.drawn && v1.drawn - v0.drawn <= 2000 / 125 + 1, `${v1.drawn - v0.drawn} repaints of the plots in 2 s (at most 17)`);
+  check(v1.drawn > v0.drawn && v1.drawn - v0.drawn <= 2000 / 200 + 1, `${v1.drawn - v0.drawn} repaints of the plots in 2 s (at most 11)`);
   await setHidden(page, true);
   const h0 = await figures(page);
   await new Promise((r) => setTimeout(r, 2000));
