@@ -235,6 +235,21 @@ def test_batch_size_targets_task_seconds_and_balance():
     assert sweep.batch_size(10.0, 50, 2) == 1
 
 
+def test_the_last_tasks_shrink_so_that_workers_finish_together():
+    from tworotor_client.sweep.batching import LAST_TASK_SECONDS, task_sizes
+
+    sizes = task_sizes(0.0003, 10_000, 2)
+    assert sum(sizes) == 10_000 and sizes[0] == sweep.batch_size(0.0003, 10_000, 2) == 1000
+    assert all(a >= b for a, b in zip(sizes, sizes[1:]))  # never growing
+    # Each task is at most half of what is left per worker, and never below about 30 ms of work.
+    left = 10_000
+    for k in sizes:
+        assert k <= max(left / 4, round(LAST_TASK_SECONDS / 0.0003)) + 1, (k, left)
+        left -= k
+    assert sizes[-2] == 100 and sizes[-1] <= 100
+    assert task_sizes(10.0, 5, 2) == [1] * 5 and task_sizes(0.001, 1, 3) == [1]
+
+
 def _sweep_cmd(out, *extra):
     return [sys.executable, "-m", "tworotor_client.sweep", "--fmu-dir", str(FMU_DIR),
             "--param", "kp=0.2:0.8:25", "--param", "a_c=2:8:16", "--stop", "5",

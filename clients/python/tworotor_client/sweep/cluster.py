@@ -1,12 +1,15 @@
 """The Dask part of a sweep: a LocalCluster or an existing scheduler, the FMUs sent to every
-worker as bytes (so that no worker needs them at the client's path), one task per batch, and
-each finished task's rows handed to the results as it completes."""
+worker as bytes (so that no worker needs them at the client's path), one task per batch (the
+last ones smaller, ``batching.task_sizes``), and each finished task's rows handed to the
+results as it completes."""
 
 from __future__ import annotations
 
+import itertools
+import math
 import time
 
-from .batching import batch_size
+from .batching import task_sizes
 from .engines import run_batch
 from .fmus import FmuFiles
 
@@ -29,8 +32,12 @@ def run(paths, engine, names, todo, scenario, stop, workers, scheduler, batch, p
         client = Client(local)
     try:
         slots = max(1, sum(client.nthreads().values()))
-        size = int(batch) if batch is not None else batch_size(point_seconds, len(todo), slots)
-        chunks = [todo[k:k + size] for k in range(0, len(todo), size)]
+        if batch is not None:
+            sizes = [int(batch)] * math.ceil(len(todo) / int(batch))
+        else:
+            sizes = task_sizes(point_seconds, len(todo), slots)
+        starts = list(itertools.accumulate(sizes, initial=0))
+        chunks = [todo[a:b] for a, b in zip(starts, starts[1:])]
         # Once to every worker (and to later ones from there), not once per task.
         fmus = client.scatter(FmuFiles.read(paths), broadcast=True)
         stamp = time.monotonic_ns()
