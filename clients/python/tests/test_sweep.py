@@ -113,7 +113,8 @@ def _expected(grid, scenario="step:15", stop=None, engine="native"):
 
 
 def test_local_cluster_sweep_equals_in_process_points():
-    df = sweep.run_sweep(str(FMU_DIR), GRID, "step:15", workers=2, progress=False)
+    # dask=True: a LocalCluster even for a sweep this small (it would run in-process).
+    df = sweep.run_sweep(str(FMU_DIR), GRID, "step:15", workers=2, progress=False, dask=True)
     assert len(df) == 20
     assert list(df.columns) == ["kp", "a_c", "overshoot", "settling", "iae", "P"]
     # Grid order: the last parameter varies fastest.
@@ -141,6 +142,60 @@ def test_sweep_on_an_existing_scheduler(cluster, capsys):
 
     with Client(cluster) as c:
         assert len(c.scheduler_info()["workers"]) == 2
+
+
+def test_workers_get_the_fmus_from_the_client(cluster, tmp_path):
+    """The FMUs go to the workers as bytes: the workers load their own copies, never the
+    client's path, and give the same metrics."""
+    import shutil
+
+    mine = tmp_path / "client-only"
+    mine.mkdir()
+    for f in (sweep.CONTROLLER_FILE, sweep.PLANT_FILE):
+        shutil.copy(FMU_DIR / f, mine / f)
+    grid = {"kp": [0.3, 0.6], "kd": [0.7, 1.1]}
+    df = sweep.run_sweep(str(mine), grid, "step:15", scheduler=cluster, progress=False, batch=1)
+    pd.testing.assert_frame_equal(df, _expected(grid), check_exact=True)
+    from dask.distributed import Client
+
+    def loaded():
+        from tworotor_client.sweep import engines
+
+        return [(k[0], k[1], open(k[0], "rb").read() == open(k[1], "rb").read()) for k in engines._PLANS
+                if k[2] == ("kp", "kd")]
+
+    with Client(cluster) as c:
+        per_worker = c.run(loaded)
+    assert len(per_worker) == 2
+    paths = [p for plans in per_worker.values() for p in plans]
+    assert paths, per_worker  # the 3 points after the client's first ran on the workers
+    for ctrl, plant, same in paths:
+        assert not ctrl.startswith(str(mine)) and not plant.startswith(str(mine)), (ctrl, plant)
+        assert Path(ctrl).name == sweep.CONTROLLER_FILE and not same
+        assert Path(ctrl).read_bytes() == (mine / sweep.CONTROLLER_FILE).read_bytes()
+        assert Path(plant).read_bytes() == (mine / sweep.PLANT_FILE).read_bytes()
+
+
+def test_a_small_sweep_runs_in_this_process_without_dask_or_pandas(tmp_path):
+    """200 points on 2 workers is about 0.1 s of work: no cluster is started (Dask is not even
+    imported) and the CSV is written without pandas."""
+    out = tmp_path / "small.csv"
+    code = (
+        "import sys\n"
+        "from tworotor_client.sweep import cli\n"
+        f"rc = cli.main(['--fmu-dir', {str(FMU_DIR)!r}, '--param', 'kp=0.2:0.8:10', '--param', 'a_c=2:8:20', "
+        f"'--workers', '2', '--out', {str(out)!r}, '--no-progress'])\n"
+        "print(rc, 'distributed' in sys.modules, 'pandas' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       cwd=PKG_ROOT)
+    assert r.returncode == 0 and r.stdout.split() == ["0", "False", "False"], r.stdout + r.stderr
+    # round_trip: pandas' default float parser is not exact in the last digit.
+    df = pd.read_csv(out, float_precision="round_trip")
+    grid = {"kp": [float(f"{v:.12g}") for v in np.linspace(0.2, 0.8, 10)],
+            "a_c": [float(f"{v:.12g}") for v in np.linspace(2, 8, 20)]}
+    pd.testing.assert_frame_equal(df, sweep.run_sweep(str(FMU_DIR), grid, progress=False, dask=False),
+                                  check_exact=True)
 
 
 def test_native_and_fmpy_engines_agree_on_the_same_grid(cluster):
@@ -178,6 +233,21 @@ def test_batch_size_targets_task_seconds_and_balance():
     assert sweep.batch_size(0.0005, 1000, 2) == 125
     assert sweep.batch_size(0.0005, 3, 8) == 1
     assert sweep.batch_size(10.0, 50, 2) == 1
+
+
+def test_the_last_tasks_shrink_so_that_workers_finish_together():
+    from tworotor_client.sweep.batching import LAST_TASK_SECONDS, task_sizes
+
+    sizes = task_sizes(0.0003, 10_000, 2)
+    assert sum(sizes) == 10_000 and sizes[0] == sweep.batch_size(0.0003, 10_000, 2) == 1000
+    assert all(a >= b for a, b in zip(sizes, sizes[1:]))  # never growing
+    # Each task is at most half of what is left per worker, and never below about 30 ms of work.
+    left = 10_000
+    for k in sizes:
+        assert k <= max(left / 4, round(LAST_TASK_SECONDS / 0.0003)) + 1, (k, left)
+        left -= k
+    assert sizes[-2] == 100 and sizes[-1] <= 100
+    assert task_sizes(10.0, 5, 2) == [1] * 5 and task_sizes(0.001, 1, 3) == [1]
 
 
 def _sweep_cmd(out, *extra):
@@ -334,6 +404,13 @@ def test_parameter_names_and_types():
     # A metric subset returns only those.
     only = sweep.run_point(str(FMU_DIR), {"kd": 1.0}, "step:15", metrics="P")
     assert set(only) == {"kd", "P"}
+
+
+def test_a_step_under_one_degree_reports_no_overshoot_percentage():
+    # The core's rule (metrics::MIN_PERCENT_STEP): below a degree a percentage means nothing.
+    small = sweep.run_point(str(FMU_DIR), {}, "step:0.5")
+    assert math.isnan(small["overshoot"]) and small["iae"] > 0
+    assert math.isfinite(sweep.run_point(str(FMU_DIR), {}, "step:1")["overshoot"])
 
 
 def test_step_metrics_formulas():

@@ -6,6 +6,9 @@
 
 #![forbid(unsafe_code)]
 
+/// The paper's numbers (Table 2, Ts, the sensor variances, the step sequence), written once.
+pub use tworotor_paper as paper;
+
 pub mod control;
 pub mod controller;
 pub mod cra;
@@ -13,6 +16,7 @@ pub mod estimator;
 pub mod ident;
 pub mod linalg;
 pub mod metrics;
+pub mod names;
 pub mod plant;
 pub mod rng;
 pub mod scenario;
@@ -20,7 +24,7 @@ pub mod sensors;
 pub mod sim;
 
 /// The paper's controller period, Ts = 24.3 ms.
-pub const TS_PAPER: f64 = 0.0243;
+pub const TS_PAPER: f64 = tworotor_paper::TS;
 
 /// A number as messages print it: the shortest decimal that reads back as the same `f64`, with
 /// an exponent where plain digits would run long (`1e300`, `2.5e-7`), as written otherwise
@@ -128,7 +132,7 @@ mod tests {
         // Round trip over magnitudes from subnormal to huge, with awkward mantissas.
         let mut x = 5e-324_f64;
         while x.is_finite() {
-            for v in [x, -x * 1.000_000_1, x * 3.141_592_653_589_793] {
+            for v in [x, -x * 1.000_000_1, x * 2.718_281_9] {
                 let s = Shortest(v).to_string();
                 assert_eq!(s.parse::<f64>(), Ok(v), "{s}");
                 assert!(s.len() <= 24, "{s}");

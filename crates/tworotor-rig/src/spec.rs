@@ -1,7 +1,8 @@
 //! Which rig to drive, and [`open`], which builds it (`tworotor serve --rig ...`).
 
 use super::calib::Calibration;
-use super::serial::{LinkConfig, SerialRig};
+use super::link_endpoint::Endpoint;
+use super::serial::{SerialConfig, SerialRig};
 use super::{FmuMapping, FmuRig, Rig, SimRig};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -18,12 +19,13 @@ pub enum RigSpec {
     Sim,
     /// A plant FMU with inputs u_R, u_L and outputs y_a, y_g, theta (or a mapping).
     Fmu(PathBuf, FmuMapping),
-    /// The hardware over its serial link (docs/hardware-protocol.md), with a calibration file
-    /// (None: the nominal calibration, and `Calibrate` cannot write back).
+    /// The hardware over its serial link (docs/hardware-protocol.md): a serial device or a TCP
+    /// endpoint, with a calibration file (None: the nominal calibration, and `Calibrate` cannot
+    /// write back).
     Serial {
-        device: PathBuf,
+        device: Endpoint,
         calibration: Option<PathBuf>,
-        link: LinkConfig,
+        link: SerialConfig,
     },
 }
 
@@ -40,18 +42,8 @@ impl RigSpec {
 /// The server's simulated rig: the paper's plant with light viscous friction (0.3 /s), so that a
 /// disarmed bar comes to rest as a real one does instead of coasting for ever.
 pub const SIM_RIG: RigParams = RigParams {
-    a: 0.3129,
-    b: 10.0,
-    l: 0.25,
-    j: 0.0219,
-    u_nom: 50.0,
-    pwm_min: 0.0,
-    pwm_max: 100.0,
-    saturation: false,
-    dead_band: 0.0,
     viscous: 0.3,
-    coulomb: 0.0,
-    pendulum: 0.0,
+    ..RigParams::PAPER
 };
 
 /// Opens the rig `spec` names for control period `ts` (`seed`: the simulated sensors' noise).
@@ -82,7 +74,7 @@ pub fn open(spec: &RigSpec, ts: f64, seed: u64) -> Result<Box<dyn Rig>, String> 
                     Calibration::default()
                 }
             };
-            let link = LinkConfig { ts, ..*link };
+            let link = SerialConfig { ts, ..*link };
             // The link keeps retrying in the background: the server starts even if the rig is
             // not connected yet (status says why), and arming waits for a healthy link.
             let rig = SerialRig::open(device, cal, link, FIRST_HANDSHAKE_WAIT)
@@ -93,7 +85,7 @@ pub fn open(spec: &RigSpec, ts: f64, seed: u64) -> Result<Box<dyn Rig>, String> 
                 // silence looks healthy to an operator who mistyped the device.
                 tracing::warn!(
                     "serial rig {}: no link after {} s ({}); retrying every {} ms, and Arm is refused until the link is up",
-                    device.display(),
+                    device,
                     FIRST_HANDSHAKE_WAIT.as_secs(),
                     if st.down_cause.is_empty() {
                         "no answer to Hello"
