@@ -118,10 +118,8 @@ impl Loop {
     }
 
     fn estop(&mut self, reason: String, r: Reply<()>) {
-        self.safe.safety = Safety::EStop;
-        self.safe.estop = true;
-        self.safe.cause = format!("emergency stop: {reason}");
-        self.end_runs(Cut::Aborted(self.safe.cause.clone()));
+        self.safe.estop(&reason);
+        self.end_runs(Cut::Aborted(format!("emergency stop: {reason}")));
         self.reply(r, Ok(()));
     }
 
@@ -130,6 +128,7 @@ impl Loop {
         if res.is_ok() {
             self.safe.safety = Safety::Disarmed;
             self.safe.estop = false;
+            self.safe.clear_cause();
         }
         self.reply(r, res);
     }
@@ -184,11 +183,17 @@ impl Loop {
         // Gains and structure come from the client; the limits are the rig's (set at spawn),
         // also when the request was built from a default before the first published status.
         c.limits = self.law.config().controller.limits;
-        let res = self
-            .law
-            .set_controller(c)
-            .map(|_| c)
-            .map_err(|e| LoopError::Invalid(e.to_string()));
+        let res = if self.safe.safety == Safety::Armed {
+            rules::stable_gains("gains change while armed", &c.gains)
+        } else {
+            Ok(())
+        }
+        .and_then(|()| {
+            self.law
+                .set_controller(c)
+                .map(|_| c)
+                .map_err(|e| LoopError::Invalid(e.to_string()))
+        });
         self.reply(r, res);
     }
 
@@ -197,7 +202,7 @@ impl Loop {
         if res.is_ok() {
             self.motors.reset(self.rig.safe_pwm());
             self.safe.safety = Safety::MotorTest;
-            self.safe.cause.clear();
+            self.safe.clear_cause();
         }
         self.reply(r, res);
     }
@@ -254,12 +259,13 @@ impl Loop {
         rules::arm_lease(self.shared.lease_remaining())?;
         let th = self.law.filter().estimate().theta;
         rules::arm_angle(th, self.last.theta, self.cfg.envelope_deg)?;
+        rules::stable_gains("arm", &self.law.config().controller.gains)?;
         self.law.controller_mut().reset();
         let env = self.cfg.envelope_deg;
         self.reference.theta_ref = th.clamp(-env, env);
         self.reference.expires = None;
         self.safe.safety = Safety::Armed;
-        self.safe.cause.clear();
+        self.safe.clear_cause();
         Ok(())
     }
 
