@@ -29,6 +29,7 @@ mod log_export;
 mod reproduce;
 mod serve;
 mod sidecar;
+mod signals;
 mod simulate;
 
 pub use error::CliError;
@@ -72,8 +73,8 @@ enum Command {
     /// Recorded logs.
     #[command(subcommand)]
     Log(LogCommand),
-    /// Emulate the rig's MCU firmware on a pseudo-terminal (docs/hardware-protocol.md), with
-    /// the core's plant behind it and fault injection.
+    /// Emulate the rig's MCU firmware on a pseudo-terminal or a TCP port
+    /// (docs/hardware-protocol.md), with the core's plant behind it and fault injection.
     FirmwareEmulator(firmware_emulator::EmulatorArgs),
     /// Standstill calibration of the hardware rig over its serial link.
     Calibrate(calibrate::CalibrateArgs),

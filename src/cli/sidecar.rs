@@ -12,6 +12,16 @@ pub struct SidecarArgs {
     pub link: PathBuf,
 }
 
+#[cfg(unix)]
 pub fn run(a: &SidecarArgs) -> Result<(), CliError> {
     tworotor_rig::sidecar::run(&a.link).map_err(CliError::Link)
+}
+
+/// The emulated RP2040's USB port is a pseudo-terminal, which this platform does not have.
+#[cfg(not(unix))]
+pub fn run(a: &SidecarArgs) -> Result<(), CliError> {
+    Err(CliError::Link(format!(
+        "rig-sidecar --link {}: the emulated RP2040's port is a pseudo-terminal, which this platform does not have",
+        a.link.display()
+    )))
 }

@@ -8,10 +8,15 @@ mod firmware_rp2040;
 mod firmware_support;
 mod fmu_rig;
 mod load;
+#[path = "../load_gen/mod.rs"]
+mod load_gen;
 mod loop_limits;
+mod reflection;
 mod rpc;
 mod security;
 mod serial;
+mod serve_load;
 mod smoke;
+mod stability;
 mod support;
 mod telemetry;
