@@ -60,11 +60,7 @@ pub fn run(a: &CalibrateArgs) -> Result<(), CliError> {
     let link_err = |e: RigError| CliError::Link(e.to_string());
     let mut rig = SerialRig::open(&a.device, old, cfg, Duration::from_secs(3)).map_err(link_err)?;
     // Which firmware answered (its Hello), so that an operator sees what is on the link.
-    say!(
-        "firmware: {} on {}",
-        rig.stats().firmware,
-        a.device.display()
-    );
+    say!("firmware: {} on {}", rig.stats().firmware, a.device);
     let mut run = Standstill::new((a.seconds / cfg.ts).ceil() as usize);
     if a.level {
         run = run.level_encoder();

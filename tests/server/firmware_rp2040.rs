@@ -281,7 +281,7 @@ async fn the_rp2040_image_in_its_emulator_flies_trips_refuses_and_reports_a_miss
     let before = sim.stats();
     let mut o = opts(SCALE);
     o.rig = RigSpec::Serial {
-        device: link.clone(),
+        device: link.clone().into(),
         calibration: Some(cal.clone()),
         link: tworotor_rig::serial::SerialConfig {
             reply_timeout: Duration::from_millis(200),
