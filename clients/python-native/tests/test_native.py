@@ -223,6 +223,20 @@ def test_simulate_errors(kwargs, err, match):
         tworotor.simulate(**kwargs)
 
 
+@pytest.mark.parametrize("filter,structure", [
+    ("indirect_kalman", "PI_D"), ("INDIRECT-KALMAN", "pi-d"), ("ikf", "pi_d"),
+])
+def test_names_read_as_in_every_language(filter, structure):
+    # The core's one table (crates/tworotor-core/src/names.rs): case ignored, _ read as -, the
+    # same names the CLI and the Python client take.
+    a = tworotor.simulate("step:5", filter=filter, structure=structure, duration=2.0, noise=False)
+    b = tworotor.simulate("step:5", filter="ikf", structure="pi-d", duration=2.0, noise=False)
+    assert a.equals(b)
+    for old in ("pid", "fig4", "ipd"):
+        with pytest.raises(ValueError, match=f"unknown structure '{old}'"):
+            tworotor.simulate(structure=old)
+
+
 # ------------------------------------------------------------------------------------------
 # cosim
 

@@ -137,6 +137,22 @@ def test_lease_conflict_and_takeover(server):
         assert obs.status()["lease_holder"] == ""
 
 
+def test_the_heartbeat_runs_at_the_servers_interval(server):
+    # The server says how often (a quarter of its 300 ms lease timeout); the client's own
+    # period only caps it, and no rule of its own decides it.
+    with Rig(server.addr, heartbeat_s=1.0) as rig:
+        lease = rig.acquire()
+        assert lease["heartbeat_interval_ms"] == 75
+        assert rig._lease.period() == pytest.approx(0.075)
+    with Rig(server.addr, heartbeat_s=0.05) as rig:
+        assert rig._lease.period() == pytest.approx(0.05)
+
+
+def test_paper_steps_come_from_the_server(server):
+    with Rig(server.addr, control=False) as obs:
+        assert obs.paper_steps() == [(0.0, 10.0), (-15.0, 10.0), (0.0, 10.0), (15.0, 10.0), (0.0, 10.0)]
+
+
 def test_heartbeat_keeps_the_lease(fresh_server):
     with Rig(fresh_server.addr, heartbeat_s=0.05) as rig:
         assert rig.lease_timeout_ms == 300

@@ -410,7 +410,7 @@ def _control_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
         "theta_hat, u_R, u_L, step, tracking_error, u, y_a, y_g, bias_hat; t in rig seconds), disarms.\n\n" + LEASE_NOTE,
         formatter_class=fmt,
     )
-    p.add_argument("which", metavar="paper|FILE", help="'paper' (0,-15,0,15,0 deg, 10 s each) or a CSV with theta_ref_deg,hold_s")
+    p.add_argument("which", metavar="paper|FILE", help="'paper' (the paper's sequence, as the server runs it) or a CSV with theta_ref_deg,hold_s")
     p.add_argument("--out", required=True, help="CSV to write")
     p.add_argument("--plot", help="also write a figure like the paper's Fig. 13 (PNG/SVG/PDF)")
     p.add_argument("--settle-timeout", type=_nonneg, default=10.0)

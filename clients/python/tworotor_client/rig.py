@@ -326,7 +326,7 @@ class Rig:
         """Runs a step sequence (armed) and yields its progress dicts (step, t_s, theta_ref_deg,
         theta_deg, theta_hat_deg, tracking_error_deg, summary, done); the last has done=True.
         ``steps``: (theta_ref_deg, hold_s) pairs or dicts; None (or paper=True) runs the paper's
-        0, -15, 0, 15, 0 deg, 10 s each. Hold times are rig seconds. If the iteration is abandoned
+        sequence (:meth:`paper_steps`). Hold times are rig seconds. If the iteration is abandoned
         before the end, the sequence is cancelled (theta_ref holds)."""
         self._lease.check()
         if steps is None:
