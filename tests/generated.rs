@@ -5,12 +5,16 @@
 //! - `clients/python/tworotor_client/_names.py`: the estimator and structure names of
 //!   `tworotor_core::names`, so that the Python client accepts exactly what the CLI, the Python
 //!   module and the server do.
+//! - `clients/python/tworotor_client/_columns.py` and `web/src/gen_columns.ts`: the telemetry
+//!   CSV's columns of `tworotor_server::record::CSV_COLUMNS`, so that the client's `telemetry
+//!   --out`, the console's CSV download and `log export --csv` share one header.
 
 use std::fmt::Write as _;
 use std::path::Path;
 use tworotor_core::controller::Structure;
 use tworotor_core::estimator::FilterKind;
 use tworotor_core::names::{FILTER_NAMES, STRUCTURE_NAMES};
+use tworotor_server::record::CSV_COLUMNS;
 
 /// Compares `text` with the committed file at `rel` (from the repository root), or writes it
 /// when blessing.
@@ -70,5 +74,90 @@ fn the_tables_name_every_kind_and_structure() {
                 .iter()
                 .any(|(n, x)| *x == st && *n == st.name())
         );
+    }
+}
+
+/// Where the column lists come from, said at the top of each generated file.
+const COLUMNS_NOTE: [&str; 3] = [
+    "The telemetry CSV's columns: every TelemetrySample field by its proto name, in the order",
+    "`tworotor log export --csv` writes them. Generated from crates/tworotor-server/src/record.rs",
+    "by tests/generated.rs (`TWOROTOR_BLESS=1 cargo test --test generated`); do not edit.",
+];
+
+fn columns_py(cols: &[&str]) -> String {
+    let mut s = format!("\"\"\"{}\n\"\"\"\n\nTELEMETRY_COLUMNS = (\n", COLUMNS_NOTE.join("\n"));
+    for c in cols {
+        let _ = writeln!(s, "    \"{c}\",");
+    }
+    s.push_str(")\n");
+    s
+}
+
+/// A proto field name as protobuf-es names its TypeScript property: `_` dropped and the next
+/// letter in upper case, digits kept (`y_a_deg` -> `yADeg`).
+fn proto_camel(snake: &str) -> String {
+    let mut out = String::new();
+    let mut up = false;
+    for c in snake.chars() {
+        match c {
+            '_' => up = true,
+            _ if up => {
+                out.extend(c.to_uppercase());
+                up = false;
+            }
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+fn columns_ts(cols: &[&str]) -> String {
+    let mut s = String::new();
+    for line in COLUMNS_NOTE {
+        let _ = writeln!(s, "// {line}");
+    }
+    s.push_str("\nexport const TELEMETRY_COLUMNS = [\n");
+    for c in cols {
+        let _ = writeln!(s, "  \"{c}\",");
+    }
+    s.push_str("] as const;\n\nexport type TelemetryColumn = (typeof TELEMETRY_COLUMNS)[number];\n\n");
+    s.push_str("/** Each column's field of protobuf-es's TelemetrySample (the proto name in lowerCamelCase). */\n");
+    s.push_str("export const TELEMETRY_FIELDS = {\n");
+    for c in cols {
+        let _ = writeln!(s, "  {c}: \"{}\",", proto_camel(c));
+    }
+    s.push_str("} as const;\n");
+    s
+}
+
+#[test]
+fn telemetry_columns_are_generated_from_the_servers_table() {
+    check("clients/python/tworotor_client/_columns.py", &columns_py(&CSV_COLUMNS));
+    check("web/src/gen_columns.ts", &columns_ts(&CSV_COLUMNS));
+}
+
+#[test]
+fn a_changed_column_changes_the_generated_files() {
+    // The freshness check compares whole files: one column more, or two swapped, differs.
+    let mut more = CSV_COLUMNS.to_vec();
+    more.push("extra");
+    assert_ne!(columns_py(&more), columns_py(&CSV_COLUMNS));
+    let mut swapped = CSV_COLUMNS.to_vec();
+    swapped.swap(0, 1);
+    assert_ne!(columns_ts(&swapped), columns_ts(&CSV_COLUMNS));
+    assert_eq!(CSV_COLUMNS[..3], ["t_s", "seq", "theta_ref_deg"]);
+}
+
+#[test]
+fn field_names_follow_protobuf_es() {
+    // The property names web/src/ring.ts reads from protobuf-es's TelemetrySample.
+    for (snake, camel) in [
+        ("t_s", "tS"),
+        ("y_a_deg", "yADeg"),
+        ("wall_time_unix_ns", "wallTimeUnixNs"),
+        ("u_r", "uR"),
+        ("late_periods", "latePeriods"),
+    ] {
+        assert_eq!(proto_camel(snake), camel);
     }
 }

@@ -17,7 +17,7 @@ import type { MotorStates } from "./gen/tworotor/v1/motors_pb";
 import { Telemetry } from "./gen/tworotor/v1/telemetry_pb";
 import type { TelemetrySample } from "./gen/tworotor/v1/telemetry_pb";
 import { Structure, FilterKind } from "./gen/tworotor/v1/common_pb";
-import { Ring, COL, COLUMNS, capacityFor } from "./ring";
+import { Ring, COLUMNS, capacityFor, fillRow } from "./ring";
 import { toCsv } from "./csv";
 import { describe, connectFailure, sequenceEnd, type Failure } from "./messages";
 import { safetyText } from "./safety";
@@ -254,18 +254,7 @@ function pushSample(s: TelemetrySample): void {
     state.run.clear();
   }
   const wallMs = Number(s.wallTimeUnixNs / 1000n) / 1000;
-  r[COL.t_s] = t;
-  r[COL.seq] = Number(s.seq);
-  r[COL.wall_ms] = wallMs;
-  r[COL.theta_ref_deg] = s.thetaRefDeg;
-  r[COL.theta_deg] = s.thetaDeg;
-  r[COL.theta_hat_deg] = s.thetaHatDeg;
-  r[COL.u_r] = s.uR;
-  r[COL.u_l] = s.uL;
-  r[COL.u] = s.u;
-  r[COL.y_a_deg] = s.yADeg;
-  r[COL.y_g_dps] = s.yGDps;
-  r[COL.safety] = s.safety;
+  fillRow(s, r);
   state.plot.push(plotRow(s, wallMs, state.plotRow));
   state.run.push(r);
   redraw.request();

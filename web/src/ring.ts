@@ -1,21 +1,13 @@
 // A fixed-capacity ring of telemetry rows, column by column: the CSV reads it, and it never grows
 // (an hour-long page holds as much memory as a minute-long one). The plots have their own
 // window (plots.ts).
+import { TELEMETRY_COLUMNS, TELEMETRY_FIELDS } from "./gen_columns";
+import type { TelemetrySample } from "./gen/tworotor/v1/telemetry_pb";
 
-export const COLUMNS = [
-  "t_s",
-  "seq",
-  "wall_ms",
-  "theta_ref_deg",
-  "theta_deg",
-  "theta_hat_deg",
-  "u_r",
-  "u_l",
-  "u",
-  "y_a_deg",
-  "y_g_dps",
-  "safety",
-] as const;
+// The telemetry CSV's columns (gen_columns.ts, generated from the server's one table), then the
+// ring's own: wall_time_unix_ns is held in microseconds (exact in a float64 until the year 2255)
+// and its last three digits in wall_ns_low, so that the CSV writes the nanoseconds exactly.
+export const COLUMNS = [...TELEMETRY_COLUMNS, "wall_ns_low"] as const;
 
 export type Column = (typeof COLUMNS)[number];
 export const COL: Record<Column, number> = Object.fromEntries(
@@ -63,6 +55,18 @@ export class Ring {
     const start = (this.head - this.len + this.capacity) % this.capacity;
     return this.cols[col][(start + i) % this.capacity];
   }
+}
+
+/** Fills `row` (one value per COLUMNS entry) from a sample: numbers, enums by number, bools as 0/1. */
+export function fillRow(s: TelemetrySample, row: Float64Array): void {
+  for (const c of TELEMETRY_COLUMNS) row[COL[c]] = Number(s[TELEMETRY_FIELDS[c]]);
+  row[COL.wall_time_unix_ns] = Number(s.wallTimeUnixNs / 1000n);
+  row[COL.wall_ns_low] = Number(s.wallTimeUnixNs % 1000n);
+}
+
+/** wall_time_unix_ns of the i-th oldest row, exactly. */
+export function wallTimeNs(r: Ring, i: number): bigint {
+  return BigInt(r.at(COL.wall_time_unix_ns, i)) * 1000n + BigInt(r.at(COL.wall_ns_low, i));
 }
 
 /** Capacity for `windowS` seconds of rig time at loop period `ts`. */

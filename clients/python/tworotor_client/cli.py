@@ -28,6 +28,7 @@ from ._cli_common import (
     cli_details,
 )
 from ._cli_motors import THRUST_COLUMNS, cmd_pwm, cmd_thrust_test, write_thrust_csv
+from ._columns import TELEMETRY_COLUMNS
 from .errors import RigError, SequenceIncomplete
 from .sequence import overshoot_text, settling_text
 
@@ -239,15 +240,6 @@ def cmd_design(args) -> int:
     with _rig(args, control=args.apply) as rig:
         _print_obj(rig.design(args.alpha1, tau=args.tau, apply=args.apply, structure=args.structure), args.json)
     return 0
-
-
-# Every TelemetrySample field (a test holds them to the proto), in the order that `tworotor log
-# export --csv` writes too: one set of columns for a live record and a recorded one.
-TELEMETRY_COLUMNS = [
-    "t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l",
-    "filter", "safety", "bias_hat_dps", "loop_work_us", "loop_late_us", "dropped", "wall_time_unix_ns",
-    "rig_healthy", "link_rtt_us", "late_periods",
-]
 
 
 def csv_value(v: Any) -> str:

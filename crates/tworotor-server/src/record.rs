@@ -127,8 +127,11 @@ fn enum_name<E: TryFrom<i32>>(v: i32, name: fn(&E) -> &'static str) -> String {
 }
 
 /// The columns of `tworotor log export --csv`, each with how its cell is written: every field of
-/// `TelemetrySample` by its proto name, in the order of the client's `telemetry --out` CSV
-/// (tworotor_client's TELEMETRY_COLUMNS; a client test compares the two files). Values: floats
+/// `TelemetrySample` by its proto name. This is the one table of the telemetry CSV's columns:
+/// the repository's `tests/generated.rs` generates the Python client's
+/// (`tworotor_client/_columns.py`, its `telemetry --out`) and the web console's
+/// (`web/src/gen_columns.ts`, its CSV download) from it, and a client test compares the
+/// client's file with this export. Values: floats
 /// shortest round-trip without exponent (Rust's `Display`: `0`, `1.5`), bools `true`/`false`,
 /// enums by their proto names. The client writes the same forms.
 const COLUMNS: [(&str, Cell); 20] = [

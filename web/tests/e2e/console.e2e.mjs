@@ -307,7 +307,7 @@ try {
   const csvPath = join(ART, "run.csv");
   await dl.saveAs(csvPath);
   const csv = readFileSync(csvPath, "utf8").trim().split("\n");
-  check(csv[0].startsWith("t_s,seq,wall_ms,theta_ref_deg") && csv.length > 50 / TS * 0.9, `CSV of the run (${csv.length - 1} rows)`);
+  check(csv[0].startsWith("t_s,seq,theta_ref_deg,theta_deg,theta_hat_deg,") && csv[0].endsWith(",late_periods") && csv.length > 50 / TS * 0.9, `CSV of the run (${csv.length - 1} rows)`);
   const seqs = csv.slice(1).map((l) => Number(l.split(",")[1]));
   const gaps = seqs.filter((q, i) => i > 0 && q !== seqs[i - 1] + 1).length;
   check(gaps === 0 && (await figures(page)).lost === 0, `no sample lost: the CSV's seq runs ${seqs[0]}..${seqs[seqs.length - 1]} without a gap`);

@@ -2,8 +2,12 @@
 // failure messages, the step parser, the safety readout and the heartbeat period.
 import { describe as suite, expect, test } from "vitest";
 import { Code, ConnectError } from "@connectrpc/connect";
-import { Ring, COL, COLUMNS, capacityFor } from "../../src/ring";
+import { create } from "@bufbuild/protobuf";
+import { Ring, COL, COLUMNS, capacityFor, fillRow } from "../../src/ring";
 import { toCsv } from "../../src/csv";
+import { TELEMETRY_COLUMNS } from "../../src/gen_columns";
+import { FilterKind, SafetyState } from "../../src/gen/tworotor/v1/common_pb";
+import { TelemetrySampleSchema } from "../../src/gen/tworotor/v1/telemetry_pb";
 import { describe, sequenceEnd } from "../../src/messages";
 import { parseSteps, checkSetpoint, fmt } from "../../src/steps";
 import { safetyText } from "../../src/safety";
@@ -60,12 +64,46 @@ test("CSV: header of the columns, one row per sample, safety by name", () => {
   r.push(row(0.5, -1.25));
   r.push(row(1.0, 2.5));
   const lines = toCsv(r).trim().split("\n");
-  expect(lines[0]).toBe(COLUMNS.join(","));
+  // The telemetry CSV's columns, as `tworotor log export --csv` and the Python client write them.
+  expect(lines[0]).toBe(TELEMETRY_COLUMNS.join(","));
+  expect(lines[0].startsWith("t_s,seq,theta_ref_deg,theta_deg,theta_hat_deg,")).toBe(true);
   expect(lines).toHaveLength(3);
   const cells = lines[2].split(",");
   expect(Number(cells[COL.t_s])).toBe(1.0);
   expect(Number(cells[COL.theta_deg])).toBe(2.5);
   expect(cells[COL.safety]).toBe("Armed");
+});
+
+test("CSV of a sample: every field, enums by name, the wall clock to the nanosecond", () => {
+  const s = create(TelemetrySampleSchema, {
+    tS: 12.5,
+    seq: 7n,
+    thetaRefDeg: -15,
+    thetaDeg: -14.25,
+    filter: FilterKind.KALMAN,
+    safety: SafetyState.ARMED,
+    wallTimeUnixNs: 1_734_567_890_123_456_789n,
+    rigHealthy: true,
+    latePeriods: 3n,
+  });
+  const row = new Float64Array(COLUMNS.length);
+  fillRow(s, row);
+  const r = new Ring(2);
+  r.push(row);
+  const [header, line] = toCsv(r).trim().split("\n");
+  const cells = Object.fromEntries(header.split(",").map((c, i) => [c, line.split(",")[i]]));
+  expect(cells).toMatchObject({
+    t_s: "12.5",
+    seq: "7",
+    theta_ref_deg: "-15",
+    theta_deg: "-14.25",
+    filter: "KALMAN",
+    safety: "Armed",
+    wall_time_unix_ns: "1734567890123456789",
+    rig_healthy: "true",
+    late_periods: "3",
+  });
+  expect(Object.keys(cells)).toEqual([...TELEMETRY_COLUMNS]);
 });
 
 suite("failure messages", () => {
