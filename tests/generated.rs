@@ -85,7 +85,10 @@ const COLUMNS_NOTE: [&str; 3] = [
 ];
 
 fn columns_py(cols: &[&str]) -> String {
-    let mut s = format!("\"\"\"{}\n\"\"\"\n\nTELEMETRY_COLUMNS = (\n", COLUMNS_NOTE.join("\n"));
+    let mut s = format!(
+        "\"\"\"{}\n\"\"\"\n\nTELEMETRY_COLUMNS = (\n",
+        COLUMNS_NOTE.join("\n")
+    );
     for c in cols {
         let _ = writeln!(s, "    \"{c}\",");
     }
@@ -120,7 +123,9 @@ fn columns_ts(cols: &[&str]) -> String {
     for c in cols {
         let _ = writeln!(s, "  \"{c}\",");
     }
-    s.push_str("] as const;\n\nexport type TelemetryColumn = (typeof TELEMETRY_COLUMNS)[number];\n\n");
+    s.push_str(
+        "] as const;\n\nexport type TelemetryColumn = (typeof TELEMETRY_COLUMNS)[number];\n\n",
+    );
     s.push_str("/** Each column's field of protobuf-es's TelemetrySample (the proto name in lowerCamelCase). */\n");
     s.push_str("export const TELEMETRY_FIELDS = {\n");
     for c in cols {
@@ -132,7 +137,10 @@ fn columns_ts(cols: &[&str]) -> String {
 
 #[test]
 fn telemetry_columns_are_generated_from_the_servers_table() {
-    check("clients/python/tworotor_client/_columns.py", &columns_py(&CSV_COLUMNS));
+    check(
+        "clients/python/tworotor_client/_columns.py",
+        &columns_py(&CSV_COLUMNS),
+    );
     check("web/src/gen_columns.ts", &columns_ts(&CSV_COLUMNS));
 }
 

@@ -8,7 +8,9 @@
 //! - the code map of ARCHITECTURE.md lists every product source file, and names no file that
 //!   is not there;
 //! - no function of product code is longer than 120 lines, no Python module longer than 600;
-//! - the paper's own names of the gains (b2, b1, b0) appear in ARCHITECTURE.md only.
+//! - the paper's own names of the gains (b2, b1, b0) appear in ARCHITECTURE.md only;
+//! - no client (the Python client and module, the web console) types the paper's step list:
+//!   they ask the server (`Attitude.GetPaperSteps`) or the module (`tworotor-paper`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -495,21 +497,22 @@ fn architecture_md_lists_every_product_file_and_no_other() {
 }
 
 /// Functions and modules over the limits that another branch is shortening as this one lands
-/// (so that both can merge): the RP2040 `main` (branch rp2040) and the sweep module (branch
-/// sweep). Remove an entry when its branch is merged.
-const PENDING: [&str; 3] = [
-    "firmware/rp2040/src/main.rs: main",
-    "clients/python/tworotor_client/sweep.py",
-    "clients/python/tworotor_client/sweep.py: ",
-];
+/// (so that both can merge): the RP2040 `main` (branch rp2040). Remove an entry when its
+/// branch is merged.
+const PENDING: [&str; 1] = ["firmware/rp2040/src/main.rs: main"];
 
 #[test]
 fn no_product_function_is_longer_than_120_lines_nor_a_python_module_than_600() {
     let mut bad = Vec::new();
     let pending = |s: &str| PENDING.iter().any(|p| s.starts_with(p));
+    let (mut longest_rs, mut longest_py, mut longest_mod) =
+        ((0, String::new()), (0, String::new()), (0, String::new()));
     for p in product_rust() {
         for (name, line, n) in rust_functions(without_tests(&read(&p))) {
             let what = format!("{}: {name}", rel(&p));
+            if !pending(&what) && n > longest_rs.0 {
+                longest_rs = (n, what.clone());
+            }
             if n > 120 && !pending(&what) {
                 bad.push(format!("{what} (line {line}): {n} lines"));
             }
@@ -518,16 +521,26 @@ fn no_product_function_is_longer_than_120_lines_nor_a_python_module_than_600() {
     for p in product_python() {
         let src = read(&p);
         let n = src.lines().count();
+        if n > longest_mod.0 {
+            longest_mod = (n, rel(&p));
+        }
         if n > 600 && !pending(&rel(&p)) {
             bad.push(format!("{}: {n} lines", rel(&p)));
         }
         for (name, line, n) in python_functions(&src) {
             let what = format!("{}: {name}", rel(&p));
+            if n > longest_py.0 {
+                longest_py = (n, what.clone());
+            }
             if n > 120 && !pending(&what) {
                 bad.push(format!("{what} (line {line}): {n} lines"));
             }
         }
     }
+    // The longest ones, for the record (`cargo test --test tidy -- --nocapture`).
+    eprintln!(
+        "longest Rust function: {longest_rs:?}; longest Python function: {longest_py:?}; longest Python module: {longest_mod:?}"
+    );
     assert!(bad.is_empty(), "over the limits: {bad:#?}");
 }
 
@@ -590,4 +603,80 @@ fn the_papers_gain_names_appear_in_architecture_md_only() {
         arch.contains("b2") && arch.contains("kd"),
         "ARCHITECTURE.md maps b2, b1, b0"
     );
+}
+
+/// The numbers written in `src`, in order, whatever is between them: `(0.0, 10.0), (-15, 10)`
+/// and `{ thetaRefDeg: 0, holdS: 10 }, { thetaRefDeg: -15, ...` give 0, 10, -15, 10. A digit
+/// inside a name (`u8`, `v1`) is not a number.
+fn numbers(src: &str) -> Vec<f64> {
+    let b = src.as_bytes();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < b.len() {
+        let starts = b[i].is_ascii_digit()
+            && (i == 0
+                || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_' || b[i - 1] == b'.'));
+        if !starts {
+            i += 1;
+            continue;
+        }
+        let neg = i > 0 && b[i - 1] == b'-';
+        let start = i;
+        while i < b.len() && (b[i].is_ascii_digit() || b[i] == b'.') {
+            i += 1;
+        }
+        if let Ok(v) = src[start..i].trim_end_matches('.').parse::<f64>() {
+            out.push(if neg { -v } else { v });
+        }
+    }
+    out
+}
+
+/// Whether `seq` occurs in `nums` as consecutive numbers.
+fn contains_run(nums: &[f64], seq: &[f64]) -> bool {
+    nums.windows(seq.len()).any(|w| w == seq)
+}
+
+/// The paper's sequence as a client would type it: the (reference, hold) pairs, or the
+/// references alone.
+fn typed_paper_steps(src: &str) -> bool {
+    let steps = tworotor_core::paper::STEPS;
+    let pairs: Vec<f64> = steps.iter().flat_map(|s| [s.0, s.1]).collect();
+    let refs: Vec<f64> = steps.iter().map(|s| s.0).collect();
+    let nums = numbers(src);
+    contains_run(&nums, &pairs) || contains_run(&nums, &refs)
+}
+
+#[test]
+fn no_client_types_the_papers_step_list() {
+    let mut sources = product_python();
+    sources.extend(
+        files("web/src", ".ts")
+            .into_iter()
+            .filter(|p| !rel(p).starts_with("web/src/gen")),
+    );
+    let bad: Vec<String> = sources
+        .iter()
+        .filter(|p| typed_paper_steps(&read(p)))
+        .map(|p| rel(p))
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "the paper's step list typed in a client: {bad:?}"
+    );
+}
+
+#[test]
+fn the_step_list_scanner_finds_the_list_however_it_is_written() {
+    assert!(typed_paper_steps(
+        "S = [(0.0, 10.0), (-15.0, 10.0), (0.0, 10.0), (15.0, 10.0), (0.0, 10.0)]"
+    ));
+    assert!(typed_paper_steps(
+        "[{ thetaRefDeg: 0, holdS: 10 }, { thetaRefDeg: -15, holdS: 10 }, { thetaRefDeg: 0, holdS: 10 },\n { thetaRefDeg: 15, holdS: 10 }, { thetaRefDeg: 0, holdS: 10 }]"
+    ));
+    assert!(typed_paper_steps("# 0, -15, 0, 15, 0 deg, 10 s each"));
+    assert!(!typed_paper_steps(
+        "# the paper's sequence (0 -> -15 deg first), v1_15 u8"
+    ));
+    assert_eq!(numbers("x1 = -2.5, 3."), vec![-2.5, 3.0]);
 }
