@@ -125,21 +125,28 @@ impl std::fmt::Debug for ModelInstance {
     }
 }
 
+#[inline]
 fn check_value(var: &Var, v: f64) -> Result<(), Refused> {
+    // The usual value passes with three compares; the message is built out of line.
+    if v.is_finite() && var.min.is_none_or(|m| v >= m) && var.max.is_none_or(|m| v <= m) {
+        Ok(())
+    } else {
+        Err(value_refused(var, v))
+    }
+}
+
+/// Why `check_value` refused `v` (cold: only a wrong value gets here).
+#[cold]
+#[inline(never)]
+fn value_refused(var: &Var, v: f64) -> Refused {
     if !v.is_finite() {
-        return Err(format!("{} = {v} refused: values must be finite", var.name));
+        return format!("{} = {v} refused: values must be finite", var.name);
     }
-    if let Some(m) = var.min
-        && v < m
-    {
-        return Err(format!("{} = {v} refused: below its minimum {m}", var.name));
+    match (var.min, var.max) {
+        (Some(m), _) if v < m => format!("{} = {v} refused: below its minimum {m}", var.name),
+        (_, Some(m)) => format!("{} = {v} refused: above its maximum {m}", var.name),
+        _ => unreachable!("value_refused called for an accepted value"),
     }
-    if let Some(m) = var.max
-        && v > m
-    {
-        return Err(format!("{} = {v} refused: above its maximum {m}", var.name));
-    }
-    Ok(())
 }
 
 impl ModelInstance {
@@ -231,12 +238,19 @@ impl ModelInstance {
         Ok(())
     }
 
+    #[inline]
     fn require(&self, allowed: &[Phase], what: &str) -> Result<(), Refused> {
         if allowed.contains(&self.s.phase) {
             Ok(())
         } else {
-            Err(format!("{what} is not allowed in state {:?}", self.s.phase))
+            Err(self.not_allowed(what))
         }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn not_allowed(&self, what: &str) -> Refused {
+        format!("{what} is not allowed in state {:?}", self.s.phase)
     }
 
     /// fmi2SetupExperiment (FMI 3 passes the same to enter initialization mode).
@@ -298,23 +312,31 @@ impl ModelInstance {
         self.log_event("reset");
     }
 
+    /// The table index and entry of `vr`, which must be a variable of type `ty`: on every get
+    /// and set of every step, so the lookup is inline and the message out of line.
+    #[inline]
     fn var(&self, vr: u32, ty: Ty) -> Result<(usize, &'static Var), Refused> {
-        let vars = self.s.kind.vars();
-        let i = self
-            .s
-            .kind
-            .index_of(vr)
-            .ok_or_else(|| format!("unknown value reference {vr} for {}", self.s.kind.id()))?;
-        let v = &vars[i];
-        if v.ty != ty {
-            return Err(format!(
-                "{} (vr {vr}) is of type {}, not {}",
-                v.name,
-                v.ty.name(crate::vars::BUILT_FMI),
-                ty.name(crate::vars::BUILT_FMI)
-            ));
+        match self.s.kind.index_of(vr) {
+            Some(i) if self.s.kind.vars()[i].ty == ty => Ok((i, &self.s.kind.vars()[i])),
+            _ => Err(self.var_refused(vr, ty)),
         }
-        Ok((i, v))
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn var_refused(&self, vr: u32, ty: Ty) -> Refused {
+        match self.s.kind.index_of(vr) {
+            None => format!("unknown value reference {vr} for {}", self.s.kind.id()),
+            Some(i) => {
+                let v = &self.s.kind.vars()[i];
+                format!(
+                    "{} (vr {vr}) is of type {}, not {}",
+                    v.name,
+                    v.ty.name(crate::vars::BUILT_FMI),
+                    ty.name(crate::vars::BUILT_FMI)
+                )
+            }
+        }
     }
 
     /// Reads values of type `ty`.
@@ -438,10 +460,11 @@ impl ModelInstance {
         // it: a loop closed through a master at that step is not the sampled loop and may
         // diverge (fmpy's simulate_ssp steps stop/100 by default). Said once per instance.
         let long = matches!(m, Model::Controller(_)) && n > 1.0 + 1e-9;
-        let ts = 1.0 / m.samples_in(1.0);
         m.do_step(&mut self.s.vals, t, h);
         self.s.time = t + h;
         if long && !self.long_step_warned {
+            // Ts only for the message: not worked out on every step.
+            let ts = 1.0 / m.samples_in(1.0);
             self.long_step_warned = true;
             self.log_warning(&format!(
                 "doStep: communicationStepSize = {h} s is longer than the controller's sample period Ts = {ts} s; it samples {n:.1} times on measurements held over the step, so a closed loop at this step is not the sampled loop and may diverge: use a step of at most Ts"
