@@ -28,6 +28,7 @@ mod identify;
 mod log_export;
 mod reproduce;
 mod serve;
+mod signals;
 mod simulate;
 
 pub use error::CliError;
@@ -71,8 +72,8 @@ enum Command {
     /// Recorded logs.
     #[command(subcommand)]
     Log(LogCommand),
-    /// Emulate the rig's MCU firmware on a pseudo-terminal (docs/hardware-protocol.md), with
-    /// the core's plant behind it and fault injection.
+    /// Emulate the rig's MCU firmware on a pseudo-terminal or a TCP port
+    /// (docs/hardware-protocol.md), with the core's plant behind it and fault injection.
     FirmwareEmulator(firmware_emulator::EmulatorArgs),
     /// Standstill calibration of the hardware rig over its serial link.
     Calibrate(calibrate::CalibrateArgs),
