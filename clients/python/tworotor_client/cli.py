@@ -28,6 +28,7 @@ from ._cli_common import (
     cli_details,
 )
 from ._cli_motors import THRUST_COLUMNS, cmd_pwm, cmd_thrust_test, write_thrust_csv
+from ._columns import TELEMETRY_COLUMNS
 from .errors import RigError, SequenceIncomplete
 from .sequence import overshoot_text, settling_text
 
@@ -241,15 +242,6 @@ def cmd_design(args) -> int:
     return 0
 
 
-# Every TelemetrySample field (a test holds them to the proto), in the order that `tworotor log
-# export --csv` writes too: one set of columns for a live record and a recorded one.
-TELEMETRY_COLUMNS = [
-    "t_s", "seq", "theta_ref_deg", "theta_deg", "theta_hat_deg", "y_a_deg", "y_g_dps", "u", "u_r", "u_l",
-    "filter", "safety", "bias_hat_dps", "loop_work_us", "loop_late_us", "dropped", "wall_time_unix_ns",
-    "rig_healthy", "link_rtt_us", "late_periods",
-]
-
-
 def csv_value(v: Any) -> str:
     """A telemetry CSV cell, written as `tworotor log export --csv` writes it (crates/tworotor-server/src/
     record.rs): bools ``true``/``false``, floats shortest round-trip without an exponent and
@@ -410,7 +402,7 @@ def _control_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
         "theta_hat, u_R, u_L, step, tracking_error, u, y_a, y_g, bias_hat; t in rig seconds), disarms.\n\n" + LEASE_NOTE,
         formatter_class=fmt,
     )
-    p.add_argument("which", metavar="paper|FILE", help="'paper' (0,-15,0,15,0 deg, 10 s each) or a CSV with theta_ref_deg,hold_s")
+    p.add_argument("which", metavar="paper|FILE", help="'paper' (the paper's sequence, as the server runs it) or a CSV with theta_ref_deg,hold_s")
     p.add_argument("--out", required=True, help="CSV to write")
     p.add_argument("--plot", help="also write a figure like the paper's Fig. 13 (PNG/SVG/PDF)")
     p.add_argument("--settle-timeout", type=_nonneg, default=10.0)
