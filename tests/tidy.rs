@@ -497,9 +497,9 @@ fn architecture_md_lists_every_product_file_and_no_other() {
 }
 
 /// Functions and modules over the limits that another branch is shortening as this one lands
-/// (so that both can merge): the RP2040 `main` (branch rp2040). Remove an entry when its
-/// branch is merged.
-const PENDING: [&str; 1] = ["firmware/rp2040/src/main.rs: main"];
+/// (so that both can merge); none now (the RP2040 `main` spawns one task per concern). Remove
+/// an entry when its branch is merged.
+const PENDING: [&str; 0] = [];
 
 #[test]
 fn no_product_function_is_longer_than_120_lines_nor_a_python_module_than_600() {
