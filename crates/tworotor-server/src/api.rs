@@ -2,6 +2,7 @@
 //! checking the lease, and the value checks that depend on the running server (envelope, PWM
 //! range).
 
+use super::auth::Caller;
 use super::control_loop::{self, Cmd, LoopError};
 use super::convert;
 use super::error::ServerError;
@@ -87,7 +88,7 @@ impl Api {
             .metadata()
             .get(LEASE_HEADER)
             .and_then(|v| v.to_str().ok());
-        self.inner.lease.check(id)
+        self.inner.lease.check(id, &Caller::of(req))
     }
 
     pub(super) fn status_pb(&self) -> pb::Status {

@@ -26,6 +26,9 @@ pub enum ServerError {
     Aborted(String),
     #[error("{0}")]
     Cancelled(String),
+    /// Too many failed authentications from the caller's address (RESOURCE_EXHAUSTED).
+    #[error("{0}")]
+    Throttled(String),
     /// The control lease is held by another live client (named): FAILED_PRECONDITION, with
     /// the holder also in the [`LEASE_HOLDER_KEY`] trailer so that a client can say how to take
     /// it in its own words without reading this message.
@@ -48,6 +51,7 @@ impl From<ServerError> for Status {
             ServerError::Unavailable(m) => Status::unavailable(m),
             ServerError::Aborted(m) => Status::aborted(m),
             ServerError::Cancelled(m) => Status::cancelled(m),
+            ServerError::Throttled(m) => Status::resource_exhausted(m),
             ServerError::LeaseHeld(who) => {
                 let mut md = tonic::metadata::MetadataMap::new();
                 md.insert_bin(
@@ -59,6 +63,26 @@ impl From<ServerError> for Status {
             ServerError::Startup(m) => Status::internal(m),
         }
     }
+}
+
+/// A refusal as a whole HTTP response (a trailers-only gRPC reply), for the layers in front of
+/// the services (`auth`).
+pub fn response(e: ServerError) -> http::Response<tonic::body::Body> {
+    Status::from(e).into_http()
+}
+
+/// A refusal as the trailers that end a response already under way (a stream cut by `auth`).
+pub fn trailers(e: ServerError) -> http::HeaderMap {
+    let mut h = http::HeaderMap::new();
+    // Only a message that cannot be a header value fails here, and ours are text.
+    let _ = Status::from(e).add_header(&mut h);
+    h
+}
+
+/// The outcome a response's headers carry: `None` for a reply under way (the handler answered
+/// OK or started its stream), else the code and message of a trailers-only refusal.
+pub fn outcome(headers: &http::HeaderMap) -> Option<(tonic::Code, String)> {
+    Status::from_header_map(headers).map(|s| (s.code(), s.message().to_string()))
 }
 
 impl From<LoopError> for ServerError {

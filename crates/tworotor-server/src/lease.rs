@@ -1,9 +1,12 @@
-//! The control lease: who holds it, the leases lost (and why, so that a late caller is told),
-//! and the check every driving call makes. The deadline itself lives in the loop's `Shared`, so
-//! that the loop can disarm on expiry without asking anyone.
+//! The control lease: who holds it (an authenticated caller, shown by its user name), the
+//! leases lost (and why, so that a late caller is told), and the check every driving call
+//! makes: the lease id, held by the same user that acquired it. The deadline itself lives in
+//! the loop's `Shared`, so that the loop can disarm on expiry without asking anyone.
 
+use super::auth::Caller;
 use super::control_loop::Shared;
 use super::error::ServerError;
+use super::users::Users;
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
@@ -14,10 +17,32 @@ pub const LEASE_HEADER: &str = "tworotor-lease";
 /// How many lost leases are remembered with their cause.
 const REVOKED_KEPT: usize = 32;
 
+/// The current lease.
+#[derive(Debug, Clone)]
+struct Holder {
+    id: String,
+    /// The name it is shown by: the user's (the client's own without authentication).
+    name: String,
+    caller: Caller,
+}
+
+impl Holder {
+    /// A lease is used only by the user who acquired it (a leaked lease id is no use to
+    /// another user).
+    fn owned_by(&self, caller: &Caller) -> Result<(), ServerError> {
+        if self.caller.name == caller.name {
+            return Ok(());
+        }
+        Err(ServerError::PermissionDenied(format!(
+            "the control lease belongs to user '{}', not to '{}'",
+            self.caller.name, caller.name
+        )))
+    }
+}
+
 #[derive(Debug, Default)]
 struct Table {
-    /// (lease id, client name) of the current lease.
-    current: Option<(String, String)>,
+    current: Option<Holder>,
     /// (lease id, why it was lost), newest last.
     revoked: VecDeque<(String, String)>,
     counter: u64,
@@ -55,12 +80,17 @@ impl Leases {
         self.shared.lease_remaining().is_some()
     }
 
-    /// Grants the lease to `client` (taking it from a live holder only with `takeover`);
-    /// returns its id.
-    pub fn acquire(&self, client: String, takeover: bool) -> Result<String, ServerError> {
+    /// Grants the lease to `caller`, shown as `client` (taking it from a live holder only with
+    /// `takeover`); returns its id.
+    pub fn acquire(
+        &self,
+        caller: &Caller,
+        client: String,
+        takeover: bool,
+    ) -> Result<String, ServerError> {
         let mut l = self.lock()?;
         let alive = self.alive();
-        if let Some((id, who)) = l.current.clone() {
+        if let Some(Holder { id, name: who, .. }) = l.current.clone() {
             if alive && !takeover {
                 return Err(ServerError::LeaseHeld(who));
             }
@@ -72,51 +102,56 @@ impl Leases {
             revoke(&mut l, id, why);
         }
         l.counter += 1;
-        let nonce = tworotor_core::rng::Rng::new(
-            l.counter
-                ^ std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map_or(0, |d| d.as_nanos() as u64),
-        )
-        .next_u64();
-        let id = format!("{:016x}{:08x}", nonce, l.counter);
-        l.current = Some((id.clone(), client));
+        // 128 bits from the system's random source: a lease id cannot be guessed.
+        let mut nonce = [0u8; 16];
+        getrandom::fill(&mut nonce)
+            .map_err(|e| ServerError::Unavailable(format!("no random numbers: {e}")))?;
+        let hex: String = nonce.iter().map(|b| format!("{b:02x}")).collect();
+        let id = format!("{hex}{:08x}", l.counter);
+        l.current = Some(Holder {
+            id: id.clone(),
+            name: client,
+            caller: caller.clone(),
+        });
         self.shared.renew_lease(self.timeout);
         Ok(id)
     }
 
-    /// Checks that `id` names the current lease (live or not), before a release.
-    pub fn is_current(&self, id: &str) -> Result<(), ServerError> {
-        if self.lock()?.current.as_ref().map(|c| c.0.as_str()) != Some(id) {
+    /// Checks that `id` names the current lease (live or not) and that it is the caller's,
+    /// before a release.
+    pub fn is_current(&self, id: &str, caller: &Caller) -> Result<(), ServerError> {
+        let l = self.lock()?;
+        let Some(h) = l.current.as_ref().filter(|c| c.id == id) else {
             return Err(ServerError::PermissionDenied(
                 "lease_id does not name the current control lease".into(),
             ));
-        }
-        Ok(())
+        };
+        h.owned_by(caller)
     }
 
     /// Ends the current lease (released by its holder).
     pub fn release(&self) -> Result<(), ServerError> {
         let mut l = self.lock()?;
         if let Some(c) = l.current.take() {
-            revoke(&mut l, c.0, "it was released".into());
+            revoke(&mut l, c.id, "it was released".into());
         }
         self.shared.revoke_lease();
         Ok(())
     }
 
-    /// Checks that `id` (the caller's lease header, if any) names the valid lease; the error
-    /// says what to do, or why the lease was lost.
-    pub fn check(&self, id: Option<&str>) -> Result<(), ServerError> {
+    /// Checks that `id` (the caller's lease header, if any) names the valid lease and that the
+    /// caller is the user who acquired it; the error says what to do, or why the lease was lost.
+    pub fn check(&self, id: Option<&str>, caller: &Caller) -> Result<(), ServerError> {
         let id = id.ok_or_else(|| {
             ServerError::PermissionDenied(format!(
                 "this call needs the control lease: call Session.AcquireControl and send its lease_id in the {LEASE_HEADER} metadata"
             ))
         })?;
         let l = self.lock()?;
-        if let Some((cur, _)) = &l.current
-            && cur == id
+        if let Some(h) = &l.current
+            && h.id == id
         {
+            h.owned_by(caller)?;
             return if self.alive() {
                 Ok(())
             } else {
@@ -137,8 +172,8 @@ impl Leases {
     }
 
     /// A heartbeat with lease `id`: renews a valid lease and returns the time left on it.
-    pub fn heartbeat(&self, id: &str) -> Result<Duration, ServerError> {
-        self.check(Some(id))?;
+    pub fn heartbeat(&self, id: &str, caller: &Caller) -> Result<Duration, ServerError> {
+        self.check(Some(id), caller)?;
         self.shared.renew_lease(self.timeout);
         Ok(self.shared.lease_remaining().unwrap_or_default())
     }
@@ -147,9 +182,27 @@ impl Leases {
     pub fn holder_name(&self) -> String {
         self.lock()
             .ok()
-            .and_then(|l| l.current.as_ref().map(|c| c.1.clone()))
+            .and_then(|l| l.current.as_ref().map(|c| c.name.clone()))
             .filter(|_| self.alive())
             .unwrap_or_default()
+    }
+
+    /// Ends the lease at once if its holder's user is no longer one of `users` (removed or
+    /// changed by a reload); returns the holder's name if so.
+    pub fn revoke_gone(&self, users: &Users) -> Option<String> {
+        let mut l = self.lock().ok()?;
+        let h = l.current.clone()?;
+        if h.caller.still_in(users) {
+            return None;
+        }
+        l.current = None;
+        revoke(
+            &mut l,
+            h.id,
+            format!("its holder '{}' was removed from the users file", h.name),
+        );
+        self.shared.revoke_lease();
+        Some(h.name)
     }
 }
 

@@ -6,31 +6,47 @@
 //!
 //! One job per file: `error` (refusals and their status codes), `options` (serve options and
 //! their checks), `convert` (protobuf <-> core, with the request value checks), `lease`,
-//! `auth`, `api` (the state every service shares), `service/` (one file per gRPC service),
-//! `control_loop/` (the real-time loop), `record` (MCAP), `web` (the console page and gRPC-Web);
-//! this file starts and stops it all.
+//! `users` (the users file and its directory), `roles` (the method -> role table), `auth` (the
+//! layer that authenticates, authorizes and audits every call), `throttle` (failed
+//! authentications per peer), `audit` (the audit trail), `reload` (SIGHUP and the file watch),
+//! `limits` and `conn` (connection caps and timeouts, the accept loop), `tls`, `x509` (a client
+//! certificate's subject), `health` (grpc.health.v1 fed by the loop), `api` (the state every
+//! service shares), `service/` (one file per gRPC service), `control_loop/` (the real-time
+//! loop), `record` (MCAP), `web` (the console page and gRPC-Web); this file starts and stops it
+//! all.
 
 mod api;
+pub mod audit;
 mod auth;
+mod conn;
 pub mod control_loop;
 pub mod convert;
 pub mod error;
+mod health;
 mod lease;
+pub mod limits;
 pub mod options;
 pub mod pb;
 pub mod record;
+mod reload;
+pub mod roles;
 mod service;
+mod throttle;
+mod tls;
+pub mod users;
 pub mod web;
+pub mod x509;
 
 pub use api::{Api, SLEW};
-pub use auth::constant_time_eq;
 pub use error::ServerError;
 pub use options::{ServeOptions, TlsFiles};
 pub use tworotor_rig::{RigSpec, SIM_RIG};
 
 use api::Inner;
+use auth::{AuthLayer, Gate};
 use control_loop::{Cmd, LoopConfig, LoopHandle};
 use lease::Leases;
+use users::{Directory, Users};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -45,13 +61,23 @@ pub struct Running {
     pub addr: SocketAddr,
     /// Where the recording goes, if any.
     pub recording: Option<PathBuf>,
+    /// The open-file limits found and set at start, and the connection cap under them.
+    pub nofile: limits::NoFile,
+    pub connection_cap: usize,
     stop: Option<watch::Sender<bool>>,
     task: tokio::task::JoinHandle<Result<(), String>>,
     loop_handle: Option<LoopHandle>,
     recorder: Option<std::thread::JoinHandle<Result<u64, String>>>,
+    users: Arc<Directory>,
+    api: Api,
 }
 
 impl Running {
+    /// Re-reads the users file now, as SIGHUP does.
+    pub fn reload_users(&self) -> Result<users::Reloaded, String> {
+        reload::apply(&self.users, &self.api)
+    }
+
     /// Graceful stop: disarms and stops the motors, ends the streams, stops serving within
     /// `timeout`, and finishes the recording.
     pub async fn shutdown(mut self, timeout: Duration) -> Result<(), String> {
@@ -85,21 +111,25 @@ impl Running {
     }
 }
 
-fn read(path: &PathBuf, what: &str) -> Result<Vec<u8>, ServerError> {
-    std::fs::read(path).map_err(|e| ServerError::Startup(format!("{what} {}: {e}", path.display())))
-}
-
 /// Starts the loop and the gRPC server; returns once the socket is bound.
 pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     let bad = |m: String| ServerError::Startup(m);
     opts.validate()?;
+    let nofile = limits::raise_nofile().map_err(bad)?;
+    let connection_cap = opts.limits.cap(nofile.now);
+    let users = Arc::new(match (&opts.users, &opts.token) {
+        (Some(p), _) => Directory::file(p).map_err(|e| bad(format!("--users: {e}")))?,
+        (None, Some(t)) => Directory::fixed(Users::single_token(t)),
+        (None, None) => Directory::open(),
+    });
+    let tls = opts.tls.as_ref().map(tls::acceptor).transpose()?;
     let rig = tworotor_rig::open(&opts.rig, opts.ts, opts.seed).map_err(bad)?;
-    let (rec_tx, recording, recorder) = match &opts.record {
+    let (rec_tx, audit_tx, recording, recorder) = match &opts.record {
         Some(dir) => {
-            let (tx, path, h) = record::start(dir).map_err(bad)?;
-            (Some(tx), Some(path), Some(h))
+            let r = record::start(dir).map_err(bad)?;
+            (Some(r.samples), Some(r.audit), Some(r.path), Some(r.thread))
         }
-        None => (None, None, None),
+        None => (None, None, None, None),
     };
     let law = LawConfig {
         ts: opts.ts,
@@ -113,6 +143,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         max_overruns: 5,
         max_stall_periods: opts.max_stall_periods,
     };
+    let period = lcfg.wall_period();
     let lh = control_loop::spawn(lcfg, rig, law, rec_tx).map_err(|e| bad(e.to_string()))?;
     let (stop_tx, stop_rx) = watch::channel(false);
     let api = Api {
@@ -130,37 +161,10 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         .await
         .map_err(|e| bad(format!("cannot listen on {}: {e}", opts.listen)))?;
     let addr = listener.local_addr().map_err(|e| bad(e.to_string()))?;
-    let mut builder = tonic::transport::Server::builder();
-    if let Some(t) = &opts.tls {
-        let id = tonic::transport::Identity::from_pem(
-            read(&t.cert, "--tls-cert")?,
-            read(&t.key, "--tls-key")?,
-        );
-        let mut cfg = tonic::transport::ServerTlsConfig::new().identity(id);
-        if let Some(ca) = &t.client_ca {
-            cfg = cfg.client_ca_root(tonic::transport::Certificate::from_pem(read(
-                ca,
-                "--tls-client-ca",
-            )?));
-        }
-        builder = builder
-            .tls_config(cfg)
-            .map_err(|e| bad(format!("TLS configuration: {e}")))?;
-    }
-    let token = opts.token.clone().map(Arc::new);
     let (health_reporter, health) = tonic_health::server::health_reporter();
-    for name in [
-        "tworotor.v1.Session",
-        "tworotor.v1.Attitude",
-        "tworotor.v1.Estimator",
-        "tworotor.v1.Controller",
-        "tworotor.v1.Motors",
-        "tworotor.v1.Telemetry",
-        "",
-    ] {
-        health_reporter
-            .set_service_status(name, tonic_health::ServingStatus::Serving)
-            .await;
+    health::start(health_reporter, lh.shared.clone(), period, stop_rx.clone()).await;
+    if users.path().is_some() {
+        tokio::spawn(reload::watch(users.clone(), api.clone(), stop_rx.clone()));
     }
     // Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
     // v1alpha), listing the health service beside ours.
@@ -175,45 +179,26 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     let reflection = reflection()
         .build_v1()
         .map_err(|e| bad(format!("reflection: {e}")))?;
-    let a = auth::interceptor(token);
+    let builder = tonic::transport::Server::builder()
+        .max_concurrent_streams(opts.limits.max_streams_per_connection)
+        .http2_keepalive_interval(Some(limits::KEEPALIVE_INTERVAL))
+        .http2_keepalive_timeout(Some(limits::KEEPALIVE_TIMEOUT));
+    // Every call but health passes the auth layer (inside the gRPC-Web translation, so the
+    // console's calls too).
+    let gate = Arc::new(Gate::new(users.clone(), audit::Audit::new(audit_tx)));
     let router = web::builder(builder)
+        .layer(AuthLayer { gate })
         .add_service(health)
-        .add_service(tonic::service::interceptor::InterceptedService::new(
-            reflection,
-            a.clone(),
-        ))
-        .add_service(tonic::service::interceptor::InterceptedService::new(
-            reflection_v1alpha,
-            a.clone(),
-        ))
-        .add_service(pb::session_server::SessionServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::attitude_server::AttitudeServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::estimator_server::EstimatorServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::controller_server::ControllerServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::motors_server::MotorsServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::telemetry_server::TelemetryServer::with_interceptor(
-            api, a,
-        ));
+        .add_service(reflection)
+        .add_service(reflection_v1alpha)
+        .add_service(pb::session_server::SessionServer::new(api.clone()))
+        .add_service(pb::attitude_server::AttitudeServer::new(api.clone()))
+        .add_service(pb::estimator_server::EstimatorServer::new(api.clone()))
+        .add_service(pb::controller_server::ControllerServer::new(api.clone()))
+        .add_service(pb::motors_server::MotorsServer::new(api.clone()))
+        .add_service(pb::telemetry_server::TelemetryServer::new(api.clone()));
     let mut stop = stop_rx;
-    // The server accepts on its own listener, so tonic's builder settings do not reach these
-    // sockets: TCP_NODELAY is set here, or a small reply (an e-stop's) can wait behind a PING
-    // ACK for the client's delayed ACK (~40 ms).
-    let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
+    let incoming = conn::incoming(listener, tls, opts.limits, connection_cap);
     let task = tokio::spawn(async move {
         router
             .serve_with_incoming_shutdown(incoming, async move {
@@ -225,9 +210,13 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     Ok(Running {
         addr,
         recording,
+        nofile,
+        connection_cap,
         stop: Some(stop_tx),
         task,
         loop_handle: Some(lh),
         recorder,
+        users,
+        api,
     })
 }

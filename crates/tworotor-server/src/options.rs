@@ -2,6 +2,7 @@
 //! before anything starts.
 
 use super::error::ServerError;
+use super::limits::Limits;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -31,8 +32,13 @@ pub struct ServeOptions {
     /// wall-clock time) late.
     pub max_stall_periods: u32,
     pub envelope_deg: f64,
+    /// The single bearer token (`--token-file`): one admin.
     pub token: Option<String>,
+    /// The users file (`--users`): names, roles and credentials; re-read on SIGHUP.
+    pub users: Option<PathBuf>,
     pub tls: Option<TlsFiles>,
+    /// Connection caps and timeouts.
+    pub limits: Limits,
     pub insecure: bool,
     pub record: Option<PathBuf>,
     pub seed: u64,
@@ -49,7 +55,9 @@ impl Default for ServeOptions {
             max_stall_periods: MAX_STALL_PERIODS,
             envelope_deg: 30.0,
             token: None,
+            users: None,
             tls: None,
+            limits: Limits::default(),
             insecure: false,
             record: None,
             seed: 1,
@@ -94,10 +102,16 @@ impl ServeOptions {
                 self.max_stall_periods
             ));
         }
-        let protected = self.token.is_some() && self.tls.is_some();
+        if self.token.is_some() && self.users.is_some() {
+            return bad(
+                "--token-file and --users: give one (the token file is one admin; a users file can hold an admin too, see `tworotor user add`)".into(),
+            );
+        }
+        self.limits.validate().map_err(ServerError::Startup)?;
+        let protected = (self.token.is_some() || self.users.is_some()) && self.tls.is_some();
         if !(self.listen.ip().is_loopback() || protected || self.insecure) {
             return bad(format!(
-                "refusing to listen on {} without both --token-file and TLS (--tls-cert/--tls-key); pass --insecure to override",
+                "refusing to listen on {} without both credentials (--users or --token-file) and TLS (--tls-cert/--tls-key); pass --insecure to override",
                 self.listen
             ));
         }

@@ -1,10 +1,12 @@
 //! Crash-safe recording of every loop sample to MCAP (protobuf-encoded `TelemetrySample`s on
-//! topic `/telemetry`), and `tworotor log export --csv`.
+//! topic `/telemetry`) and of the audit trail (JSON records on `/audit`, see `audit`), and
+//! `tworotor log export --csv` / `--audit`.
 //!
 //! The recorder thread appends and flushes a chunk at least every `FLUSH` (so a SIGKILL loses at
 //! most that much); readers recover a file without a summary by reading up to the last flushed
 //! chunk.
 
+use super::audit;
 use super::control_loop::Sample;
 use super::convert::sample_pb;
 use super::pb;
@@ -17,15 +19,19 @@ use std::time::{Duration, Instant};
 /// Longest time between two flushes.
 pub const FLUSH: Duration = Duration::from_millis(200);
 
-/// What `start` hands back: the loop's sender, the file, and the writer thread.
-pub type Recorder = (
-    mpsc::Sender<Sample>,
-    PathBuf,
-    std::thread::JoinHandle<Result<u64, String>>,
-);
+/// What `start` hands back.
+#[derive(Debug)]
+pub struct Recorder {
+    /// What the loop feeds.
+    pub samples: mpsc::Sender<Sample>,
+    /// What the audit trail feeds.
+    pub audit: mpsc::Sender<audit::Record>,
+    pub path: PathBuf,
+    /// The writer; it ends (and finishes the file) when `samples` is dropped.
+    pub thread: std::thread::JoinHandle<Result<u64, String>>,
+}
 
-/// Starts the recorder: returns the sender the loop feeds and the thread, which ends (and
-/// finishes the file) when the sender is dropped.
+/// Starts the recorder.
 pub fn start(dir: &Path) -> Result<Recorder, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let stamp = std::time::SystemTime::now()
@@ -34,15 +40,26 @@ pub fn start(dir: &Path) -> Result<Recorder, String> {
     let path = dir.join(format!("tworotor-{stamp}.mcap"));
     let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let (tx, rx) = mpsc::channel::<Sample>();
+    let (atx, arx) = mpsc::channel::<audit::Record>();
     let p = path.clone();
-    let h = std::thread::Builder::new()
+    let thread = std::thread::Builder::new()
         .name("tworotor-recorder".into())
-        .spawn(move || write_loop(file, &p, rx))
+        .spawn(move || write_loop(file, &p, rx, arx))
         .map_err(|e| format!("cannot start the recorder: {e}"))?;
-    Ok((tx, path, h))
+    Ok(Recorder {
+        samples: tx,
+        audit: atx,
+        path,
+        thread,
+    })
 }
 
-fn write_loop(file: std::fs::File, path: &Path, rx: mpsc::Receiver<Sample>) -> Result<u64, String> {
+fn write_loop(
+    file: std::fs::File,
+    path: &Path,
+    rx: mpsc::Receiver<Sample>,
+    audit_rx: mpsc::Receiver<audit::Record>,
+) -> Result<u64, String> {
     let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let mut w = mcap::WriteOptions::new()
         .compression(None)
@@ -54,6 +71,18 @@ fn write_loop(file: std::fs::File, path: &Path, rx: mpsc::Receiver<Sample>) -> R
     let ch = w
         .add_channel(schema, "/telemetry", "protobuf", &Default::default())
         .map_err(|e| err(&e))?;
+    let audit_schema = w
+        .add_schema(
+            "tworotor.AuditRecord",
+            "jsonschema",
+            audit::JSON_SCHEMA.as_bytes(),
+        )
+        .map_err(|e| err(&e))?;
+    let audit_ch = w
+        .add_channel(audit_schema, audit::TOPIC, "json", &Default::default())
+        .map_err(|e| err(&e))?;
+    let mut audit_seq = 0u32;
+    let mut done = false;
     let mut n = 0u64;
     let mut last_flush = Instant::now();
     let mut buf = Vec::with_capacity(256);
@@ -77,7 +106,26 @@ fn write_loop(file: std::fs::File, path: &Path, rx: mpsc::Receiver<Sample>) -> R
                 n += 1;
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
-            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            Err(mpsc::RecvTimeoutError::Disconnected) => done = true,
+        }
+        // Audit records ride along: the loop's samples wake this thread every period, and the
+        // timeout every FLUSH.
+        while let Ok(a) = audit_rx.try_recv() {
+            let json = serde_json::to_vec(&a).map_err(|e| err(&e))?;
+            audit_seq = audit_seq.wrapping_add(1);
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: audit_ch,
+                    sequence: audit_seq,
+                    log_time: a.wall_time_unix_ns,
+                    publish_time: a.wall_time_unix_ns,
+                },
+                &json,
+            )
+            .map_err(|e| err(&e))?;
+        }
+        if done {
+            break;
         }
         if last_flush.elapsed() >= FLUSH {
             w.flush().map_err(|e| err(&e))?;
@@ -88,9 +136,14 @@ fn write_loop(file: std::fs::File, path: &Path, rx: mpsc::Receiver<Sample>) -> R
     Ok(n)
 }
 
-/// Reads the samples of a recording, up to the last complete chunk of a file cut short by a
-/// crash. Returns the samples and whether the file was complete.
-pub fn read(path: &Path) -> Result<(Vec<pb::TelemetrySample>, bool), String> {
+/// The messages of one topic of a recording, up to the last complete chunk of a file cut
+/// short by a crash, each decoded by `decode` (given its index among them). Returns them and
+/// whether the file was complete.
+fn read_topic<T>(
+    path: &Path,
+    topic: &str,
+    decode: impl Fn(&[u8]) -> Result<T, String>,
+) -> Result<(Vec<T>, bool), String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let stream = mcap::MessageStream::new(&bytes)
         .map_err(|e| format!("{}: not an MCAP file: {e}", path.display()))?;
@@ -99,10 +152,11 @@ pub fn read(path: &Path) -> Result<(Vec<pb::TelemetrySample>, bool), String> {
     for m in stream {
         match m {
             Ok(m) => {
-                if m.channel.topic == "/telemetry" {
-                    let s = pb::TelemetrySample::decode(&m.data[..])
-                        .map_err(|e| format!("{}: message {}: {e}", path.display(), out.len()))?;
-                    out.push(s);
+                if m.channel.topic == topic {
+                    let v = decode(&m.data[..]).map_err(|e| {
+                        format!("{}: {topic} message {}: {e}", path.display(), out.len())
+                    })?;
+                    out.push(v);
                 }
             }
             Err(_) => {
@@ -112,6 +166,35 @@ pub fn read(path: &Path) -> Result<(Vec<pb::TelemetrySample>, bool), String> {
         }
     }
     Ok((out, complete))
+}
+
+/// Reads the samples of a recording (see [`read_topic`]).
+pub fn read(path: &Path) -> Result<(Vec<pb::TelemetrySample>, bool), String> {
+    read_topic(path, "/telemetry", |b| {
+        pb::TelemetrySample::decode(b).map_err(|e| e.to_string())
+    })
+}
+
+/// Reads the audit trail of a recording (see [`read_topic`]).
+pub fn read_audit(path: &Path) -> Result<(Vec<audit::Record>, bool), String> {
+    read_topic(path, audit::TOPIC, |b| {
+        serde_json::from_slice(b).map_err(|e| e.to_string())
+    })
+}
+
+/// `tworotor log export --audit`: writes the audit trail as JSON Lines (one record a line, in
+/// the order the server answered).
+pub fn export_audit(input: &Path, output: &Path) -> Result<(usize, bool), String> {
+    let (records, complete) = read_audit(input)?;
+    let f = std::fs::File::create(output).map_err(|e| format!("{}: {e}", output.display()))?;
+    let mut w = std::io::BufWriter::new(f);
+    let io = |e: std::io::Error| format!("{}: {e}", output.display());
+    for r in &records {
+        let line = serde_json::to_string(r).map_err(|e| e.to_string())?;
+        writeln!(w, "{line}").map_err(io)?;
+    }
+    w.flush().map_err(io)?;
+    Ok((records.len(), complete))
 }
 
 /// One CSV cell of a sample.

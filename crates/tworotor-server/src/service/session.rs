@@ -1,10 +1,12 @@
 //! `tworotor.v1.Session`: the control lease and its heartbeat, status, arming, the emergency
-//! stop, and the standstill calibration.
+//! stop, the standstill calibration, and who the caller is.
 
 use crate::api::{Api, Stream2};
+use crate::auth::Caller;
 use crate::control_loop::{Cmd, Cut};
 use crate::error::ServerError;
 use crate::pb;
+use crate::roles;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
@@ -17,10 +19,11 @@ impl pb::session_server::Session for Api {
         &self,
         req: Request<pb::AcquireControlRequest>,
     ) -> Result<Response<pb::Lease>, Status> {
+        let caller = Caller::of(&req);
         let r = req.into_inner();
         let before = self.inner.lease.holder_name();
-        let name = r.client_name.clone();
-        let id = self.inner.lease.acquire(r.client_name, r.takeover)?;
+        let name = caller.holder_name(&r.client_name);
+        let id = self.inner.lease.acquire(&caller, name.clone(), r.takeover)?;
         if !before.is_empty() {
             // Taken from a live holder: its running sequence ends, told why (the rig stays
             // armed, holding the reference, for the new holder). A full queue leaves it
@@ -39,7 +42,10 @@ impl pb::session_server::Session for Api {
         &self,
         req: Request<pb::ReleaseControlRequest>,
     ) -> Result<Response<pb::Empty>, Status> {
-        self.inner.lease.is_current(&req.into_inner().lease_id)?;
+        let caller = Caller::of(&req);
+        self.inner
+            .lease
+            .is_current(&req.into_inner().lease_id, &caller)?;
         let who = self.inner.lease.holder_name();
         self.ask(|r| Cmd::Disarm(format!("the control lease was released by '{who}'"), r))
             .await?;
@@ -53,6 +59,7 @@ impl pb::session_server::Session for Api {
         &self,
         req: Request<Streaming<pb::HeartbeatRequest>>,
     ) -> Result<Response<Self::HeartbeatStream>, Status> {
+        let caller = Caller::of(&req);
         let mut inbound = req.into_inner();
         let (tx, rx) = mpsc::channel(16);
         let api = self.clone();
@@ -66,7 +73,7 @@ impl pb::session_server::Session for Api {
                     _ = shutdown.changed() => break,
                 };
                 let Some(Ok(m)) = msg else { break };
-                let reply = match api.inner.lease.heartbeat(&m.lease_id) {
+                let reply = match api.inner.lease.heartbeat(&m.lease_id, &caller) {
                     Ok(rem) => Ok(pb::LeaseStatus {
                         valid: true,
                         remaining_ms: rem.as_millis() as u32,
@@ -122,6 +129,23 @@ impl pb::session_server::Session for Api {
         self.holder(&req)?;
         self.ask(Cmd::ClearEStop).await?;
         Ok(Response::new(self.status_pb()))
+    }
+
+    async fn who_am_i(&self, req: Request<pb::Empty>) -> Result<Response<pb::Identity>, Status> {
+        let c = Caller::of(&req);
+        Ok(Response::new(pb::Identity {
+            name: c.name,
+            role: c.role.pb() as i32,
+            credential: c.credential.name().into(),
+            peer: c.peer.map(|p| p.to_string()).unwrap_or_default(),
+            methods: roles::RULES
+                .iter()
+                .map(|r| pb::MethodRole {
+                    method: r.path.into(),
+                    role: r.role.pb() as i32,
+                })
+                .collect(),
+        }))
     }
 
     async fn calibrate(
