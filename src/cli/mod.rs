@@ -113,6 +113,9 @@ enum Cmd {
     FirmwareEmulator(hw::EmulatorArgs),
     /// Standstill calibration of the hardware rig over its serial link.
     Calibrate(hw::CalibrateArgs),
+    /// The users file of `serve --users`: add (prints a new token once), remove, list.
+    #[command(subcommand)]
+    User(user::UserCmd),
 }
 
 #[derive(Debug, Subcommand)]
@@ -123,12 +126,16 @@ enum LogCmd {
 }
 
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("out").required(true).multiple(true).args(["csv", "audit"])))]
 struct ExportArgs {
     /// The .mcap recording.
     input: PathBuf,
-    /// Write CSV here.
+    /// Write the samples as CSV here.
     #[arg(long = "csv")]
-    csv: PathBuf,
+    csv: Option<PathBuf>,
+    /// Write the audit trail (who called what, with what result) as JSON Lines here.
+    #[arg(long = "audit")]
+    audit: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -210,9 +217,12 @@ struct ServeArgs {
     /// Attitude envelope (deg).
     #[arg(long, default_value_t = 30.0)]
     envelope: f64,
-    /// File holding the bearer token every call except health must present.
+    /// File holding the bearer token every call except health must present (one admin; see
+    /// --users for several users with roles).
     #[arg(long)]
     token_file: Option<PathBuf>,
+    #[command(flatten)]
+    access: serve_access::AccessArgs,
     /// TLS certificate (PEM).
     #[arg(long, requires = "tls_key")]
     tls_cert: Option<PathBuf>,
@@ -435,6 +445,8 @@ macro_rules! say {
 
 // After `say!`, which it uses.
 mod hw;
+mod serve_access;
+mod user;
 
 fn print_json(v: &serde_json::Value) {
     say!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
@@ -1029,6 +1041,8 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
         max_stall_periods: a.max_stall_periods,
         envelope_deg: a.envelope,
         token,
+        users: a.access.users.clone(),
+        limits: a.access.limits(),
         tls: a
             .tls_cert
             .as_ref()
@@ -1061,6 +1075,14 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
         if let Some(p) = &running.recording {
             say!("tworotor serve: recording to {}", p.display());
         }
+        let n = running.nofile;
+        say!(
+            "tworotor serve: at most {} connections (open files: soft limit {} raised to {}, hard {})",
+            running.connection_cap,
+            n.was,
+            n.now,
+            n.hard
+        );
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
             .map_err(|e| CliError::Serve(format!("cannot watch SIGTERM: {e}")))?;
         tokio::select! {
@@ -1076,13 +1098,38 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
     })
 }
 
+fn run_export(a: &ExportArgs) -> Result<(), CliError> {
+    use tworotor_server::record;
+    let cut = |complete: bool| {
+        if complete {
+            ""
+        } else {
+            " (the recording was cut short; read up to its last flushed chunk)"
+        }
+    };
+    if let Some(csv) = &a.csv {
+        let (n, complete) = record::export_csv(&a.input, csv).map_err(CliError::File)?;
+        eprintln!("wrote {n} samples to {}{}", csv.display(), cut(complete));
+    }
+    if let Some(out) = &a.audit {
+        let (n, complete) = record::export_audit(&a.input, out).map_err(CliError::File)?;
+        eprintln!("wrote {n} audit records to {}{}", out.display(), cut(complete));
+    }
+    Ok(())
+}
+
 /// Runs the CLI on the process arguments and returns the exit code.
 pub fn main() -> i32 {
     // FMU log messages and warnings go to stderr through tracing (RUST_LOG to change the level).
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                .unwrap_or_else(|_| {
+                    // The audit trail and users-file reloads are info lines worth seeing.
+                    tracing_subscriber::EnvFilter::new(
+                        "warn,tworotor::audit=info,tworotor::users=info",
+                    )
+                }),
         )
         .with_writer(std::io::stderr)
         .try_init();
@@ -1127,19 +1174,8 @@ pub fn main() -> i32 {
         Cmd::FirmwareEmulator(a) => hw::run_emulator(a),
         Cmd::Calibrate(a) => hw::run_calibrate(a),
         Cmd::Cosim(a) => run_cosim(a),
-        Cmd::Log(LogCmd::Export(a)) => tworotor_server::record::export_csv(&a.input, &a.csv)
-            .map(|(n, complete)| {
-                eprintln!(
-                    "wrote {n} samples to {}{}",
-                    a.csv.display(),
-                    if complete {
-                        ""
-                    } else {
-                        " (the recording was cut short; read up to its last flushed chunk)"
-                    }
-                );
-            })
-            .map_err(CliError::File),
+        Cmd::Log(LogCmd::Export(a)) => run_export(a),
+        Cmd::User(c) => user::run(c),
     };
     match r {
         Ok(()) => 0,

@@ -103,6 +103,21 @@ async fn bearer_token_is_required_except_for_health() {
         .expect("status")
         .into_inner();
     assert!(!st.estop_latched, "an unauthenticated e-stop did nothing");
+    // The heartbeat stream needs the token as well. (Asked before a lease is held: past the
+    // throttle's burst of failures, each failure's answer waits its turn, longer than a lease.)
+    let (tx, rx) = tokio::sync::mpsc::channel(4);
+    tx.send(pb::HeartbeatRequest {
+        lease_id: "any".into(),
+    })
+    .await
+    .expect("queue");
+    expect_err(
+        s.heartbeat(tokio_stream::wrappers::ReceiverStream::new(rx))
+            .await
+            .map(|_| ()),
+        Code::Unauthenticated,
+        &[],
+    );
 
     // With the token: lease, arm, telemetry.
     let lease = s
@@ -116,20 +131,6 @@ async fn bearer_token_is_required_except_for_health() {
         .await
         .expect("acquire")
         .into_inner();
-    // The heartbeat stream needs the token as well.
-    let (tx, rx) = tokio::sync::mpsc::channel(4);
-    tx.send(pb::HeartbeatRequest {
-        lease_id: lease.lease_id.clone(),
-    })
-    .await
-    .expect("queue");
-    expect_err(
-        s.heartbeat(tokio_stream::wrappers::ReceiverStream::new(rx))
-            .await
-            .map(|_| ()),
-        Code::Unauthenticated,
-        &[],
-    );
     let mut tel = srv
         .telemetry()
         .subscribe(bearer(
@@ -159,7 +160,9 @@ async fn bearer_token_is_required_except_for_health() {
         .into_inner();
     assert!(!clear.estop_latched);
 
-    // Health answers without a token.
+    // Health answers without a token. The e-stop above left its cause latched (until the next
+    // arm): the rig's services and the overall name go NOT_SERVING (within the health task's
+    // poll), telemetry still serves.
     let mut h = HealthClient::new(srv.new_channel().await);
     for svc in [
         "",
@@ -167,17 +170,29 @@ async fn bearer_token_is_required_except_for_health() {
         "tworotor.v1.Telemetry",
         "tworotor.v1.Motors",
     ] {
-        let r = within(
-            D2,
-            "health",
-            h.check(HealthCheckRequest {
-                service: svc.into(),
-            }),
-        )
-        .await
-        .expect("health without a token")
-        .into_inner();
-        assert_eq!(r.status, ServingStatus::Serving as i32, "{svc:?}");
+        let want = if svc == "tworotor.v1.Telemetry" {
+            ServingStatus::Serving
+        } else {
+            ServingStatus::NotServing
+        } as i32;
+        let t0 = std::time::Instant::now();
+        loop {
+            let r = within(
+                D2,
+                "health",
+                h.check(HealthCheckRequest {
+                    service: svc.into(),
+                }),
+            )
+            .await
+            .expect("health without a token")
+            .into_inner();
+            if r.status == want {
+                break;
+            }
+            assert!(t0.elapsed() < D2, "{svc:?}: {} != {want}", r.status);
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
     }
     expect_err(
         h.check(HealthCheckRequest {

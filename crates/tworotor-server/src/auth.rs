@@ -1,17 +1,21 @@
 //! Authentication and authorization of every call: one tower layer in front of all services
 //! (inside the gRPC-Web translation, so the console's calls pass it too). For each call it
-//! waits its turn if the peer's failed attempts are being throttled (`throttle`), identifies
-//! the caller by bearer token or TLS client certificate (`users`), checks the role the method
-//! needs (`roles`, before any handler or lease check), writes the audit record of every call
-//! that changes something (`audit`), hands the handler the [`Caller`] in the request's
-//! extensions, and ends the call, stream or not, the moment a reload removes or changes the
-//! caller's user. Health is open; everything else needs a user when authentication is on.
+//! identifies the caller by bearer token or TLS client certificate (`users`), checks the role
+//! the method needs (`roles`, before any handler or lease check), writes the audit record of
+//! every call that changes something (`audit`), hands the handler the [`Caller`] in the
+//! request's extensions, and ends the call, stream or not, the moment a reload removes or
+//! changes the caller's user. Health is open; everything else needs a user when authentication
+//! is on.
+//!
+//! Credentials are checked as soon as a call arrives; only a failure's answer is held back
+//! (`throttle`: per peer address, after a burst), and an address whose queue of held answers
+//! is full is refused unchecked. So a valid caller is not slowed by someone else's guesses.
 
 use super::audit::{self, Audit, Record};
 use super::conn::Peer;
 use super::error::{self, ServerError};
 use super::roles::{self, Role};
-use super::throttle::{Throttle, Turn};
+use super::throttle::Throttle;
 use super::users::{Directory, User, Users};
 use bytes::Bytes;
 use http_body_util::BodyExt;
@@ -246,16 +250,12 @@ impl Gate {
         let ip = peer
             .addr
             .map_or(IpAddr::from([0, 0, 0, 0]), |a| a.ip());
-        match self.throttle.turn(ip, Instant::now()) {
-            Turn::Now => {}
-            Turn::After(d) => tokio::time::sleep(d).await,
-            Turn::Refused(d) => {
-                self.note_throttled(ip);
-                return Ok(error::response(ServerError::Throttled(format!(
-                    "too many failed authentications from {ip}: try again in {:.0} s",
-                    d.as_secs_f64().ceil()
-                ))));
-            }
+        if let Err(behind) = self.throttle.admit(ip, Instant::now()) {
+            self.note_throttled(ip);
+            return Ok(error::response(ServerError::Throttled(format!(
+                "too many failed authentications from {ip}: try again in {:.0} s",
+                behind.as_secs_f64().ceil()
+            ))));
         }
         let rule = roles::rule(&path);
         let attempted = if req.headers().contains_key("authorization") {
@@ -268,9 +268,10 @@ impl Gate {
         let caller = match self.authenticate(req.headers(), &peer) {
             Ok(c) => c,
             Err(e) => {
-                self.throttle.failed(ip, Instant::now());
+                let hold = self.throttle.failed(ip, Instant::now());
                 let st = (tonic::Code::Unauthenticated, e.to_string());
                 self.record(&path, None, attempted, &peer, json!({}), st);
+                tokio::time::sleep(hold).await;
                 return Ok(error::response(e));
             }
         };

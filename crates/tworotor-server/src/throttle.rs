@@ -1,9 +1,11 @@
 //! Throttling of failed authentications per peer address. Each address has a bucket of
-//! [`BURST`] failures that refills at [`REFILL_PER_S`]; while it is empty, that address's calls
-//! are checked one at a time, [`PENALTY`] apart (the wait is asynchronous: nothing else waits,
-//! the loop least of all), and a call that would wait more than [`MAX_WAIT`] is refused at once
-//! without being checked. So a guessing burst from one address gets a few answers per second,
-//! and other addresses (the class, the e-stop) do not notice it.
+//! [`BURST`] failures that refills at [`REFILL_PER_S`]. Once it is empty, each further failure
+//! from that address is answered only at its turn, [`PENALTY`] after the one before (the wait is
+//! asynchronous: nothing else waits, the loop least of all), and while that queue reaches more
+//! than [`MAX_WAIT`] ahead, the address's calls are refused without being checked. So a guessing
+//! burst gets about one checked guess per `PENALTY`, while a caller with valid credentials at
+//! the same address passes at once (unless the queue is full), and other addresses do not
+//! notice anything.
 
 use std::collections::HashMap;
 use std::net::IpAddr;
@@ -14,11 +16,12 @@ use std::time::{Duration, Instant};
 pub const BURST: f64 = 10.0;
 /// Failures per second that an address may keep up without being slowed down.
 pub const REFILL_PER_S: f64 = 1.0;
-/// While slowed down, one check per this interval.
+/// While slowed down, one failure answered per this interval.
 pub const PENALTY: Duration = Duration::from_millis(500);
-/// A call that would wait longer than this is refused unchecked.
+/// While the answers queued for an address reach further ahead than this, its calls are
+/// refused unchecked.
 pub const MAX_WAIT: Duration = Duration::from_secs(4);
-/// Addresses tracked at most (the oldest are forgotten first).
+/// Addresses tracked at most (the quietest are forgotten first).
 const MAX_PEERS: usize = 4096;
 
 #[derive(Debug, Clone, Copy)]
@@ -26,7 +29,7 @@ struct Peer {
     /// Failures left before slowing down.
     tokens: f64,
     updated: Instant,
-    /// When the next check may run (slowed down only).
+    /// When the next slowed-down failure may be answered.
     next_turn: Instant,
 }
 
@@ -38,17 +41,6 @@ impl Peer {
     }
 }
 
-/// What a peer's call must do before its credentials are checked.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Turn {
-    /// Go ahead.
-    Now,
-    /// Wait this long first.
-    After(Duration),
-    /// Refused: the address is this far behind.
-    Refused(Duration),
-}
-
 /// The per-address failure buckets.
 #[derive(Debug, Default)]
 pub struct Throttle {
@@ -56,41 +48,29 @@ pub struct Throttle {
 }
 
 impl Throttle {
-    /// The turn of a call from `ip` at `now` (a slowed-down address's call takes the next slot).
-    pub fn turn(&self, ip: IpAddr, now: Instant) -> Turn {
-        let Ok(mut peers) = self.peers.lock() else {
-            return Turn::Now;
+    /// Whether a call from `ip` may be checked at all: `Err(behind)` while its address's queue
+    /// of slowed-down answers reaches more than [`MAX_WAIT`] ahead.
+    pub fn admit(&self, ip: IpAddr, now: Instant) -> Result<(), Duration> {
+        let Ok(peers) = self.peers.lock() else {
+            return Ok(());
         };
-        let Some(p) = peers.get_mut(&ip) else {
-            return Turn::Now;
-        };
-        p.refill(now);
-        if p.tokens >= 1.0 {
-            return Turn::Now;
-        }
-        let at = p.next_turn.max(now);
-        let wait = at - now;
-        if wait > MAX_WAIT {
-            return Turn::Refused(wait);
-        }
-        p.next_turn = at + PENALTY;
-        if wait.is_zero() {
-            Turn::Now
-        } else {
-            Turn::After(wait)
+        match peers.get(&ip) {
+            Some(p) if p.next_turn > now + MAX_WAIT => Err(p.next_turn - now),
+            _ => Ok(()),
         }
     }
 
-    /// Counts a failed authentication from `ip`; returns whether the address is now slowed down.
-    pub fn failed(&self, ip: IpAddr, now: Instant) -> bool {
+    /// Counts a failed authentication from `ip`; returns how long its answer must wait (zero
+    /// while the address is within its burst).
+    pub fn failed(&self, ip: IpAddr, now: Instant) -> Duration {
         let Ok(mut peers) = self.peers.lock() else {
-            return false;
+            return Duration::ZERO;
         };
         if peers.len() >= MAX_PEERS && !peers.contains_key(&ip) {
-            // Forget the addresses that have refilled, else the longest quiet one.
+            // Forget the addresses that have refilled, else the one quiet for longest.
             peers.retain(|_, p| {
                 p.refill(now);
-                p.tokens < BURST
+                p.tokens < BURST || p.next_turn > now
             });
             if peers.len() >= MAX_PEERS
                 && let Some(oldest) = peers.iter().min_by_key(|(_, p)| p.updated).map(|(k, _)| *k)
@@ -104,8 +84,13 @@ impl Throttle {
             next_turn: now,
         });
         p.refill(now);
-        p.tokens = (p.tokens - 1.0).max(0.0);
-        p.tokens < 1.0
+        if p.tokens >= 1.0 {
+            p.tokens -= 1.0;
+            return Duration::ZERO;
+        }
+        let at = p.next_turn.max(now);
+        p.next_turn = at + PENALTY;
+        at - now
     }
 }
 
@@ -114,30 +99,30 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_burst_is_slowed_to_one_check_per_penalty_and_refills() {
+    fn a_burst_is_answered_one_failure_per_penalty_then_refused_unchecked() {
         let t = Throttle::default();
         let ip: IpAddr = "10.0.0.7".parse().expect("ip");
         let other: IpAddr = "10.0.0.8".parse().expect("ip");
         let t0 = Instant::now();
-        for i in 0..9 {
-            assert!(!t.failed(ip, t0), "failure {i}");
-            assert_eq!(t.turn(ip, t0), Turn::Now);
+        for i in 0..BURST as u32 {
+            assert_eq!(t.failed(ip, t0), Duration::ZERO, "failure {i}");
         }
-        assert!(t.failed(ip, t0), "the 10th failure empties the bucket");
-        // Slowed down: each call takes the next slot, PENALTY apart, up to MAX_WAIT.
-        assert_eq!(t.turn(ip, t0), Turn::Now);
-        assert_eq!(t.turn(ip, t0), Turn::After(PENALTY));
-        assert_eq!(t.turn(ip, t0), Turn::After(PENALTY * 2));
-        let slots = (MAX_WAIT.as_millis() / PENALTY.as_millis()) as u32;
-        for k in 3..=slots {
-            assert_eq!(t.turn(ip, t0), Turn::After(PENALTY * k));
+        // Slowed down: each failure's answer takes the next turn, PENALTY apart.
+        for k in 0..=(MAX_WAIT.as_millis() / PENALTY.as_millis()) as u32 {
+            assert_eq!(t.admit(ip, t0), Ok(()), "turn {k}");
+            assert_eq!(t.failed(ip, t0), PENALTY * k);
         }
-        assert!(matches!(t.turn(ip, t0), Turn::Refused(_)));
+        // The queue now reaches more than MAX_WAIT ahead: refused unchecked.
+        assert!(t.admit(ip, t0).is_err());
         // Another address is not affected.
-        assert_eq!(t.turn(other, t0), Turn::Now);
-        // One failure's worth refills in 1 / REFILL_PER_S.
-        let later = t0 + Duration::from_secs_f64(1.0 / REFILL_PER_S);
-        assert_eq!(t.turn(ip, later), Turn::Now);
+        assert_eq!(t.admit(other, t0), Ok(()));
+        assert_eq!(t.failed(other, t0), Duration::ZERO);
+        // As the turns pass, the address may be checked again; its bucket refills at
+        // REFILL_PER_S.
+        let later = t0 + MAX_WAIT + PENALTY * 2;
+        assert_eq!(t.admit(ip, later), Ok(()));
+        let much_later = later + Duration::from_secs_f64(BURST / REFILL_PER_S);
+        assert_eq!(t.failed(ip, much_later), Duration::ZERO);
     }
 
     #[test]
