@@ -7,6 +7,7 @@ mod firmware_qemu;
 mod fmu_rig;
 mod load;
 mod loop_limits;
+mod roles;
 mod rpc;
 mod security;
 mod serial;

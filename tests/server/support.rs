@@ -157,6 +157,77 @@ pub fn bearer<T>(mut r: Request<T>, token: &str) -> Request<T> {
     r
 }
 
+/// A request as the user with this token.
+pub fn as_user<T>(msg: T, token: &str) -> Request<T> {
+    bearer(Request::new(msg), token)
+}
+
+/// A users file `users.toml` in `dir`, one user per (name, role), each with a new token (made by
+/// the server's `users::add`, as `tworotor user add` makes them); returns its path and the
+/// tokens by name.
+pub fn users_file(
+    dir: &std::path::Path,
+    users: &[(&str, tworotor_server::roles::Role)],
+) -> (PathBuf, std::collections::HashMap<String, String>) {
+    let path = dir.join("users.toml");
+    let mut tokens = std::collections::HashMap::new();
+    for (name, role) in users {
+        let t = tworotor_server::users::add(
+            &path,
+            name,
+            *role,
+            tworotor_server::users::NewCredential::Token,
+        )
+        .expect("add user")
+        .expect("a token");
+        tokens.insert(name.to_string(), t);
+    }
+    (path, tokens)
+}
+
+/// Calls any RPC by its path with an empty request (a valid encoding of every request message)
+/// and reads the reply as `Empty` (its fields skipped): whether the server took the call, and
+/// with what status. A streaming call counts as taken once its stream starts.
+pub async fn call_any(
+    ch: Channel,
+    m: &tworotor_server::roles::ProtoMethod,
+    token: Option<&str>,
+) -> Result<(), Status> {
+    let mut g = tonic::client::Grpc::new(ch);
+    g.ready()
+        .await
+        .map_err(|e| Status::unavailable(format!("not ready: {e}")))?;
+    let path = http::uri::PathAndQuery::from_static(m.path);
+    let codec = tonic_prost::ProstCodec::<pb::Empty, pb::Empty>::default();
+    fn req<T>(msg: T, token: Option<&str>) -> Request<T> {
+        match token {
+            Some(t) => bearer(Request::new(msg), t),
+            None => Request::new(msg),
+        }
+    }
+    let d = Duration::from_secs(5);
+    match (m.client_streaming, m.server_streaming) {
+        (false, false) => within(d, m.path, g.unary(req(pb::Empty {}, token), path, codec))
+            .await
+            .map(|_| ()),
+        (false, true) => within(d, m.path, g.server_streaming(req(pb::Empty {}, token), path, codec))
+            .await
+            .map(|_| ()),
+        (true, false) => {
+            let s = tokio_stream::iter([pb::Empty {}]);
+            within(d, m.path, g.client_streaming(req(s, token), path, codec))
+                .await
+                .map(|_| ())
+        }
+        (true, true) => {
+            let s = tokio_stream::iter([pb::Empty {}]);
+            within(d, m.path, g.streaming(req(s, token), path, codec))
+                .await
+                .map(|_| ())
+        }
+    }
+}
+
 /// A request with raw `authorization` metadata.
 pub fn with_auth<T>(msg: T, value: &str) -> Request<T> {
     let mut r = Request::new(msg);

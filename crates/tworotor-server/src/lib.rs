@@ -31,7 +31,7 @@ pub mod record;
 mod reload;
 pub mod roles;
 mod service;
-mod throttle;
+pub mod throttle;
 mod tls;
 pub mod users;
 pub mod web;
