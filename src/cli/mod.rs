@@ -1132,6 +1132,8 @@ pub fn main() -> i32 {
                 }),
         )
         .with_writer(std::io::stderr)
+        // Colour only for a terminal: the audit lines often go to a file or a journal.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     let cli = match Cli::try_parse() {
         Ok(c) => c,

@@ -14,3 +14,4 @@ mod serial;
 mod smoke;
 mod support;
 mod telemetry;
+mod users;

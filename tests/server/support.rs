@@ -498,13 +498,29 @@ pub async fn wait_sample(
 /// Starts `tworotor serve --listen 127.0.0.1:0 ARGS...` as a process; returns it and the address
 /// it printed. Its stdout is drained in the background so the pipe never fills.
 pub fn serve_process<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (std::process::Child, String) {
+    serve_process_with(args, std::process::Stdio::null())
+}
+
+/// [`serve_process`] with its stderr (the audit lines, reload reports) appended to `log`.
+pub fn serve_logged<S: AsRef<std::ffi::OsStr>>(
+    args: &[S],
+    log: &std::path::Path,
+) -> (std::process::Child, String) {
+    let f = std::fs::File::create(log).expect("log file");
+    serve_process_with(args, f.into())
+}
+
+fn serve_process_with<S: AsRef<std::ffi::OsStr>>(
+    args: &[S],
+    stderr: std::process::Stdio,
+) -> (std::process::Child, String) {
     use std::io::{BufRead, BufReader};
     use std::process::{Command, Stdio};
     let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
         .args(["serve", "--listen", "127.0.0.1:0"])
         .args(args)
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(stderr)
         .spawn()
         .expect("spawn serve");
     let mut lines = BufReader::new(c.stdout.take().expect("stdout")).lines();

@@ -67,7 +67,8 @@ impl Audit {
             method = %r.method,
             request = %r.request,
             result = %r.result,
-            message = ?r.message,
+            // (`message` is tracing's own field: the event's text.)
+            detail = ?r.message,
             "audit"
         );
         if let Some(tx) = &self.recorder {
