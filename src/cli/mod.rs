@@ -1113,7 +1113,11 @@ fn run_export(a: &ExportArgs) -> Result<(), CliError> {
     }
     if let Some(out) = &a.audit {
         let (n, complete) = record::export_audit(&a.input, out).map_err(CliError::File)?;
-        eprintln!("wrote {n} audit records to {}{}", out.display(), cut(complete));
+        eprintln!(
+            "wrote {n} audit records to {}{}",
+            out.display(),
+            cut(complete)
+        );
     }
     Ok(())
 }
@@ -1123,13 +1127,10 @@ pub fn main() -> i32 {
     // FMU log messages and warnings go to stderr through tracing (RUST_LOG to change the level).
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| {
-                    // The audit trail and users-file reloads are info lines worth seeing.
-                    tracing_subscriber::EnvFilter::new(
-                        "warn,tworotor::audit=info,tworotor::users=info",
-                    )
-                }),
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+                // The audit trail and users-file reloads are info lines worth seeing.
+                tracing_subscriber::EnvFilter::new("warn,tworotor::audit=info,tworotor::users=info")
+            }),
         )
         .with_writer(std::io::stderr)
         // Colour only for a terminal: the audit lines often go to a file or a journal.

@@ -59,13 +59,21 @@ fn spec(m: &ProtoMethod) -> Role {
     } else if ADMIN.contains(&s) {
         Role::Admin
     } else {
-        panic!("{} is in none of the lists: add it to the issue's table", m.path)
+        panic!(
+            "{} is in none of the lists: add it to the issue's table",
+            m.path
+        )
     }
 }
 
 #[test]
 fn the_lists_cover_every_rpc_of_the_protos_once() {
-    let listed: Vec<&str> = OBSERVER.iter().chain(OPERATOR).chain(ADMIN).copied().collect();
+    let listed: Vec<&str> = OBSERVER
+        .iter()
+        .chain(OPERATOR)
+        .chain(ADMIN)
+        .copied()
+        .collect();
     assert_eq!(listed.len(), PROTO_METHODS.len());
     for m in PROTO_METHODS {
         spec(m);
@@ -192,7 +200,9 @@ async fn the_role_is_checked_before_the_lease_and_design_with_apply_needs_an_ope
         .into_inner();
     assert!(!d.applied && d.stable);
     expect_err(
-        srv.controller().design_gains(as_user(design(true), olga)).await,
+        srv.controller()
+            .design_gains(as_user(design(true), olga))
+            .await,
         Code::PermissionDenied,
         &["needs the role operator; your role is observer"],
     );
@@ -212,7 +222,11 @@ async fn whoami(srv: &Srv, token: Option<&str>) -> pb::Identity {
         Some(t) => as_user(pb::Empty {}, t),
         None => tonic::Request::new(pb::Empty {}),
     };
-    srv.session().who_am_i(r).await.expect("WhoAmI").into_inner()
+    srv.session()
+        .who_am_i(r)
+        .await
+        .expect("WhoAmI")
+        .into_inner()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -233,7 +247,11 @@ async fn whoami_and_the_lease_holder_are_the_authenticated_name() {
         // The table the server checks, for every method: what the console disables.
         assert_eq!(id.methods.len(), PROTO_METHODS.len() + 2);
         for m in PROTO_METHODS {
-            let e = id.methods.iter().find(|x| x.method == m.path).expect("listed");
+            let e = id
+                .methods
+                .iter()
+                .find(|x| x.method == m.path)
+                .expect("listed");
             assert_eq!(e.role, spec(m).pb() as i32, "{}", m.path);
         }
     }
@@ -273,7 +291,10 @@ async fn whoami_and_the_lease_holder_are_the_authenticated_name() {
     o.token = Some("desk-token".into());
     let srv = Srv::start(o).await;
     let id = whoami(&srv, Some("desk-token")).await;
-    assert_eq!((id.name.as_str(), id.role), ("admin", pb::Role::Admin as i32));
+    assert_eq!(
+        (id.name.as_str(), id.role),
+        ("admin", pb::Role::Admin as i32)
+    );
     srv.stop().await;
 
     // Without authentication (loopback, a rig on a desk): everyone is an unnamed admin, and
@@ -322,7 +343,11 @@ async fn failed_authentications_are_slowed_per_address_and_a_valid_caller_is_not
         .get_status(as_user(pb::Empty {}, &t["olga"]))
         .await
         .expect("a valid token passes");
-    assert!(t0.elapsed() < Duration::from_millis(400), "{:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < Duration::from_millis(400),
+        "{:?}",
+        t0.elapsed()
+    );
     // A burst of concurrent guesses fills the queue; the rest are refused unchecked.
     let guesses = (0..16).map(|_| {
         let mut s = srv.session();
@@ -345,7 +370,10 @@ async fn failed_authentications_are_slowed_per_address_and_a_valid_caller_is_not
     assert!(unchecked > 0, "{out:?}");
     for r in &out {
         let c = r.as_ref().expect_err("all fail").code();
-        assert!(matches!(c, Code::Unauthenticated | Code::ResourceExhausted), "{c:?}");
+        assert!(
+            matches!(c, Code::Unauthenticated | Code::ResourceExhausted),
+            "{c:?}"
+        );
     }
     srv.stop().await;
 }

@@ -210,9 +210,13 @@ pub async fn call_any(
         (false, false) => within(d, m.path, g.unary(req(pb::Empty {}, token), path, codec))
             .await
             .map(|_| ()),
-        (false, true) => within(d, m.path, g.server_streaming(req(pb::Empty {}, token), path, codec))
-            .await
-            .map(|_| ()),
+        (false, true) => within(
+            d,
+            m.path,
+            g.server_streaming(req(pb::Empty {}, token), path, codec),
+        )
+        .await
+        .map(|_| ()),
         (true, false) => {
             let s = tokio_stream::iter([pb::Empty {}]);
             within(d, m.path, g.client_streaming(req(s, token), path, codec))
@@ -498,31 +502,60 @@ pub async fn wait_sample(
 /// Starts `tworotor serve --listen 127.0.0.1:0 ARGS...` as a process; returns it and the address
 /// it printed. Its stdout is drained in the background so the pipe never fills.
 pub fn serve_process<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (std::process::Child, String) {
-    serve_process_with(args, std::process::Stdio::null())
+    serve_process_with(args, std::process::Stdio::null(), None)
 }
 
-/// [`serve_process`] with its stderr (the audit lines, reload reports) appended to `log`.
+/// [`serve_process`] with its stderr (the audit lines, reload reports) written to `log`.
 pub fn serve_logged<S: AsRef<std::ffi::OsStr>>(
     args: &[S],
     log: &std::path::Path,
 ) -> (std::process::Child, String) {
     let f = std::fs::File::create(log).expect("log file");
-    serve_process_with(args, f.into())
+    serve_process_with(args, f.into(), None)
+}
+
+/// [`serve_logged`], started under the open-file limits `(soft, hard)` (as `ulimit -Sn` /
+/// `-Hn` would start it).
+pub fn serve_limited<S: AsRef<std::ffi::OsStr>>(
+    args: &[S],
+    log: &std::path::Path,
+    nofile: (u64, u64),
+) -> (std::process::Child, String) {
+    let f = std::fs::File::create(log).expect("log file");
+    serve_process_with(args, f.into(), Some(nofile))
 }
 
 fn serve_process_with<S: AsRef<std::ffi::OsStr>>(
     args: &[S],
     stderr: std::process::Stdio,
+    nofile: Option<(u64, u64)>,
 ) -> (std::process::Child, String) {
     use std::io::{BufRead, BufReader};
+    use std::os::unix::process::CommandExt;
     use std::process::{Command, Stdio};
-    let mut c = Command::new(env!("CARGO_BIN_EXE_tworotor"))
-        .args(["serve", "--listen", "127.0.0.1:0"])
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_tworotor"));
+    cmd.args(["serve", "--listen", "127.0.0.1:0"])
         .args(args)
         .stdout(Stdio::piped())
-        .stderr(stderr)
-        .spawn()
-        .expect("spawn serve");
+        .stderr(stderr);
+    if let Some((soft, hard)) = nofile {
+        // SAFETY: between fork and exec the closure only calls setrlimit(2), which is
+        // async-signal-safe, on a struct on its own stack.
+        unsafe {
+            cmd.pre_exec(move || {
+                let l = libc::rlimit {
+                    rlim_cur: soft,
+                    rlim_max: hard,
+                };
+                if libc::setrlimit(libc::RLIMIT_NOFILE, &l) == 0 {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
+    }
+    let mut c = cmd.spawn().expect("spawn serve");
     let mut lines = BufReader::new(c.stdout.take().expect("stdout")).lines();
     let first = lines.next().expect("a line").expect("utf8");
     let addr = first

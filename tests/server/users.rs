@@ -43,14 +43,41 @@ fn user_add_prints_the_token_once_and_keeps_only_its_hash() {
     assert!(text.contains(&tworotor_server::users::token_hash(&t)));
     let out = tworotor(&["user", "list", "--users", f]);
     let list = String::from_utf8_lossy(&out.stdout);
-    assert!(list.contains("alice") && list.contains("operator"), "{list}");
+    assert!(
+        list.contains("alice") && list.contains("operator"),
+        "{list}"
+    );
     assert!(list.contains("bob") && list.contains("observer"), "{list}");
     // Usage errors exit 2, a refused file edit 1, each naming the problem.
     let cases: [(&[&str], i32, &str); 4] = [
-        (&["user", "add", "--users", f, "--role", "root", "carol"], 2, "unknown role 'root'"),
-        (&["user", "add", "--users", f, "--role", "admin", "carol smith"], 2, "user name 'carol smith'"),
-        (&["user", "add", "--users", f, "--role", "admin", "alice"], 1, "a user 'alice' exists already"),
-        (&["user", "remove", "--users", f, "nobody"], 1, "no user 'nobody'"),
+        (
+            &["user", "add", "--users", f, "--role", "root", "carol"],
+            2,
+            "unknown role 'root'",
+        ),
+        (
+            &[
+                "user",
+                "add",
+                "--users",
+                f,
+                "--role",
+                "admin",
+                "carol smith",
+            ],
+            2,
+            "user name 'carol smith'",
+        ),
+        (
+            &["user", "add", "--users", f, "--role", "admin", "alice"],
+            1,
+            "a user 'alice' exists already",
+        ),
+        (
+            &["user", "remove", "--users", f, "nobody"],
+            1,
+            "no user 'nobody'",
+        ),
     ];
     for (args, code, msg) in cases {
         let out = tworotor(args);
@@ -91,7 +118,11 @@ fn rewrite_unseen(file: &Path, text: &str) {
 fn without(file: &Path, gone: &[&str]) -> String {
     let text = std::fs::read_to_string(file).expect("read");
     text.split("\n[[user]]\n")
-        .filter(|block| !gone.iter().any(|g| block.contains(&format!("name = \"{g}\""))))
+        .filter(|block| {
+            !gone
+                .iter()
+                .any(|g| block.contains(&format!("name = \"{g}\"")))
+        })
         .collect::<Vec<_>>()
         .join("\n[[user]]\n")
 }
@@ -159,15 +190,18 @@ async fn sighup_cuts_a_removed_user_mid_stream_and_the_loop_keeps_running() {
     // The heartbeat carries oscar's token and the lease.
     let (hb_tx, hb_rx) = tokio::sync::mpsc::channel(4);
     let mut hb_req = as_user(tokio_stream::wrappers::ReceiverStream::new(hb_rx), &oscar);
-    hb_req.metadata_mut().insert(
-        "tworotor-lease",
-        lease.lease_id.parse().expect("ascii"),
-    );
+    hb_req
+        .metadata_mut()
+        .insert("tworotor-lease", lease.lease_id.parse().expect("ascii"));
     let beat = pb::HeartbeatRequest {
         lease_id: lease.lease_id.clone(),
     };
     hb_tx.send(beat.clone()).await.expect("first beat");
-    let mut hb = session.heartbeat(hb_req).await.expect("heartbeat").into_inner();
+    let mut hb = session
+        .heartbeat(hb_req)
+        .await
+        .expect("heartbeat")
+        .into_inner();
     let beats = tokio::spawn(async move {
         loop {
             tokio::time::sleep(Duration::from_millis(40)).await;
@@ -198,7 +232,10 @@ async fn sighup_cuts_a_removed_user_mid_stream_and_the_loop_keeps_running() {
         .find(|l| l.contains("/tworotor.v1.Session/Arm") && l.contains("result=OK"))
         .unwrap_or_else(|| panic!("no audit line of the arm: {text}"));
     assert!(arm_line.contains("tworotor::audit"), "{arm_line}");
-    assert!(arm_line.contains("user=\"oscar\"") && arm_line.contains("role=operator"), "{arm_line}");
+    assert!(
+        arm_line.contains("user=\"oscar\"") && arm_line.contains("role=operator"),
+        "{arm_line}"
+    );
 
     // Remove oscar and olga, unseen by the file watch, then SIGHUP.
     rewrite_unseen(&file, &without(&file, &["oscar", "olga"]));

@@ -197,7 +197,10 @@ mod tests {
         // Requests that carry fields have a decoder: their empty message decodes to an object
         // with every field (prost fills defaults), which Empty would not.
         for r in RULES.iter().filter(|r| r.audited) {
-            let m = PROTO_METHODS.iter().find(|m| m.path == r.path).expect("ours");
+            let m = PROTO_METHODS
+                .iter()
+                .find(|m| m.path == r.path)
+                .expect("ours");
             let v = request_fields(m.path, &[]);
             assert!(v.is_object(), "{}: {v}", m.path);
         }

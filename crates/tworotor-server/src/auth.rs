@@ -81,13 +81,10 @@ impl Caller {
     /// The caller of a request that passed `auth`. (A request that did not, which `start`
     /// never serves, would get the least power.)
     pub fn of<T>(req: &tonic::Request<T>) -> Caller {
-        req.extensions()
-            .get::<Caller>()
-            .cloned()
-            .unwrap_or(Caller {
-                role: Role::Observer,
-                ..Caller::anonymous(None)
-            })
+        req.extensions().get::<Caller>().cloned().unwrap_or(Caller {
+            role: Role::Observer,
+            ..Caller::anonymous(None)
+        })
     }
 
     /// The name the lease holder is shown by: the authenticated name; the name the client
@@ -247,9 +244,7 @@ impl Gate {
             return inner.call(req).await;
         }
         let peer = req.extensions().get::<Peer>().cloned().unwrap_or_default();
-        let ip = peer
-            .addr
-            .map_or(IpAddr::from([0, 0, 0, 0]), |a| a.ip());
+        let ip = peer.addr.map_or(IpAddr::from([0, 0, 0, 0]), |a| a.ip());
         if let Err(behind) = self.throttle.admit(ip, Instant::now()) {
             self.note_throttled(ip);
             return Ok(error::response(ServerError::Throttled(format!(

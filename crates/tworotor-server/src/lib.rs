@@ -46,13 +46,13 @@ use api::Inner;
 use auth::{AuthLayer, Gate};
 use control_loop::{Cmd, LoopConfig, LoopHandle};
 use lease::Leases;
-use users::{Directory, Users};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{oneshot, watch};
 use tworotor_core::control::LawConfig;
+use users::{Directory, Users};
 
 /// A running server.
 #[derive(Debug)]

@@ -56,14 +56,13 @@ pub async fn watch(dir: Arc<Directory>, api: Api, mut shutdown: watch::Receiver<
     let Some(path) = dir.path().map(Path::to_path_buf) else {
         return;
     };
-    let mut hup =
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup()) {
-            Ok(s) => Some(s),
-            Err(e) => {
-                tracing::warn!(target: "tworotor::users", "cannot watch SIGHUP ({e}); the users file is still re-read when it changes");
-                None
-            }
-        };
+    let mut hup = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup()) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            tracing::warn!(target: "tworotor::users", "cannot watch SIGHUP ({e}); the users file is still re-read when it changes");
+            None
+        }
+    };
     let mut seen = stamp(&path);
     let mut tick = tokio::time::interval(POLL);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

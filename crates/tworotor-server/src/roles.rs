@@ -239,7 +239,11 @@ mod tests {
         assert_eq!(need(design, &serde_json::json!({"apply": false})), Observer);
         assert_eq!(need(design, &serde_json::Value::Null), Observer);
         assert_eq!(Role::parse("admin"), Ok(Admin));
-        assert!(Role::parse("root").expect_err("no").contains("observer, operator or admin"));
+        assert!(
+            Role::parse("root")
+                .expect_err("no")
+                .contains("observer, operator or admin")
+        );
         assert!(is_open("/grpc.health.v1.Health/Watch"));
         assert!(!is_open("/tworotor.v1.Session/GetStatus"));
     }

@@ -33,9 +33,8 @@ fn certs(path: &Path, flag: &str) -> Result<Vec<CertificateDer<'static>>, Server
 pub fn acceptor(t: &TlsFiles) -> Result<TlsAcceptor, ServerError> {
     let bad = |m: String| ServerError::Startup(format!("TLS configuration: {m}"));
     let chain = certs(&t.cert, "--tls-cert")?;
-    let key = PrivateKeyDer::from_pem_slice(&read(&t.key, "--tls-key")?).map_err(|e| {
-        ServerError::Startup(format!("--tls-key {}: {e}", t.key.display()))
-    })?;
+    let key = PrivateKeyDer::from_pem_slice(&read(&t.key, "--tls-key")?)
+        .map_err(|e| ServerError::Startup(format!("--tls-key {}: {e}", t.key.display())))?;
     // ring, the provider tonic's `tls-ring` builds already; rustls deprecates it for lacking
     // post-quantum key exchange, which aws-lc-rs (a C and cmake build) would add.
     #[allow(deprecated)]
@@ -51,10 +50,12 @@ pub fn acceptor(t: &TlsFiles) -> Result<TlsAcceptor, ServerError> {
                     ServerError::Startup(format!("--tls-client-ca {}: {e}", ca.display()))
                 })?;
             }
-            let v =
-                rustls::server::WebPkiClientVerifier::builder_with_provider(Arc::new(roots), provider)
-                    .build()
-                    .map_err(|e| bad(e.to_string()))?;
+            let v = rustls::server::WebPkiClientVerifier::builder_with_provider(
+                Arc::new(roots),
+                provider,
+            )
+            .build()
+            .map_err(|e| bad(e.to_string()))?;
             builder.with_client_cert_verifier(v)
         }
         None => builder.with_no_client_auth(),

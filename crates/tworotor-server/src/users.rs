@@ -211,8 +211,7 @@ impl Users {
 
     /// Reads a users file.
     pub fn load(path: &Path) -> Result<Users, String> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         Users::parse(&text, &path.display().to_string())
     }
 
@@ -508,15 +507,30 @@ mod tests {
     #[test]
     fn bad_files_are_refused_naming_the_entry() {
         let cases = [
-            ("[[user]]\nname = \"a\"\nrole = \"root\"\ntoken_sha256 = \"00\"\n", "unknown variant"),
-            ("[[user]]\nname = \"a b\"\nrole = \"admin\"\ntoken_sha256 = \"00\"\n", "user 1 ('a b'): user name"),
-            ("[[user]]\nname = \"a\"\nrole = \"admin\"\ntoken_sha256 = \"xyz\"\n", "user 1 ('a'): token_sha256 must be 64"),
-            ("[[user]]\nname = \"a\"\nrole = \"admin\"\n", "exactly one credential"),
+            (
+                "[[user]]\nname = \"a\"\nrole = \"root\"\ntoken_sha256 = \"00\"\n",
+                "unknown variant",
+            ),
+            (
+                "[[user]]\nname = \"a b\"\nrole = \"admin\"\ntoken_sha256 = \"00\"\n",
+                "user 1 ('a b'): user name",
+            ),
+            (
+                "[[user]]\nname = \"a\"\nrole = \"admin\"\ntoken_sha256 = \"xyz\"\n",
+                "user 1 ('a'): token_sha256 must be 64",
+            ),
+            (
+                "[[user]]\nname = \"a\"\nrole = \"admin\"\n",
+                "exactly one credential",
+            ),
             (
                 "[[user]]\nname = \"a\"\nrole = \"admin\"\ncert_subject = \"CN=a\"\ntoken_sha256 = \"00\"\n",
                 "exactly one credential",
             ),
-            ("[[user]]\nname = \"a\"\nrole = \"admin\"\npassword = \"x\"\n", "unknown field"),
+            (
+                "[[user]]\nname = \"a\"\nrole = \"admin\"\npassword = \"x\"\n",
+                "unknown field",
+            ),
             ("this is not toml", "users.toml: not a users file"),
         ];
         for (body, want) in cases {
@@ -525,7 +539,11 @@ mod tests {
             assert!(e.starts_with("users.toml"), "{e}");
         }
         let twice = user("a", "admin", "t1") + &user("a", "observer", "t2");
-        assert!(file(&twice).expect_err("dup").contains("user 2 ('a'): the name is given twice"));
+        assert!(
+            file(&twice)
+                .expect_err("dup")
+                .contains("user 2 ('a'): the name is given twice")
+        );
         let same = user("a", "admin", "t1") + &user("b", "observer", "t1");
         assert!(file(&same).expect_err("dup").contains("same token"));
         let subj = "[[user]]\nname = \"a\"\nrole = \"admin\"\ncert_subject = \"CN=x\"\n\
@@ -555,7 +573,8 @@ mod tests {
         let u = Users::load(&p).expect("loads");
         assert_eq!(u.by_token(&t).map(|u| u.role), Some(Role::Operator));
         assert_eq!(
-            u.by_subject("CN=lab \"pc\",O=Lab\\, Inc").map(|u| u.name.as_str()),
+            u.by_subject("CN=lab \"pc\",O=Lab\\, Inc")
+                .map(|u| u.name.as_str()),
             Some("lab-pc")
         );
         let text = std::fs::read_to_string(&p).expect("read");
@@ -568,7 +587,11 @@ mod tests {
         let u = Users::load(&p).expect("loads");
         assert!(u.by_token(&t).is_none());
         assert_eq!(u.len(), 1);
-        assert!(remove(&p, "alice").expect_err("gone").contains("no user 'alice'"));
+        assert!(
+            remove(&p, "alice")
+                .expect_err("gone")
+                .contains("no user 'alice'")
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -580,7 +603,11 @@ mod tests {
         std::fs::write(&p, user("a", "admin", "ta") + &user("b", "observer", "tb")).expect("w");
         let d = Directory::file(&p).expect("dir");
         let mut w = d.watch();
-        std::fs::write(&p, user("a", "observer", "ta") + &user("c", "operator", "tc")).expect("w");
+        std::fs::write(
+            &p,
+            user("a", "observer", "ta") + &user("c", "operator", "tc"),
+        )
+        .expect("w");
         let r = d.reload().expect("reload");
         assert_eq!(r.added, ["c"]);
         assert_eq!(r.removed, ["b"]);

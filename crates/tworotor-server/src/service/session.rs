@@ -23,7 +23,10 @@ impl pb::session_server::Session for Api {
         let r = req.into_inner();
         let before = self.inner.lease.holder_name();
         let name = caller.holder_name(&r.client_name);
-        let id = self.inner.lease.acquire(&caller, name.clone(), r.takeover)?;
+        let id = self
+            .inner
+            .lease
+            .acquire(&caller, name.clone(), r.takeover)?;
         if !before.is_empty() {
             // Taken from a live holder: its running sequence ends, told why (the rig stays
             // armed, holding the reference, for the new holder). A full queue leaves it
