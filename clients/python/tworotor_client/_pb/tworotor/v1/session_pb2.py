@@ -15,33 +15,39 @@ _sym_db = _symbol_database.Default()
 from tworotor_client._pb.tworotor.v1 import common_pb2 as tworotor_dot_v1_dot_common__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x19tworotor/v1/session.proto\x12\x0btworotor.v1\x1a\x18tworotor/v1/common.proto\"5\n\x10\x43\x61librateRequest\x12\x12\n\nduration_s\x18\x01 \x01(\x01\x12\r\n\x05write\x18\x02 \x01(\x08\"\xca\x01\n\x0e\x43\x61librateReply\x12\x0e\n\x06\x66rames\x18\x01 \x01(\r\x12\x13\n\x0bgyro_offset\x18\x02 \x01(\x01\x12\x16\n\x0e\x61\x63\x63\x65l_offset_x\x18\x03 \x01(\x01\x12\x16\n\x0e\x61\x63\x63\x65l_offset_z\x18\x04 \x01(\x01\x12\x17\n\x0fold_gyro_offset\x18\x05 \x01(\x01\x12\x1a\n\x12old_accel_offset_x\x18\x06 \x01(\x01\x12\x1a\n\x12old_accel_offset_z\x18\x07 \x01(\x01\x12\x12\n\nwritten_to\x18\x08 \x01(\t\"\x95\x03\n\nLinkStatus\x12\x11\n\tconnected\x18\x01 \x01(\x08\x12\x12\n\ndown_cause\x18\x02 \x01(\t\x12\x12\n\nreconnects\x18\x03 \x01(\x04\x12\x11\n\tframes_tx\x18\x04 \x01(\x04\x12\x11\n\tframes_rx\x18\x05 \x01(\x04\x12\x13\n\x0b\x66rames_lost\x18\x06 \x01(\x04\x12\x16\n\x0e\x63orrupt_frames\x18\x07 \x01(\x04\x12\x10\n\x08timeouts\x18\x08 \x01(\x04\x12\x13\n\x0brtt_last_us\x18\t \x01(\x01\x12\x12\n\nrtt_p50_us\x18\n \x01(\x01\x12\x12\n\nrtt_max_us\x18\x0b \x01(\x01\x12\x11\n\tmcu_state\x18\x0c \x01(\t\x12\x10\n\x08\x66irmware\x18\r \x01(\t\x12\x19\n\x11uplink_latency_us\x18\x0e \x01(\x01\x12\x1b\n\x13\x64ownlink_latency_us\x18\x0f \x01(\x01\x12\x15\n\rmcu_period_us\x18\x10 \x01(\x01\x12\x1c\n\x14mcu_period_jitter_us\x18\x11 \x01(\x01\x12\x18\n\x10not_armed_frames\x18\x12 \x01(\x04\">\n\x15\x41\x63quireControlRequest\x12\x13\n\x0b\x63lient_name\x18\x01 \x01(\t\x12\x10\n\x08takeover\x18\x02 \x01(\x08\"3\n\x05Lease\x12\x10\n\x08lease_id\x18\x01 \x01(\t\x12\x18\n\x10lease_timeout_ms\x18\x02 \x01(\r\")\n\x15ReleaseControlRequest\x12\x10\n\x08lease_id\x18\x01 \x01(\t\"$\n\x10HeartbeatRequest\x12\x10\n\x08lease_id\x18\x01 \x01(\t\"2\n\x0bLeaseStatus\x12\r\n\x05valid\x18\x01 \x01(\x08\x12\x14\n\x0cremaining_ms\x18\x02 \x01(\r\"&\n\x14\x45mergencyStopRequest\x12\x0e\n\x06reason\x18\x01 \x01(\t\"\xb9\x03\n\x06Status\x12(\n\x06safety\x18\x01 \x01(\x0e\x32\x18.tworotor.v1.SafetyState\x12\x15\n\rlatched_cause\x18\x02 \x01(\t\x12\x15\n\restop_latched\x18\x03 \x01(\x08\x12\x14\n\x0clease_holder\x18\x04 \x01(\t\x12\x13\n\x0brig_healthy\x18\x05 \x01(\x08\x12\x0b\n\x03rig\x18\x06 \x01(\t\x12\x0e\n\x06time_s\x18\x07 \x01(\x01\x12\x0b\n\x03seq\x18\x08 \x01(\x04\x12\x15\n\rtheta_ref_deg\x18\t \x01(\x01\x12\x11\n\ttheta_deg\x18\n \x01(\x01\x12\x15\n\rtheta_hat_deg\x18\x0b \x01(\x01\x12\x19\n\x11\x65stimator_settled\x18\x0c \x01(\x08\x12\x15\n\rloop_period_s\x18\r \x01(\x01\x12\x10\n\x08overruns\x18\x0e \x01(\x04\x12\x18\n\x10sequence_running\x18\x0f \x01(\x08\x12\x14\n\x0c\x65nvelope_deg\x18\x10 \x01(\x01\x12\x10\n\x08realtime\x18\x11 \x01(\x08\x12%\n\x04link\x18\x12 \x01(\x0b\x32\x17.tworotor.v1.LinkStatus\x12\x14\n\x0clate_periods\x18\x13 \x01(\x04\x32\xd1\x04\n\x07Session\x12H\n\x0e\x41\x63quireControl\x12\".tworotor.v1.AcquireControlRequest\x1a\x12.tworotor.v1.Lease\x12H\n\x0eReleaseControl\x12\".tworotor.v1.ReleaseControlRequest\x1a\x12.tworotor.v1.Empty\x12H\n\tHeartbeat\x12\x1d.tworotor.v1.HeartbeatRequest\x1a\x18.tworotor.v1.LeaseStatus(\x01\x30\x01\x12\x34\n\tGetStatus\x12\x12.tworotor.v1.Empty\x1a\x13.tworotor.v1.Status\x12.\n\x03\x41rm\x12\x12.tworotor.v1.Empty\x1a\x13.tworotor.v1.Status\x12\x31\n\x06\x44isarm\x12\x12.tworotor.v1.Empty\x1a\x13.tworotor.v1.Status\x12G\n\rEmergencyStop\x12!.tworotor.v1.EmergencyStopRequest\x1a\x13.tworotor.v1.Status\x12=\n\x12\x43learEmergencyStop\x12\x12.tworotor.v1.Empty\x1a\x13.tworotor.v1.Status\x12G\n\tCalibrate\x12\x1d.tworotor.v1.CalibrateRequest\x1a\x1b.tworotor.v1.CalibrateReplyb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x19tworotor/v1/session.proto\x12\x0btworotor.v1\x1a\x18tworotor/v1/common.proto\"=\n\nMethodRole\x12\x0e\n\x06method\x18\x01 \x01(\t\x12\x1f\n\x04role\x18\x02 \x01(\x0e\x32\x11.tworotor.v1.Role\"\x85\x01\n\x08Identity\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\x1f\n\x04role\x18\x02 \x01(\x0e\x32\x11.tworotor.v1.Role\x12\x12\n\ncredential\x18\x03 \x01(\t\x12\x0c\n\x04peer\x18\x04 \x01(\t\x12(\n\x07methods\x18\x05 \x03(\x0b\x32\x17.tworotor.v1.MethodRole\"5\n\x10\x43\x61librateRequest\x12\x12\n\nduration_s\x18\x01 \x01(\x01\x12\r\n\x05write\x18\x02 \x01(\x08\"\xca\x01\n\x0e\x43\x61librateReply\x12\x0e\n\x06\x66rames\x18\x01 \x01(\r\x12\x13\n\x0bgyro_offset\x18\x02 \x01(\x01\x12\x16\n\x0e\x61\x63\x63\x65l_offset_x\x18\x03 \x01(\x01\x12\x16\n\x0e\x61\x63\x63\x65l_offset_z\x18\x04 \x01(\x01\x12\x17\n\x0fold_gyro_offset\x18\x05 \x01(\x01\x12\x1a\n\x12old_accel_offset_x\x18\x06 \x01(\x01\x12\x1a\n\x12old_accel_offset_z\x18\x07 \x01(\x01\x12\x12\n\nwritten_to\x18\x08 \x01(\t\"\x95\x03\n\nLinkStatus\x12\x11\n\tconnected\x18\x01 \x01(\x08\x12\x12\n\ndown_cause\x18\x02 \x01(\t\x12\x12\n\nreconnects\x18\x03 \x01(\x04\x12\x11\n\tframes_tx\x18\x04 \x01(\x04\x12\x11\n\tframes_rx\x18\x05 \x01(\x04\x12\x13\n\x0b\x66rames_lost\x18\x06 \x01(\x04\x12\x16\n\x0e\x63orrupt_frames\x18\x07 \x01(\x04\x12\x10\n\x08timeouts\x18\x08 \x01(\x04\x12\x13\n\x0brtt_last_us\x18\t \x01(\x01\x12\x12\n\nrtt_p50_us\x18\n \x01(\x01\x12\x12\n\nrtt_max_us\x18\x0b \x01(\x01\x12\x11\n\tmcu_state\x18\x0c \x01(\t\x12\x10\n\x08\x66irmware\x18\r \x01(\t\x12\x19\n\x11uplink_latency_us\x18\x0e \x01(\x01\x12\x1b\n\x13\x64ownlink_latency_us\x18\x0f \x01(\x01\x12\x15\n\rmcu_period_us\x18\x10 \x01(\x01\x12\x1c\n\x14mcu_period_jitter_us\x18\x11 \x01(\x01\x12\x18\n\x10not_armed_frames\x18\x12 \x01(\x04\">\n\x15\x41\x63quireControlRequest\x12\x13\n\x0b\x63lient_name\x18\x01 \x01(\t\x12\x10\n\x08takeover\x18\x02 \x01(\x08\"3\n\x05Lease\x12\x10\n\x08lease_id\x18\x01 \x01(\t\x12\x18\n\x10lease_timeout_ms\x18\x02 \x01(\r\")\n\x15ReleaseControlRequest\x12\x10\n\x08lease_id\x18\x01 \x01(\t\"$\n\x10HeartbeatRequest\x12\x10\n\x08lease_id\x18\x01 \x01(\t\"2\n\x0bLeaseStatus\x12\r\n\x05valid\x18\x01 \x01(\x08\x12\x14\n\x0cremaining_ms\x18\x02 \x01(\r\"&\n\x14\x45mergencyStopRequest\x12\x0e\n\x06reason\x18\x01 \x01(\t\"\xb9\x03\n\x06Status\x12(\n\x06safety\x18\x01 \x01(\x0e\x32\x18.tworotor.v1.SafetyState\x12\x15\n\rlatched_cause\x18\x02 \x01(\t\x12\x15\n\restop_latched\x18\x03 \x01(\x08\x12\x14\n\x0clease_holder\x18\x04 \x01(\t\x12\x13\n\x0brig_healthy\x18\x05 \x01(\x08\x12\x0b\n\x03rig\x18\x06 \x01(\t\x12\x0e\n\x06time_s\x18\x07 \x01(\x01\x12\x0b\n\x03seq\x18\x08 \x01(\x04\x12\x15\n\rtheta_ref_deg\x18\t \x01(\x01\x12\x11\n\ttheta_deg\x18\n \x01(\x01\x12\x15\n\rtheta_hat_deg\x18\x0b \x01(\x01\x12\x19\n\x11\x65stimator_settled\x18\x0c \x01(\x08\x12\x15\n\rloop_period_s\x18\r \x01(\x01\x12\x10\n\x08overruns\x18\x0e \x01(\x04\x12\x18\n\x10sequence_running\x18\x0f \x01(\x08\x12\x14\n\x0c\x65nvelope_deg\x18\x10 \x01(\x01\x12\x10\n\x08realtime\x18\x11 \x01(\x08\x12%\n\x04link\x18\x12 \x01(\x0b\x32\x17.tworotor.v1.LinkStatus\x12\x14\n\x0clate_periods\x18\x13 \x01(\x04*C\n\x04Role\x12\x14\n\x10ROLE_UNSPECIFIED\x10\x00\x12\x0c\n\x08OBSERVER\x10\x01\x12\x0c\n\x08OPERATOR\x10\x02\x12\t\n\x05\x41\x44MIN\x10\x03\x32\x86\x05\n\x07Session\x12H\n\x0e\x41\x63quireControl\x12\".tworotor.v1.AcquireControlRequest\x1a\x12.tworotor.v1.Lease\x12H\n\x0eReleaseControl\x12\".tworotor.v1.ReleaseControlRequest\x1a\x12.tworotor.v1.Empty\x12H\n\tHeartbeat\x12\x1d.tworotor.v1.HeartbeatRequest\x1a\x18.tworotor.v1.LeaseStatus(\x01\x30\x01\x12\x34\n\tGetStatus\x12\x12.tworotor.v1.Empty\x1a\x13.tworotor.v1.Status\x12.\n\x03\x41rm\x12\x12.tworotor.v1.Empty\x1a\x13.tworotor.v1.Status\x12\x31\n\x06\x44isarm\x12\x12.tworotor.v1.Empty\x1a\x13.tworotor.v1.Status\x12G\n\rEmergencyStop\x12!.tworotor.v1.EmergencyStopRequest\x1a\x13.tworotor.v1.Status\x12=\n\x12\x43learEmergencyStop\x12\x12.tworotor.v1.Empty\x1a\x13.tworotor.v1.Status\x12G\n\tCalibrate\x12\x1d.tworotor.v1.CalibrateRequest\x1a\x1b.tworotor.v1.CalibrateReply\x12\x33\n\x06WhoAmI\x12\x12.tworotor.v1.Empty\x1a\x15.tworotor.v1.Identityb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'tworotor_client._pb.tworotor.v1.session_pb2', _globals)
 if _descriptor._USE_C_DESCRIPTORS == False:
   DESCRIPTOR._options = None
-  _globals['_CALIBRATEREQUEST']._serialized_start=68
-  _globals['_CALIBRATEREQUEST']._serialized_end=121
-  _globals['_CALIBRATEREPLY']._serialized_start=124
-  _globals['_CALIBRATEREPLY']._serialized_end=326
-  _globals['_LINKSTATUS']._serialized_start=329
-  _globals['_LINKSTATUS']._serialized_end=734
-  _globals['_ACQUIRECONTROLREQUEST']._serialized_start=736
-  _globals['_ACQUIRECONTROLREQUEST']._serialized_end=798
-  _globals['_LEASE']._serialized_start=800
-  _globals['_LEASE']._serialized_end=851
-  _globals['_RELEASECONTROLREQUEST']._serialized_start=853
-  _globals['_RELEASECONTROLREQUEST']._serialized_end=894
-  _globals['_HEARTBEATREQUEST']._serialized_start=896
-  _globals['_HEARTBEATREQUEST']._serialized_end=932
-  _globals['_LEASESTATUS']._serialized_start=934
-  _globals['_LEASESTATUS']._serialized_end=984
-  _globals['_EMERGENCYSTOPREQUEST']._serialized_start=986
-  _globals['_EMERGENCYSTOPREQUEST']._serialized_end=1024
-  _globals['_STATUS']._serialized_start=1027
-  _globals['_STATUS']._serialized_end=1468
-  _globals['_SESSION']._serialized_start=1471
-  _globals['_SESSION']._serialized_end=2064
+  _globals['_ROLE']._serialized_start=1669
+  _globals['_ROLE']._serialized_end=1736
+  _globals['_METHODROLE']._serialized_start=68
+  _globals['_METHODROLE']._serialized_end=129
+  _globals['_IDENTITY']._serialized_start=132
+  _globals['_IDENTITY']._serialized_end=265
+  _globals['_CALIBRATEREQUEST']._serialized_start=267
+  _globals['_CALIBRATEREQUEST']._serialized_end=320
+  _globals['_CALIBRATEREPLY']._serialized_start=323
+  _globals['_CALIBRATEREPLY']._serialized_end=525
+  _globals['_LINKSTATUS']._serialized_start=528
+  _globals['_LINKSTATUS']._serialized_end=933
+  _globals['_ACQUIRECONTROLREQUEST']._serialized_start=935
+  _globals['_ACQUIRECONTROLREQUEST']._serialized_end=997
+  _globals['_LEASE']._serialized_start=999
+  _globals['_LEASE']._serialized_end=1050
+  _globals['_RELEASECONTROLREQUEST']._serialized_start=1052
+  _globals['_RELEASECONTROLREQUEST']._serialized_end=1093
+  _globals['_HEARTBEATREQUEST']._serialized_start=1095
+  _globals['_HEARTBEATREQUEST']._serialized_end=1131
+  _globals['_LEASESTATUS']._serialized_start=1133
+  _globals['_LEASESTATUS']._serialized_end=1183
+  _globals['_EMERGENCYSTOPREQUEST']._serialized_start=1185
+  _globals['_EMERGENCYSTOPREQUEST']._serialized_end=1223
+  _globals['_STATUS']._serialized_start=1226
+  _globals['_STATUS']._serialized_end=1667
+  _globals['_SESSION']._serialized_start=1739
+  _globals['_SESSION']._serialized_end=2385
 # @@protoc_insertion_point(module_scope)

@@ -1,9 +1,44 @@
 from tworotor_client._pb.tworotor.v1 import common_pb2 as _common_pb2
+from google.protobuf.internal import containers as _containers
+from google.protobuf.internal import enum_type_wrapper as _enum_type_wrapper
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
-from typing import ClassVar as _ClassVar, Mapping as _Mapping, Optional as _Optional, Union as _Union
+from typing import ClassVar as _ClassVar, Iterable as _Iterable, Mapping as _Mapping, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
+
+class Role(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    ROLE_UNSPECIFIED: _ClassVar[Role]
+    OBSERVER: _ClassVar[Role]
+    OPERATOR: _ClassVar[Role]
+    ADMIN: _ClassVar[Role]
+ROLE_UNSPECIFIED: Role
+OBSERVER: Role
+OPERATOR: Role
+ADMIN: Role
+
+class MethodRole(_message.Message):
+    __slots__ = ("method", "role")
+    METHOD_FIELD_NUMBER: _ClassVar[int]
+    ROLE_FIELD_NUMBER: _ClassVar[int]
+    method: str
+    role: Role
+    def __init__(self, method: _Optional[str] = ..., role: _Optional[_Union[Role, str]] = ...) -> None: ...
+
+class Identity(_message.Message):
+    __slots__ = ("name", "role", "credential", "peer", "methods")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    ROLE_FIELD_NUMBER: _ClassVar[int]
+    CREDENTIAL_FIELD_NUMBER: _ClassVar[int]
+    PEER_FIELD_NUMBER: _ClassVar[int]
+    METHODS_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    role: Role
+    credential: str
+    peer: str
+    methods: _containers.RepeatedCompositeFieldContainer[MethodRole]
+    def __init__(self, name: _Optional[str] = ..., role: _Optional[_Union[Role, str]] = ..., credential: _Optional[str] = ..., peer: _Optional[str] = ..., methods: _Optional[_Iterable[_Union[MethodRole, _Mapping]]] = ...) -> None: ...
 
 class CalibrateRequest(_message.Message):
     __slots__ = ("duration_s", "write")

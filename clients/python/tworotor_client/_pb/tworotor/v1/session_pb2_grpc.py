@@ -60,6 +60,11 @@ class SessionStub(object):
                 request_serializer=tworotor_dot_v1_dot_session__pb2.CalibrateRequest.SerializeToString,
                 response_deserializer=tworotor_dot_v1_dot_session__pb2.CalibrateReply.FromString,
                 )
+        self.WhoAmI = channel.unary_unary(
+                '/tworotor.v1.Session/WhoAmI',
+                request_serializer=tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
+                response_deserializer=tworotor_dot_v1_dot_session__pb2.Identity.FromString,
+                )
 
 
 class SessionServicer(object):
@@ -91,7 +96,7 @@ class SessionServicer(object):
         raise NotImplementedError('Method not implemented!')
 
     def GetStatus(self, request, context):
-        """Rig, safety and loop status. Open to every authenticated client.
+        """Rig, safety and loop status. Open to every role.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -112,14 +117,14 @@ class SessionServicer(object):
         raise NotImplementedError('Method not implemented!')
 
     def EmergencyStop(self, request, context):
-        """Latches the emergency stop. Any authenticated client may call it.
+        """Latches the emergency stop. Any role may call it.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
     def ClearEmergencyStop(self, request, context):
-        """Clears a latched emergency stop (lease holder only, while disarmed).
+        """Clears a latched emergency stop (ADMIN, lease holder only, while disarmed).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -128,8 +133,17 @@ class SessionServicer(object):
     def Calibrate(self, request, context):
         """Standstill calibration of a rig with raw sensors (the serial hardware): averages the raw
         gyro and accelerometer over the given time with the bar at rest and the motors safe, sets the
-        new offsets, and with `write` saves them to the server's calibration file. Lease holder only,
-        disarmed; FAILED_PRECONDITION on a rig without raw readings, UNAVAILABLE with the link down.
+        new offsets, and with `write` saves them to the server's calibration file. ADMIN, lease
+        holder only, disarmed; FAILED_PRECONDITION on a rig without raw readings, UNAVAILABLE with the link down.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def WhoAmI(self, request, context):
+        """Who the server takes the caller for: the authenticated name, its role, how it was
+        authenticated, and the role each method of the API needs (the server's one table), so that
+        a client can tell what it may do without trying. Open to every role.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -182,6 +196,11 @@ def add_SessionServicer_to_server(servicer, server):
                     servicer.Calibrate,
                     request_deserializer=tworotor_dot_v1_dot_session__pb2.CalibrateRequest.FromString,
                     response_serializer=tworotor_dot_v1_dot_session__pb2.CalibrateReply.SerializeToString,
+            ),
+            'WhoAmI': grpc.unary_unary_rpc_method_handler(
+                    servicer.WhoAmI,
+                    request_deserializer=tworotor_dot_v1_dot_common__pb2.Empty.FromString,
+                    response_serializer=tworotor_dot_v1_dot_session__pb2.Identity.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -343,5 +362,22 @@ class Session(object):
         return grpc.experimental.unary_unary(request, target, '/tworotor.v1.Session/Calibrate',
             tworotor_dot_v1_dot_session__pb2.CalibrateRequest.SerializeToString,
             tworotor_dot_v1_dot_session__pb2.CalibrateReply.FromString,
+            options, channel_credentials,
+            insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
+
+    @staticmethod
+    def WhoAmI(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(request, target, '/tworotor.v1.Session/WhoAmI',
+            tworotor_dot_v1_dot_common__pb2.Empty.SerializeToString,
+            tworotor_dot_v1_dot_session__pb2.Identity.FromString,
             options, channel_credentials,
             insecure, call_credentials, compression, wait_for_ready, timeout, metadata)
