@@ -1,3 +1,4 @@
+//! NOT YET WIRED into main.rs: written but never compiled or run (see the branch notes).
 //! Floods against a `tworotor serve` process with users on, bounded in count and time: 1,100
 //! TCP connections that never send the HTTP/2 preface, held open against a server started under
 //! a soft limit of 1,024 open files (and, second, a hard limit of 1,024 too, which it cannot
