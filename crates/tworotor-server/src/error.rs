@@ -88,7 +88,7 @@ pub fn outcome(headers: &http::HeaderMap) -> Option<(tonic::Code, String)> {
 impl From<LoopError> for ServerError {
     fn from(e: LoopError) -> Self {
         match e {
-            LoopError::Precondition(m) => ServerError::FailedPrecondition(m),
+            LoopError::Precondition(m) | LoopError::Failed(m) => ServerError::FailedPrecondition(m),
             LoopError::Invalid(m) => ServerError::InvalidArgument(m),
             LoopError::Unavailable(m) => ServerError::Unavailable(m),
         }

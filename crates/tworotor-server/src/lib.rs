@@ -111,6 +111,35 @@ impl Running {
     }
 }
 
+/// Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
+/// v1alpha), listing the health service beside ours.
+#[allow(clippy::type_complexity)]
+fn reflection_services() -> Result<
+    (
+        tonic_reflection::server::v1::ServerReflectionServer<
+            impl tonic_reflection::server::v1::ServerReflection,
+        >,
+        tonic_reflection::server::v1alpha::ServerReflectionServer<
+            impl tonic_reflection::server::v1alpha::ServerReflection,
+        >,
+    ),
+    ServerError,
+> {
+    let bad = |m: String| ServerError::Startup(m);
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let v1alpha = reflection()
+        .build_v1alpha()
+        .map_err(|e| bad(format!("reflection: {e}")))?;
+    let v1 = reflection()
+        .build_v1()
+        .map_err(|e| bad(format!("reflection: {e}")))?;
+    Ok((v1, v1alpha))
+}
+
 /// Starts the loop and the gRPC server; returns once the socket is bound.
 pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     let bad = |m: String| ServerError::Startup(m);
@@ -166,19 +195,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     if users.path().is_some() {
         tokio::spawn(reload::watch(users.clone(), api.clone(), stop_rx.clone()));
     }
-    // Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
-    // v1alpha), listing the health service beside ours.
-    let reflection = || {
-        tonic_reflection::server::Builder::configure()
-            .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
-            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-    };
-    let reflection_v1alpha = reflection()
-        .build_v1alpha()
-        .map_err(|e| bad(format!("reflection: {e}")))?;
-    let reflection = reflection()
-        .build_v1()
-        .map_err(|e| bad(format!("reflection: {e}")))?;
+    let (reflection, reflection_v1alpha) = reflection_services()?;
     let builder = tonic::transport::Server::builder()
         .max_concurrent_streams(opts.limits.max_streams_per_connection)
         .http2_keepalive_interval(Some(limits::KEEPALIVE_INTERVAL))

@@ -7,7 +7,7 @@
 //! chunk.
 
 use super::audit;
-use super::control_loop::Sample;
+use super::control_loop::LoopSample;
 use super::convert::sample_pb;
 use super::pb;
 use prost::Message;
@@ -23,7 +23,7 @@ pub const FLUSH: Duration = Duration::from_millis(200);
 #[derive(Debug)]
 pub struct Recorder {
     /// What the loop feeds.
-    pub samples: mpsc::Sender<Sample>,
+    pub samples: mpsc::Sender<LoopSample>,
     /// What the audit trail feeds.
     pub audit: mpsc::Sender<audit::Record>,
     pub path: PathBuf,
@@ -39,7 +39,7 @@ pub fn start(dir: &Path) -> Result<Recorder, String> {
         .map_or(0, |d| d.as_millis());
     let path = dir.join(format!("tworotor-{stamp}.mcap"));
     let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let (tx, rx) = mpsc::channel::<Sample>();
+    let (tx, rx) = mpsc::channel::<LoopSample>();
     let (atx, arx) = mpsc::channel::<audit::Record>();
     let p = path.clone();
     let thread = std::thread::Builder::new()
@@ -57,7 +57,7 @@ pub fn start(dir: &Path) -> Result<Recorder, String> {
 fn write_loop(
     file: std::fs::File,
     path: &Path,
-    rx: mpsc::Receiver<Sample>,
+    rx: mpsc::Receiver<LoopSample>,
     audit_rx: mpsc::Receiver<audit::Record>,
 ) -> Result<u64, String> {
     let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());

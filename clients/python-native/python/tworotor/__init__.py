@@ -5,22 +5,30 @@ The names follow the ``tworotor`` command line: ``estimate`` (``tworotor estimat
 ``cosim`` (``tworotor cosim``). Every function runs the same Rust code as the CLI, with the GIL
 released; a value the core refuses is a ``ValueError`` whose message names the parameter and
 its limit (the CLI's message), an FMU that cannot be loaded or stepped is ``FmiError``.
+
+For parameter sweeps (``tworotor_client.sweep`` builds on these): the core's reference
+scenarios (``scenario``, ``reference``), its metrics (``step_metrics``, ``sweep_metrics``) and
+``SweepPlan``, the native master over a batch of points in one call.
 """
 
 from __future__ import annotations
 
 import atexit
+import os
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from . import _native
-from ._native import FmiError, TS_PAPER
+from ._native import METRICS, TS_PAPER, FmiError, SweepPlan
 
-__all__ = ["estimate", "design", "analyze", "simulate", "cosim", "variables", "FmiError", "TS_PAPER"]
+__all__ = [
+    "estimate", "design", "analyze", "simulate", "cosim", "variables", "scenario", "reference",
+    "step_metrics", "sweep_metrics", "SweepPlan", "FmiError", "TS_PAPER", "METRICS",
+]
 
 #: The run columns of ``simulate`` (the CLI's ``--out`` CSV).
-RUN_COLUMNS = ("t", "theta_ref", "theta", "theta_hat", "y_a", "y_g", "u", "u_R", "u_L")
+RUN_COLUMNS = tuple(_native.RUN_COLUMNS)
 
 atexit.register(_native.clear_cache)
 
@@ -52,10 +60,10 @@ def design(alpha1: float = 2.6, tau: float | None = None) -> dict:
     return _native.design(alpha1, tau)
 
 
-def analyze(b2: float, b1: float, b0: float) -> dict:
-    """The closed loop of gains b2, b1, b0 (kd, kp, ki): the dict of ``tworotor design
-    --analyze b2,b1,b0 --json``."""
-    return _native.analyze(b2, b1, b0)
+def analyze(kd: float, kp: float, ki: float) -> dict:
+    """The closed loop of gains kd, kp, ki: the dict of ``tworotor design --analyze kd,kp,ki
+    --json``."""
+    return _native.analyze(kd, kp, ki)
 
 
 def simulate(scenario: str = "step:15", **settings: Any):
@@ -64,7 +72,7 @@ def simulate(scenario: str = "step:15", **settings: Any):
     ``--json`` summary (``steps``, ``estimation``, ``max_abs_u``, ``n``, ``ts``).
 
     ``settings`` are the CLI's options in Python spelling: ``filter``, ``a_c``, ``q``, ``r_a``,
-    ``r_g``, ``q_bias``, ``gains`` ("b2,b1,b0" or three numbers), ``structure`` (``pi-d`` or
+    ``r_g``, ``q_bias``, ``gains`` ("kd,kp,ki" or three numbers), ``structure`` (``pi-d`` or
     ``i-pd``), ``nonlinear``, ``gyro_bias``, ``gyro_bias_rw``, ``lever_arm``, ``noise`` (the
     CLI's ``--no-noise`` is ``noise=False``), ``ts``, ``duration``, ``seed``.
     """
@@ -77,16 +85,14 @@ def simulate(scenario: str = "step:15", **settings: Any):
 
 
 def _reference(scenario: Any):
-    """A scenario name, or a table with column ``t`` (DataFrame, mapping of columns, or the
-    path of a CSV) as (input names, rows)."""
-    if isinstance(scenario, str) and (scenario == "paper-steps" or scenario.startswith("step:")):
-        return scenario
+    """A scenario name or the path of a CSV table (read by the native master, as ``tworotor
+    cosim --scenario`` reads it), or a table with column ``t`` (DataFrame or mapping of
+    columns) as (input names, rows)."""
+    if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__"):
+        return os.fsdecode(scenario)
     import pandas as pd
 
-    if isinstance(scenario, (str, bytes)) or hasattr(scenario, "__fspath__"):
-        table = pd.read_csv(scenario)
-    else:
-        table = pd.DataFrame(scenario)
+    table = pd.DataFrame(scenario)
     if len(table.columns) < 2 or table.columns[0] != "t":
         raise ValueError(
             f"scenario table: header must be t,<input>,...; got {','.join(map(str, table.columns))}"
@@ -128,14 +134,9 @@ def cosim(
     with a ``RuntimeWarning`` naming it. Loaded FMUs are cached per process (keyed by path, time and size).
     """
     if isinstance(connect, Mapping):
-        pairs = [(str(f), str(t)) for f, t in connect.items()]
+        pairs = [f"{f}={t}" for f, t in connect.items()]
     else:
-        pairs = []
-        for c in connect:
-            f, sep, t = str(c).partition("=")
-            if not sep:
-                raise ValueError(f"connect {c!r}: expected FROM=TO")
-            pairs.append((f.strip(), t.strip()))
+        pairs = [str(c) for c in connect]
     sets = [(str(k), _text(v)) for k, v in (set or {}).items()]
     names, data = _native.cosim(
         None if controller is None else str(controller),
@@ -158,3 +159,33 @@ def variables(path) -> list[dict]:
     """The variables of an FMU: dicts of name, type, causality, variability, start."""
     keys = ("name", "type", "causality", "variability", "start")
     return [dict(zip(keys, v)) for v in _native.variables(str(path))]
+
+
+def scenario(name: str) -> dict:
+    """The core's reference scenario ``name`` (``step:X``: 0 until 1 s, then X deg;
+    ``paper-steps``: the paper's sequence of Fig. 13): a dict of ``name``, ``duration`` (its
+    natural length, s) and ``steps``, each change of the reference as (time s, from deg, to
+    deg)."""
+    return _native.scenario(name)
+
+
+def reference(name: str, t) -> np.ndarray:
+    """theta_ref (deg) of the scenario ``name`` at the times ``t`` (s)."""
+    return _native.reference(name, _samples("t", t))
+
+
+def step_metrics(t, y, t_step: float, t_end: float, frm: float, to: float) -> dict:
+    """The core's metrics of the step ``frm -> to`` at ``t_step`` over the samples ``y`` at
+    times ``t`` in [t_step, t_end): ``overshoot`` (%, NaN for a step under 1 deg), ``settling``
+    (2 % settling time after the step, s; NaN if not settled) and ``iae`` (deg s); all NaN for
+    a zero step or an empty window."""
+    return _native.step_metrics(_samples("t", t), _samples("y", y), t_step, t_end, frm, to)
+
+
+def sweep_metrics(scenario: str, t, theta, theta_hat) -> dict:
+    """The metrics of one closed-loop run of ``scenario`` sampled at ``t``: those of
+    ``step_metrics`` for the scenario's first step over its window (until the next step or
+    the end of the run), and ``P`` (eq. 6, sum of (theta_hat - theta)^2 over the run)."""
+    return _native.sweep_metrics(
+        scenario, _samples("t", t), _samples("theta", theta), _samples("theta_hat", theta_hat)
+    )
