@@ -1,4 +1,3 @@
-//! NOT YET WIRED into main.rs: written but never compiled or run (see the branch notes).
 //! Floods against a `tworotor serve` process with users on, bounded in count and time: 1,100
 //! TCP connections that never send the HTTP/2 preface, held open against a server started under
 //! a soft limit of 1,024 open files (and, second, a hard limit of 1,024 too, which it cannot
@@ -16,7 +15,6 @@ use tworotor_server::pb;
 use tworotor_server::roles::Role;
 
 const IDLE: usize = 1100;
-const HANDSHAKE_MS: u64 = 2000;
 
 /// Raises this test process's soft open-file limit to its hard one (it holds the flood's
 /// sockets).
@@ -117,7 +115,10 @@ fn observer_file(dir: &Path) -> (std::path::PathBuf, String) {
 }
 
 /// The flood and its checks, against a server under the limits `nofile`.
-async fn idle_flood(tag: &str, nofile: (u64, u64), extra: &[&str]) -> String {
+///
+/// `handshake_ms` must outlast the connects (1,100 overflow the kernel's accept backlog of
+/// 1,024, so the last wait for a SYN retransmission, ~1 s) for the cap to be what closes them.
+async fn idle_flood(tag: &str, nofile: (u64, u64), handshake_ms: u64, extra: &[&str]) -> String {
     assert!(
         raise_own_nofile() > IDLE as u64 + 200,
         "this test needs to hold {IDLE} sockets"
@@ -125,7 +126,7 @@ async fn idle_flood(tag: &str, nofile: (u64, u64), extra: &[&str]) -> String {
     let dir = TempDir::new(tag);
     let (users, token) = observer_file(&dir.0);
     let log = dir.0.join("serve.log");
-    let hs = HANDSHAKE_MS.to_string();
+    let hs = handshake_ms.to_string();
     let mut args = vec![
         "--users",
         users.to_str().expect("utf8"),
@@ -144,6 +145,7 @@ async fn idle_flood(tag: &str, nofile: (u64, u64), extra: &[&str]) -> String {
     let mut idle: Vec<TcpStream> = (0..IDLE)
         .map(|i| TcpStream::connect(&addr).unwrap_or_else(|e| panic!("idle connection {i}: {e}")))
         .collect();
+    let connect_s = t_flood.elapsed().as_secs_f64();
     // While they are all held open, an e-stop from a new client.
     let took = estop_from_new_client(&url, &token, "flood").await;
     let during = open_fds(pid);
@@ -154,7 +156,7 @@ async fn idle_flood(tag: &str, nofile: (u64, u64), extra: &[&str]) -> String {
     // Every idle connection is closed by the handshake timeout (some earlier, to make room).
     let closed = closed_within(
         &mut idle,
-        Duration::from_millis(HANDSHAKE_MS) + Duration::from_secs(3),
+        Duration::from_millis(handshake_ms) + Duration::from_secs(3),
     );
     assert_eq!(closed, IDLE, "idle connections closed by the server");
     let flood_s = t_flood.elapsed().as_secs_f64();
@@ -175,7 +177,7 @@ async fn idle_flood(tag: &str, nofile: (u64, u64), extra: &[&str]) -> String {
     let text = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(
         text.contains("connection cap reached"),
-        "the cap was reached and said so: {text}"
+        "the cap was reached and said so (connects took {connect_s:.2} s, {during} descriptors during): {text}"
     );
     format!(
         "{tag}: {IDLE} idle connections, soft/hard {nofile:?} -> {soft}/{hard}; server descriptors {before} before, {during} during, {after} after; e-stop {:.1} ms during the flood, {:.1} ms after; all closed within {flood_s:.1} s",
@@ -189,7 +191,7 @@ async fn an_idle_flood_under_a_soft_limit_of_1024_files_cannot_keep_out_an_e_sto
     let _serial = exclusive().await;
     // The hard limit this process has (raised to it first); the server starts at 1,024.
     let hard = raise_own_nofile();
-    let msg = idle_flood("flood-soft", (1024, hard), &[]).await;
+    let msg = idle_flood("flood-soft", (1024, hard), 2000, &[]).await;
     println!("{msg}");
 }
 
@@ -197,7 +199,13 @@ async fn an_idle_flood_under_a_soft_limit_of_1024_files_cannot_keep_out_an_e_sto
 async fn an_idle_flood_under_a_hard_limit_of_1024_files_is_capped_below_it() {
     let _serial = exclusive().await;
     // Cannot be raised: the cap (1,024 - 64 kept free) decides, above --max-connections.
-    let msg = idle_flood("flood-hard", (1024, 1024), &["--max-connections", "5000"]).await;
+    let msg = idle_flood(
+        "flood-hard",
+        (1024, 1024),
+        6000,
+        &["--max-connections", "5000"],
+    )
+    .await;
     println!("{msg}");
 }
 

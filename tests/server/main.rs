@@ -5,6 +5,7 @@ mod audit;
 mod envelope;
 mod faults;
 mod firmware_qemu;
+mod flood;
 mod fmu_rig;
 mod load;
 mod loop_limits;
