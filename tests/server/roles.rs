@@ -16,6 +16,8 @@ const OBSERVER: &[&str] = &[
     "Session/GetStatus",
     "Session/EmergencyStop",
     "Session/WhoAmI",
+    // Not in the list (it came after): the paper's constant sequence, a read.
+    "Attitude/GetPaperSteps",
     "Estimator/GetFilter",
     "Controller/GetGains",
     // Without `apply` (the empty request): a design changes nothing.

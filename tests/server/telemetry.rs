@@ -409,6 +409,10 @@ async fn recording_has_every_sample_and_exports_csv() {
     let mut k = 0;
     for m in mcap::MessageStream::new(&bytes).expect("mcap") {
         let m = m.expect("message");
+        // The audit trail has its own channel (tests/server/audit.rs reads it).
+        if m.channel.topic != "/telemetry" {
+            continue;
+        }
         let s = &samples[k];
         assert_eq!(
             (m.log_time, m.publish_time),

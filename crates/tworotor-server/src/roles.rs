@@ -104,6 +104,8 @@ pub const RULES: &[Rule] = &[
     r("/tworotor.v1.Session/ClearEmergencyStop", Admin, true),
     r("/tworotor.v1.Session/Calibrate", Admin, true),
     r("/tworotor.v1.Session/WhoAmI", Observer, false),
+    // The paper's sequence, a constant the clients ask for instead of keeping a copy.
+    r("/tworotor.v1.Attitude/GetPaperSteps", Observer, false),
     r("/tworotor.v1.Attitude/SetSetpoint", Operator, true),
     r("/tworotor.v1.Attitude/RunSequence", Operator, true),
     r("/tworotor.v1.Attitude/CancelSequence", Operator, true),

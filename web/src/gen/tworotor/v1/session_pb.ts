@@ -562,8 +562,8 @@ export enum Role {
   ROLE_UNSPECIFIED = 0,
 
   /**
-   * Watches: GetStatus, GetFilter, GetGains, GetMotorState, Subscribe, Follow, WhoAmI,
-   * reflection; and EmergencyStop (anyone who sees the rig may stop it).
+   * Watches: GetStatus, GetFilter, GetGains, GetMotorState, GetPaperSteps, Subscribe, Follow,
+   * WhoAmI, reflection; and EmergencyStop (anyone who sees the rig may stop it).
    *
    * @generated from enum value: OBSERVER = 1;
    */
