@@ -33,6 +33,11 @@ EXTRAS = {
         # The raw-grpcio service tests use grpcio-reflection's own client (it speaks v1alpha); the
         # release of the same line as grpcio-tools, so the one resolution stays at protobuf 4.25.
         "grpcio-reflection==1.62.3",
+        # tests/test_roles.py: the health service watched with grpcio-health-checking's own
+        # client (the same line again), and the recording's /audit channel read back with the
+        # mcap package.
+        "grpcio-health-checking==1.62.3",
+        "mcap>=1.1,<2",
     ],
     # Regenerating the stubs (gen_stubs.py); needs protobuf < 5 in that environment.
     "stubs": ["grpcio-tools==1.62.3"],

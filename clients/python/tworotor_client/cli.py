@@ -42,6 +42,17 @@ def cmd_status(args) -> int:
     return 0
 
 
+def cmd_whoami(args) -> int:
+    with _rig(args, control=False) as rig:
+        me = rig.whoami()
+    if args.json:
+        _print_obj(me, True)
+    else:
+        # One line a script can split: name, role, credential, peer ("-" for no name).
+        print(f"{me['name'] or '-'} {me['role']} {me['credential']} {me['peer']}")
+    return 0
+
+
 def cmd_arm(args) -> int:
     with _rig(args, control=True) as rig:
         rig.arm(wait_settled_s=args.settle_timeout)
@@ -375,6 +386,9 @@ def _session_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
     fmt = argparse.RawDescriptionHelpFormatter
     p = add("status", help="rig, safety and loop status")
     p.set_defaults(func=cmd_status)
+
+    p = add("whoami", help="the name, role and credential the server sees for these credentials (--json: with the role each method needs)")
+    p.set_defaults(func=cmd_whoami)
 
     p = add("arm", help="arm and hold the rig armed at its angle (until Ctrl-C or --hold-s)", description=LEASE_NOTE, formatter_class=fmt)
     p.add_argument("--hold-s", type=_nonneg, default=None, help="stay armed this long, then disarm (default: until Ctrl-C)")

@@ -1,6 +1,7 @@
 """Typed errors: every failed call raises a :class:`RigError` carrying the gRPC status."""
 from __future__ import annotations
 
+import re
 from typing import Any, Optional
 
 import grpc
@@ -49,9 +50,27 @@ LEASE_HOLDER_TRAILER = "tworotor-lease-holder-bin"
 
 
 class PermissionDenied(RigError):
-    """PERMISSION_DENIED: the call needs the control lease and this client does not hold it."""
+    """PERMISSION_DENIED: the call needs the control lease and this client does not hold it
+    (or, as :class:`RoleDenied`, a role above the caller's)."""
 
     default_code = grpc.StatusCode.PERMISSION_DENIED
+
+
+class RoleDenied(PermissionDenied):
+    """PERMISSION_DENIED for the caller's role (not the lease): the server's message names the
+    role the call needs and the caller's own ("... needs the role operator; your role is
+    observer ..."), which are kept as :attr:`needed` and :attr:`role` (lower case, or None when
+    the message does not name them)."""
+
+    def __init__(self, details: str = "", code: Optional[grpc.StatusCode] = None):
+        super().__init__(details, code)
+        m = _ROLE_RE.search(details)
+        self.needed: Optional[str] = m.group(1) if m else None
+        self.role: Optional[str] = m.group(2) if m else None
+
+
+#: The server's wording of a role refusal (crates/tworotor-server/src/roles.rs).
+_ROLE_RE = re.compile(r"needs the role (\w+); your role is (\w+)")
 
 
 class Unauthenticated(RigError):
@@ -111,6 +130,8 @@ def from_rpc_error(e: grpc.RpcError) -> RigError:
             if k == LEASE_HOLDER_TRAILER:
                 holder = v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
                 return LeaseHeld(details, code, holder=holder)
+    if code == grpc.StatusCode.PERMISSION_DENIED and "role" in details:
+        return RoleDenied(details, code)
     cls = _BY_CODE.get(code, RigError)
     return cls(details, code)
 
@@ -121,6 +142,7 @@ __all__ = [
     "FailedPrecondition",
     "LeaseHeld",
     "PermissionDenied",
+    "RoleDenied",
     "Unauthenticated",
     "Unavailable",
     "LeaseLost",

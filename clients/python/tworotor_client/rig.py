@@ -263,6 +263,16 @@ class Rig:
         """Rig, safety and loop status (safety as 'DISARMED', 'ARMED', 'MOTOR_TEST', 'ESTOP')."""
         return _convert.to_dict(self._read(self._session.GetStatus, common_pb2.Empty()))
 
+    def whoami(self) -> Dict[str, Any]:
+        """Who the server takes this client for: ``name`` (the authenticated user, the lease
+        holder's name everywhere), ``role`` ('OBSERVER', 'OPERATOR' or 'ADMIN'), ``credential``
+        ('token', 'certificate' or 'none'), ``peer`` (this client's address as the server sees
+        it) and ``methods``: the role each RPC needs, by full method name (the server's one
+        table, so a client can tell what it may do without trying)."""
+        d = _convert.to_dict(self._read(self._session.WhoAmI, common_pb2.Empty()))
+        d["methods"] = {m["method"]: m["role"] for m in d["methods"]}
+        return d
+
     def wait_until(self, pred: Callable[[Dict[str, Any]], bool], timeout_s: float = 5.0, poll_s: float = 0.02) -> Dict[str, Any]:
         """Polls the status until ``pred(status)``; raises TimeoutError."""
         end = time.monotonic() + timeout_s
