@@ -26,6 +26,7 @@ import type { Report, Start } from "./heartbeat.worker";
 import { Plots, P, plotRow, plotWindow } from "./plots";
 import { Redraw } from "./redraw";
 import { Readouts } from "./readouts";
+import { applyIdentity } from "./identity";
 
 const WINDOW_S = 20; // rig seconds on the plots
 const RUN_ROWS = 60_000; // the CSV's run: 10 rig minutes at 100 Hz, then the oldest rows go
@@ -132,14 +133,29 @@ async function connect(): Promise<void> {
     showStatus(st);
     say("Connected.");
     void fillForms(gen, st);
+    void showIdentity(gen);
   } catch (e) {
     const f = connectFailure(e, token);
     say(f.text, f.kind);
     show("conn", f.kind === "token" ? (token ? "wrong token" : "no token") : "unreachable");
+    applyIdentity(document, $("who"), null);
     if (f.kind === "token") return; // retrying a wrong token would only repeat the refusal
   }
   void statusLoop(gen);
   subscribe(gen);
+}
+
+/** The user and role the server sees, and the controls that role may not use (identity.ts). */
+async function showIdentity(gen: number): Promise<void> {
+  const c = state.clients;
+  if (!c) return;
+  try {
+    const id = await c.session.whoAmI({}, { timeoutMs: 3000 });
+    if (gen === state.generation) applyIdentity(document, $("who"), id);
+  } catch {
+    // A server without WhoAmI: every control stays enabled and the server judges each call.
+    if (gen === state.generation) applyIdentity(document, $("who"), null);
+  }
 }
 
 /** Writes a readout in the next repaint (readouts.ts). */

@@ -6,7 +6,7 @@
 //
 //   TWOROTOR=target/release/tworotor PYTHON=.venv/bin/python node web/tests/e2e/console.e2e.mjs
 import { chromium } from "playwright-core";
-import { spawn } from "node:child_process";
+import { spawn, spawnSync } from "node:child_process";
 import { mkdtempSync, mkdirSync, writeFileSync, rmSync, readFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join, dirname, resolve } from "node:path";
@@ -44,10 +44,11 @@ function check(ok, what) {
   log(`ok: ${what}`);
 }
 
-/** Starts `serve` on a free loopback port; resolves to { proc, addr }. */
-async function serve(listen = "127.0.0.1:0") {
+/** Starts `serve` on a free loopback port (the one token of `tokenFile` by default, or
+ *  `access`: e.g. --users FILE); resolves to { proc, addr }. */
+async function serve(listen = "127.0.0.1:0", access = ["--token-file", tokenFile]) {
   const proc = spawn(BIN, ["serve", "--listen", listen, "--time-scale", String(SCALE),
-    "--token-file", tokenFile, "--lease-timeout-ms", String(LEASE_MS)],
+    ...access, "--lease-timeout-ms", String(LEASE_MS)],
     { stdio: ["ignore", "pipe", "pipe"] });
   let stderr = "";
   proc.stderr.on("data", (d) => (stderr += d));
@@ -64,8 +65,8 @@ async function serve(listen = "127.0.0.1:0") {
   return { proc, addr };
 }
 
-function probe(cmd, addr) {
-  const p = spawn(PY, [join(here, "probe.py"), cmd, addr, tokenFile], { stdio: ["pipe", "pipe", "inherit"] });
+function probe(cmd, addr, tokens = tokenFile) {
+  const p = spawn(PY, [join(here, "probe.py"), cmd, addr, tokens], { stdio: ["pipe", "pipe", "inherit"] });
   const lines = [];
   const waiters = [];
   createInterface({ input: p.stdout }).on("line", (l) => {
@@ -83,8 +84,8 @@ function probe(cmd, addr) {
   return { p, next };
 }
 
-async function status(addr) {
-  return JSON.parse(await probe("status", addr).next(0));
+async function status(addr, tokens = tokenFile) {
+  return JSON.parse(await probe("status", addr, tokens).next(0));
 }
 
 const alert = (page) => page.getByRole("alert");
@@ -148,6 +149,7 @@ async function accessible(page, when) {
 
 const userDir = mkdtempSync(join(tmpdir(), "tworotor-chromium-"));
 let srv = await serve();
+let usrv = null; // the server with --users, later
 log(`serve on ${srv.addr}`);
 const ctx = await chromium.launchPersistentContext(userDir, {
   executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
@@ -249,7 +251,9 @@ try {
   await page.getByRole("button", { name: "Acquire control", exact: true }).click();
   await waitText(page.getByLabel("Heartbeat", { exact: true }), /^ok #([3-9]|\d\d)/, 5000, "heartbeats");
   let st = await status(srv.addr);
-  check(st.lease_holder === "web console", `the server names the page as lease holder (${st.lease_holder})`);
+  // The one token of --token-file is the user "admin": the holder is the authenticated name,
+  // not the "web console" the page offers as its client name.
+  check(st.lease_holder === "admin", `the server names the page's user as lease holder (${st.lease_holder})`);
   for (let i = 0; i < 50; i++) {
     await page.getByRole("button", { name: "Arm", exact: true }).click();
     const t = await waitText(alert(page), /^Arm/, 3000);
@@ -399,13 +403,88 @@ try {
   await other.getByRole("button", { name: "Connect", exact: true }).click();
   await waitText(alert(other), /^Connected\./, 5000, "tab 3 connected");
   await other.getByRole("button", { name: "Acquire control", exact: true }).click();
-  await waitText(alert(other), /^Acquire control refused: another client holds the control lease \('web console'\)/, 5000, "refusal naming the holder");
+  await waitText(alert(other), /^Acquire control refused: another client holds the control lease \('admin'\)/, 5000, "refusal naming the holder");
   await other.getByLabel("Take over").check();
   await other.getByRole("button", { name: "Acquire control", exact: true }).click();
   await waitText(other.getByLabel("Heartbeat", { exact: true }), /^ok #/, 5000, "tab 3 heartbeats after the takeover");
   await waitText(alert(page), /control lost .*taken over/, 5000, "tab 2 told it lost control");
   await shot(page, "07-taken-over");
   await other.close();
+
+  // Users and roles (serve --users, made by `tworotor user add`): each page shows the user and
+  // role the server authenticated; an observer sees the live plots and may stop the rig, and
+  // finds every flying control disabled with a tooltip saying why; an operator flies, and holds
+  // the lease under its own name; what only an admin may do stays disabled for it.
+  const usersFile = join(work, "users.toml");
+  const addUser = (name, role) => {
+    const r = spawnSync(BIN, ["user", "add", "--users", usersFile, "--role", role, name], { encoding: "utf8" });
+    if (r.status !== 0) throw new Error(`user add ${name}: ${r.stderr}`);
+    return r.stdout.trim().split("\n").pop();
+  };
+  const olga = addUser("olga", "observer");
+  const oscar = addUser("oscar", "operator");
+  const oscarFile = join(work, "oscar.token");
+  writeFileSync(oscarFile, oscar + "\n");
+  usrv = await serve("127.0.0.1:0", ["--users", usersFile]);
+  log(`serve --users on ${usrv.addr}`);
+  const signIn = async (token, who) => {
+    const p = await ctx.newPage();
+    watch(p);
+    await p.goto(`http://${usrv.addr}/`);
+    await p.getByLabel("Token", { exact: true }).fill(token);
+    await p.getByRole("button", { name: "Connect", exact: true }).click();
+    await waitText(alert(p), /^Connected\./, 5000, `${who} connected`);
+    return p;
+  };
+  const gated = async (p, name) => {
+    const b = p.getByRole("button", { name, exact: true });
+    return { disabled: await b.isDisabled(), title: (await b.getAttribute("title")) ?? "" };
+  };
+  const obs = await signIn(olga, "the observer");
+  await waitText(obs.getByLabel("User and role", { exact: true }), /^olga \(observer\)$/, 5000, "the observer's name and role");
+  for (const [name, need] of [["Acquire control", "operator"], ["Release control", "operator"], ["Arm", "operator"], ["Disarm", "operator"],
+    ["Set setpoint", "operator"], ["Run paper sequence", "operator"], ["Cancel sequence", "operator"], ["Apply filter", "operator"],
+    ["Apply gains", "operator"], ["Design and apply", "operator"], ["Clear emergency stop", "admin"], ["Enter motor test", "admin"],
+    ["Set PWM", "admin"]]) {
+    const g = await gated(obs, name);
+    check(g.disabled && g.title === `Needs the ${need} role: olga is an observer.`, `observer: '${name}' disabled, tooltip '${g.title}'`);
+  }
+  for (const name of ["Emergency stop", "Design gains", "Connect", "Download CSV"]) {
+    const g = await gated(obs, name);
+    check(!g.disabled && g.title === "", `observer: '${name}' enabled`);
+  }
+  const endPlots = Date.now() + 5000;
+  let of = await figures(obs);
+  while (!(of.telemetryUp && of.rows > 50) && Date.now() < endPlots) {
+    await new Promise((r) => setTimeout(r, 100));
+    of = await figures(obs);
+  }
+  check(of.telemetryUp && of.rows > 50 && of.drawn > 0, `observer: live plots (${of.rows} rows, ${of.drawn} repaints)`);
+  await accessible(obs, "observer");
+  await shot(obs, "08-observer");
+  await obs.getByRole("button", { name: "Emergency stop", exact: true }).click();
+  await waitText(obs.getByLabel("Safety state", { exact: true }), /^Emergency stop/, 3000, "the observer's e-stop");
+  st = await status(usrv.addr, oscarFile);
+  check(st.estop_latched && /web console Emergency stop/.test(st.latched_cause), `server latched the observer's e-stop (${st.latched_cause})`);
+
+  const op = await signIn(oscar, "the operator");
+  await waitText(op.getByLabel("User and role", { exact: true }), /^oscar \(operator\)$/, 5000, "the operator's name and role");
+  for (const name of ["Acquire control", "Arm", "Disarm", "Set setpoint", "Run paper sequence", "Apply gains", "Design and apply", "Emergency stop"]) {
+    const g = await gated(op, name);
+    check(!g.disabled && g.title === "", `operator: '${name}' enabled`);
+  }
+  for (const name of ["Clear emergency stop", "Enter motor test", "Exit motor test", "Set PWM"]) {
+    const g = await gated(op, name);
+    check(g.disabled && g.title === "Needs the admin role: oscar is an operator.", `operator: '${name}' disabled, tooltip '${g.title}'`);
+  }
+  await op.getByRole("button", { name: "Acquire control", exact: true }).click();
+  await waitText(op.getByLabel("Heartbeat", { exact: true }), /^ok #/, 5000, "the operator's heartbeats");
+  st = await status(usrv.addr, oscarFile);
+  check(st.lease_holder === "oscar", `the server names the operator as lease holder (${st.lease_holder})`);
+  await waitText(obs.getByLabel("Lease holder", { exact: true }), /^oscar$/, 5000, "the observer's page shows the holder by name");
+  await shot(op, "09-operator");
+  await op.close();
+  await obs.close();
 
   // The token appears in no URL the browser requested and nothing the page logged.
   check(requests.length > 10 && requests.every((u) => !u.includes(TOKEN)), `token in none of ${requests.length} request URLs`);
@@ -422,6 +501,7 @@ try {
 } finally {
   await ctx.close();
   srv.proc.kill("SIGTERM");
+  usrv?.proc.kill("SIGTERM");
   rmSync(userDir, { recursive: true, force: true });
   rmSync(work, { recursive: true, force: true });
 }
