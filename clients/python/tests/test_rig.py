@@ -109,7 +109,10 @@ def test_auth(auth_server):
     # health is open without a token
     assert Rig(auth_server.addr, control=False).health() == "SERVING"
     with Rig(auth_server.addr, token=TOKEN) as rig:
-        assert rig.status()["lease_holder"] == rig.client_name
+        # The lease holder is the authenticated name (the one --token-file user is "admin"),
+        # never the client_name a client chose.
+        assert rig.status()["lease_holder"] == "admin" != rig.client_name
+        assert rig.whoami() | {"peer": "", "methods": {}} == {"name": "admin", "role": "ADMIN", "credential": "token", "peer": "", "methods": {}}
         time.sleep(0.5)  # the heartbeat carries the token too
         assert rig.has_lease and rig.heartbeats >= 3
         rig.set_filter("cf")
