@@ -362,7 +362,7 @@ pub fn add(
             (format!("token_sha256 = \"{}\"", token_hash(&t)), Some(t))
         }
         NewCredential::Subject(s) => (
-            format!("cert_subject = {}", toml::Value::String(s).to_string()),
+            format!("cert_subject = {}", toml::Value::String(s)),
             None,
         ),
     };
