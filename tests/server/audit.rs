@@ -150,7 +150,7 @@ async fn mutating_calls_refusals_and_failed_logins_are_recorded_with_their_field
         .expect("run");
     assert!(st.status.success(), "{st:?}");
     assert!(String::from_utf8_lossy(&st.stderr).contains("wrote 5 audit records"));
-    let lines: Vec<tworotor_server::audit::Record> = std::fs::read_to_string(&out)
+    let lines: Vec<tworotor_server::audit::AuditRecord> = std::fs::read_to_string(&out)
         .expect("read")
         .lines()
         .map(|l| serde_json::from_str(l).expect("a record"))

@@ -46,6 +46,17 @@ def to_dict(msg: Any) -> Dict[str, Any]:
     return out
 
 
+def identity(msg: Any) -> Dict[str, Any]:
+    """Session.WhoAmI's answer: ``name`` (the authenticated user, the lease holder's name
+    everywhere), ``role`` ('OBSERVER', 'OPERATOR' or 'ADMIN'), ``credential`` ('token',
+    'certificate' or 'none'), ``peer`` (the client's address as the server sees it) and
+    ``methods``: the role each RPC needs, by full method name (the server's one table, so a
+    client can tell what it may do without trying)."""
+    d = to_dict(msg)
+    d["methods"] = {m["method"]: m["role"] for m in d["methods"]}
+    return d
+
+
 def _has_presence(field: FieldDescriptor) -> bool:
     hp = getattr(field, "has_presence", None)
     if hp is not None:  # protobuf >= 4.21 exposes it

@@ -52,12 +52,9 @@ from ._pb.tworotor.v1 import (
 from .connection import default_client_name, open_channel, read_token_file, wait_connected
 from .errors import LeaseLost, RigError, SequenceIncomplete, Unavailable, from_rpc_error
 from .lease import LEASE_METADATA, Lease
-from .sequence import SequenceRun, completed, incomplete
+from .sequence import CUT_CODES, SequenceRun, completed, incomplete
 from .telemetry import BUFFER_SAMPLES, MAX_LAG_S, TelemetryRecorder, TelemetryStream
 
-#: The statuses a running sequence's stream ends with when it is cut (RunSequence's contract in
-#: proto/tworotor/v1/attitude.proto): ABORTED, CANCELLED, UNAVAILABLE (server shutting down).
-_CUT_CODES = (grpc.StatusCode.ABORTED, grpc.StatusCode.CANCELLED, grpc.StatusCode.UNAVAILABLE)
 
 class Rig:
     """A connection to ``tworotor serve``.
@@ -264,14 +261,8 @@ class Rig:
         return _convert.to_dict(self._read(self._session.GetStatus, common_pb2.Empty()))
 
     def whoami(self) -> Dict[str, Any]:
-        """Who the server takes this client for: ``name`` (the authenticated user, the lease
-        holder's name everywhere), ``role`` ('OBSERVER', 'OPERATOR' or 'ADMIN'), ``credential``
-        ('token', 'certificate' or 'none'), ``peer`` (this client's address as the server sees
-        it) and ``methods``: the role each RPC needs, by full method name (the server's one
-        table, so a client can tell what it may do without trying)."""
-        d = _convert.to_dict(self._read(self._session.WhoAmI, common_pb2.Empty()))
-        d["methods"] = {m["method"]: m["role"] for m in d["methods"]}
-        return d
+        """Who the server takes this client for (:func:`_convert.identity`)."""
+        return _convert.identity(self._read(self._session.WhoAmI, common_pb2.Empty()))
 
     def wait_until(self, pred: Callable[[Dict[str, Any]], bool], timeout_s: float = 5.0, poll_s: float = 0.02) -> Dict[str, Any]:
         """Polls the status until ``pred(status)``; raises TimeoutError."""
@@ -360,7 +351,7 @@ class Rig:
                     return
         except grpc.RpcError as e:
             err = from_rpc_error(e)
-            if started and e.code() in _CUT_CODES:
+            if started and e.code() in CUT_CODES:
                 # A running sequence cut short: the server ends the stream ABORTED (e-stop,
                 # safety rule, disarm, lease taken), CANCELLED (a cancel) or UNAVAILABLE (the
                 # server is shutting down), naming the cause. Not a lost lease: that is refused

@@ -7,7 +7,13 @@ import math
 import os
 from typing import Any, Dict, List, Optional, Union
 
+import grpc
+
 from .errors import RigError, SequenceIncomplete
+
+#: The statuses a running sequence's stream ends with when it is cut (RunSequence's contract in
+#: proto/tworotor/v1/attitude.proto): ABORTED, CANCELLED, UNAVAILABLE (server shutting down).
+CUT_CODES = (grpc.StatusCode.ABORTED, grpc.StatusCode.CANCELLED, grpc.StatusCode.UNAVAILABLE)
 
 
 def completed(progress: List[Dict[str, Any]], n_steps: int) -> bool:

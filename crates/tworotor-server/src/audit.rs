@@ -1,4 +1,4 @@
-//! The audit trail: one [`Record`] for every call that changes something (and every refusal of
+//! The audit trail: one [`AuditRecord`] for every call that changes something (and every refusal of
 //! one) and for every failed authentication, with wall time, user, role, peer, method, the
 //! request's fields and the result. Each goes to stderr as one structured `tracing` line (target
 //! `tworotor::audit`) and, with `--record`, to the MCAP recording's `/audit` channel as JSON
@@ -12,7 +12,7 @@ use std::sync::mpsc;
 /// The MCAP channel of the audit trail.
 pub const TOPIC: &str = "/audit";
 
-/// The JSON Schema of a [`Record`] (the MCAP channel's schema; Foxglove shows the fields).
+/// The JSON Schema of a [`AuditRecord`] (the MCAP channel's schema; Foxglove shows the fields).
 pub const JSON_SCHEMA: &str = r#"{
   "$schema": "https://json-schema.org/draft/2020-12/schema",
   "title": "tworotor.AuditRecord",
@@ -33,7 +33,7 @@ pub const JSON_SCHEMA: &str = r#"{
 
 /// One audited call.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Record {
+pub struct AuditRecord {
     pub wall_time_unix_ns: u64,
     pub user: String,
     pub role: String,
@@ -48,16 +48,16 @@ pub struct Record {
 /// Where records go: stderr, and the recorder when the server records.
 #[derive(Debug, Clone, Default)]
 pub struct Audit {
-    recorder: Option<mpsc::Sender<Record>>,
+    recorder: Option<mpsc::Sender<AuditRecord>>,
 }
 
 impl Audit {
-    pub fn new(recorder: Option<mpsc::Sender<Record>>) -> Audit {
+    pub fn new(recorder: Option<mpsc::Sender<AuditRecord>>) -> Audit {
         Audit { recorder }
     }
 
     /// Writes a record (never blocks on the recording: its channel is unbounded).
-    pub fn write(&self, r: Record) {
+    pub fn write(&self, r: AuditRecord) {
         tracing::info!(
             target: "tworotor::audit",
             user = ?r.user,
@@ -231,7 +231,7 @@ mod tests {
 
     #[test]
     fn records_round_trip_through_json() {
-        let r = Record {
+        let r = AuditRecord {
             wall_time_unix_ns: 1,
             user: "a".into(),
             role: "admin".into(),
@@ -243,7 +243,7 @@ mod tests {
             message: String::new(),
         };
         let s = serde_json::to_string(&r).expect("json");
-        assert_eq!(serde_json::from_str::<Record>(&s).expect("back"), r);
+        assert_eq!(serde_json::from_str::<AuditRecord>(&s).expect("back"), r);
         let schema: Value = serde_json::from_str(JSON_SCHEMA).expect("schema is JSON");
         let obj = serde_json::to_value(&r).expect("v");
         for k in schema["required"].as_array().expect("required") {

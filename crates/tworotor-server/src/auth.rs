@@ -11,7 +11,7 @@
 //! (`throttle`: per peer address, after a burst), and an address whose queue of held answers
 //! is full is refused unchecked. So a valid caller is not slowed by someone else's guesses.
 
-use super::audit::{self, Audit, Record};
+use super::audit::{self, Audit, AuditRecord};
 use super::conn::Peer;
 use super::error::{self, ServerError};
 use super::roles::{self, Role};
@@ -129,7 +129,7 @@ impl Caller {
 
 /// What the layer shares between calls.
 #[derive(Debug)]
-pub struct Gate {
+pub struct CallGate {
     pub dir: Arc<Directory>,
     throttle: Throttle,
     audit: Audit,
@@ -137,9 +137,9 @@ pub struct Gate {
     throttled: Mutex<(u64, Option<Instant>)>,
 }
 
-impl Gate {
-    pub fn new(dir: Arc<Directory>, audit: Audit) -> Gate {
-        Gate {
+impl CallGate {
+    pub fn new(dir: Arc<Directory>, audit: Audit) -> CallGate {
+        CallGate {
             dir,
             throttle: Throttle::default(),
             audit,
@@ -217,7 +217,7 @@ impl Gate {
         request: Value,
         result: (tonic::Code, String),
     ) {
-        self.audit.write(Record {
+        self.audit.write(AuditRecord {
             wall_time_unix_ns: super::control_loop::wall_ns(),
             user: who.map(|c| c.name.clone()).unwrap_or_default(),
             role: who.map(|c| c.role.name().to_string()).unwrap_or_default(),
@@ -383,7 +383,7 @@ impl http_body::Body for Revocable {
 /// The layer (see the module's doc).
 #[derive(Debug, Clone)]
 pub struct AuthLayer {
-    pub gate: Arc<Gate>,
+    pub gate: Arc<CallGate>,
 }
 
 impl<S> tower_layer::Layer<S> for AuthLayer {
@@ -400,7 +400,7 @@ impl<S> tower_layer::Layer<S> for AuthLayer {
 #[derive(Debug, Clone)]
 pub struct AuthService<S> {
     inner: S,
-    gate: Arc<Gate>,
+    gate: Arc<CallGate>,
 }
 
 type BoxFuture<T, E> = Pin<Box<dyn Future<Output = Result<T, E>> + Send>>;

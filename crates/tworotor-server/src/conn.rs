@@ -9,7 +9,7 @@
 //! The stream of [`Conn`]s goes to tonic as its incoming connections; tonic puts each
 //! connection's [`Peer`] into every request's extensions, where `auth` reads it.
 
-use super::limits::{Limits, PREFACE_LEN};
+use super::limits::{ConnLimits, PREFACE_LEN};
 use super::x509;
 use std::collections::VecDeque;
 use std::future::Future;
@@ -292,7 +292,7 @@ impl Warn {
 pub fn incoming(
     listener: TcpListener,
     tls: Option<TlsAcceptor>,
-    limits: Limits,
+    limits: ConnLimits,
     cap: usize,
 ) -> ReceiverStream<io::Result<Conn>> {
     let (tx, rx) = mpsc::channel(64);
@@ -313,7 +313,7 @@ pub fn incoming(
 async fn accept_loop(
     listener: TcpListener,
     tls: Option<TlsAcceptor>,
-    limits: Limits,
+    limits: ConnLimits,
     slots: Arc<Slots>,
     tx: mpsc::Sender<io::Result<Conn>>,
 ) {

@@ -43,7 +43,7 @@ pub use options::{ServeOptions, TlsFiles};
 pub use tworotor_rig::{RigSpec, SIM_RIG};
 
 use api::Inner;
-use auth::{AuthLayer, Gate};
+use auth::{AuthLayer, CallGate};
 use control_loop::{Cmd, LoopConfig, LoopHandle};
 use lease::Leases;
 use std::net::SocketAddr;
@@ -202,7 +202,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         .http2_keepalive_timeout(Some(limits::KEEPALIVE_TIMEOUT));
     // Every call but health passes the auth layer (inside the gRPC-Web translation, so the
     // console's calls too).
-    let gate = Arc::new(Gate::new(users.clone(), audit::Audit::new(audit_tx)));
+    let gate = Arc::new(CallGate::new(users.clone(), audit::Audit::new(audit_tx)));
     let router = web::builder(builder)
         .layer(AuthLayer { gate })
         .add_service(health)

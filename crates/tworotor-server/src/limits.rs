@@ -27,7 +27,7 @@ pub const PREFACE_LEN: usize = 24;
 /// The connection limits (`serve --max-connections`, `--handshake-timeout-ms`,
 /// `--max-streams-per-connection`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Limits {
+pub struct ConnLimits {
     /// Connections open at once (further capped to the open-file limit less [`FD_RESERVE`]).
     pub max_connections: usize,
     /// Time from accept to the TLS handshake done and the HTTP/2 preface received.
@@ -36,9 +36,9 @@ pub struct Limits {
     pub max_streams_per_connection: u32,
 }
 
-impl Default for Limits {
+impl Default for ConnLimits {
     fn default() -> Self {
-        Limits {
+        ConnLimits {
             max_connections: 512,
             handshake_timeout: Duration::from_secs(3),
             max_streams_per_connection: 128,
@@ -46,7 +46,7 @@ impl Default for Limits {
     }
 }
 
-impl Limits {
+impl ConnLimits {
     /// Checks each limit; the error names the flag and its range.
     pub fn validate(&self) -> Result<(), String> {
         if !(1..=100_000).contains(&self.max_connections) {
@@ -126,11 +126,11 @@ mod tests {
 
     #[test]
     fn the_cap_stays_below_the_open_file_limit() {
-        let l = Limits::default();
+        let l = ConnLimits::default();
         assert_eq!(l.cap(1024), 512);
         assert_eq!(l.cap(300), 300 - FD_RESERVE as usize);
         assert_eq!(l.cap(10), 1, "never zero");
-        let big = Limits {
+        let big = ConnLimits {
             max_connections: 5000,
             ..l
         };
@@ -142,23 +142,23 @@ mod tests {
     fn limits_outside_their_range_name_the_flag() {
         let bad = [
             (
-                Limits {
+                ConnLimits {
                     max_connections: 0,
-                    ..Limits::default()
+                    ..ConnLimits::default()
                 },
                 "--max-connections",
             ),
             (
-                Limits {
+                ConnLimits {
                     handshake_timeout: Duration::from_millis(50),
-                    ..Limits::default()
+                    ..ConnLimits::default()
                 },
                 "--handshake-timeout-ms",
             ),
             (
-                Limits {
+                ConnLimits {
                     max_streams_per_connection: 0,
-                    ..Limits::default()
+                    ..ConnLimits::default()
                 },
                 "--max-streams-per-connection",
             ),
@@ -166,6 +166,6 @@ mod tests {
         for (l, flag) in bad {
             assert!(l.validate().expect_err(flag).contains(flag));
         }
-        assert!(Limits::default().validate().is_ok());
+        assert!(ConnLimits::default().validate().is_ok());
     }
 }

@@ -2,7 +2,7 @@
 //! before anything starts.
 
 use super::error::ServerError;
-use super::limits::Limits;
+use super::limits::ConnLimits;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -38,7 +38,7 @@ pub struct ServeOptions {
     pub users: Option<PathBuf>,
     pub tls: Option<TlsFiles>,
     /// Connection caps and timeouts.
-    pub limits: Limits,
+    pub limits: ConnLimits,
     pub insecure: bool,
     pub record: Option<PathBuf>,
     pub seed: u64,
@@ -57,7 +57,7 @@ impl Default for ServeOptions {
             token: None,
             users: None,
             tls: None,
-            limits: Limits::default(),
+            limits: ConnLimits::default(),
             insecure: false,
             record: None,
             seed: 1,

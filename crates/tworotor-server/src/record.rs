@@ -25,7 +25,7 @@ pub struct Recorder {
     /// What the loop feeds.
     pub samples: mpsc::Sender<LoopSample>,
     /// What the audit trail feeds.
-    pub audit: mpsc::Sender<audit::Record>,
+    pub audit: mpsc::Sender<audit::AuditRecord>,
     pub path: PathBuf,
     /// The writer; it ends (and finishes the file) when `samples` is dropped.
     pub thread: std::thread::JoinHandle<Result<u64, String>>,
@@ -40,7 +40,7 @@ pub fn start(dir: &Path) -> Result<Recorder, String> {
     let path = dir.join(format!("tworotor-{stamp}.mcap"));
     let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let (tx, rx) = mpsc::channel::<LoopSample>();
-    let (atx, arx) = mpsc::channel::<audit::Record>();
+    let (atx, arx) = mpsc::channel::<audit::AuditRecord>();
     let p = path.clone();
     let thread = std::thread::Builder::new()
         .name("tworotor-recorder".into())
@@ -58,7 +58,7 @@ fn write_loop(
     file: std::fs::File,
     path: &Path,
     rx: mpsc::Receiver<LoopSample>,
-    audit_rx: mpsc::Receiver<audit::Record>,
+    audit_rx: mpsc::Receiver<audit::AuditRecord>,
 ) -> Result<u64, String> {
     let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let mut w = mcap::WriteOptions::new()
@@ -176,7 +176,7 @@ pub fn read(path: &Path) -> Result<(Vec<pb::TelemetrySample>, bool), String> {
 }
 
 /// Reads the audit trail of a recording (see [`read_topic`]).
-pub fn read_audit(path: &Path) -> Result<(Vec<audit::Record>, bool), String> {
+pub fn read_audit(path: &Path) -> Result<(Vec<audit::AuditRecord>, bool), String> {
     read_topic(path, audit::TOPIC, |b| {
         serde_json::from_slice(b).map_err(|e| e.to_string())
     })

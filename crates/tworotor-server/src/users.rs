@@ -361,10 +361,7 @@ pub fn add(
             let t = new_token()?;
             (format!("token_sha256 = \"{}\"", token_hash(&t)), Some(t))
         }
-        NewCredential::Subject(s) => (
-            format!("cert_subject = {}", toml::Value::String(s)),
-            None,
-        ),
+        NewCredential::Subject(s) => (format!("cert_subject = {}", toml::Value::String(s)), None),
     };
     let mut text = old;
     if !text.is_empty() && !text.ends_with('\n') {
