@@ -1,10 +1,12 @@
-//! `tworotor serve`: the gRPC control service on a rig, until SIGINT or SIGTERM.
+//! `tworotor serve`: the gRPC control service on a rig, until a stop request (`signals`: Ctrl-C,
+//! SIGTERM on Unix, Ctrl-Break or the console closing on Windows).
 
 use super::CliError;
 use clap::Args;
 use std::path::PathBuf;
 use std::time::Duration;
 use tworotor_core::TS_PAPER;
+use tworotor_rig::link_endpoint::Endpoint;
 use tworotor_rig::serial::SerialConfig;
 use tworotor_server::{RigSpec, ServeOptions, TlsFiles};
 
@@ -14,7 +16,8 @@ pub struct ServeArgs {
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: std::net::SocketAddr,
     /// Rig: sim (the built-in simulated rig), fmu:PATH (a plant FMU with inputs u_R, u_L and
-    /// outputs y_a, y_g, theta) or serial:DEV (the hardware, docs/hardware-protocol.md).
+    /// outputs y_a, y_g, theta) or serial:DEV (the hardware, docs/hardware-protocol.md; DEV is
+    /// a serial device such as /dev/ttyACM0 or COM3, or tcp:HOST:PORT).
     #[arg(long, default_value = "sim")]
     rig: String,
     /// Names of the plant FMU's variables, e.g. u_R=motorR,theta=angle (with --rig fmu:PATH).
@@ -86,7 +89,8 @@ impl ServeArgs {
             Ok(RigSpec::Fmu(PathBuf::from(path), map))
         } else if let Some(device) = r.strip_prefix("serial:") {
             Ok(RigSpec::Serial {
-                device: PathBuf::from(device),
+                device: Endpoint::parse(device)
+                    .map_err(|e| CliError::Usage(format!("--rig {r}: {e}")))?,
                 calibration: self.calibration.clone(),
                 link: SerialConfig::new(ts, self.watchdog_ms, self.reply_timeout_ms)
                     .map_err(CliError::Usage)?,
@@ -173,13 +177,10 @@ async fn serve(opts: ServeOptions, rig: &str) -> Result<(), CliError> {
         n.now,
         n.hard
     );
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .map_err(|e| CliError::Serve(format!("cannot watch SIGTERM: {e}")))?;
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {},
-        _ = term.recv() => {},
-    }
-    eprintln!("tworotor serve: stopping (motors safe, streams closed, recording flushed)");
+    let why = super::signals::stop_requested()
+        .await
+        .map_err(CliError::Serve)?;
+    eprintln!("tworotor serve: stopping on {why} (motors safe, streams closed, recording flushed)");
     running
         .shutdown(Duration::from_secs(2))
         .await

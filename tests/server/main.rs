@@ -8,12 +8,17 @@ mod firmware_qemu;
 mod flood;
 mod fmu_rig;
 mod load;
+#[path = "../load_gen/mod.rs"]
+mod load_gen;
 mod loop_limits;
+mod reflection;
 mod roles;
 mod rpc;
 mod security;
 mod serial;
+mod serve_load;
 mod smoke;
+mod stability;
 mod support;
 mod telemetry;
 mod users;

@@ -12,6 +12,7 @@
 //! is full is refused unchecked. So a valid caller is not slowed by someone else's guesses.
 
 use super::audit::{self, Audit, AuditRecord};
+use super::bearer;
 use super::conn::Peer;
 use super::error::{self, ServerError};
 use super::roles::{self, Role};
@@ -155,11 +156,7 @@ impl CallGate {
         let users = self.dir.current();
         let (user, credential) = match headers.get("authorization") {
             Some(v) => {
-                let token = v
-                    .to_str()
-                    .ok()
-                    .and_then(|s| s.strip_prefix("Bearer "))
-                    .unwrap_or("");
+                let token = bearer::token(v)?;
                 let u = users
                     .by_token(token)
                     .ok_or_else(|| ServerError::Unauthenticated("invalid bearer token".into()))?;
@@ -175,10 +172,10 @@ impl CallGate {
                     (u.clone(), Credential::Certificate)
                 }
                 None => {
-                    return Err(ServerError::Unauthenticated(
-                        "missing authorization metadata: send 'authorization: Bearer <token>'"
-                            .into(),
-                    ));
+                    return Err(ServerError::Unauthenticated(format!(
+                        "missing authorization metadata: {}",
+                        bearer::HOW
+                    )));
                 }
             },
         };

@@ -29,6 +29,9 @@ pub enum ServerError {
     /// Too many failed authentications from the caller's address (RESOURCE_EXHAUSTED).
     #[error("{0}")]
     Throttled(String),
+    /// A call of a service or method the server does not have (named).
+    #[error("{0}")]
+    Unimplemented(String),
     /// The control lease is held by another live client (named): FAILED_PRECONDITION, with
     /// the holder also in the [`LEASE_HOLDER_KEY`] trailer so that a client can say how to take
     /// it in its own words without reading this message.
@@ -52,6 +55,7 @@ impl From<ServerError> for Status {
             ServerError::Aborted(m) => Status::aborted(m),
             ServerError::Cancelled(m) => Status::cancelled(m),
             ServerError::Throttled(m) => Status::resource_exhausted(m),
+            ServerError::Unimplemented(m) => Status::unimplemented(m),
             ServerError::LeaseHeld(who) => {
                 let mut md = tonic::metadata::MetadataMap::new();
                 md.insert_bin(

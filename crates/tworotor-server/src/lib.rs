@@ -12,12 +12,14 @@
 //! `limits` and `conn` (connection caps and timeouts, the accept loop), `tls`, `x509` (a client
 //! certificate's subject), `health` (grpc.health.v1 fed by the loop), `api` (the state every
 //! service shares), `service/` (one file per gRPC service), `control_loop/` (the real-time
-//! loop), `record` (MCAP), `web` (the console page and gRPC-Web); this file starts and stops it
-//! all.
+//! loop), `record` (MCAP), `web` (the console page and gRPC-Web), `reflection` (the served
+//! descriptors and reflection), `routes` (unknown calls named), `bearer` (the `authorization`
+//! value); this file starts and stops it all.
 
 mod api;
 pub mod audit;
 mod auth;
+mod bearer;
 mod conn;
 pub mod control_loop;
 pub mod convert;
@@ -28,8 +30,10 @@ pub mod limits;
 pub mod options;
 pub mod pb;
 pub mod record;
+pub mod reflection;
 mod reload;
 pub mod roles;
+pub mod routes;
 mod service;
 pub mod throttle;
 mod tls;
@@ -111,35 +115,6 @@ impl Running {
     }
 }
 
-/// Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
-/// v1alpha), listing the health service beside ours.
-#[allow(clippy::type_complexity)]
-fn reflection_services() -> Result<
-    (
-        tonic_reflection::server::v1::ServerReflectionServer<
-            impl tonic_reflection::server::v1::ServerReflection,
-        >,
-        tonic_reflection::server::v1alpha::ServerReflectionServer<
-            impl tonic_reflection::server::v1alpha::ServerReflection,
-        >,
-    ),
-    ServerError,
-> {
-    let bad = |m: String| ServerError::Startup(m);
-    let reflection = || {
-        tonic_reflection::server::Builder::configure()
-            .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
-            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-    };
-    let v1alpha = reflection()
-        .build_v1alpha()
-        .map_err(|e| bad(format!("reflection: {e}")))?;
-    let v1 = reflection()
-        .build_v1()
-        .map_err(|e| bad(format!("reflection: {e}")))?;
-    Ok((v1, v1alpha))
-}
-
 /// Starts the loop and the gRPC server; returns once the socket is bound.
 pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     let bad = |m: String| ServerError::Startup(m);
@@ -195,7 +170,12 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     if users.path().is_some() {
         tokio::spawn(reload::watch(users.clone(), api.clone(), stop_rx.clone()));
     }
-    let (reflection, reflection_v1alpha) = reflection_services()?;
+    // Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
+    // v1alpha), listing the health service beside ours; unknown calls are named from the same
+    // descriptors.
+    let sets = reflection::descriptor_sets()?;
+    let (reflection, reflection_v1alpha) = reflection::services(&sets)?;
+    let known = routes::KnownRoutesLayer::new(reflection::Routes::of(&sets));
     let builder = tonic::transport::Server::builder()
         .max_concurrent_streams(opts.limits.max_streams_per_connection)
         .http2_keepalive_interval(Some(limits::KEEPALIVE_INTERVAL))
@@ -205,6 +185,8 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     let gate = Arc::new(CallGate::new(users.clone(), audit::Audit::new(audit_tx)));
     let router = web::builder(builder)
         .layer(AuthLayer { gate })
+        // Inside auth: an unknown method is named only to a caller who may call something.
+        .layer(known)
         .add_service(health)
         .add_service(reflection)
         .add_service(reflection_v1alpha)

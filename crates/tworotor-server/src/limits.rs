@@ -89,6 +89,7 @@ pub struct NoFile {
 }
 
 /// Raises the soft open-file limit to the hard one.
+#[cfg(unix)]
 pub fn raise_nofile() -> Result<NoFile, String> {
     let mut l = libc::rlimit {
         rlim_cur: 0,
@@ -117,6 +118,17 @@ pub fn raise_nofile() -> Result<NoFile, String> {
         was,
         now: l.rlim_cur,
         hard: l.rlim_max,
+    })
+}
+
+/// Windows has no per-process limit that sockets count against (its C runtime's descriptor
+/// table is not where they live): the cap is `--max-connections` alone.
+#[cfg(not(unix))]
+pub fn raise_nofile() -> Result<NoFile, String> {
+    Ok(NoFile {
+        was: u64::MAX,
+        now: u64::MAX,
+        hard: u64::MAX,
     })
 }
 

@@ -32,9 +32,44 @@ pub fn apply(dir: &Directory, api: &Api) -> Result<Reloaded, String> {
 
 /// What identifies a version of the file.
 fn stamp(path: &Path) -> Option<(u64, SystemTime, u64)> {
-    use std::os::unix::fs::MetadataExt;
     let m = std::fs::metadata(path).ok()?;
-    Some((m.len(), m.modified().ok()?, m.ino()))
+    #[cfg(unix)]
+    let ino = std::os::unix::fs::MetadataExt::ino(&m);
+    // Without inodes a file replaced by one of the same size and time goes unseen until SIGHUP
+    // (there is none on Windows either: there the file watch is all).
+    #[cfg(not(unix))]
+    let ino = 0;
+    Some((m.len(), m.modified().ok()?, ino))
+}
+
+/// SIGHUP, where there is one.
+#[cfg(unix)]
+fn hangups() -> Option<tokio::signal::unix::Signal> {
+    match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup()) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            tracing::warn!(target: "tworotor::users", "cannot watch SIGHUP ({e}); the users file is still re-read when it changes");
+            None
+        }
+    }
+}
+
+/// Resolves at each SIGHUP; never without one.
+async fn hangup(h: &mut Option<Hangups>) -> Option<()> {
+    match h {
+        #[cfg(unix)]
+        Some(h) => h.recv().await,
+        _ => std::future::pending().await,
+    }
+}
+
+#[cfg(unix)]
+type Hangups = tokio::signal::unix::Signal;
+#[cfg(not(unix))]
+type Hangups = ();
+#[cfg(not(unix))]
+fn hangups() -> Option<Hangups> {
+    None
 }
 
 fn report(path: &Path, r: Result<Reloaded, String>) {
@@ -56,19 +91,13 @@ pub async fn watch(dir: Arc<Directory>, api: Api, mut shutdown: watch::Receiver<
     let Some(path) = dir.path().map(Path::to_path_buf) else {
         return;
     };
-    let mut hup = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup()) {
-        Ok(s) => Some(s),
-        Err(e) => {
-            tracing::warn!(target: "tworotor::users", "cannot watch SIGHUP ({e}); the users file is still re-read when it changes");
-            None
-        }
-    };
+    let mut hup = hangups();
     let mut seen = stamp(&path);
     let mut tick = tokio::time::interval(POLL);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tokio::select! {
-            Some(()) = async { match &mut hup { Some(h) => h.recv().await, None => None } } => {}
+            Some(()) = hangup(&mut hup) => {}
             _ = tick.tick() => {
                 if stamp(&path) == seen {
                     continue;

@@ -309,21 +309,21 @@ const HEADER: &str = "\
 /// Writes `text` to `path` atomically (a temporary file beside it, then a rename), readable by
 /// its owner only when it is new, with the old file's permissions otherwise.
 fn write_atomic(path: &Path, text: &str) -> Result<(), String> {
-    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
     let err = |e: std::io::Error| format!("{}: {e}", path.display());
-    let mode = std::fs::metadata(path).map_or(0o600, |m| m.permissions().mode() & 0o777);
     let tmp = path.with_file_name(format!(
         ".{}.tmp-{}",
         path.file_name().and_then(|n| n.to_str()).unwrap_or("users"),
         std::process::id()
     ));
-    let mut f = std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .mode(mode)
-        .open(&tmp)
-        .map_err(err)?;
+    let mut o = std::fs::OpenOptions::new();
+    o.write(true).create(true).truncate(true);
+    // On Windows the new file inherits its directory's ACL (no mode bits to set).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+        o.mode(std::fs::metadata(path).map_or(0o600, |m| m.permissions().mode() & 0o777));
+    }
+    let mut f = o.open(&tmp).map_err(err)?;
     let r = f
         .write_all(text.as_bytes())
         .and_then(|()| f.sync_all())
@@ -577,9 +577,12 @@ mod tests {
         let text = std::fs::read_to_string(&p).expect("read");
         assert!(!text.contains(&t), "the token itself is not stored");
         assert!(text.starts_with("# tworotor users"));
-        use std::os::unix::fs::PermissionsExt;
-        let mode = std::fs::metadata(&p).expect("meta").permissions().mode() & 0o777;
-        assert_eq!(mode, 0o600);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(&p).expect("meta").permissions().mode() & 0o777;
+            assert_eq!(mode, 0o600);
+        }
         remove(&p, "alice").expect("remove");
         let u = Users::load(&p).expect("loads");
         assert!(u.by_token(&t).is_none());
