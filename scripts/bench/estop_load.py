@@ -114,7 +114,9 @@ def estops(addr: str, token: str, tries: int):
             t0 = time.perf_counter()
             st = s.EmergencyStop(session_pb2.EmergencyStopRequest(reason=f"bench {k}"), metadata=md(token), timeout=5)
             t1 = time.perf_counter()
-            assert st.estop_latched and f"bench {k}" in st.latched_cause
+            # The first e-stop's cause stays latched; each later one is the last reason.
+            why = f"bench {k}"
+            assert st.estop_latched and (why in st.latched_cause or st.last_estop_reason == why), st
             rtt.append((t1 - t0) * 1e3)
             whole.append((t1 - t00) * 1e3)
         finally:
@@ -125,7 +127,7 @@ def estops(addr: str, token: str, tries: int):
 
 def pct(v, q: float) -> float:
     v = sorted(v)
-    return v[min(len(v) - 1, int(round(q * (len(v) - 1))))]
+    return v[min(len(v) - 1, round(q * (len(v) - 1)))]
 
 
 def run(access, token: str, loaded: bool, tries: int) -> dict:
@@ -183,9 +185,9 @@ def main() -> int:
             rows.append((name, x))
     base = {loaded: statistics.median(x["rtt"]) for (name, x), (_, _, _, loaded) in zip(rows, cases) if name.startswith("--token-file")}
     out = [
-        f"Command: `.venv/bin/python scripts/bench/estop_load.py --tries {a.tries}` (release `tworotor serve --time-scale 1`, Ts 24.3 ms; "
+        (f"Command: `.venv/bin/python scripts/bench/estop_load.py --tries {a.tries}` (release `tworotor serve --time-scale 1`, Ts 24.3 ms; "
         f"{a.tries} tries per row, each a new grpcio channel: GetStatus opens it, the EmergencyStop is timed; load: {STREAMS} Subscribe "
-        f"streams of every sample and {POLLERS} GetStatus loops back to back, in {PROCS} processes).",
+         f"streams of every sample and {POLLERS} GetStatus loops back to back, in {PROCS} processes)."),
         "",
         "| server, load | e-stop p50 / p99 / max | ratio p50 to --token-file, same load | new client (channel to reply) p50 / p99 | late periods | load done (samples, polls, errors) |",
         "|---|---|---|---|---|---|",

@@ -76,7 +76,11 @@ async fn estop_from_new_client(url: &str, token: &str, why: &str) -> Duration {
         Ok(Err(e)) => panic!("the e-stop failed: {e}"),
         Err(_) => panic!("the e-stop did not get through within 1 s"),
     };
-    assert!(st.estop_latched && st.latched_cause.contains(why), "{st:?}");
+    // The first e-stop's cause stays latched; a later one is its last reason.
+    assert!(
+        st.estop_latched && (st.latched_cause.contains(why) || st.last_estop_reason == why),
+        "{st:?}"
+    );
     t0.elapsed()
 }
 

@@ -185,47 +185,23 @@ async fn bearer_token_is_required_except_for_health() {
         ))
         .await;
     assert!(st.is_ok(), "{st:?}");
+    // Health answers without a token, and tells the truth: while the e-stop is latched the
+    // rig's services and the overall name are NOT_SERVING (within the health task's poll),
+    // telemetry still serves; once an admin clears it (the cause with it), all serve again.
+    let mut h = HealthClient::new(srv.new_channel().await);
+    let rig_names = ["", "tworotor.v1.Session", "tworotor.v1.Motors"];
+    wait_health(&mut h, &rig_names, ServingStatus::NotServing).await;
+    wait_health(&mut h, &["tworotor.v1.Telemetry"], ServingStatus::Serving).await;
     let clear = s
         .clear_emergency_stop(bearer(with_lease(pb::Empty {}, &lease.lease_id), TOKEN))
         .await
         .expect("clear with token and lease")
         .into_inner();
-    assert!(!clear.estop_latched);
-
-    // Health answers without a token. The e-stop above left its cause latched (until the next
-    // arm): the rig's services and the overall name go NOT_SERVING (within the health task's
-    // poll), telemetry still serves.
-    let mut h = HealthClient::new(srv.new_channel().await);
-    for svc in [
-        "",
-        "tworotor.v1.Session",
-        "tworotor.v1.Telemetry",
-        "tworotor.v1.Motors",
-    ] {
-        let want = if svc == "tworotor.v1.Telemetry" {
-            ServingStatus::Serving
-        } else {
-            ServingStatus::NotServing
-        } as i32;
-        let t0 = std::time::Instant::now();
-        loop {
-            let r = within(
-                D2,
-                "health",
-                h.check(HealthCheckRequest {
-                    service: svc.into(),
-                }),
-            )
-            .await
-            .expect("health without a token")
-            .into_inner();
-            if r.status == want {
-                break;
-            }
-            assert!(t0.elapsed() < D2, "{svc:?}: {} != {want}", r.status);
-            tokio::time::sleep(Duration::from_millis(10)).await;
-        }
-    }
+    assert!(
+        !clear.estop_latched && clear.latched_cause.is_empty(),
+        "{clear:?}"
+    );
+    wait_health(&mut h, &rig_names, ServingStatus::Serving).await;
     expect_err(
         h.check(HealthCheckRequest {
             service: "no.such.Service".into(),
@@ -670,5 +646,38 @@ async fn start_rejects_bad_options_naming_the_flag() {
     for (o, flag) in cases {
         let e = start(o).await.expect_err(flag);
         assert!(e.to_string().contains(flag), "{flag}: {e}");
+    }
+}
+
+/// Waits (at most 2 s) until grpc.health.v1 reports `want` for every name of `names`.
+async fn wait_health(
+    h: &mut HealthClient<tonic::transport::Channel>,
+    names: &[&str],
+    want: ServingStatus,
+) {
+    for svc in names {
+        let t0 = std::time::Instant::now();
+        loop {
+            let r = within(
+                D2,
+                "health",
+                h.check(HealthCheckRequest {
+                    service: (*svc).into(),
+                }),
+            )
+            .await
+            .expect("health without a token")
+            .into_inner();
+            if r.status == want as i32 {
+                break;
+            }
+            assert!(
+                t0.elapsed() < D2,
+                "{svc:?}: {} != {}",
+                r.status,
+                want as i32
+            );
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
     }
 }
