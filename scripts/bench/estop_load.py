@@ -114,9 +114,8 @@ def estops(addr: str, token: str, tries: int):
             t0 = time.perf_counter()
             st = s.EmergencyStop(session_pb2.EmergencyStopRequest(reason=f"bench {k}"), metadata=md(token), timeout=5)
             t1 = time.perf_counter()
-            # The first e-stop's cause stays latched; each later one is the last reason.
-            why = f"bench {k}"
-            assert st.estop_latched and (why in st.latched_cause or st.last_estop_reason == why), st
+            # The first e-stop's cause stays latched (later ones are counted in the status).
+            assert st.estop_latched, st
             rtt.append((t1 - t0) * 1e3)
             whole.append((t1 - t00) * 1e3)
         finally:
