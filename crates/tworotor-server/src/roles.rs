@@ -200,9 +200,9 @@ mod tests {
                 r.path
             );
         }
-        // 25 of ours (the count the protos have today) and the two reflection versions.
-        assert_eq!(PROTO_METHODS.len(), 25, "{PROTO_METHODS:?}");
-        assert_eq!(RULES.len(), 27);
+        // 26 of ours (the count the protos have today) and the two reflection versions.
+        assert_eq!(PROTO_METHODS.len(), 26, "{PROTO_METHODS:?}");
+        assert_eq!(RULES.len(), 28);
     }
 
     #[test]
