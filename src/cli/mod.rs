@@ -28,8 +28,10 @@ mod identify;
 mod log_export;
 mod reproduce;
 mod serve;
+mod serve_access;
 mod signals;
 mod simulate;
+mod user;
 
 pub use error::CliError;
 
@@ -77,12 +79,15 @@ enum Command {
     FirmwareEmulator(firmware_emulator::EmulatorArgs),
     /// Standstill calibration of the hardware rig over its serial link.
     Calibrate(calibrate::CalibrateArgs),
+    /// The users file of `serve --users`: add (prints a new token once), remove, list.
+    #[command(subcommand)]
+    User(user::UserCmd),
 }
 
 #[derive(Debug, Subcommand)]
 enum LogCommand {
-    /// Convert an MCAP recording to CSV (a file cut short by a crash is read up to its last
-    /// flushed chunk).
+    /// Convert an MCAP recording to CSV and its audit trail to JSON Lines (a file cut short by
+    /// a crash is read up to its last flushed chunk).
     Export(log_export::ExportArgs),
 }
 
@@ -91,10 +96,14 @@ pub fn main() -> i32 {
     // FMU log messages and warnings go to stderr through tracing (RUST_LOG to change the level).
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+                // The audit trail and users-file reloads are info lines worth seeing.
+                tracing_subscriber::EnvFilter::new("warn,tworotor::audit=info,tworotor::users=info")
+            }),
         )
         .with_writer(std::io::stderr)
+        // Colour only for a terminal: the audit lines often go to a file or a journal.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
@@ -123,6 +132,7 @@ pub fn main() -> i32 {
         Command::Log(LogCommand::Export(a)) => log_export::run(a),
         Command::FirmwareEmulator(a) => firmware_emulator::run(a),
         Command::Calibrate(a) => calibrate::run(a),
+        Command::User(c) => user::run(c),
     };
     match r {
         Ok(()) => 0,

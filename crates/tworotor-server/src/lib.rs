@@ -6,32 +6,48 @@
 //!
 //! One job per file: `error` (refusals and their status codes), `options` (serve options and
 //! their checks), `convert` (protobuf <-> core, with the request value checks), `lease`,
-//! `auth`, `api` (the state every service shares), `service/` (one file per gRPC service),
-//! `control_loop/` (the real-time loop), `record` (MCAP), `web` (the console page and gRPC-Web),
-//! `reflection` (the served descriptors and reflection), `routes` (unknown calls named);
-//! this file starts and stops it all.
+//! `users` (the users file and its directory), `roles` (the method -> role table), `auth` (the
+//! layer that authenticates, authorizes and audits every call), `throttle` (failed
+//! authentications per peer), `audit` (the audit trail), `reload` (SIGHUP and the file watch),
+//! `limits` and `conn` (connection caps and timeouts, the accept loop), `tls`, `x509` (a client
+//! certificate's subject), `health` (grpc.health.v1 fed by the loop), `api` (the state every
+//! service shares), `service/` (one file per gRPC service), `control_loop/` (the real-time
+//! loop), `record` (MCAP), `web` (the console page and gRPC-Web), `reflection` (the served
+//! descriptors and reflection), `routes` (unknown calls named), `bearer` (the `authorization`
+//! value); this file starts and stops it all.
 
 mod api;
+pub mod audit;
 mod auth;
+mod bearer;
+mod conn;
 pub mod control_loop;
 pub mod convert;
 pub mod error;
+mod health;
 mod lease;
+pub mod limits;
 pub mod options;
 pub mod pb;
 pub mod record;
 pub mod reflection;
+mod reload;
+pub mod roles;
 pub mod routes;
 mod service;
+pub mod throttle;
+mod tls;
+pub mod users;
 pub mod web;
+pub mod x509;
 
 pub use api::{Api, SLEW};
-pub use auth::constant_time_eq;
 pub use error::ServerError;
 pub use options::{ServeOptions, TlsFiles};
 pub use tworotor_rig::{RigSpec, SIM_RIG};
 
 use api::Inner;
+use auth::{AuthLayer, CallGate};
 use control_loop::{Cmd, LoopConfig, LoopHandle};
 use lease::Leases;
 use std::net::SocketAddr;
@@ -40,6 +56,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{oneshot, watch};
 use tworotor_core::control::LawConfig;
+use users::{Directory, Users};
 
 /// A running server.
 #[derive(Debug)]
@@ -48,13 +65,23 @@ pub struct Running {
     pub addr: SocketAddr,
     /// Where the recording goes, if any.
     pub recording: Option<PathBuf>,
+    /// The open-file limits found and set at start, and the connection cap under them.
+    pub nofile: limits::NoFile,
+    pub connection_cap: usize,
     stop: Option<watch::Sender<bool>>,
     task: tokio::task::JoinHandle<Result<(), String>>,
     loop_handle: Option<LoopHandle>,
     recorder: Option<std::thread::JoinHandle<Result<u64, String>>>,
+    users: Arc<Directory>,
+    api: Api,
 }
 
 impl Running {
+    /// Re-reads the users file now, as SIGHUP does.
+    pub fn reload_users(&self) -> Result<users::Reloaded, String> {
+        reload::apply(&self.users, &self.api)
+    }
+
     /// Graceful stop: disarms and stops the motors, ends the streams, stops serving within
     /// `timeout`, and finishes the recording.
     pub async fn shutdown(mut self, timeout: Duration) -> Result<(), String> {
@@ -88,64 +115,25 @@ impl Running {
     }
 }
 
-fn read(path: &PathBuf, what: &str) -> Result<Vec<u8>, ServerError> {
-    std::fs::read(path).map_err(|e| ServerError::Startup(format!("{what} {}: {e}", path.display())))
-}
-
-/// The transport, with TLS when the options give it.
-fn server_builder(opts: &ServeOptions) -> Result<tonic::transport::Server, ServerError> {
-    let bad = |m: String| ServerError::Startup(m);
-    let mut builder = tonic::transport::Server::builder();
-    if let Some(t) = &opts.tls {
-        let id = tonic::transport::Identity::from_pem(
-            read(&t.cert, "--tls-cert")?,
-            read(&t.key, "--tls-key")?,
-        );
-        let mut cfg = tonic::transport::ServerTlsConfig::new().identity(id);
-        if let Some(ca) = &t.client_ca {
-            cfg = cfg.client_ca_root(tonic::transport::Certificate::from_pem(read(
-                ca,
-                "--tls-client-ca",
-            )?));
-        }
-        builder = builder
-            .tls_config(cfg)
-            .map_err(|e| bad(format!("TLS configuration: {e}")))?;
-    }
-    Ok(builder)
-}
-
-/// grpc.health.v1, every service SERVING.
-async fn health_service()
--> tonic_health::pb::health_server::HealthServer<impl tonic_health::pb::health_server::Health> {
-    let (health_reporter, health) = tonic_health::server::health_reporter();
-    for name in [
-        "tworotor.v1.Session",
-        "tworotor.v1.Attitude",
-        "tworotor.v1.Estimator",
-        "tworotor.v1.Controller",
-        "tworotor.v1.Motors",
-        "tworotor.v1.Telemetry",
-        "",
-    ] {
-        health_reporter
-            .set_service_status(name, tonic_health::ServingStatus::Serving)
-            .await;
-    }
-    health
-}
-
 /// Starts the loop and the gRPC server; returns once the socket is bound.
 pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     let bad = |m: String| ServerError::Startup(m);
     opts.validate()?;
+    let nofile = limits::raise_nofile().map_err(bad)?;
+    let connection_cap = opts.limits.cap(nofile.now);
+    let users = Arc::new(match (&opts.users, &opts.token) {
+        (Some(p), _) => Directory::file(p).map_err(|e| bad(format!("--users: {e}")))?,
+        (None, Some(t)) => Directory::fixed(Users::single_token(t)),
+        (None, None) => Directory::open(),
+    });
+    let tls = opts.tls.as_ref().map(tls::acceptor).transpose()?;
     let rig = tworotor_rig::open(&opts.rig, opts.ts, opts.seed).map_err(bad)?;
-    let (rec_tx, recording, recorder) = match &opts.record {
+    let (rec_tx, audit_tx, recording, recorder) = match &opts.record {
         Some(dir) => {
-            let (tx, path, h) = record::start(dir).map_err(bad)?;
-            (Some(tx), Some(path), Some(h))
+            let r = record::start(dir).map_err(bad)?;
+            (Some(r.samples), Some(r.audit), Some(r.path), Some(r.thread))
         }
-        None => (None, None, None),
+        None => (None, None, None, None),
     };
     let law = LawConfig {
         ts: opts.ts,
@@ -159,6 +147,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         max_overruns: 5,
         max_stall_periods: opts.max_stall_periods,
     };
+    let period = lcfg.wall_period();
     let lh = control_loop::spawn(lcfg, rig, law, rec_tx).map_err(|e| bad(e.to_string()))?;
     let (stop_tx, stop_rx) = watch::channel(false);
     let api = Api {
@@ -176,55 +165,39 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
         .await
         .map_err(|e| bad(format!("cannot listen on {}: {e}", opts.listen)))?;
     let addr = listener.local_addr().map_err(|e| bad(e.to_string()))?;
-    let builder = server_builder(&opts)?;
-    let token = opts.token.clone().map(Arc::new);
-    let health = health_service().await;
+    let (health_reporter, health) = tonic_health::server::health_reporter();
+    health::start(health_reporter, lh.shared.clone(), period, stop_rx.clone()).await;
+    if users.path().is_some() {
+        tokio::spawn(reload::watch(users.clone(), api.clone(), stop_rx.clone()));
+    }
     // Reflection in both versions (grpcio-reflection's client and older grpcurl speak only
     // v1alpha), listing the health service beside ours; unknown calls are named from the same
     // descriptors.
     let sets = reflection::descriptor_sets()?;
     let (reflection, reflection_v1alpha) = reflection::services(&sets)?;
     let known = routes::KnownRoutesLayer::new(reflection::Routes::of(&sets));
-    let a = auth::interceptor(token);
+    let builder = tonic::transport::Server::builder()
+        .max_concurrent_streams(opts.limits.max_streams_per_connection)
+        .http2_keepalive_interval(Some(limits::KEEPALIVE_INTERVAL))
+        .http2_keepalive_timeout(Some(limits::KEEPALIVE_TIMEOUT));
+    // Every call but health passes the auth layer (inside the gRPC-Web translation, so the
+    // console's calls too).
+    let gate = Arc::new(CallGate::new(users.clone(), audit::Audit::new(audit_tx)));
     let router = web::builder(builder)
+        .layer(AuthLayer { gate })
+        // Inside auth: an unknown method is named only to a caller who may call something.
         .layer(known)
         .add_service(health)
-        .add_service(tonic::service::interceptor::InterceptedService::new(
-            reflection,
-            a.clone(),
-        ))
-        .add_service(tonic::service::interceptor::InterceptedService::new(
-            reflection_v1alpha,
-            a.clone(),
-        ))
-        .add_service(pb::session_server::SessionServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::attitude_server::AttitudeServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::estimator_server::EstimatorServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::controller_server::ControllerServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::motors_server::MotorsServer::with_interceptor(
-            api.clone(),
-            a.clone(),
-        ))
-        .add_service(pb::telemetry_server::TelemetryServer::with_interceptor(
-            api, a,
-        ));
+        .add_service(reflection)
+        .add_service(reflection_v1alpha)
+        .add_service(pb::session_server::SessionServer::new(api.clone()))
+        .add_service(pb::attitude_server::AttitudeServer::new(api.clone()))
+        .add_service(pb::estimator_server::EstimatorServer::new(api.clone()))
+        .add_service(pb::controller_server::ControllerServer::new(api.clone()))
+        .add_service(pb::motors_server::MotorsServer::new(api.clone()))
+        .add_service(pb::telemetry_server::TelemetryServer::new(api.clone()));
     let mut stop = stop_rx;
-    // The server accepts on its own listener, so tonic's builder settings do not reach these
-    // sockets: TCP_NODELAY is set here, or a small reply (an e-stop's) can wait behind a PING
-    // ACK for the client's delayed ACK (~40 ms).
-    let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
+    let incoming = conn::incoming(listener, tls, opts.limits, connection_cap);
     let task = tokio::spawn(async move {
         router
             .serve_with_incoming_shutdown(incoming, async move {
@@ -236,9 +209,13 @@ pub async fn start(opts: ServeOptions) -> Result<Running, ServerError> {
     Ok(Running {
         addr,
         recording,
+        nofile,
+        connection_cap,
         stop: Some(stop_tx),
         task,
         loop_handle: Some(lh),
         recorder,
+        users,
+        api,
     })
 }
