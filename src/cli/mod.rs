@@ -28,9 +28,11 @@ mod identify;
 mod log_export;
 mod reproduce;
 mod serve;
+mod serve_access;
 mod sidecar;
 mod signals;
 mod simulate;
+mod user;
 
 pub use error::CliError;
 
@@ -81,12 +83,15 @@ enum Command {
     /// The USB cable of an emulated RP2040 (run by firmware/rp2040/sim).
     #[command(hide = true)]
     RigSidecar(sidecar::SidecarArgs),
+    /// The users file of `serve --users`: add (prints a new token once), remove, list.
+    #[command(subcommand)]
+    User(user::UserCmd),
 }
 
 #[derive(Debug, Subcommand)]
 enum LogCommand {
-    /// Convert an MCAP recording to CSV (a file cut short by a crash is read up to its last
-    /// flushed chunk).
+    /// Convert an MCAP recording to CSV and its audit trail to JSON Lines (a file cut short by
+    /// a crash is read up to its last flushed chunk).
     Export(log_export::ExportArgs),
 }
 
@@ -95,10 +100,14 @@ pub fn main() -> i32 {
     // FMU log messages and warnings go to stderr through tracing (RUST_LOG to change the level).
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+                // The audit trail and users-file reloads are info lines worth seeing.
+                tracing_subscriber::EnvFilter::new("warn,tworotor::audit=info,tworotor::users=info")
+            }),
         )
         .with_writer(std::io::stderr)
+        // Colour only for a terminal: the audit lines often go to a file or a journal.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
@@ -128,6 +137,7 @@ pub fn main() -> i32 {
         Command::FirmwareEmulator(a) => firmware_emulator::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::RigSidecar(a) => sidecar::run(a),
+        Command::User(c) => user::run(c),
     };
     match r {
         Ok(()) => 0,

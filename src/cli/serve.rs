@@ -51,9 +51,12 @@ pub struct ServeArgs {
     /// Attitude envelope (deg).
     #[arg(long, default_value_t = 30.0)]
     envelope: f64,
-    /// File holding the bearer token every call except health must present.
+    /// File holding the bearer token every call except health must present (one admin; see
+    /// --users for several users with roles).
     #[arg(long)]
     token_file: Option<PathBuf>,
+    #[command(flatten)]
+    access: super::serve_access::AccessArgs,
     /// TLS certificate (PEM).
     #[arg(long, requires = "tls_key")]
     tls_cert: Option<PathBuf>,
@@ -126,6 +129,8 @@ impl ServeArgs {
             max_stall_periods: self.max_stall_periods,
             envelope_deg: self.envelope,
             token: self.token()?,
+            users: self.access.users.clone(),
+            limits: self.access.limits(),
             tls: self
                 .tls_cert
                 .as_ref()
@@ -164,6 +169,14 @@ async fn serve(opts: ServeOptions, rig: &str) -> Result<(), CliError> {
     if let Some(p) = &running.recording {
         say!("tworotor serve: recording to {}", p.display());
     }
+    let n = running.nofile;
+    say!(
+        "tworotor serve: at most {} connections (open files: soft limit {} raised to {}, hard {})",
+        running.connection_cap,
+        n.was,
+        n.now,
+        n.hard
+    );
     let why = super::signals::stop_requested()
         .await
         .map_err(CliError::Serve)?;
