@@ -264,7 +264,7 @@ async fn emergency_stop_makes_motors_safe_within_one_period() {
         .expect("shutdown");
 }
 
-fn serve_process(dir: &std::path::Path) -> (Child, String) {
+fn serve_process(dir: &std::path::Path) -> (crate::support::ServeChild, String) {
     crate::support::serve_process(&[
         std::ffi::OsStr::new("--time-scale"),
         std::ffi::OsStr::new("5"),

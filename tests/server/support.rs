@@ -499,9 +499,36 @@ pub async fn wait_sample(
     panic!("no sample satisfied {what} within {max} samples");
 }
 
+/// A `tworotor serve` process that is killed (and reaped) when dropped, so a test that panics
+/// leaves no server behind holding its port, its rig link or its parent's file descriptors.
+#[derive(Debug)]
+pub struct ServeChild(pub std::process::Child);
+
+impl std::ops::Deref for ServeChild {
+    type Target = std::process::Child;
+    fn deref(&self) -> &std::process::Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for ServeChild {
+    fn deref_mut(&mut self) -> &mut std::process::Child {
+        &mut self.0
+    }
+}
+
+impl Drop for ServeChild {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
 /// Starts `tworotor serve --listen 127.0.0.1:0 ARGS...` as a process; returns it and the address
 /// it printed. Its stdout is drained in the background so the pipe never fills.
-pub fn serve_process<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (std::process::Child, String) {
+pub fn serve_process<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (ServeChild, String) {
     serve_process_with(args, std::process::Stdio::null(), None)
 }
 
@@ -509,7 +536,7 @@ pub fn serve_process<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (std::process::Ch
 pub fn serve_logged<S: AsRef<std::ffi::OsStr>>(
     args: &[S],
     log: &std::path::Path,
-) -> (std::process::Child, String) {
+) -> (ServeChild, String) {
     let f = std::fs::File::create(log).expect("log file");
     serve_process_with(args, f.into(), None)
 }
@@ -520,7 +547,7 @@ pub fn serve_limited<S: AsRef<std::ffi::OsStr>>(
     args: &[S],
     log: &std::path::Path,
     nofile: (u64, u64),
-) -> (std::process::Child, String) {
+) -> (ServeChild, String) {
     let f = std::fs::File::create(log).expect("log file");
     serve_process_with(args, f.into(), Some(nofile))
 }
@@ -529,7 +556,7 @@ fn serve_process_with<S: AsRef<std::ffi::OsStr>>(
     args: &[S],
     stderr: std::process::Stdio,
     nofile: Option<(u64, u64)>,
-) -> (std::process::Child, String) {
+) -> (ServeChild, String) {
     use std::io::{BufRead, BufReader};
     use std::os::unix::process::CommandExt;
     use std::process::{Command, Stdio};
@@ -565,5 +592,5 @@ fn serve_process_with<S: AsRef<std::ffi::OsStr>>(
         .expect("address")
         .to_string();
     std::thread::spawn(move || for _ in lines {});
-    (c, addr)
+    (ServeChild(c), addr)
 }

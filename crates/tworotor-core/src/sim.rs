@@ -76,7 +76,31 @@ impl RigModel {
     pub fn apply(&mut self, u_r: f64, u_l: f64) {
         self.plant.step(u_r, u_l);
     }
+
+    /// Holds the PWM pair over one period with the motors off: the bar returns to rest at 0 deg
+    /// as a real bar drops back onto its rest. The plant of eq. (4) has no gravity torque, so a
+    /// bar let go far out would otherwise stop wherever friction left it, its encoder angle
+    /// outside the arming envelope. The bar follows the exact solution of the critically damped
+    /// theta'' = -2 w theta' - w^2 theta (w = [`REST_RATE`]) over Ts from the period's start;
+    /// the rotor thrusts keep following the plant's own lags.
+    pub fn apply_resting(&mut self, u_r: f64, u_l: f64) {
+        let [theta, omega, ..] = self.plant.raw_state();
+        self.plant.step(u_r, u_l);
+        let (w, t) = (REST_RATE, self.plant.ts());
+        let c = omega + w * theta;
+        let e = (-w * t).exp();
+        let mut x = self.plant.raw_state();
+        x[0] = (theta + c * t) * e;
+        x[1] = (omega - w * c * t) * e;
+        let pwm = self.plant.last_pwm();
+        self.plant.set_raw_state(x, pwm);
+    }
 }
+
+/// How fast a bar with its motors off returns to rest (rad/s): the natural frequency of a
+/// critically damped return, so from 60 deg at 100 deg/s it is within 1 deg of level in about
+/// 2 s of rig time.
+pub const REST_RATE: f64 = 4.0;
 
 /// Everything a simulation needs.
 #[derive(Debug, Clone)]

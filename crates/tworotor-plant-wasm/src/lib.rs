@@ -110,7 +110,14 @@ impl EscPlant {
     /// Holds the two pulse widths over one `dt`, then samples the sensors at the new state.
     pub fn step(&mut self, right_us: f64, left_us: f64) -> &PlantOut {
         let (u_r, u_l) = (self.pwm_of_pulse(right_us), self.pwm_of_pulse(left_us));
-        self.rig.apply(u_r, u_l);
+        // Both ESCs at motors-off (or without a signal): the firmware has disarmed, and the bar
+        // drops back onto its rest, as SimRig's does from a halt.
+        let off = self.params.pwm_min;
+        if u_r <= off && u_l <= off {
+            self.rig.apply_resting(u_r, u_l);
+        } else {
+            self.rig.apply(u_r, u_l);
+        }
         let theta = self.rig.plant.state().theta;
         let r = self.rig.read();
         let encoder = (r.theta_enc * f64::from(self.counts_per_rev) / 360.0).round();
@@ -177,6 +184,34 @@ mod tests {
         assert!((out.f_bar - out.theta.to_radians().sin()).abs() < 1e-12);
         assert!((out.f_normal - out.theta.to_radians().cos()).abs() < 1e-12);
         assert_eq!(out.encoder, (out.theta * 4096.0 / 360.0).round());
+    }
+
+    #[test]
+    fn with_both_escs_off_the_bar_returns_to_rest_and_with_one_on_it_does_not() {
+        // Disarmed at 50 deg and 30 deg/s (a bar that left the envelope): the closed form of the
+        // critically damped return, theta(t) = (theta0 + (omega0 + w theta0) t) e^{-w t}.
+        let mut p = EscPlant::new(&PlantConfig::default()).expect("plant");
+        let (th0, om0, w) = (50.0, 30.0, tworotor_core::sim::REST_RATE);
+        p.rig.plant.reset(th0, om0);
+        for k in 1..=3000 {
+            let out = *p.step(1000.0, 0.0);
+            let t = f64::from(k) * 1e-3;
+            let want = (th0 + (om0 + w * th0) * t) * (-w * t).exp();
+            assert!(
+                (out.theta - want).abs() < 1e-9,
+                "k {k}: {} vs {want}",
+                out.theta
+            );
+        }
+        // 3 s later: level to within a degree, so the firmware may arm again.
+        assert!(p.out.theta.abs() < 1.0, "{}", p.out.theta);
+        // One ESC above motors-off: the plant alone, which (no gravity in eq. 4) moves the bar
+        // away from 20 deg under the thrust difference instead of returning it.
+        p.rig.plant.reset(20.0, 0.0);
+        for _ in 0..500 {
+            p.step(1000.0, 1200.0);
+        }
+        assert!(p.out.theta < 19.0, "{}", p.out.theta);
     }
 
     #[test]

@@ -112,11 +112,6 @@ pub trait Rig: Send {
     }
 }
 
-/// How fast the simulated bar returns to rest with its motors off (rad/s): the natural frequency
-/// of a critically damped return, so from 60 deg at 100 deg/s it is within 1 deg of level in
-/// about 2 s of rig time.
-pub const REST_RATE: f64 = 4.0;
-
 /// The core's plant and sensors as a rig, advanced one period per command.
 ///
 /// With its motors off (before the first arm, and from every halt to the next arm) the bar
@@ -150,21 +145,6 @@ impl SimRig {
             resting: true,
         })
     }
-
-    /// One period of the return to rest: the exact solution of the critically damped
-    /// theta'' = -2 w theta' - w^2 theta over Ts, from the state at the period's start (the
-    /// rotor thrusts keep following the plant's own lags).
-    fn settle(&mut self, theta: f64, omega: f64) {
-        let (w, t) = (REST_RATE, self.ts);
-        let c = omega + w * theta;
-        let e = (-w * t).exp();
-        let plant = &mut self.inner.plant;
-        let mut x = plant.raw_state();
-        x[0] = (theta + c * t) * e;
-        x[1] = (omega - w * c * t) * e;
-        let pwm = plant.last_pwm();
-        plant.set_raw_state(x, pwm);
-    }
 }
 
 impl Rig for SimRig {
@@ -183,10 +163,10 @@ impl Rig for SimRig {
     }
 
     fn command(&mut self, u_r: f64, u_l: f64) -> Result<(), RigError> {
-        let [theta, omega, ..] = self.inner.plant.raw_state();
-        self.inner.apply(u_r, u_l);
         if self.resting {
-            self.settle(theta, omega);
+            self.inner.apply_resting(u_r, u_l);
+        } else {
+            self.inner.apply(u_r, u_l);
         }
         self.k += 1;
         Ok(())
@@ -374,7 +354,7 @@ mod tests {
         r.arm().expect("arm");
         r.inner.plant.reset(240.0, 90.0);
         r.halt().expect("halt");
-        let (th0, om0, w, ts) = (240.0, 90.0, REST_RATE, r.ts);
+        let (th0, om0, w, ts) = (240.0, 90.0, sim::REST_RATE, r.ts);
         for k in 1..=200 {
             r.command(0.0, 0.0).expect("command");
             // The closed form at t = k Ts, not the per-period recursion the rig runs.
