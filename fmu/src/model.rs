@@ -133,6 +133,10 @@ fn rig_config(vals: &[f64]) -> (RigParams, SensorParams, u64, f64) {
         viscous: g.f("viscous"),
         coulomb: g.f("coulomb"),
         pendulum: g.f("pendulum"),
+        imbalance: g.f("imbalance"),
+        thrust_quadratic: g.f("thrust_quadratic"),
+        thrust_cubic: g.f("thrust_cubic"),
+        delay: g.i("delay").max(0) as u32,
     };
     let sensors = SensorParams {
         noise: g.b("noise"),
@@ -230,6 +234,8 @@ impl Model {
                 if x.iter().chain(&u).any(|v| !v.is_finite()) {
                     return bad("a non-finite plant state");
                 }
+                p.set_pending(&m.plant.pending())
+                    .map_err(|e| format!("serialized state refused: {e}"))?;
                 Sensors::new(*m.sensors.params(), 0)
                     .map_err(|e| format!("serialized state refused: {e}"))?;
                 let r = &m.readings;
@@ -316,7 +322,10 @@ impl Model {
                     // Exact ZOH for this step size; the state carries over.
                     if let Ok(mut p) = Plant::new(m.rig, hs) {
                         p.set_raw_state(m.plant.raw_state(), m.plant.last_pwm());
-                        m.plant = p;
+                        // The same number of commands stays on its way (delay counts steps).
+                        if p.set_pending(&m.plant.pending()).is_ok() {
+                            m.plant = p;
+                        }
                     }
                 }
                 for _ in 0..n as u64 {

@@ -808,6 +808,62 @@ pub const PLANT: &[Var] = &[
         -180.0,
         180.0,
     ),
+    bounded(
+        v(
+            119,
+            "imbalance",
+            Real,
+            Parameter,
+            Fixed,
+            Some(0.0),
+            None,
+            "Imbalance: theta'' gets -imbalance cos(theta) (deg/s^2)",
+        ),
+        -1e6,
+        1e6,
+    ),
+    bounded(
+        v(
+            120,
+            "thrust_quadratic",
+            Real,
+            Parameter,
+            Fixed,
+            Some(0.0),
+            None,
+            "Thrust curve, quadratic term in the PWM's deviation from u_nom (1/pwm)",
+        ),
+        -1e3,
+        1e3,
+    ),
+    bounded(
+        v(
+            121,
+            "thrust_cubic",
+            Real,
+            Parameter,
+            Fixed,
+            Some(0.0),
+            None,
+            "Thrust curve, cubic term in the PWM's deviation from u_nom (1/pwm^2)",
+        ),
+        -1e3,
+        1e3,
+    ),
+    bounded(
+        v(
+            122,
+            "delay",
+            Integer,
+            Parameter,
+            Fixed,
+            Some(0.0),
+            None,
+            "Input delay in communication steps (up to 1 s each): u_R, u_L act that many steps later",
+        ),
+        0.0,
+        1000.0,
+    ),
 ];
 
 const UNITS: [&str; 8] = ["s", "deg", "deg/s", "pwm", "rad/s", "deg2", "m", "kg.m2"];

@@ -9,8 +9,14 @@
 //!
 //! State: [theta (deg), omega (deg/s), T_R, T_L] (thrust in the model's units). The linear part is
 //! discretized exactly (zero-order hold through the matrix exponential). When a state
-//! nonlinearity (Coulomb friction or the pendulum term) is switched on, the step is integrated by
-//! RK4 on 1 ms sub-steps instead.
+//! nonlinearity (Coulomb friction, the pendulum or the imbalance term) is switched on, the step is
+//! integrated by RK4 on 1 ms sub-steps instead.
+//!
+//! Input effects act on each motor's PWM before its thrust lag, in this order: an input delay of
+//! whole steps (the command of step k drives the motor over step k + delay), saturation, the ESC
+//! dead band, then the thrust curve (a quadratic and a cubic term in the PWM's deviation from
+//! u_nom). Because they act on the input of a linear lag, the exact discretization still holds
+//! with them on. All of them are off by default, which leaves every computation as it was.
 
 use super::{ConfigError, check, linalg, non_negative, positive, sample_period};
 use nalgebra::DMatrix;
@@ -52,6 +58,19 @@ pub struct RigParams {
     /// Pendulum term: theta'' gets -pendulum * sin(theta), in rad/s^2 (= m g d / J; positive
     /// means the centre of mass is below the pivot).
     pub pendulum: f64,
+    /// Imbalance: theta'' gets -imbalance * cos(theta) (deg/s^2): the torque of a centre of mass
+    /// off the pivot along the bar (positive: towards the left rotor, so it pulls theta down).
+    pub imbalance: f64,
+    /// Thrust curve, quadratic term (1/%): a motor's effective PWM is
+    /// u_nom + d + thrust_quadratic d^2 + thrust_cubic d^3, d its deviation from u_nom after
+    /// saturation and dead band. (Under symmetric commands, u_R - u_nom = u_nom - u_L, the
+    /// quadratic term cancels exactly in T_R - T_L.)
+    pub thrust_quadratic: f64,
+    /// Thrust curve, cubic term (1/%^2).
+    pub thrust_cubic: f64,
+    /// Input delay in whole plant steps: the PWM given at step k drives the motors over step
+    /// k + delay (the motors hold u_nom before the first command arrives).
+    pub delay: u32,
 }
 
 impl Default for RigParams {
@@ -69,9 +88,16 @@ impl Default for RigParams {
             viscous: 0.0,
             coulomb: 0.0,
             pendulum: 0.0,
+            imbalance: 0.0,
+            thrust_quadratic: 0.0,
+            thrust_cubic: 0.0,
+            delay: 0,
         }
     }
 }
+
+/// Longest input delay a plant accepts (steps).
+pub const MAX_DELAY: u32 = 1000;
 
 impl RigParams {
     /// The same rig with the nonlinear effects that the paper blames for its overshoot switched
@@ -110,6 +136,15 @@ impl RigParams {
         non_negative("viscous", self.viscous)?;
         non_negative("coulomb", self.coulomb)?;
         check("pendulum", self.pendulum, |_| true, "")?;
+        check("imbalance", self.imbalance, |_| true, "")?;
+        check("thrust_quadratic", self.thrust_quadratic, |_| true, "")?;
+        check("thrust_cubic", self.thrust_cubic, |_| true, "")?;
+        check(
+            "delay",
+            f64::from(self.delay),
+            |v| v <= f64::from(MAX_DELAY),
+            &format!("must be at most {MAX_DELAY} steps"),
+        )?;
         Ok(())
     }
 
@@ -124,13 +159,26 @@ impl RigParams {
     }
 
     /// Numerator and denominator of eq. (4), ascending powers: 2lb / (J s^3 + a s^2), with the
-    /// viscous term if set.
+    /// viscous term and the linearized pendulum term if set (the other effects are not linear).
     pub fn transfer_function(&self) -> (Vec<f64>, Vec<f64>) {
-        // s (J s + a)(s + viscous) ... written out: J s^3 + (a + J c) s^2 + a c s
+        // (J s + a)(s^2 + c s + k) with c = viscous and k = pendulum (sin(theta) ~ theta):
+        // J s^3 + (a + J c) s^2 + (a c + J k) s + a k. With k = 0 this is eq. (4) with viscous.
         let c = self.viscous;
+        let k = self.pendulum;
+        if k == 0.0 {
+            return (
+                vec![2.0 * self.l * self.b],
+                vec![0.0, self.a * c, self.a + self.j * c, self.j],
+            );
+        }
         (
             vec![2.0 * self.l * self.b],
-            vec![0.0, self.a * c, self.a + self.j * c, self.j],
+            vec![
+                self.a * k,
+                self.a * c + self.j * k,
+                self.a + self.j * c,
+                self.j,
+            ],
         )
     }
 
@@ -139,7 +187,7 @@ impl RigParams {
         self.b * self.j / self.a * pwm
     }
 
-    /// The PWM a motor sees after saturation and the dead band.
+    /// The PWM a motor's thrust lag sees: after saturation, the dead band and the thrust curve.
     pub fn effective_pwm(&self, pwm: f64) -> f64 {
         let mut p = pwm;
         if self.saturation {
@@ -149,11 +197,35 @@ impl RigParams {
             let d = p - self.u_nom;
             p = self.u_nom + d.signum() * (d.abs() - self.dead_band).max(0.0);
         }
+        if self.thrust_quadratic != 0.0 || self.thrust_cubic != 0.0 {
+            let d = p - self.u_nom;
+            p = self.u_nom + d + d * d * (self.thrust_quadratic + self.thrust_cubic * d);
+        }
         p
     }
 
-    fn has_state_nonlinearity(&self) -> bool {
-        self.coulomb != 0.0 || self.pendulum != 0.0
+    /// The bar's angular acceleration (deg/s^2) at angle `theta` (deg) and rate `omega` (deg/s)
+    /// under the rotors' torque `torque` = (l/J)(T_R - T_L) (deg/s^2): the one place where
+    /// friction, the pendulum and the imbalance act.
+    #[inline]
+    pub fn bar_accel(&self, theta: f64, omega: f64, torque: f64) -> f64 {
+        let mut a = torque - self.viscous * omega;
+        if self.coulomb != 0.0 {
+            a -= self.coulomb * (omega / COULOMB_EPS).tanh();
+        }
+        if self.pendulum != 0.0 {
+            a -= self.pendulum * DEG * (theta / DEG).sin();
+        }
+        if self.imbalance != 0.0 {
+            a -= self.imbalance * (theta / DEG).cos();
+        }
+        a
+    }
+
+    /// True when friction, the pendulum or the imbalance term makes the plant nonlinear in its
+    /// state (then it is integrated by RK4 instead of the exact discretization).
+    pub fn has_state_nonlinearity(&self) -> bool {
+        self.coulomb != 0.0 || self.pendulum != 0.0 || self.imbalance != 0.0
     }
 }
 
@@ -182,6 +254,9 @@ pub struct Plant {
     substeps: usize,
     x: [f64; 4],
     last_pwm: [f64; 2],
+    /// Commands on their way to the motors when `delay` > 0, oldest first (`delay` of them).
+    #[serde(default)]
+    pending: std::collections::VecDeque<[f64; 2]>,
     /// Count of steps whose inputs were not finite (the previous input was held instead).
     pub rejected_inputs: u64,
 }
@@ -227,6 +302,7 @@ impl Plant {
             substeps,
             x: [0.0; 4],
             last_pwm: [p.u_nom; 2],
+            pending: std::collections::VecDeque::new(),
             rejected_inputs: 0,
         };
         plant.reset(0.0, 0.0);
@@ -248,6 +324,11 @@ impl Plant {
         let t0 = self.p.steady_thrust(self.p.effective_pwm(self.p.u_nom));
         self.x = [theta, omega, t0, t0];
         self.last_pwm = [self.p.u_nom; 2];
+        self.pending.clear();
+        self.pending.extend(std::iter::repeat_n(
+            [self.p.u_nom; 2],
+            self.p.delay as usize,
+        ));
     }
 
     /// The raw state vector [theta, omega, T_R, T_L].
@@ -261,21 +342,34 @@ impl Plant {
         self.last_pwm = last_pwm;
     }
 
-    /// The last PWM pair applied (after replacing non-finite inputs).
+    /// The last PWM pair commanded (after replacing non-finite inputs).
     pub fn last_pwm(&self) -> [f64; 2] {
         self.last_pwm
     }
 
+    /// The commands still on their way to the motors (oldest first), for snapshots.
+    pub fn pending(&self) -> Vec<[f64; 2]> {
+        self.pending.iter().copied().collect()
+    }
+
+    /// Restores the commands on their way (from [`Plant::pending`]); refused unless there are
+    /// exactly `delay` of them, all finite.
+    pub fn set_pending(&mut self, q: &[[f64; 2]]) -> Result<(), ConfigError> {
+        if q.len() != self.p.delay as usize || q.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(ConfigError::Invalid(format!(
+                "the delayed commands must be {} finite PWM pairs (delay = {}), got {}",
+                self.p.delay,
+                self.p.delay,
+                q.len()
+            )));
+        }
+        self.pending = q.iter().copied().collect();
+        Ok(())
+    }
+
     fn accel(&self, x: &[f64; 4]) -> f64 {
         let p = &self.p;
-        let mut a = p.l / p.j * (x[2] - x[3]) - p.viscous * x[1];
-        if p.coulomb != 0.0 {
-            a -= p.coulomb * (x[1] / COULOMB_EPS).tanh();
-        }
-        if p.pendulum != 0.0 {
-            a -= p.pendulum * DEG * (x[0] / DEG).sin();
-        }
-        a
+        p.bar_accel(x[0], x[1], p.l / p.j * (x[2] - x[3]))
     }
 
     /// The current state and angular acceleration.
@@ -300,6 +394,10 @@ impl Plant {
             }
         }
         self.last_pwm = pwm;
+        if self.p.delay > 0 {
+            self.pending.push_back(pwm);
+            pwm = self.pending.pop_front().unwrap_or(pwm);
+        }
         let e = [self.p.effective_pwm(pwm[0]), self.p.effective_pwm(pwm[1])];
         if self.p.has_state_nonlinearity() {
             self.rk4(e);

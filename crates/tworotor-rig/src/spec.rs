@@ -52,6 +52,10 @@ pub const SIM_RIG: RigParams = RigParams {
     viscous: 0.3,
     coulomb: 0.0,
     pendulum: 0.0,
+    imbalance: 0.0,
+    thrust_quadratic: 0.0,
+    thrust_cubic: 0.0,
+    delay: 0,
 };
 
 /// Opens the rig `spec` names for control period `ts` (`seed`: the simulated sensors' noise).
