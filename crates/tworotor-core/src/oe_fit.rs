@@ -20,10 +20,11 @@
 //! 2. Starts: a 3 x 3 grid of gain and motor pole around the start model; the two best by the
 //!    criterion are refined with the linear terms (gain, pole, viscous, pendulum, imbalance),
 //!    and the best result goes on.
-//! 3. Delay: the same fit for each delay 0..=max_delay periods; the smallest error wins.
-//! 4. Every candidate effect is freed and fitted; then, one at a time, the effect whose estimate
-//!    is least distinguishable from zero (|value| < `significance` x its standard error, or on
-//!    its zero bound) is dropped and the rest refitted.
+//! 3. Every candidate effect is freed and fitted at delay 0, then at delays 1, 2, ..
+//!    `max_delay` periods (each warm-started from the last) while the error falls.
+//! 4. One at a time, the effect whose estimate is least distinguishable from zero
+//!    (|value| < `significance` x its standard error, or on its zero bound) is dropped and the
+//!    rest refitted.
 //! 5. With validation flights, each remaining effect (and a non-zero delay) is dropped if the
 //!    model without it, refitted, predicts the validation flights no worse.
 //! 6. The gyro bias is the mean of y_g minus the simulated rate, dropped like the others.
@@ -59,6 +60,8 @@ const ALWAYS: usize = 2;
 /// The terms fitted from the first start on (gain .. imbalance).
 const BASE: usize = 5;
 const G: usize = FITTED.len();
+/// Starts refined from the grid's best (the rest only evaluated).
+const REFINED: usize = 2;
 
 /// How to identify.
 #[derive(Debug, Clone, PartialEq)]
@@ -201,7 +204,7 @@ pub struct Start {
 pub struct DelayFit {
     /// Delay (periods).
     pub delay: u32,
-    /// RMS of the fit with the linear terms (deg).
+    /// RMS of the fit with every candidate effect (deg).
     pub rms: f64,
 }
 
@@ -717,8 +720,10 @@ pub fn identify(
     }
     let mut best: Option<Solved> = None;
     let mut refined = vec![None; starts.len()];
-    for &i in order.iter().take(2) {
-        let s = fx.solve(&template, base_free, &starts[i].0.x, 40)?;
+    for &i in order.iter().take(REFINED) {
+        // Only a start for what follows: the linear terms alone cannot fit a rig with a dead
+        // band or friction closely, so a few iterations find the basin.
+        let s = fx.solve(&template, base_free, &starts[i].0.x, 8)?;
         refined[i] = Some([s.x[0], s.x[1], s.rms()]);
         if best.as_ref().is_none_or(|b| s.rss < b.rss) {
             best = Some(s);
@@ -736,48 +741,14 @@ pub fn identify(
         })
         .collect();
     fx.log.push(format!(
-        "starts: {} evaluated, the best 2 refined; linear fit RMS {:.4} deg (gain {:.4}, motor_pole {:.4})",
+        "starts: {} evaluated, the best {REFINED} refined; linear fit RMS {:.4} deg (gain {:.4}, motor_pole {:.4})",
         starts.len(),
         best.rms(),
         best.x[0],
         best.x[1]
     ));
 
-    // 3. Delay.
-    let mut delays = Vec::new();
-    if tries("delay") && opts.max_delay > 0 {
-        let mut by_delay: Vec<(u32, Solved)> = Vec::new();
-        for d in 0..=opts.max_delay {
-            let mut t = template.clone();
-            t.delay = d;
-            let s = if d == 0 {
-                best.clone()
-            } else {
-                fx.solve(&t, base_free, &best.x, 30)?
-            };
-            delays.push(DelayFit {
-                delay: d,
-                rms: s.rms(),
-            });
-            by_delay.push((d, s));
-        }
-        let (d, s) = by_delay
-            .into_iter()
-            .min_by(|a, b| a.1.rss.total_cmp(&b.1.rss))
-            .ok_or_else(|| FitError::Optimiser("no delay fitted".into()))?;
-        template.delay = d;
-        best = s;
-        fx.log.push(format!(
-            "delay: {d} periods gives the smallest error ({})",
-            delays
-                .iter()
-                .map(|x| format!("{}: {:.4} deg", x.delay, x.rms))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
-    }
-
-    // 4. Every candidate, then backward elimination by significance.
+    // 3. Every candidate effect, at delay 0; then the delay, each with every candidate.
     let mut free = base_free;
     let mut reasons: Vec<(usize, Status, String)> = Vec::new();
     for (i, name) in FITTED.iter().enumerate().skip(BASE) {
@@ -804,6 +775,40 @@ pub fn identify(
             best.rms()
         ));
     }
+    let mut delays = Vec::new();
+    if tries("delay") && opts.max_delay > 0 {
+        // Upwards from 0 while the error falls (the criterion is unimodal in the delay: too
+        // long a delay is as wrong as too short a one).
+        delays.push(DelayFit {
+            delay: 0,
+            rms: best.rms(),
+        });
+        for d in 1..=opts.max_delay {
+            let mut t = template.clone();
+            t.delay = d;
+            let s = fx.solve(&t, free, &best.x, 12)?;
+            delays.push(DelayFit {
+                delay: d,
+                rms: s.rms(),
+            });
+            if s.rss >= best.rss {
+                break;
+            }
+            template.delay = d;
+            best = s;
+        }
+        fx.log.push(format!(
+            "delay: {} periods gives the smallest error ({})",
+            template.delay,
+            delays
+                .iter()
+                .map(|x| format!("{}: {:.4} deg", x.delay, x.rms))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+
+    // 4. Backward elimination by significance.
     let mut cov = covariance(&mut fx, &template, free, &best)?;
     loop {
         let mut worst: Option<(usize, f64)> = None;
@@ -1235,7 +1240,7 @@ fn flight_fits(
             let sim_of = |m: &RigModel, v: &mut Fitter<'_>| -> Result<Vec<f64>, FitError> {
                 let mut x = Fitter::globals(m);
                 x.extend(&guess);
-                let s = v.solve(m, [false; G], &x, 30)?;
+                let s = v.solve(m, [false; G], &x, 15)?;
                 let p = m.rig_params();
                 let d = v.sim.drive(&p, 0);
                 let mut th = vec![0.0; f.len()];

@@ -18,7 +18,7 @@ use super::flight::Flight;
 use super::plant::RigParams;
 
 /// Longest RK4 sub-step (s).
-pub const MAX_SUBSTEP: f64 = 0.0065;
+pub const MAX_SUBSTEP: f64 = 0.0085;
 
 /// Rows [k0, k1) of flight `flight`, simulated from their own initial state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -77,6 +77,8 @@ pub enum Kind {
 /// The file's sections.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Section {
+    /// The top level, beside `format` (the period).
+    Top,
     /// Eq. (4)'s linear part.
     Linear,
     /// The effects beyond it, each off unless set.
@@ -89,6 +91,7 @@ impl Section {
     /// The TOML table name.
     pub fn name(self) -> &'static str {
         match self {
+            Section::Top => "",
             Section::Linear => "linear",
             Section::Effects => "effects",
             Section::Sensors => "sensors",
@@ -129,7 +132,7 @@ macro_rules! real {
     };
 }
 
-/// Every parameter of the file, in file order. `ts` is the top-level key beside `format`.
+/// Every parameter of the file, in file order (`ts` is a top-level key, beside `format`).
 pub const PARAMS: [ParamSpec; 18] = [
     real!(
         ts,
