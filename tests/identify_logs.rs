@@ -246,3 +246,326 @@ fn absent_terms_are_dropped() {
     assert!(h.rms < 0.05, "{h:?}");
     check_flight_numbers(&id);
 }
+
+// ------------------------------------------------------------------------------------------
+// The command line: `identify --log` on the files a lab has.
+
+fn tworotor(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_tworotor"))
+        .args(args)
+        .output()
+        .expect("run tworotor")
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("tworotor-identify-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("tmp dir");
+    d.join(name)
+}
+
+/// A run CSV of `simulate --model` on the truth model (written by the CLI).
+fn simulated_csv(
+    model: &std::path::Path,
+    gains: &str,
+    seed: &str,
+    name: &str,
+) -> std::path::PathBuf {
+    let out = tmp(name);
+    let o = tworotor(&[
+        "simulate",
+        "--model",
+        model.to_str().expect("path"),
+        "--gains",
+        gains,
+        "--seed",
+        seed,
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+#[test]
+fn cli_identifies_run_csvs_and_writes_the_model_file() {
+    let m = truth();
+    let file = tmp("truth.toml");
+    tworotor_io::rig_model::write(&file, &m).expect("write truth");
+    let a = simulated_csv(&file, "0.86,0.38,0.3", "1", "a.csv");
+    let b = simulated_csv(&file, "0.5,0.9,0.6", "2", "b.csv");
+    let out = tmp("identified.toml");
+    let report = tmp("report");
+    let o = tworotor(&[
+        "identify",
+        "--log",
+        a.to_str().expect("path"),
+        "--log",
+        b.to_str().expect("path"),
+        "--out",
+        out.to_str().expect("path"),
+        "--report",
+        report.to_str().expect("path"),
+        "--gains",
+        "0.86,0.38,0.3",
+        "--gains",
+        "0.5,0.9,0.6",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    // The CLI runs the same fit as the library on the same rows.
+    let lib = oe_fit::identify(&two_flights(&m), &[], &FitOptions::default()).expect("identify");
+    let written = tworotor_io::rig_model::read(&out).expect("read back");
+    assert_eq!(written.gain, lib.model.gain);
+    assert_eq!(written.delay, 1);
+    assert_eq!(v["model"]["gain"].as_f64(), Some(lib.model.gain));
+    let params = v["parameters"].as_array().expect("parameters");
+    assert_eq!(params.len(), rig_model::PARAMS.len());
+    assert!(
+        params
+            .iter()
+            .any(|p| p["name"] == "thrust_quadratic" && p["status"] == "not_identifiable")
+    );
+    // The report: its tables recomputed from its own CSVs.
+    let md = std::fs::read_to_string(report.join("report.md")).expect("report.md");
+    assert!(md.contains("| gain |") && md.contains("## Steps: measured and predicted"));
+    let theta = std::fs::read_to_string(report.join("theta_0.csv")).expect("theta_0.csv");
+    let rows: Vec<Vec<f64>> = theta
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|c| c.parse().expect("number")).collect())
+        .collect();
+    let rms = (rows.iter().map(|r| (r[2] - r[1]).powi(2)).sum::<f64>() / rows.len() as f64).sqrt();
+    let flights = v["flights"].as_array().expect("flights");
+    assert!((rms - flights[0]["rms"].as_f64().expect("rms")).abs() < 1e-9);
+    let pred = std::fs::read_to_string(report.join("prediction_0.csv")).expect("prediction");
+    let rows: Vec<Vec<f64>> = pred
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|c| c.parse().expect("number")).collect())
+        .collect();
+    // Flight a's own reference and gains on the identified model: the noise-free prediction
+    // of a noisy flight, within a fraction of a degree; Table 2 misses by degrees.
+    let rms_of = |c: usize| {
+        (rows.iter().map(|r| (r[c] - r[1]).powi(2)).sum::<f64>() / rows.len() as f64).sqrt()
+    };
+    assert!(
+        rms_of(2) < 0.5,
+        "identified model's prediction {}",
+        rms_of(2)
+    );
+    assert!(rms_of(3) > 2.0, "Table 2's prediction {}", rms_of(3));
+    for f in [
+        "theta_0.svg",
+        "theta_1.svg",
+        "prediction_1.svg",
+        "steps.csv",
+        "parameters.csv",
+    ] {
+        assert!(report.join(f).is_file(), "{f}");
+    }
+}
+
+#[test]
+fn cli_reads_the_servers_mcap_recording() {
+    use tworotor_server::control_loop::{Safety, Sample};
+    let m = truth();
+    let f = fly(
+        &m,
+        Gains::PAPER_HARDWARE,
+        Scenario::paper_steps(10.0),
+        5,
+        "rec",
+    );
+    let dir = tmp("rec");
+    let _ = std::fs::remove_dir_all(&dir);
+    let (tx, path, h) = tworotor_server::record::start(&dir).expect("recorder");
+    // Two seconds disarmed at the safe PWM, then the flight armed, then disarmed again.
+    let pre = 82;
+    for k in 0..pre {
+        tx.send(Sample {
+            t: k as f64 * 0.0243,
+            seq: k as u64,
+            safety: Safety::Disarmed,
+            healthy: true,
+            ..Default::default()
+        })
+        .expect("send");
+    }
+    for k in 0..f.len() {
+        tx.send(Sample {
+            t: (pre + k) as f64 * 0.0243,
+            seq: (pre + k) as u64,
+            theta_ref: f.theta_ref[k],
+            theta: f.theta[k],
+            y_g: f.y_g[k],
+            u_r: f.u_r[k],
+            u_l: f.u_l[k],
+            safety: Safety::Armed,
+            healthy: true,
+            ..Default::default()
+        })
+        .expect("send");
+    }
+    drop(tx);
+    h.join().expect("recorder thread").expect("recording");
+    let o = tworotor(&[
+        "identify",
+        "--log",
+        path.to_str().expect("path"),
+        "--effects",
+        "none",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let fl = v["flights"].as_array().expect("flights");
+    assert_eq!(fl.len(), 1, "one armed stretch");
+    assert_eq!(fl[0]["n"].as_u64(), Some(f.len() as u64));
+    assert!(fl[0]["name"].as_str().expect("name").ends_with("#1"));
+    // The same rows through the library: the same linear fit.
+    let lib = oe_fit::identify(
+        &[Flight {
+            name: "x".into(),
+            ..f
+        }],
+        &[],
+        &FitOptions {
+            effects: Vec::new(),
+            ..FitOptions::default()
+        },
+    )
+    .expect("identify");
+    assert_eq!(v["model"]["gain"].as_f64(), Some(lib.model.gain));
+}
+
+#[test]
+fn bad_logs_are_errors_naming_file_and_line() {
+    let m = RigModel::default();
+    let file = tmp("t2.toml");
+    tworotor_io::rig_model::write(&file, &m).expect("write");
+    let good = simulated_csv(&file, "0.86,0.38,0.3", "1", "good.csv");
+    let text = std::fs::read_to_string(&good).expect("read");
+    let lines: Vec<&str> = text.lines().collect();
+    let write = |name: &str, body: String| {
+        let p = tmp(name);
+        std::fs::write(&p, body).expect("write");
+        p
+    };
+    let check = |p: &std::path::Path, want: &str| {
+        let o = tworotor(&["identify", "--log", p.to_str().expect("path")]);
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains(want), "{want}: {err}");
+        assert!(
+            err.starts_with("tworotor: error: ") && err.lines().count() == 1,
+            "{err}"
+        );
+    };
+    // A lost sample: the client's CSV has an empty cell there.
+    let mut nan: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+    let cells: Vec<&str> = lines[101].split(',').collect();
+    nan[101] = format!("{},{},,{}", cells[0], cells[1], cells[3..].join(","));
+    check(
+        &write("nan.csv", nan.join("\n")),
+        ":102: column 'theta' is NaN",
+    );
+    check(
+        &write("short.csv", lines[..150].join("\n")),
+        "too short: 3.60 s",
+    );
+    let idle: Vec<String> = lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 {
+                return l.to_string();
+            }
+            let c: Vec<&str> = l.split(',').collect();
+            format!("{},0,0,0,0,0,0,50,50", c[0])
+        })
+        .collect();
+    check(&write("idle.csv", idle.join("\n")), "never armed");
+    let sat: Vec<String> = lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 || i % 50 == 0 {
+                return l.to_string();
+            }
+            let c: Vec<&str> = l.split(',').collect();
+            format!(
+                "{},{},{},{},{},{},{},100,0",
+                c[0], c[1], c[2], c[3], c[4], c[5], c[6]
+            )
+        })
+        .collect();
+    check(&write("sat.csv", sat.join("\n")), "saturated throughout");
+    let gap: Vec<&str> = lines
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != 300)
+        .map(|(_, l)| *l)
+        .collect();
+    check(&write("gap.csv", gap.join("\n")), ":301: a step of");
+    // Flights of two periods.
+    let other = tmp("fast.csv");
+    let o = tworotor(&[
+        "simulate",
+        "--ts",
+        "0.01",
+        "--out",
+        other.to_str().expect("path"),
+    ]);
+    assert!(o.status.success());
+    let o = tworotor(&[
+        "identify",
+        "--log",
+        good.to_str().expect("p"),
+        "--log",
+        other.to_str().expect("p"),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        err.contains("identify flights of one period together"),
+        "{err}"
+    );
+    // Bad usage is exit 2.
+    let o = tworotor(&[
+        "identify",
+        "--log",
+        good.to_str().expect("p"),
+        "--effects",
+        "magic",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// README's table of the model file lists every parameter of `PARAMS` with its unit.
+#[test]
+fn readme_documents_every_model_parameter() {
+    let readme = include_str!("../README.md");
+    for p in rig_model::PARAMS.iter() {
+        let key = match p.section {
+            rig_model::Section::Top => p.name.to_string(),
+            s => format!("{}.{}", s.name(), p.name),
+        };
+        let row = readme
+            .lines()
+            .find(|l| l.starts_with('|') && l.contains(&format!("`{key}`")))
+            .unwrap_or_else(|| panic!("README has no row for `{key}`"));
+        if !p.unit.is_empty() {
+            assert!(
+                row.contains(&format!("| {} |", p.unit)),
+                "README's row for {key} lacks its unit {}: {row}",
+                p.unit
+            );
+        }
+    }
+}

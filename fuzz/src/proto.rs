@@ -205,6 +205,9 @@ pub fn seeds() -> Vec<Vec<u8>> {
             tau: Some(1.05),
             apply: true,
             structure: pb::Structure::PiD as i32,
+            model_toml: Some(
+                "format = 1\n[effects]\nviscous = { value = 0.5, unit = \"1/s\" }\n".into(),
+            ),
         }
         .encode_to_vec(),
         pb::DesignRequest {
@@ -212,6 +215,7 @@ pub fn seeds() -> Vec<Vec<u8>> {
             tau: None,
             apply: false,
             structure: 0,
+            model_toml: None,
         }
         .encode_to_vec(),
         pb::FilterConfig {

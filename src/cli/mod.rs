@@ -94,10 +94,14 @@ enum Cmd {
     /// Simulate the closed loop (plant, sensors, estimator, controller at Ts).
     #[command(allow_negative_numbers = true)]
     Simulate(SimulateArgs),
-    /// Fit the motor model's a and b to a thrust test (CSV t_s,pwm_r,pwm_l,theta_deg,y_g_dps
-    /// [,thrust_r,thrust_l]), with J and l known.
+    /// Fit the motor model's a and b to a thrust test (--input CSV t_s,pwm_r,pwm_l,theta_deg,
+    /// y_g_dps[,thrust_r,thrust_l]) with J and l known; or, with --log, the whole rig model to
+    /// closed-loop flights (output error), written as rig-model.toml.
     #[command(allow_negative_numbers = true)]
     Identify(IdentifyArgs),
+    /// Rig model files: `model fmu-params FILE` prints the plant FMU's parameters for one.
+    #[command(subcommand)]
+    Model(model::ModelCmd),
     /// Regenerate the paper's figures and tables with report.md into a directory.
     Reproduce(ReproduceArgs),
     /// Run the gRPC control service on a rig (default: the built-in simulated rig).
@@ -231,6 +235,10 @@ struct ServeArgs {
     /// Noise seed of the simulated rig.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Rig model (rig-model.toml): the simulated rig flies it (with --rig sim), and DesignGains
+    /// designs for it unless a request brings its own.
+    #[command(flatten)]
+    model: model::ModelArg,
 }
 
 #[derive(Debug, Args)]
@@ -257,6 +265,8 @@ struct DesignArgs {
     /// Analyse these gains b2,b1,b0 instead of designing.
     #[arg(long, value_name = "B2,B1,B0")]
     analyze: Option<String>,
+    #[command(flatten)]
+    model: model::ModelArg,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -377,8 +387,8 @@ struct DatasetArgs {
 struct IdentifyArgs {
     /// Thrust-test CSV: t_s,pwm_r,pwm_l,theta_deg,y_g_dps, optionally thrust_r,thrust_l (a load
     /// cell; then the fit uses the thrust instead of the angle).
-    #[arg(long)]
-    input: PathBuf,
+    #[arg(long, required_unless_present = "log", conflicts_with = "log")]
+    input: Option<PathBuf>,
     /// Bar moment of inertia J (kg m^2); default Table 2's.
     #[arg(long = "j")]
     j: Option<f64>,
@@ -388,6 +398,8 @@ struct IdentifyArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    logs: identify_logs::LogArgs,
 }
 
 #[derive(Debug, Args)]
@@ -404,8 +416,10 @@ struct SimulateArgs {
     #[arg(long, default_value = "pi-d")]
     structure: String,
     /// Switch on the plant's nonlinear effects (saturation, dead band, friction, pendulum).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "model")]
     nonlinear: bool,
+    #[command(flatten)]
+    model: model::ModelArg,
     #[command(flatten)]
     sensors: SensorArgs,
     /// Controller period (s).
@@ -433,8 +447,10 @@ macro_rules! say {
     }};
 }
 
-// After `say!`, which it uses.
+// After `say!`, which they use.
 mod hw;
+mod identify_logs;
+mod model;
 
 fn print_json(v: &serde_json::Value) {
     say!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
@@ -447,9 +463,26 @@ fn design_json(d: &cra::Analysis) -> serde_json::Value {
 }
 
 fn run_design(a: &DesignArgs) -> Result<(), CliError> {
-    let rig = RigParams::default();
+    let rig_model = a.model.load()?;
+    let rig = rig_model
+        .as_ref()
+        .map_or_else(RigParams::default, |m| m.linear_part().rig_params());
+    let mut model_lines = Vec::new();
     let (analysis, extra) = if let Some(g) = &a.analyze {
         (cra::analyze(&rig, &Gains::parse_list(g)?), json!({}))
+    } else if let (Some(m), Some(file)) = (&rig_model, &a.model.model) {
+        let mode = a.tau.map_or(Mode::Ratios, Mode::Tau);
+        let md = tworotor_core::model_design::design(m, a.alpha1, mode)?;
+        let d = &md.design;
+        let mut extra = json!({ "alpha1": d.alpha1, "mode": d.mode, "targets": d.targets });
+        if let (Some(o), Some(e)) = (
+            extra.as_object_mut(),
+            model::design_extra(file, &md).as_object(),
+        ) {
+            o.extend(e.clone());
+        }
+        model_lines = model::design_text(file, &md);
+        (md.design.analysis, extra)
     } else {
         let mode = a.tau.map_or(Mode::Ratios, Mode::Tau);
         let d = cra::design(&rig, a.alpha1, mode)?;
@@ -485,6 +518,9 @@ fn run_design(a: &DesignArgs) -> Result<(), CliError> {
                     m.settling_time.map_or("-".into(), |t| format!("{t:.3}"))
                 );
             }
+        }
+        for l in model_lines {
+            say!("{l}");
         }
     }
     Ok(())
@@ -588,15 +624,26 @@ fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
     if a.nonlinear {
         rig = rig.with_nonlinear_effects();
     }
+    let mut sensors = a.sensors.params();
+    let mut u_nom = Limits::default().u_nom;
+    if let Some(m) = a.model.load()? {
+        m.check_period(a.ts)?;
+        rig = m.rig_params();
+        sensors = m.sensor_params(sensors);
+        u_nom = m.u_nom;
+    }
     let cfg = SimConfig {
         rig,
-        sensors: a.sensors.params(),
+        sensors,
         law: LawConfig {
             filter: a.filter.config()?,
             controller: ControllerConfig {
                 gains,
                 structure: Structure::parse(&a.structure)?,
-                limits: Limits::default(),
+                limits: Limits {
+                    u_nom,
+                    ..Limits::default()
+                },
             },
             ts: a.ts,
         },
@@ -640,6 +687,9 @@ fn run_simulate(a: &SimulateArgs) -> Result<(), CliError> {
 }
 
 fn run_identify(a: &IdentifyArgs) -> Result<(), CliError> {
+    let Some(input) = &a.input else {
+        return identify_logs::run(&a.logs, a.json);
+    };
     let d = IdentConfig::default();
     let cfg = IdentConfig {
         j: a.j.unwrap_or(d.j),
@@ -648,17 +698,17 @@ fn run_identify(a: &IdentifyArgs) -> Result<(), CliError> {
     // Named as the options before the file is read, so the message does not blame the file.
     tworotor_core::positive("--j", cfg.j)?;
     tworotor_core::positive("--l", cfg.l)?;
-    let log = tworotor_io::thrust::read_thrust_test(&a.input)?;
+    let log = tworotor_io::thrust::read_thrust_test(input)?;
     let f = ident::identify(&log.record, &cfg).map_err(|e| {
         let at = e
             .row()
             .and_then(|r| log.lines.get(r))
             .map_or(String::new(), |l| format!(":{l}"));
-        CliError::Identify(format!("{}{at}: {e}", a.input.display()))
+        CliError::Identify(format!("{}{at}: {e}", input.display()))
     })?;
     if a.json {
         print_json(&json!({
-            "input": a.input.display().to_string(),
+            "input": input.display().to_string(),
             "method": f.method, "a": f.a, "b": f.b, "se_a": f.se_a, "se_b": f.se_b,
             "time_constant_s": f.time_constant, "pole_rad_s": f.pole,
             "residual": { "rms": f.rms, "max": f.max_abs, "unit": f.residual_unit },
@@ -676,7 +726,7 @@ fn run_identify(a: &IdentifyArgs) -> Result<(), CliError> {
     };
     say!(
         "{}: {} samples at Ts = {:.6} s, {how} (J = {}, l = {})",
-        a.input.display(),
+        input.display(),
         f.n,
         f.ts,
         f.j,
@@ -975,8 +1025,18 @@ fn run_cosim(a: &CosimArgs) -> Result<(), CliError> {
 
 fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
     use tworotor_server::{RigSpec, ServeOptions, TlsFiles};
+    let rig_model = a.model.load()?;
+    if let Some(m) = &rig_model {
+        m.check_period(a.ts)?;
+    }
     let rig = match a.rig.as_str() {
-        "sim" => RigSpec::Sim,
+        "sim" => match &rig_model {
+            None => RigSpec::Sim,
+            Some(m) => RigSpec::SimModel {
+                rig: m.rig_params(),
+                sensors: m.sensor_params(tworotor_core::sensors::SensorParams::default()),
+            },
+        },
         other if other.starts_with("fmu:") => {
             let map = tworotor_rig::FmuMapping::parse(a.fmu_map.as_deref().unwrap_or(""))
                 .map_err(|e| CliError::Usage(format!("--fmu-map: {e}")))?;
@@ -1041,6 +1101,7 @@ fn run_serve(a: &ServeArgs) -> Result<(), CliError> {
         insecure: a.insecure,
         record: a.record.clone(),
         seed: a.seed,
+        model: rig_model,
     };
     // Bad option values are usage errors; what fails after (bind, rig, shutdown) fails the job.
     opts.validate()
@@ -1107,6 +1168,7 @@ pub fn main() -> i32 {
         Cmd::Dataset(a) => run_dataset(a),
         Cmd::Simulate(a) => run_simulate(a),
         Cmd::Identify(a) => run_identify(a),
+        Cmd::Model(c) => model::run(c),
         Cmd::Reproduce(a) => tworotor_report::run(&tworotor_report::Options {
             out: a.out.clone(),
             seed: a.seed,

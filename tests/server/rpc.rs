@@ -1084,6 +1084,7 @@ async fn controller_gains_and_design() {
             tau: None,
             apply: false,
             structure: 0,
+            model_toml: None,
         })
         .await
         .expect("design")
@@ -1110,6 +1111,7 @@ async fn controller_gains_and_design() {
         tau: None,
         apply: true,
         structure: pb::Structure::PiD as i32,
+        model_toml: None,
     };
     expect_err(
         c.design_gains(apply).await,
@@ -1135,6 +1137,7 @@ async fn controller_gains_and_design() {
             tau: Some(1.5),
             apply: false,
             structure: 0,
+            model_toml: None,
         })
         .await
         .expect("tau design")
@@ -1555,6 +1558,7 @@ async fn lease_calls_are_denied_without_or_with_a_wrong_lease() {
                     tau: None,
                     apply: true,
                     structure: 0,
+                    model_toml: None,
                 },
                 lease,
             ))
@@ -1606,6 +1610,7 @@ async fn lease_calls_are_denied_without_or_with_a_wrong_lease() {
             tau: None,
             apply: false,
             structure: 0,
+            model_toml: None,
         })
         .await
         .expect("design without lease")
@@ -1744,6 +1749,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
                         tau: None,
                         apply,
                         structure: 0,
+                        model_toml: None,
                     },
                     &id,
                 ))
@@ -1758,6 +1764,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
                         tau: Some(v),
                         apply,
                         structure: 0,
+                        model_toml: None,
                     },
                     &id,
                 ))

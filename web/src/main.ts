@@ -519,13 +519,21 @@ on("apply-gains", () =>
     }),
   ),
 );
-const design = (apply: boolean) =>
-  cmd(apply ? "Design and apply" : "Design gains", (c) =>
+// The rig model file chosen for the design (its text goes in DesignRequest.model_toml; the
+// server parses and checks it), or none: the server's own model.
+const modelText = async (): Promise<string | undefined> => {
+  const f = $<HTMLInputElement>("rig-model").files?.[0];
+  return f ? await f.text() : undefined;
+};
+const design = async (apply: boolean) => {
+  const modelToml = await modelText();
+  return cmd(apply ? "Design and apply" : "Design gains", (c) =>
     c.controller.designGains({
       alpha1: num("alpha1") ?? NaN,
       tau: num("tau"),
       apply,
       structure: Number($<HTMLSelectElement>("structure").value) as Structure,
+      modelToml,
     }),
   ).then((d) => {
     if (!d?.gains) return;
@@ -535,8 +543,13 @@ const design = (apply: boolean) =>
     $("design-out").textContent =
       `kd ${d.gains.kd.toFixed(4)} kp ${d.gains.kp.toFixed(4)} ki ${d.gains.ki.toFixed(4)}, tau ` +
       `${d.tau.toFixed(3)} s, ${d.stable ? "stable" : "UNSTABLE"}, overshoot ` +
-      `${d.overshootFig4Pct.toFixed(1)} %${d.applied ? ", applied" : ""}`;
+      `${d.overshootFig4Pct.toFixed(1)} %${d.applied ? ", applied" : ""}; model ${d.modelSource}` +
+      (Number.isFinite(d.overshootModelPct)
+        ? `: 15 deg step ${d.overshootModelPct.toFixed(1)} % on the model, ` +
+          `${d.overshootLinearPct.toFixed(1)} % on its linear part`
+        : "");
   });
+};
 on("design", () => design(false));
 on("design-apply", () => design(true));
 on("enter-test", () => cmd("Enter motor test", (c) => c.motors.enterTestMode({})).then(showMotors));

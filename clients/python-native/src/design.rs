@@ -1,5 +1,5 @@
-//! `design` and `analyze`: CRA gains and the analysis of a gain set, as the dicts of
-//! `tworotor design --json`.
+//! `design` and `analyze`: CRA gains (for a rig model's linear part with `model=`) and the
+//! analysis of a gain set, as the dicts of `tworotor design --json`.
 
 use crate::convert::{config_err, json_to_py};
 use pyo3::prelude::*;
@@ -9,12 +9,29 @@ use tworotor_core::plant::RigParams;
 
 /// The CRA design for `alpha1` (eq. 17's ratios, or `tau` imposed with alpha_1 and alpha_2).
 #[pyfunction]
-#[pyo3(signature = (alpha1 = 2.6, tau = None))]
-pub fn design(py: Python<'_>, alpha1: f64, tau: Option<f64>) -> PyResult<Bound<'_, PyAny>> {
+#[pyo3(signature = (alpha1 = 2.6, tau = None, model = None))]
+pub fn design<'py>(
+    py: Python<'py>,
+    alpha1: f64,
+    tau: Option<f64>,
+    model: Option<Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
     let mode = tau.map_or(Mode::Ratios, Mode::Tau);
-    let d = py
-        .detach(|| cra::design(&RigParams::default(), alpha1, mode))
-        .map_err(config_err)?;
+    let model = crate::identify::model_arg(model.as_ref())?;
+    // Without a model, Table 2's parameters as always; with one, `design --model`.
+    let (d, nonlinear) = match model {
+        None => (
+            py.detach(|| cra::design(&RigParams::default(), alpha1, mode))
+                .map_err(config_err)?,
+            None,
+        ),
+        Some(m) => {
+            let md = py
+                .detach(|| tworotor_core::model_design::design(&m, alpha1, mode))
+                .map_err(config_err)?;
+            (md.design, Some(md.nonlinear))
+        }
+    };
     let mut v = serde_json::to_value(tworotor_core::cra::AnalysisSummary::from(&d.analysis))
         .unwrap_or_default();
     if let Some(o) = v.as_object_mut() {
@@ -24,6 +41,12 @@ pub fn design(py: Python<'_>, alpha1: f64, tau: Option<f64>) -> PyResult<Bound<'
             serde_json::to_value(d.mode).unwrap_or_default(),
         );
         o.insert("targets".into(), d.targets.clone().into());
+        if let Some(n) = nonlinear {
+            o.insert(
+                "nonlinear".into(),
+                serde_json::to_value(n).unwrap_or_default(),
+            );
+        }
     }
     json_to_py(py, &v)
 }

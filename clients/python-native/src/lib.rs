@@ -10,6 +10,7 @@ mod convert;
 mod cosim;
 mod design;
 mod estimate;
+mod identify;
 mod simulate;
 
 use pyo3::prelude::*;
@@ -30,6 +31,7 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(design::design, m)?)?;
     m.add_function(wrap_pyfunction!(design::analyze, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::identify, m)?)?;
     m.add_function(wrap_pyfunction!(cosim::cosim, m)?)?;
     m.add_function(wrap_pyfunction!(cosim::variables, m)?)?;
     m.add_function(wrap_pyfunction!(cosim::clear_cache, m)?)?;

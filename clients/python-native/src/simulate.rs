@@ -1,5 +1,6 @@
 //! `simulate`: the closed loop of `tworotor simulate` (plant, sensors, estimator, controller at
-//! Ts), its run columns as arrays and its `--json` metrics.
+//! Ts; on a rig model with `model=`, as `--model`), its run columns as arrays and its `--json`
+//! metrics.
 
 use crate::convert::{config_err, json_to_py};
 use crate::estimate::filter_config;
@@ -53,7 +54,7 @@ fn gains(g: Option<&Bound<'_, PyAny>>) -> PyResult<Gains> {
 #[pyo3(signature = (scenario = "step:15", *, filter = "cf", a_c = None, q = None, r_a = None,
     r_g = None, q_bias = None, gains = None, structure = "pi-d", nonlinear = false,
     gyro_bias = 0.0, gyro_bias_rw = 0.0, lever_arm = 0.0, noise = true,
-    ts = tworotor_core::TS_PAPER, duration = None, seed = 1))]
+    ts = tworotor_core::TS_PAPER, duration = None, seed = 1, model = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -74,26 +75,40 @@ pub fn simulate<'py>(
     ts: f64,
     duration: Option<f64>,
     seed: u64,
+    model: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyAny>)> {
     let mut rig = RigParams::default();
     if nonlinear {
         rig = rig.with_nonlinear_effects();
     }
+    let mut sensors = SensorParams {
+        noise,
+        gyro_bias,
+        gyro_bias_rw,
+        lever_arm,
+        ..Default::default()
+    };
+    let mut limits = Limits::default();
+    if let Some(m) = crate::identify::model_arg(model.as_ref())? {
+        if nonlinear {
+            return Err(PyValueError::new_err(
+                "nonlinear and model: the model says which effects are on",
+            ));
+        }
+        m.check_period(ts).map_err(config_err)?;
+        rig = m.rig_params();
+        sensors = m.sensor_params(sensors);
+        limits.u_nom = m.u_nom;
+    }
     let cfg = SimConfig {
         rig,
-        sensors: SensorParams {
-            noise,
-            gyro_bias,
-            gyro_bias_rw,
-            lever_arm,
-            ..Default::default()
-        },
+        sensors,
         law: LawConfig {
             filter: filter_config(filter, a_c, q, r_a, r_g, q_bias)?,
             controller: ControllerConfig {
                 gains: self::gains(gains)?,
                 structure: Structure::parse(structure).map_err(config_err)?,
-                limits: Limits::default(),
+                limits,
             },
             ts,
         },

@@ -356,7 +356,8 @@ def cmd_gains(args) -> int:
 
 def cmd_design(args) -> int:
     with _rig(args, control=args.apply) as rig:
-        _print_obj(rig.design(args.alpha1, tau=args.tau, apply=args.apply, structure=args.structure), args.json)
+        _print_obj(rig.design(args.alpha1, tau=args.tau, apply=args.apply, structure=args.structure,
+                              model=args.model), args.json)
     return 0
 
 
@@ -673,6 +674,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tau", type=float, help="impose tau (s) instead of alpha_3")
     p.add_argument("--structure", choices=["pi-d", "i-pd"])
     p.add_argument("--apply", action="store_true", help="apply the gains (needs the lease)")
+    p.add_argument("--model", metavar="FILE",
+                   help="rig-model.toml to design for (tworotor identify --log --out); default the server's")
     p.set_defaults(func=cmd_design)
 
     p = add(

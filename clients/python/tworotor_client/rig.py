@@ -490,11 +490,17 @@ class Rig:
     def get_gains(self) -> Dict[str, Any]:
         return _convert.to_dict(self._read(self._controller.GetGains, common_pb2.Empty()))
 
-    def design(self, alpha1: float, tau: Optional[float] = None, apply: bool = False, structure: Any = None) -> Dict[str, Any]:
-        """CRA design for alpha_1 (tau imposes tau instead of alpha_3). ``apply`` needs the lease."""
+    def design(self, alpha1: float, tau: Optional[float] = None, apply: bool = False, structure: Any = None,
+               model: Optional[Union[str, os.PathLike]] = None) -> Dict[str, Any]:
+        """CRA design for alpha_1 (tau imposes tau instead of alpha_3). ``apply`` needs the lease.
+        ``model``: a rig-model.toml (``tworotor identify --log --out``) to design for; its text
+        goes to the server, which checks it (unset: the server's ``--model``, else Table 2)."""
         req = controller_pb2.DesignRequest(alpha1=float(alpha1), apply=bool(apply))
         if tau is not None:
             req.tau = float(tau)
+        if model is not None:
+            with open(model, encoding="utf-8") as f:
+                req.model_toml = f.read()
         if structure is not None:
             req.structure = structure_value(structure)
         if apply:

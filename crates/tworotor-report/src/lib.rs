@@ -4,6 +4,7 @@
 //! The computations are pure functions of the seed (so the same seed gives byte-identical CSVs);
 //! this module adds the files, the plots and the progress bar.
 
+pub mod identify;
 pub mod plot;
 
 use plot::{Mark, Panel, Series};

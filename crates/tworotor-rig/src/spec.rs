@@ -16,6 +16,13 @@ const FIRST_HANDSHAKE_WAIT: Duration = Duration::from_secs(2);
 pub enum RigSpec {
     /// The built-in simulated rig.
     Sim,
+    /// The built-in simulated rig flying a rig model (`serve --model`) instead of [`SIM_RIG`].
+    SimModel {
+        /// The plant.
+        rig: RigParams,
+        /// The sensors (the model's gyro bias on the paper's noise).
+        sensors: SensorParams,
+    },
     /// A plant FMU with inputs u_R, u_L and outputs y_a, y_g, theta (or a mapping).
     Fmu(PathBuf, FmuMapping),
     /// The hardware over its serial link (docs/hardware-protocol.md), with a calibration file
@@ -65,6 +72,9 @@ pub fn open(spec: &RigSpec, ts: f64, seed: u64) -> Result<Box<dyn Rig>, String> 
         RigSpec::Sim => Box::new(
             SimRig::new(SIM_RIG, SensorParams::default(), ts, seed).map_err(|e| e.to_string())?,
         ),
+        RigSpec::SimModel { rig, sensors } => {
+            Box::new(SimRig::new(*rig, *sensors, ts, seed).map_err(|e| e.to_string())?)
+        }
         RigSpec::Fmu(path, map) => {
             let p = RigParams::default();
             Box::new(

@@ -36,6 +36,9 @@ pub struct ServeOptions {
     pub insecure: bool,
     pub record: Option<PathBuf>,
     pub seed: u64,
+    /// The rig model DesignGains designs for when a request brings none (`serve --model`);
+    /// None: Table 2.
+    pub model: Option<tworotor_core::rig_model::RigModel>,
 }
 
 impl Default for ServeOptions {
@@ -53,6 +56,7 @@ impl Default for ServeOptions {
             insecure: false,
             record: None,
             seed: 1,
+            model: None,
         }
     }
 }

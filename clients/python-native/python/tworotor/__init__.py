@@ -17,7 +17,8 @@ import numpy as np
 from . import _native
 from ._native import FmiError, TS_PAPER
 
-__all__ = ["estimate", "design", "analyze", "simulate", "cosim", "variables", "FmiError", "TS_PAPER"]
+__all__ = ["estimate", "design", "analyze", "simulate", "identify", "cosim", "variables", "FmiError",
+           "TS_PAPER"]
 
 #: The run columns of ``simulate`` (the CLI's ``--out`` CSV).
 RUN_COLUMNS = ("t", "theta_ref", "theta", "theta_hat", "y_a", "y_g", "u", "u_R", "u_L")
@@ -46,10 +47,20 @@ def estimate(y_a, y_g, filter: str = "cf", ts: float = TS_PAPER, **params: float
     return _native.estimate(_samples("y_a", y_a), _samples("y_g", y_g), filter, ts, **params)
 
 
-def design(alpha1: float = 2.6, tau: float | None = None) -> dict:
+def _model(model: Any):
+    """A rig model argument as the native module takes it: a path, or the model dict."""
+    if model is None or isinstance(model, dict):
+        return model
+    return str(model)
+
+
+def design(alpha1: float = 2.6, tau: float | None = None, model: Any = None) -> dict:
     """CRA gains for ``alpha1`` (eq. 17's ratios; with ``tau``, tau, alpha_1 and alpha_2
-    imposed), with their analysis: the dict of ``tworotor design --json``."""
-    return _native.design(alpha1, tau)
+    imposed), with their analysis: the dict of ``tworotor design --json``. ``model``: a
+    rig-model.toml path or an identification's ``model`` dict; the gains are then for its
+    linear part and ``"nonlinear"`` says what its other terms do to a 15 deg step (as
+    ``tworotor design --model``)."""
+    return _native.design(alpha1, tau, _model(model))
 
 
 def analyze(b2: float, b1: float, b0: float) -> dict:
@@ -66,14 +77,65 @@ def simulate(scenario: str = "step:15", **settings: Any):
     ``settings`` are the CLI's options in Python spelling: ``filter``, ``a_c``, ``q``, ``r_a``,
     ``r_g``, ``q_bias``, ``gains`` ("b2,b1,b0" or three numbers), ``structure`` (``pi-d`` or
     ``i-pd``), ``nonlinear``, ``gyro_bias``, ``gyro_bias_rw``, ``lever_arm``, ``noise`` (the
-    CLI's ``--no-noise`` is ``noise=False``), ``ts``, ``duration``, ``seed``.
+    CLI's ``--no-noise`` is ``noise=False``), ``ts``, ``duration``, ``seed``, and ``model``
+    (``--model``: a rig-model.toml path or an identification's ``model`` dict).
     """
     import pandas as pd
 
+    if "model" in settings:
+        settings["model"] = _model(settings["model"])
     cols, summary = _native.simulate(scenario, **settings)
     df = pd.DataFrame({k: cols[k] for k in RUN_COLUMNS}, copy=False)
     df.attrs.update(summary)
     return df
+
+
+def _flight(f: Any, i: int):
+    """A flight argument: a path stays a path (the native reader names its lines), a DataFrame
+    or a mapping of columns becomes (name, {column: list})."""
+    if isinstance(f, (str, bytes)) or hasattr(f, "__fspath__"):
+        return str(f)
+    name = getattr(f, "attrs", {}).get("name", f"flight {i + 1}") if hasattr(f, "attrs") else f"flight {i + 1}"
+    cols = {str(k): np.asarray(f[k], dtype=np.float64).tolist() for k in f.keys()
+            if str(k) != "safety" and np.issubdtype(np.asarray(f[k]).dtype, np.number)}
+    return (name, cols)
+
+
+def identify(flights, validate=(), *, start: Any = None, window: float = 5.0, max_delay: int = 3,
+             significance: float = 2.0, effects: Sequence[str] | None = None) -> dict:
+    """The rig model fitted to closed-loop flights, as ``tworotor identify --log ... --json``.
+
+    ``flights`` and ``validate`` (held out): run CSV or log-export paths, DataFrames or
+    mappings with columns ``t, theta, y_g, u_R, u_L`` (optionally ``theta_ref``; the export's
+    ``t_s, theta_deg, ...`` names work too; a DataFrame's ``attrs["name"]`` names it).
+    ``start``: the start model (path or dict), default Table 2. ``effects``: the terms to try
+    (default all).
+
+    Returns a dict: ``model`` (the model dict, which ``simulate(model=...)`` and
+    ``design(model=...)`` take), ``toml`` (the rig-model.toml text), the report's tables as
+    DataFrames: ``parameters`` (name, value, se, unit, status, reason), ``flights`` (rms,
+    explained_pct, rms_start, ... per flight), ``correlations`` (a, b, r), ``traces`` (one
+    DataFrame per flight: t, theta, fitted, start), and ``log`` (the procedure's decisions).
+    """
+    import pandas as pd
+
+    if isinstance(flights, (str, bytes)) or hasattr(flights, "__fspath__") or hasattr(flights, "keys"):
+        flights = [flights]
+    if isinstance(validate, (str, bytes)) or hasattr(validate, "__fspath__") or hasattr(validate, "keys"):
+        validate = [validate]
+    fl = [_flight(f, i) for i, f in enumerate(flights)]
+    vl = [_flight(f, len(fl) + i) for i, f in enumerate(validate)]
+    r = _native.identify(fl, vl, start=_model(start), window=window, max_delay=max_delay,
+                         significance=significance, effects=None if effects is None else list(effects))
+    r["parameters"] = pd.DataFrame(r["parameters"])
+    r["flights"] = pd.DataFrame(r["flights"])
+    r["correlations"] = pd.DataFrame(r["correlations"], columns=["a", "b", "r"])
+    r["traces"] = {
+        tr["name"]: pd.DataFrame({"t": tr["t"], "theta": tr["theta"], "fitted": tr["fitted"],
+                                  "start": tr["start"]})
+        for tr in r["traces"]
+    }
+    return r
 
 
 def _reference(scenario: Any):

@@ -9,7 +9,8 @@ use tonic::{Request, Response, Status};
 use tworotor_core::controller::Structure;
 use tworotor_core::cra::{self, Mode};
 use tworotor_core::metrics::StepMetrics;
-use tworotor_core::plant::RigParams;
+use tworotor_core::model_design;
+use tworotor_core::rig_model::RigModel;
 
 #[tonic::async_trait]
 impl pb::controller_server::Controller for Api {
@@ -40,22 +41,45 @@ impl pb::controller_server::Controller for Api {
             Some(t) => Mode::Tau(finite("tau", t)?),
             None => Mode::Ratios,
         };
+        let model: Option<RigModel> = match &r.model_toml {
+            Some(text) => Some(
+                tworotor_io::rig_model::parse(text, std::path::Path::new("model_toml"))
+                    .map_err(|e| ServerError::InvalidArgument(e.to_string()))?,
+            ),
+            None => self.inner.opts.model.clone(),
+        };
+        let source = model
+            .as_ref()
+            .map_or_else(|| "Table 2".to_string(), |m| m.source.clone());
         // The design samples a predicted step response: CPU work that must not hold up the
         // async workers (an EmergencyStop must get through), and one at a time.
         let _permit = self.inner.design.try_acquire().map_err(|_| {
             ServerError::Unavailable("another gain design is running; try again".into())
         })?;
-        let d =
-            tokio::task::spawn_blocking(move || cra::design(&RigParams::default(), alpha1, mode))
-                .await
-                .map_err(|_| ServerError::Unavailable("the gain design failed".into()))?
-                .map_err(|e| ServerError::InvalidArgument(e.to_string()))?;
-        let a = &d.analysis;
         let structure = if r.structure == 0 {
             Structure::PiD
         } else {
             convert::structure_core(r.structure, "structure")?
         };
+        // Without a model, Table 2's parameters exactly as they always were.
+        let md = tokio::task::spawn_blocking(move || match model {
+            Some(m) => model_design::design(&m, alpha1, mode),
+            None => cra::design(&tworotor_core::plant::RigParams::default(), alpha1, mode).map(
+                |design| model_design::ModelDesign {
+                    design,
+                    nonlinear: Vec::new(),
+                },
+            ),
+        })
+        .await
+        .map_err(|_| ServerError::Unavailable("the gain design failed".into()))?
+        .map_err(|e| ServerError::InvalidArgument(e.to_string()))?;
+        let shift = md
+            .nonlinear
+            .iter()
+            .find(|s| s.structure == structure.name())
+            .copied();
+        let a = &md.design.analysis;
         let mut c = self.inner.shared.status().controller.unwrap_or_default();
         c.gains = a.gains;
         c.structure = structure;
@@ -78,6 +102,9 @@ impl pb::controller_server::Controller for Api {
             poles_re: a.poles.iter().map(|p| p[0]).collect(),
             poles_im: a.poles.iter().map(|p| p[1]).collect(),
             applied,
+            model_source: source,
+            overshoot_model_pct: shift.map_or(f64::NAN, |s| s.model_pct),
+            overshoot_linear_pct: shift.map_or(f64::NAN, |s| s.linear_pct),
         }))
     }
 }
