@@ -4,7 +4,7 @@ test_identify_plant.py; it does not import tworotor).
 Each rotor's speed follows its ESC with a first-order lag, w' = (k_w pwm - w) / tau, and its
 thrust is c_T w^2 (the square law of a propeller, not eq. (1)'s linear thrust). The bar has
 inertia J, viscous friction c_v, dry friction smoothed by an arctangent (not the core's tanh)
-and its centre of mass a distance d below the pivot (a pendulum of m g d). The sensors are a
+and its centre of mass a distance d below the pivot (a pendulum of m g d = 0.11 N m, 5.0 /s^2 on J). The sensors are a
 12-bit encoder, a gyro with a constant bias and white noise, and an inclinometer with white
 noise, all from numpy's seeded generator. Inputs are held over each communication step,
 integrated by RK4 on sub-steps of at most 1 ms.
@@ -38,7 +38,7 @@ class RigPlant(Fmi2Slave):
         self.c_v = 0.012  # viscous friction (N m s/rad): 0.55 /s on J
         self.f_c = 0.0025  # dry friction (N m): 6.5 deg/s^2 on J
         self.w_c = 0.3  # width of the dry friction's arctangent (deg/s)
-        self.mgd = 0.06  # m g d of the centre of mass below the pivot (N m): 2.7 /s^2 on J
+        self.mgd = 0.11  # m g d of the centre of mass below the pivot (N m): 5.0 /s^2 on J
         self.gyro_bias = 1.2  # deg/s
         self.r_a = 3.42  # deg^2
         self.r_g = 1.22  # (deg/s)^2

@@ -24,9 +24,8 @@ from conftest import TS
 from fmuhelpers import Unpacked
 
 HERE = Path(__file__).resolve().parent
-HARDWARE = (0.86, 0.38, 0.3)
-OTHER = (0.5, 0.9, 0.6)
-HELD_OUT = (0.7, 0.6, 0.4)
+FITTED = ((0.5, 0.9, 0.6), (0.7, 0.6, 0.4))
+HELD_OUT = (0.86, 0.38, 0.3)  # the paper's hardware gains
 
 
 @pytest.fixture(scope="module")
@@ -101,8 +100,8 @@ def sim(tworotor, tmp: Path, gains, *model):
 def identified(unpack, rig_plant, tworotor, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ident")
     a, b = tmp / "a.csv", tmp / "b.csv"
-    fly(unpack, rig_plant, HARDWARE, 1, a)
-    fly(unpack, rig_plant, OTHER, 2, b)
+    fly(unpack, rig_plant, FITTED[0], 1, a)
+    fly(unpack, rig_plant, FITTED[1], 2, b)
     model = tmp / "rig-model.toml"
     out = json.loads(tworotor("identify", "--log", a, "--log", b, "--out", model, "--json"))
     return tmp, model, out
@@ -122,16 +121,18 @@ def test_identified_model_predicts_a_held_out_flight(unpack, rig_plant, tworotor
     rms = lambda x: float(np.sqrt(np.mean((x - held["theta"]) ** 2)))
     print(f"held-out flight: identified model {rms(ident):.3f} deg RMS, Table 2 {rms(table2):.3f} deg")
     assert rms(ident) < 1.0
-    assert rms(table2) > 2.0
+    assert rms(table2) > 1.5 and rms(table2) > 3 * rms(ident)
     t = held["t"]
-    steps = [(10.0, 0.0, -15.0), (30.0, 0.0, 15.0)]
-    for ts, f, to in steps:
+    misses = []
+    for ts, f, to in [(10.0, 0.0, -15.0), (30.0, 0.0, 15.0)]:
         m = overshoot(t, held["theta"], ts, f, to)
         pi = overshoot(t, ident, ts, f, to)
         p2 = overshoot(t, table2, ts, f, to)
         print(f"step {f}->{to}: measured {m:.1f} %, identified {pi:.1f} %, Table 2 {p2:.1f} %")
-        assert abs(pi - m) < 5.0
-        assert 15.0 <= p2 - m <= 25.0
+        assert 10.0 <= m <= 25.0 and p2 >= 38.0  # the rig overshoots 10-25 %, the paper's model 40 %
+        assert abs(pi - m) < 4.0
+        misses.append(p2 - m)
+    assert 15.0 <= sum(misses) / len(misses) <= 30.0, misses
 
 
 def test_gains_designed_on_the_identified_model_fly_as_predicted(unpack, rig_plant, tworotor, identified):
@@ -148,3 +149,35 @@ def test_gains_designed_on_the_identified_model_fly_as_predicted(unpack, rig_pla
         m = overshoot(flown["t"], flown["theta"], s["t_step"], s["from"], s["to"])
         print(f"step {s['from']}->{s['to']}: predicted {s['overshoot_pct']:.2f} %, flown {m:.2f} %")
         assert abs(m - s["overshoot_pct"]) <= 3.0
+
+
+def test_plant_fmu_takes_the_model_as_start_values(unpack, tworotor, identified):
+    """`tworotor model fmu-params --json` as fmpy start values: our plant FMU (FMI 2) in the loop
+    with the controller FMU flies the identified model as `tworotor simulate --model` does."""
+    tmp, model, _ = identified
+    start = json.loads(tworotor("model", "fmu-params", model, "--json"))
+    assert start["delay"] >= 0 and start["pendulum"] != 0.0
+    ctrl = unpack("fmi2", "TwoRotorController").started("controller")
+    plant = unpack("fmi2", "TwoRotorPlant").started("plant", start)
+    c_in, c_out = ctrl.vrs(("theta_ref", "y_a", "y_g")), ctrl.vrs(("u_R", "u_L"))
+    p_in, p_out = plant.vrs(("u_R", "u_L")), plant.vrs(("theta", "y_a", "y_g"))
+    out = tmp / "fmu_ref.csv"
+    tworotor("simulate", "--model", model, "--scenario", "step:15", "--no-noise", "--out", out)
+    core = np.genfromtxt(out, delimiter=",", names=True)
+    theta = np.empty(core.size)
+    try:
+        y = plant.get_reals(p_out)
+        for k in range(core.size):
+            t = k * TS
+            theta[k] = y[0]
+            ctrl.set_reals(c_in, [15.0 if t >= 1.0 - 1e-12 else 0.0, y[1], y[2]])
+            ctrl.step(t, TS)
+            plant.set_reals(p_in, ctrl.get_reals(c_out))
+            plant.step(t, TS)
+            y = plant.get_reals(p_out)
+    finally:
+        ctrl.free()
+        plant.free()
+    # The CLI's y_a column with noise off and no lever arm is its unquantized angle.
+    err = float(np.max(np.abs(theta - core["y_a"])))
+    assert err < 1e-6, f"plant FMU off `simulate --model` by {err:.3e} deg"

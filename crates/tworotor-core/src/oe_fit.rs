@@ -306,8 +306,7 @@ impl<'a> Problem<'a> {
         wins: &'a [Window],
         template: RigModel,
         free: [bool; G],
-        ts: f64,
-        start: &RigModel,
+        bounds: [Bound; G],
         x: &[f64],
         max_iter: usize,
     ) -> Self {
@@ -317,7 +316,6 @@ impl<'a> Problem<'a> {
             offsets.push(m);
             m += w.len();
         }
-        let bounds: [Bound; G] = std::array::from_fn(|i| bound(FITTED[i], start, ts));
         let mut pars = Vec::with_capacity(x.len());
         for (i, b) in bounds.iter().enumerate() {
             let mut p = MPPar::new();
@@ -555,16 +553,8 @@ impl<'a> Fitter<'a> {
     }
 
     fn problem(&self, template: &RigModel, free: [bool; G], x: &[f64], it: usize) -> Problem<'_> {
-        Problem::new(
-            &self.sim,
-            &self.wins,
-            template.clone(),
-            free,
-            self.ts,
-            &self.start,
-            x,
-            it,
-        )
+        let bounds: [Bound; G] = std::array::from_fn(|i| bound(FITTED[i], &self.start, self.ts));
+        Problem::new(&self.sim, &self.wins, template.clone(), free, bounds, x, it)
     }
 
     /// The criterion at `x` without fitting.
