@@ -424,9 +424,11 @@ fn cli_reads_the_servers_mcap_recording() {
     assert_eq!(fl[0]["n"].as_u64(), Some(f.len() as u64));
     assert!(fl[0]["name"].as_str().expect("name").ends_with("#1"));
     // The same rows through the library: the same linear fit.
+    let t: Vec<f64> = (0..f.len()).map(|k| (pre + k) as f64 * 0.0243).collect();
     let lib = oe_fit::identify(
         &[Flight {
             name: "x".into(),
+            t,
             ..f
         }],
         &[],

@@ -327,7 +327,7 @@ impl<'a> Problem<'a> {
             p.side = MPSide::User;
             pars.push(p);
         }
-        for (i, w) in wins.iter().enumerate() {
+        for i in 0..wins.len() {
             let th0 = x[G + 2 * i];
             for (lo, hi) in [(th0 - 20.0, th0 + 20.0), (-2000.0, 2000.0)] {
                 let mut p = MPPar::new();
@@ -338,7 +338,6 @@ impl<'a> Problem<'a> {
                 p.side = MPSide::User;
                 pars.push(p);
             }
-            let _ = w;
         }
         let cfg = MPConfig {
             ftol: 1e-9,
@@ -1018,7 +1017,7 @@ pub fn identify(
     }
     correlations.sort_by(|a, b| b.r.abs().total_cmp(&a.r.abs()));
 
-    let (flights, traces) = flight_fits(&mut fx, fit, validate, &model, &opts.start, &best)?;
+    let (flights, traces) = flight_fits(&fx, fit, validate, &model, &opts.start)?;
     let n_windows = fx.wins.len();
     Ok(Identification {
         model,
@@ -1212,12 +1211,11 @@ fn held_out_rms(fx: &Fitter<'_>, flights: &[Flight], model: &RigModel) -> Result
 
 /// Per-flight fit figures and traces of the identified and the start model.
 fn flight_fits(
-    fx: &mut Fitter<'_>,
+    fx: &Fitter<'_>,
     fit: &[Flight],
     validate: &[Flight],
     model: &RigModel,
     start: &RigModel,
-    best: &Solved,
 ) -> Result<(Vec<FlightFit>, Vec<Trace>), FitError> {
     let rows = fx.wins.first().map_or(200, Window::len);
     let mut out = Vec::new();
@@ -1271,7 +1269,6 @@ fn flight_fits(
             });
         }
     }
-    let _ = best;
     Ok((out, traces))
 }
 
