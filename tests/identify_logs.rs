@@ -77,14 +77,8 @@ fn cra_like() -> Gains {
 /// Two 50 s flights of the paper's steps with two gain sets.
 fn two_flights(m: &RigModel) -> Vec<Flight> {
     vec![
-        fly(
-            m,
-            Gains::PAPER_HARDWARE,
-            Scenario::paper_steps(10.0),
-            1,
-            "a",
-        ),
-        fly(m, cra_like(), Scenario::paper_steps(10.0), 2, "b"),
+        fly(m, Gains::PAPER_HARDWARE, Scenario::paper_steps(), 1, "a"),
+        fly(m, cra_like(), Scenario::paper_steps(), 2, "b"),
     ]
 }
 
@@ -204,7 +198,7 @@ fn absent_terms_are_dropped() {
             kp: 0.6,
             ki: 0.4,
         },
-        Scenario::paper_steps(10.0),
+        Scenario::paper_steps(),
         3,
         "held",
     )];
@@ -368,15 +362,9 @@ fn cli_identifies_run_csvs_and_writes_the_model_file() {
 
 #[test]
 fn cli_reads_the_servers_mcap_recording() {
-    use tworotor_server::control_loop::{Safety, Sample};
+    use tworotor_server::control_loop::{LoopSample as Sample, Safety};
     let m = truth();
-    let f = fly(
-        &m,
-        Gains::PAPER_HARDWARE,
-        Scenario::paper_steps(10.0),
-        5,
-        "rec",
-    );
+    let f = fly(&m, Gains::PAPER_HARDWARE, Scenario::paper_steps(), 5, "rec");
     let dir = tmp("rec");
     let _ = std::fs::remove_dir_all(&dir);
     let (tx, path, h) = tworotor_server::record::start(&dir).expect("recorder");

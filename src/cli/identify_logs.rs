@@ -4,7 +4,8 @@
 //! server's recording (`serve --record`: the .mcap itself, or its `log export --csv`; only the
 //! armed stretches are flights), and the report of `--report`.
 
-use super::{CliError, print_json};
+use super::CliError;
+use super::common::print_json;
 use clap::Args;
 use serde_json::json;
 use std::path::{Path, PathBuf};

@@ -2,7 +2,8 @@
 //! to run on a rig model instead of Table 2, what `design` prints about the model, and
 //! `tworotor model fmu-params`, the model as the plant FMU's start values.
 
-use super::{CliError, print_json};
+use super::CliError;
+use super::common::print_json;
 use clap::{Args, Subcommand};
 use serde_json::json;
 use std::path::PathBuf;

@@ -1,10 +1,11 @@
 //! `design` and `analyze`: CRA gains (for a rig model's linear part with `model=`) and the
-//! analysis of a gain set, as the dicts of `tworotor design --json`.
+//! analysis of a gain set, as the dicts of `tworotor design --json` (the core's `DesignSummary`
+//! and `AnalysisSummary`; with a model, also its nonlinear terms' shift of the overshoot).
 
 use crate::convert::{config_err, json_to_py};
 use pyo3::prelude::*;
 use tworotor_core::controller::Gains;
-use tworotor_core::cra::{self, Mode};
+use tworotor_core::cra::{self, AnalysisSummary, DesignSummary, Mode};
 use tworotor_core::plant::RigParams;
 
 /// The CRA design for `alpha1` (eq. 17's ratios, or `tau` imposed with alpha_1 and alpha_2).
@@ -32,32 +33,23 @@ pub fn design<'py>(
             (md.design, Some(md.nonlinear))
         }
     };
-    let mut v = serde_json::to_value(tworotor_core::cra::AnalysisSummary::from(&d.analysis))
-        .unwrap_or_default();
-    if let Some(o) = v.as_object_mut() {
-        o.insert("alpha1".into(), d.alpha1.into());
+    let mut v = serde_json::to_value(DesignSummary::from(&d)).unwrap_or_default();
+    if let (Some(o), Some(n)) = (v.as_object_mut(), nonlinear) {
         o.insert(
-            "mode".into(),
-            serde_json::to_value(d.mode).unwrap_or_default(),
+            "nonlinear".into(),
+            serde_json::to_value(n).unwrap_or_default(),
         );
-        o.insert("targets".into(), d.targets.clone().into());
-        if let Some(n) = nonlinear {
-            o.insert(
-                "nonlinear".into(),
-                serde_json::to_value(n).unwrap_or_default(),
-            );
-        }
     }
     json_to_py(py, &v)
 }
 
-/// The closed loop of the gains b2, b1, b0 (kd, kp, ki).
+/// The closed loop of the gains kd, kp, ki.
 #[pyfunction]
-pub fn analyze(py: Python<'_>, b2: f64, b1: f64, b0: f64) -> PyResult<Bound<'_, PyAny>> {
-    let g = Gains::from_b(b2, b1, b0).map_err(config_err)?;
+pub fn analyze(py: Python<'_>, kd: f64, kp: f64, ki: f64) -> PyResult<Bound<'_, PyAny>> {
+    let g = Gains::new(kd, kp, ki).map_err(config_err)?;
     let a = py.detach(|| cra::analyze(&RigParams::default(), &g));
     json_to_py(
         py,
-        &serde_json::to_value(tworotor_core::cra::AnalysisSummary::from(&a)).unwrap_or_default(),
+        &serde_json::to_value(AnalysisSummary::from(&a)).unwrap_or_default(),
     )
 }

@@ -6,6 +6,9 @@
 
 #![forbid(unsafe_code)]
 
+/// The paper's numbers (Table 2, Ts, the sensor variances, the step sequence), written once.
+pub use tworotor_paper as paper;
+
 pub mod control;
 pub mod controller;
 pub mod cra;
@@ -15,6 +18,7 @@ pub mod ident;
 pub mod linalg;
 pub mod metrics;
 pub mod model_design;
+pub mod names;
 pub mod oe_fit;
 pub mod oe_sim;
 pub mod plant;
@@ -26,7 +30,7 @@ pub mod sensors;
 pub mod sim;
 
 /// The paper's controller period, Ts = 24.3 ms.
-pub const TS_PAPER: f64 = 0.0243;
+pub const TS_PAPER: f64 = tworotor_paper::TS;
 
 /// A configuration value was rejected. The message names the parameter and the limit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
