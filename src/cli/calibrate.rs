@@ -5,14 +5,16 @@ use clap::Args;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tworotor_rig::calib::{Calibration, Standstill};
+use tworotor_rig::link_endpoint::Endpoint;
 use tworotor_rig::serial::{SerialConfig, SerialRig};
 use tworotor_rig::{Rig, RigError};
 
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
-    /// The serial device of the rig (or an emulator's link).
-    #[arg(long)]
-    pub device: PathBuf,
+    /// The rig's link: its serial device (/dev/ttyACM0, COM3), an emulator's link, or
+    /// tcp:HOST:PORT.
+    #[arg(long, value_parser = Endpoint::parse)]
+    pub device: Endpoint,
     /// Calibration file to start from and (with --write) to update.
     #[arg(long)]
     pub calibration: PathBuf,

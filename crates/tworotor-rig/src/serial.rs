@@ -1,4 +1,5 @@
-//! The hardware rig over its serial link (`tworotor serve --rig serial:DEV`).
+//! The hardware rig over its serial link (`tworotor serve --rig serial:DEV`, where DEV is a
+//! serial device or `tcp:HOST:PORT`, see `link_endpoint`).
 //!
 //! A reader thread owns the receive side: it opens DEV, says Hello, checks the version, and then
 //! decodes frames into the shared [`LinkState`]; when the device goes away it retries every
@@ -10,11 +11,11 @@
 //! `halt`, i.e. send `Disarm`).
 
 use super::calib::Calibration;
+use super::link_endpoint::{Endpoint, Port};
 use super::link_timing::{LinkTiming, TimingStats};
 use super::wire::{self, Deframer, Frame, HostMsg, McuMsg, MotorState, SensorFrame, fault};
 use super::{Rig, RigError, RigReading};
 use std::io::Write;
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -121,7 +122,7 @@ pub struct LinkStats {
 
 #[derive(Debug, Default)]
 struct LinkState {
-    port: Option<Box<dyn tokio_serial::SerialPort>>,
+    port: Option<Box<dyn Port>>,
     /// Increments at each successful handshake.
     epoch: u64,
     tx_seq: u16,
@@ -157,7 +158,7 @@ impl Shared {
 /// The serial hardware rig.
 #[derive(Debug)]
 pub struct SerialRig {
-    path: PathBuf,
+    path: Endpoint,
     cal: Calibration,
     cfg: SerialConfig,
     shared: Arc<Shared>,
@@ -179,7 +180,7 @@ impl SerialRig {
     /// Starts the link to `path`; waits up to `wait` for the first handshake (the link keeps
     /// trying in the background either way, and `read` reports it down until it is up).
     pub fn open(
-        path: &Path,
+        path: &Endpoint,
         cal: Calibration,
         cfg: SerialConfig,
         wait: Duration,
@@ -190,13 +191,13 @@ impl SerialRig {
             .map_err(|e| RigError::LinkDown(format!("serial link: {e}")))?;
         let shared = Arc::new(Shared::default());
         let stop = Arc::new(AtomicBool::new(false));
-        let (sh, st, p, baud) = (shared.clone(), stop.clone(), path.to_path_buf(), cfg.baud);
+        let (sh, st, p, baud) = (shared.clone(), stop.clone(), path.clone(), cfg.baud);
         let reader = std::thread::Builder::new()
             .name("serial-link".into())
             .spawn(move || reader(&p, baud, &sh, &st))
             .map_err(|e| RigError::LinkDown(format!("serial link: {e}")))?;
         let rig = SerialRig {
-            path: path.to_path_buf(),
+            path: path.clone(),
             cal,
             cfg,
             shared,
@@ -253,10 +254,7 @@ impl SerialRig {
         let bytes = wire::encode(seq, msg);
         let Some(port) = g.port.as_mut() else {
             let c = g.stats.down_cause.clone();
-            return Err(RigError::LinkDown(format!(
-                "serial {}: {c}",
-                self.path.display()
-            )));
+            return Err(RigError::LinkDown(format!("serial {}: {c}", self.path)));
         };
         // Stamped before the write: the MCU may answer before a preempted host thread gets
         // back from it, and a send time after the MCU's sample would make the one-way latency
@@ -267,10 +265,7 @@ impl SerialRig {
             mark_down(&mut g, &cause);
             drop(g);
             self.shared.changed.notify_all();
-            return Err(RigError::LinkDown(format!(
-                "serial {}: {cause}",
-                self.path.display()
-            )));
+            return Err(RigError::LinkDown(format!("serial {}: {cause}", self.path)));
         }
         g.tx_seq = seq.wrapping_add(1);
         g.stats.frames_tx += 1;
@@ -281,7 +276,7 @@ impl SerialRig {
     }
 
     fn fault(&self, what: String) -> RigError {
-        RigError::LinkDown(format!("serial {}: {what}", self.path.display()))
+        RigError::LinkDown(format!("serial {}: {what}", self.path))
     }
 
     /// Waits for the answer to the pending PWM frame (or the first frame after a handshake).
@@ -304,7 +299,7 @@ impl SerialRig {
                     // started: the calibrated offset holds only if that was its rest stop.
                     tracing::warn!(
                         "serial {}: new handshake (the MCU may have restarted): theta uses the calibrated encoder offset of {} counts, right only if the bar was on its rest stop when the MCU started; re-run `tworotor calibrate --level` if not",
-                        self.path.display(),
+                        self.path,
                         self.cal.encoder.offset
                     );
                 }
@@ -445,7 +440,7 @@ impl Drop for SerialRig {
 
 impl Rig for SerialRig {
     fn name(&self) -> String {
-        format!("serial:{}", self.path.display())
+        format!("serial:{}", self.path)
     }
 
     fn read(&mut self) -> Result<RigReading, RigError> {
@@ -541,18 +536,11 @@ fn mark_down(g: &mut LinkState, cause: &str) {
     g.stats.down_cause = cause.to_string();
 }
 
-fn open_port(path: &Path, baud: u32) -> Result<Box<dyn tokio_serial::SerialPort>, String> {
-    tokio_serial::new(path.to_string_lossy(), baud)
-        .timeout(Duration::from_millis(20))
-        .open()
-        .map_err(|e| format!("cannot open {}: {e}", path.display()))
-}
-
 /// The reader thread: connect, handshake, decode, and reconnect when the device goes.
-fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
+fn reader(path: &Endpoint, baud: u32, sh: &Shared, stop: &AtomicBool) {
     let mut first = true;
     while !stop.load(Ordering::SeqCst) {
-        let mut port = match open_port(path, baud) {
+        let mut port = match path.connect(baud) {
             Ok(p) => p,
             Err(e) => {
                 sh.down(&e);
@@ -560,7 +548,7 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
                 continue;
             }
         };
-        let writer = match port.try_clone() {
+        let writer = match port.try_clone_port() {
             Ok(w) => w,
             Err(e) => {
                 sh.down(&format!("cannot clone the port handle: {e}"));
@@ -590,9 +578,9 @@ fn reader(path: &Path, baud: u32, sh: &Shared, stop: &AtomicBool) {
 /// to wait before the next try.
 #[allow(clippy::type_complexity)]
 fn handshake(
-    port: &mut dyn tokio_serial::SerialPort,
+    port: &mut dyn Port,
     deframer: &mut Deframer,
-    path: &Path,
+    path: &Endpoint,
     stop: &AtomicBool,
 ) -> Result<(String, Vec<Frame<McuMsg>>), (Option<String>, Duration)> {
     let hello = wire::encode(
@@ -642,8 +630,7 @@ fn handshake(
         Some(Err(e)) => Err((Some(e), RECONNECT_EVERY * 5)),
         None => Err((
             Some(format!(
-                "no Hello from the MCU on {} within {} ms",
-                path.display(),
+                "no Hello from the MCU on {path} within {} ms",
                 HELLO_TIMEOUT.as_millis()
             )),
             RECONNECT_EVERY,
@@ -655,7 +642,7 @@ fn handshake(
 /// after the Hello applied; returns the next expected sequence number.
 fn session_up(
     sh: &Shared,
-    writer: Box<dyn tokio_serial::SerialPort>,
+    writer: Box<dyn Port>,
     firmware: String,
     after: Vec<Frame<McuMsg>>,
     first: &mut bool,
@@ -688,10 +675,10 @@ fn session_up(
 
 /// Receives frames until the device goes away (or the loop thread asks for a new handshake).
 fn receive(
-    port: &mut dyn tokio_serial::SerialPort,
+    port: &mut dyn Port,
     deframer: &mut Deframer,
     sh: &Shared,
-    path: &Path,
+    path: &Endpoint,
     stop: &AtomicBool,
     rx_next: &mut u16,
 ) {
@@ -699,7 +686,7 @@ fn receive(
     while !stop.load(Ordering::SeqCst) {
         match port.read(&mut buf) {
             Ok(0) => {
-                // EOF on a tty: the other end hung up.
+                // EOF on a tty or a TCP link: the other end hung up.
                 sh.down("disconnected (end of file)");
                 return;
             }
@@ -718,8 +705,8 @@ fn receive(
                     return; // the loop thread asked for a new handshake
                 }
                 // Still there? A vanished device shows up as a failing read soon after.
-                if std::fs::metadata(path).is_err() {
-                    sh.down(&format!("disconnected ({} is gone)", path.display()));
+                if path.vanished() {
+                    sh.down(&format!("disconnected ({path} is gone)"));
                     return;
                 }
             }
