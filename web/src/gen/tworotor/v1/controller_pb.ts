@@ -14,7 +14,7 @@ import type { Message } from "@bufbuild/protobuf";
  * Describes the file tworotor/v1/controller.proto.
  */
 export const file_tworotor_v1_controller: GenFile = /*@__PURE__*/
-  fileDesc("Chx0d29yb3Rvci92MS9jb250cm9sbGVyLnByb3RvEgt0d29yb3Rvci52MSJWCgVHYWlucxIKCgJrZBgBIAEoARIKCgJrcBgCIAEoARIKCgJraRgDIAEoARIpCglzdHJ1Y3R1cmUYBCABKA4yFi50d29yb3Rvci52MS5TdHJ1Y3R1cmUicwoNRGVzaWduUmVxdWVzdBIOCgZhbHBoYTEYASABKAESEAoDdGF1GAIgASgBSACIAQESDQoFYXBwbHkYAyABKAgSKQoJc3RydWN0dXJlGAQgASgOMhYudHdvcm90b3IudjEuU3RydWN0dXJlQgYKBF90YXUi/AEKC0Rlc2lnblJlcGx5EiEKBWdhaW5zGAEgASgLMhIudHdvcm90b3IudjEuR2FpbnMSCwoDdGF1GAIgASgBEg4KBmFscGhhcxgDIAMoARIOCgZzdGFibGUYBCABKAgSGgoSb3ZlcnNob290X3BpX2RfcGN0GAUgASgBEhoKEm92ZXJzaG9vdF9pX3BkX3BjdBgGIAEoARIXCg9zZXR0bGluZ19waV9kX3MYByABKAESFwoPc2V0dGxpbmdfaV9wZF9zGAggASgBEhAKCHBvbGVzX3JlGAkgAygBEhAKCHBvbGVzX2ltGAogAygBEg8KB2FwcGxpZWQYCyABKAgyuQEKCkNvbnRyb2xsZXISMgoIU2V0R2FpbnMSEi50d29yb3Rvci52MS5HYWlucxoSLnR3b3JvdG9yLnYxLkdhaW5zEjIKCEdldEdhaW5zEhIudHdvcm90b3IudjEuRW1wdHkaEi50d29yb3Rvci52MS5HYWlucxJDCgtEZXNpZ25HYWlucxIaLnR3b3JvdG9yLnYxLkRlc2lnblJlcXVlc3QaGC50d29yb3Rvci52MS5EZXNpZ25SZXBseWIGcHJvdG8z", [file_tworotor_v1_common]);
+  fileDesc("Chx0d29yb3Rvci92MS9jb250cm9sbGVyLnByb3RvEgt0d29yb3Rvci52MSJWCgVHYWlucxIKCgJrZBgBIAEoARIKCgJrcBgCIAEoARIKCgJraRgDIAEoARIpCglzdHJ1Y3R1cmUYBCABKA4yFi50d29yb3Rvci52MS5TdHJ1Y3R1cmUimwEKDURlc2lnblJlcXVlc3QSDgoGYWxwaGExGAEgASgBEhAKA3RhdRgCIAEoAUgAiAEBEg0KBWFwcGx5GAMgASgIEikKCXN0cnVjdHVyZRgEIAEoDjIWLnR3b3JvdG9yLnYxLlN0cnVjdHVyZRIXCgptb2RlbF90b21sGAUgASgJSAGIAQFCBgoEX3RhdUINCgtfbW9kZWxfdG9tbCLNAgoLRGVzaWduUmVwbHkSIQoFZ2FpbnMYASABKAsyEi50d29yb3Rvci52MS5HYWlucxILCgN0YXUYAiABKAESDgoGYWxwaGFzGAMgAygBEg4KBnN0YWJsZRgEIAEoCBIaChJvdmVyc2hvb3RfcGlfZF9wY3QYBSABKAESGgoSb3ZlcnNob290X2lfcGRfcGN0GAYgASgBEhcKD3NldHRsaW5nX3BpX2RfcxgHIAEoARIXCg9zZXR0bGluZ19pX3BkX3MYCCABKAESEAoIcG9sZXNfcmUYCSADKAESEAoIcG9sZXNfaW0YCiADKAESDwoHYXBwbGllZBgLIAEoCBIUCgxtb2RlbF9zb3VyY2UYDCABKAkSGwoTb3ZlcnNob290X21vZGVsX3BjdBgNIAEoARIcChRvdmVyc2hvb3RfbGluZWFyX3BjdBgOIAEoATK5AQoKQ29udHJvbGxlchIyCghTZXRHYWlucxISLnR3b3JvdG9yLnYxLkdhaW5zGhIudHdvcm90b3IudjEuR2FpbnMSMgoIR2V0R2FpbnMSEi50d29yb3Rvci52MS5FbXB0eRoSLnR3b3JvdG9yLnYxLkdhaW5zEkMKC0Rlc2lnbkdhaW5zEhoudHdvcm90b3IudjEuRGVzaWduUmVxdWVzdBoYLnR3b3JvdG9yLnYxLkRlc2lnblJlcGx5YgZwcm90bzM", [file_tworotor_v1_common]);
 
 /**
  * @generated from message tworotor.v1.Gains
@@ -79,6 +79,15 @@ export type DesignRequest = Message<"tworotor.v1.DesignRequest"> & {
    * @generated from field: tworotor.v1.Structure structure = 4;
    */
   structure: Structure;
+
+  /**
+   * A rig model file's text (rig-model.toml, as `tworotor identify --log --out` writes it): the
+   * design is for its linear part, and the reply says what its other terms do to the step.
+   * Unset: the server's --model, else Table 2.
+   *
+   * @generated from field: optional string model_toml = 5;
+   */
+  modelToml?: string | undefined;
 };
 
 /**
@@ -148,6 +157,27 @@ export type DesignReply = Message<"tworotor.v1.DesignReply"> & {
    * @generated from field: bool applied = 11;
    */
   applied: boolean;
+
+  /**
+   * Where the model designed for came from: "Table 2", or the model file's source line.
+   *
+   * @generated from field: string model_source = 12;
+   */
+  modelSource: string;
+
+  /**
+   * When the model has terms beyond its linear part: the 15 deg step's overshoot (%) in the
+   * sampled loop, noise-free, in the requested structure, on the whole model and on its linear
+   * part (NaN for a linear model).
+   *
+   * @generated from field: double overshoot_model_pct = 13;
+   */
+  overshootModelPct: number;
+
+  /**
+   * @generated from field: double overshoot_linear_pct = 14;
+   */
+  overshootLinearPct: number;
 };
 
 /**

@@ -15,7 +15,7 @@ _sym_db = _symbol_database.Default()
 from tworotor_client._pb.tworotor.v1 import common_pb2 as tworotor_dot_v1_dot_common__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1ctworotor/v1/controller.proto\x12\x0btworotor.v1\x1a\x18tworotor/v1/common.proto\"V\n\x05Gains\x12\n\n\x02kd\x18\x01 \x01(\x01\x12\n\n\x02kp\x18\x02 \x01(\x01\x12\n\n\x02ki\x18\x03 \x01(\x01\x12)\n\tstructure\x18\x04 \x01(\x0e\x32\x16.tworotor.v1.Structure\"s\n\rDesignRequest\x12\x0e\n\x06\x61lpha1\x18\x01 \x01(\x01\x12\x10\n\x03tau\x18\x02 \x01(\x01H\x00\x88\x01\x01\x12\r\n\x05\x61pply\x18\x03 \x01(\x08\x12)\n\tstructure\x18\x04 \x01(\x0e\x32\x16.tworotor.v1.StructureB\x06\n\x04_tau\"\xfc\x01\n\x0b\x44\x65signReply\x12!\n\x05gains\x18\x01 \x01(\x0b\x32\x12.tworotor.v1.Gains\x12\x0b\n\x03tau\x18\x02 \x01(\x01\x12\x0e\n\x06\x61lphas\x18\x03 \x03(\x01\x12\x0e\n\x06stable\x18\x04 \x01(\x08\x12\x1a\n\x12overshoot_pi_d_pct\x18\x05 \x01(\x01\x12\x1a\n\x12overshoot_i_pd_pct\x18\x06 \x01(\x01\x12\x17\n\x0fsettling_pi_d_s\x18\x07 \x01(\x01\x12\x17\n\x0fsettling_i_pd_s\x18\x08 \x01(\x01\x12\x10\n\x08poles_re\x18\t \x03(\x01\x12\x10\n\x08poles_im\x18\n \x03(\x01\x12\x0f\n\x07\x61pplied\x18\x0b \x01(\x08\x32\xb9\x01\n\nController\x12\x32\n\x08SetGains\x12\x12.tworotor.v1.Gains\x1a\x12.tworotor.v1.Gains\x12\x32\n\x08GetGains\x12\x12.tworotor.v1.Empty\x1a\x12.tworotor.v1.Gains\x12\x43\n\x0b\x44\x65signGains\x12\x1a.tworotor.v1.DesignRequest\x1a\x18.tworotor.v1.DesignReplyb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1ctworotor/v1/controller.proto\x12\x0btworotor.v1\x1a\x18tworotor/v1/common.proto\"V\n\x05Gains\x12\n\n\x02kd\x18\x01 \x01(\x01\x12\n\n\x02kp\x18\x02 \x01(\x01\x12\n\n\x02ki\x18\x03 \x01(\x01\x12)\n\tstructure\x18\x04 \x01(\x0e\x32\x16.tworotor.v1.Structure\"\x9b\x01\n\rDesignRequest\x12\x0e\n\x06\x61lpha1\x18\x01 \x01(\x01\x12\x10\n\x03tau\x18\x02 \x01(\x01H\x00\x88\x01\x01\x12\r\n\x05\x61pply\x18\x03 \x01(\x08\x12)\n\tstructure\x18\x04 \x01(\x0e\x32\x16.tworotor.v1.Structure\x12\x17\n\nmodel_toml\x18\x05 \x01(\tH\x01\x88\x01\x01\x42\x06\n\x04_tauB\r\n\x0b_model_toml\"\xcd\x02\n\x0b\x44\x65signReply\x12!\n\x05gains\x18\x01 \x01(\x0b\x32\x12.tworotor.v1.Gains\x12\x0b\n\x03tau\x18\x02 \x01(\x01\x12\x0e\n\x06\x61lphas\x18\x03 \x03(\x01\x12\x0e\n\x06stable\x18\x04 \x01(\x08\x12\x1a\n\x12overshoot_pi_d_pct\x18\x05 \x01(\x01\x12\x1a\n\x12overshoot_i_pd_pct\x18\x06 \x01(\x01\x12\x17\n\x0fsettling_pi_d_s\x18\x07 \x01(\x01\x12\x17\n\x0fsettling_i_pd_s\x18\x08 \x01(\x01\x12\x10\n\x08poles_re\x18\t \x03(\x01\x12\x10\n\x08poles_im\x18\n \x03(\x01\x12\x0f\n\x07\x61pplied\x18\x0b \x01(\x08\x12\x14\n\x0cmodel_source\x18\x0c \x01(\t\x12\x1b\n\x13overshoot_model_pct\x18\r \x01(\x01\x12\x1c\n\x14overshoot_linear_pct\x18\x0e \x01(\x01\x32\xb9\x01\n\nController\x12\x32\n\x08SetGains\x12\x12.tworotor.v1.Gains\x1a\x12.tworotor.v1.Gains\x12\x32\n\x08GetGains\x12\x12.tworotor.v1.Empty\x1a\x12.tworotor.v1.Gains\x12\x43\n\x0b\x44\x65signGains\x12\x1a.tworotor.v1.DesignRequest\x1a\x18.tworotor.v1.DesignReplyb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -24,10 +24,10 @@ if _descriptor._USE_C_DESCRIPTORS == False:
   DESCRIPTOR._options = None
   _globals['_GAINS']._serialized_start=71
   _globals['_GAINS']._serialized_end=157
-  _globals['_DESIGNREQUEST']._serialized_start=159
-  _globals['_DESIGNREQUEST']._serialized_end=274
-  _globals['_DESIGNREPLY']._serialized_start=277
-  _globals['_DESIGNREPLY']._serialized_end=529
-  _globals['_CONTROLLER']._serialized_start=532
-  _globals['_CONTROLLER']._serialized_end=717
+  _globals['_DESIGNREQUEST']._serialized_start=160
+  _globals['_DESIGNREQUEST']._serialized_end=315
+  _globals['_DESIGNREPLY']._serialized_start=318
+  _globals['_DESIGNREPLY']._serialized_end=651
+  _globals['_CONTROLLER']._serialized_start=654
+  _globals['_CONTROLLER']._serialized_end=839
 # @@protoc_insertion_point(module_scope)

@@ -19,19 +19,21 @@ class Gains(_message.Message):
     def __init__(self, kd: _Optional[float] = ..., kp: _Optional[float] = ..., ki: _Optional[float] = ..., structure: _Optional[_Union[_common_pb2.Structure, str]] = ...) -> None: ...
 
 class DesignRequest(_message.Message):
-    __slots__ = ("alpha1", "tau", "apply", "structure")
+    __slots__ = ("alpha1", "tau", "apply", "structure", "model_toml")
     ALPHA1_FIELD_NUMBER: _ClassVar[int]
     TAU_FIELD_NUMBER: _ClassVar[int]
     APPLY_FIELD_NUMBER: _ClassVar[int]
     STRUCTURE_FIELD_NUMBER: _ClassVar[int]
+    MODEL_TOML_FIELD_NUMBER: _ClassVar[int]
     alpha1: float
     tau: float
     apply: bool
     structure: _common_pb2.Structure
-    def __init__(self, alpha1: _Optional[float] = ..., tau: _Optional[float] = ..., apply: bool = ..., structure: _Optional[_Union[_common_pb2.Structure, str]] = ...) -> None: ...
+    model_toml: str
+    def __init__(self, alpha1: _Optional[float] = ..., tau: _Optional[float] = ..., apply: bool = ..., structure: _Optional[_Union[_common_pb2.Structure, str]] = ..., model_toml: _Optional[str] = ...) -> None: ...
 
 class DesignReply(_message.Message):
-    __slots__ = ("gains", "tau", "alphas", "stable", "overshoot_pi_d_pct", "overshoot_i_pd_pct", "settling_pi_d_s", "settling_i_pd_s", "poles_re", "poles_im", "applied")
+    __slots__ = ("gains", "tau", "alphas", "stable", "overshoot_pi_d_pct", "overshoot_i_pd_pct", "settling_pi_d_s", "settling_i_pd_s", "poles_re", "poles_im", "applied", "model_source", "overshoot_model_pct", "overshoot_linear_pct")
     GAINS_FIELD_NUMBER: _ClassVar[int]
     TAU_FIELD_NUMBER: _ClassVar[int]
     ALPHAS_FIELD_NUMBER: _ClassVar[int]
@@ -43,6 +45,9 @@ class DesignReply(_message.Message):
     POLES_RE_FIELD_NUMBER: _ClassVar[int]
     POLES_IM_FIELD_NUMBER: _ClassVar[int]
     APPLIED_FIELD_NUMBER: _ClassVar[int]
+    MODEL_SOURCE_FIELD_NUMBER: _ClassVar[int]
+    OVERSHOOT_MODEL_PCT_FIELD_NUMBER: _ClassVar[int]
+    OVERSHOOT_LINEAR_PCT_FIELD_NUMBER: _ClassVar[int]
     gains: Gains
     tau: float
     alphas: _containers.RepeatedScalarFieldContainer[float]
@@ -54,4 +59,7 @@ class DesignReply(_message.Message):
     poles_re: _containers.RepeatedScalarFieldContainer[float]
     poles_im: _containers.RepeatedScalarFieldContainer[float]
     applied: bool
-    def __init__(self, gains: _Optional[_Union[Gains, _Mapping]] = ..., tau: _Optional[float] = ..., alphas: _Optional[_Iterable[float]] = ..., stable: bool = ..., overshoot_pi_d_pct: _Optional[float] = ..., overshoot_i_pd_pct: _Optional[float] = ..., settling_pi_d_s: _Optional[float] = ..., settling_i_pd_s: _Optional[float] = ..., poles_re: _Optional[_Iterable[float]] = ..., poles_im: _Optional[_Iterable[float]] = ..., applied: bool = ...) -> None: ...
+    model_source: str
+    overshoot_model_pct: float
+    overshoot_linear_pct: float
+    def __init__(self, gains: _Optional[_Union[Gains, _Mapping]] = ..., tau: _Optional[float] = ..., alphas: _Optional[_Iterable[float]] = ..., stable: bool = ..., overshoot_pi_d_pct: _Optional[float] = ..., overshoot_i_pd_pct: _Optional[float] = ..., settling_pi_d_s: _Optional[float] = ..., settling_i_pd_s: _Optional[float] = ..., poles_re: _Optional[_Iterable[float]] = ..., poles_im: _Optional[_Iterable[float]] = ..., applied: bool = ..., model_source: _Optional[str] = ..., overshoot_model_pct: _Optional[float] = ..., overshoot_linear_pct: _Optional[float] = ...) -> None: ...
