@@ -170,6 +170,10 @@ pub struct PlantModel {
 
 /// Either model.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "an instance holds one model, built once; boxing the plant would buy nothing"
+)]
 pub enum Model {
     /// TwoRotorController.
     Controller(ControllerModel),

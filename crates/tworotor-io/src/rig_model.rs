@@ -48,8 +48,10 @@ pub fn parse(text: &str, path: &Path) -> Result<RigModel, ModelFileError> {
             )));
         }
     }
-    let mut m = RigModel::default();
-    m.source = String::new();
+    let mut m = RigModel {
+        source: String::new(),
+        ..RigModel::default()
+    };
     for (k, v) in &doc {
         match k.as_str() {
             "format" => {}
