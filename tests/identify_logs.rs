@@ -3,9 +3,10 @@
 //! errors, terms that are absent dropped, and the report's numbers recomputed.
 
 use tworotor_core::control::LawConfig;
-use tworotor_core::controller::{ControllerConfig, Gains};
+use tworotor_core::controller::{ControllerConfig, Gains, Structure};
 use tworotor_core::flight::Flight;
 use tworotor_core::oe_fit::{self, FitOptions, Identification, Status};
+use tworotor_core::predict;
 use tworotor_core::rig_model::{self, RigModel};
 use tworotor_core::scenario::Scenario;
 use tworotor_core::sensors::SensorParams;
@@ -339,16 +340,26 @@ fn cli_identifies_run_csvs_and_writes_the_model_file() {
         .map(|l| l.split(',').map(|c| c.parse().expect("number")).collect())
         .collect();
     // Flight a's own reference and gains on the identified model: the noise-free prediction
-    // of a noisy flight, within a fraction of a degree; Table 2 misses by degrees.
+    // of a noisy flight, as close as the true model's own noise-free prediction comes (the
+    // floor: the sensor noise the loop flew on: 0.59 deg); Table 2 misses by 1.7 times as much.
     let rms_of = |c: usize| {
         (rows.iter().map(|r| (r[c] - r[1]).powi(2)).sum::<f64>() / rows.len() as f64).sqrt()
     };
+    let flight_a = &two_flights(&m)[0];
+    let truth_run = predict::fly(&m, flight_a, Gains::PAPER_HARDWARE, Structure::PiD)
+        .expect("truth prediction");
+    let floor = predict::rms_against(flight_a, &truth_run);
     assert!(
-        rms_of(2) < 0.5,
-        "identified model's prediction {}",
+        rms_of(2) < floor + 0.1,
+        "identified model's prediction {} against the truth's {floor}",
         rms_of(2)
     );
-    assert!(rms_of(3) > 2.0, "Table 2's prediction {}", rms_of(3));
+    assert!(
+        rms_of(3) > 1.5 * rms_of(2),
+        "Table 2's prediction {} against the identified model's {}",
+        rms_of(3),
+        rms_of(2)
+    );
     for f in [
         "theta_0.svg",
         "theta_1.svg",

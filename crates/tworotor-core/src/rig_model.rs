@@ -136,7 +136,7 @@ macro_rules! real {
 pub const PARAMS: [ParamSpec; 18] = [
     real!(
         ts,
-        Linear,
+        Top,
         "s",
         "sample period of the flights; the delay counts it"
     ),
