@@ -8,7 +8,7 @@ use tworotor_core::controller::Controller;
 use tworotor_core::estimator::{Estimator, FilterConfig, FilterKind};
 use tworotor_core::plant::RigParams;
 use tworotor_core::sensors::SensorParams;
-use tworotor_core::sim::RigModel;
+use tworotor_core::sim::SimulatedRig;
 
 fn estimators(c: &mut Criterion) {
     // Pre-generated inputs so that the benchmark measures the filter, not the generator.
@@ -44,7 +44,7 @@ fn closed_loop(c: &mut Criterion) {
     let cfg = LawConfig::default();
     let mut law = ControlLaw::new(cfg).expect("law");
     let mut rig =
-        RigModel::new(RigParams::default(), SensorParams::default(), cfg.ts, 1).expect("rig");
+        SimulatedRig::new(RigParams::default(), SensorParams::default(), cfg.ts, 1).expect("rig");
     c.bench_function("closed_loop_step", |b| {
         b.iter(|| {
             let r = rig.read();

@@ -421,7 +421,7 @@ fn switching_filters_mid_flight_does_not_bump_the_command() {
     let cfg = LawConfig::default();
     let mut law = tworotor_core::control::ControlLaw::new(cfg).expect("law");
     let mut rig =
-        tworotor_core::sim::RigModel::new(RigParams::default(), SensorParams::ideal(), TS, 1)
+        tworotor_core::sim::SimulatedRig::new(RigParams::default(), SensorParams::ideal(), TS, 1)
             .expect("rig");
     let mut last_u = 0.0;
     for k in 0..2000 {

@@ -14,7 +14,7 @@ use tworotor_core::TS_PAPER;
 use tworotor_core::plant::RigParams;
 use tworotor_core::rng::Rng;
 use tworotor_core::sensors::SensorParams;
-use tworotor_core::sim::RigModel;
+use tworotor_core::sim::SimulatedRig;
 
 /// The hold phase at base PWM before the step (as `THRUST_PRE_S` in the server's loop).
 const HOLD: f64 = 1.0;
@@ -48,7 +48,7 @@ fn thrust_test(
     step: f64,
     duration: f64,
 ) -> (String, f64) {
-    let mut sim = RigModel::new(rig, SensorParams::default(), TS_PAPER, seed).expect("rig");
+    let mut sim = SimulatedRig::new(rig, SensorParams::default(), TS_PAPER, seed).expect("rig");
     sim.plant.reset(Rng::new(seed).range(-1.0, 1.0), 0.0);
     let n = ((HOLD + duration) / TS_PAPER).round() as usize;
     let mut csv = String::from("t_s,pwm_r,pwm_l,theta_deg,y_g_dps\n");

@@ -5,7 +5,7 @@
 use tworotor_core::control::LawConfig;
 use tworotor_core::controller::{ControllerConfig, Gains, Structure};
 use tworotor_core::flight::Flight;
-use tworotor_core::oe_fit::{self, FitOptions, Identification, Status};
+use tworotor_core::oe_fit::{self, FitOptions, Identification, ParamStatus};
 use tworotor_core::predict;
 use tworotor_core::rig_model::{self, RigModel};
 use tworotor_core::scenario::Scenario;
@@ -60,7 +60,7 @@ fn fly(model: &RigModel, g: Gains, scenario: Scenario, seed: u64, name: &str) ->
     }
 }
 
-fn est<'a>(id: &'a Identification, name: &str) -> &'a oe_fit::Estimate {
+fn est<'a>(id: &'a Identification, name: &str) -> &'a oe_fit::ParamEstimate {
     id.estimates
         .iter()
         .find(|e| e.name == name)
@@ -125,7 +125,7 @@ fn every_effect_is_identified_within_its_standard_errors() {
             "{:18} {:12.6} (truth {want}) se {:?} {:?}",
             e.name, e.value, e.se, e.status
         );
-        if e.status != Status::Identified {
+        if e.status != ParamStatus::Identified {
             continue;
         }
         if let Some(se) = e.se {
@@ -165,12 +165,15 @@ fn every_effect_is_identified_within_its_standard_errors() {
         "dead_band",
         "gyro_bias",
     ] {
-        assert_eq!(est(&id, name).status, Status::Identified, "{name}");
+        assert_eq!(est(&id, name).status, ParamStatus::Identified, "{name}");
     }
     assert_eq!(id.model.delay, 1);
-    assert_eq!(est(&id, "delay").status, Status::Identified);
+    assert_eq!(est(&id, "delay").status, ParamStatus::Identified);
     // Symmetric commands: the quadratic thrust term cancels in T_R - T_L and cannot be seen.
-    assert_eq!(est(&id, "thrust_quadratic").status, Status::NotIdentifiable);
+    assert_eq!(
+        est(&id, "thrust_quadratic").status,
+        ParamStatus::NotIdentifiable
+    );
     for f in &id.flights {
         assert!(f.rms < 0.05 && f.explained_pct > 99.9, "{f:?}");
         assert!(f.rms_start > 10.0 * f.rms, "Table 2 should miss: {f:?}");
@@ -215,7 +218,7 @@ fn absent_terms_are_dropped() {
         "gyro_bias",
     ] {
         let e = est(&id, name);
-        assert_eq!(e.status, Status::Dropped, "{name}: {e:?}");
+        assert_eq!(e.status, ParamStatus::Dropped, "{name}: {e:?}");
         assert_eq!(e.value, 0.0, "{name}");
         assert!(!e.reason.is_empty());
     }
@@ -223,7 +226,7 @@ fn absent_terms_are_dropped() {
         let e = est(&id, name);
         let want = rig_model::spec(name).map(|s| (s.get)(&m)).unwrap_or(0.0);
         let se = e.se.expect("se");
-        assert_eq!(e.status, Status::Identified, "{name}");
+        assert_eq!(e.status, ParamStatus::Identified, "{name}");
         assert!(
             (e.value - want).abs() <= 3.0 * se,
             "{name}: {} vs {want} (se {se})",

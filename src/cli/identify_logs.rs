@@ -11,7 +11,7 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 use tworotor_core::controller::{Gains, Structure};
 use tworotor_core::flight::Flight;
-use tworotor_core::oe_fit::{self, FitOptions, Identification, Status};
+use tworotor_core::oe_fit::{self, FitOptions, Identification, ParamStatus};
 
 /// The options of the flight-log mode of `identify`.
 #[derive(Debug, Args, Clone, Default)]
@@ -45,9 +45,9 @@ pub struct LogArgs {
     /// thrust_quadratic,thrust_cubic,dead_band,delay,gyro_bias); "none" fits the linear part.
     #[arg(long, requires = "log")]
     pub effects: Option<String>,
-    /// Gains b2,b1,b0 the flights were flown with, for the report's predicted steps: one for
+    /// Gains kd,kp,ki the flights were flown with, for the report's predicted steps: one for
     /// all, or one per flight in the order of --log then --validate; default the paper's.
-    #[arg(long = "gains", value_name = "B2,B1,B0", requires = "report")]
+    #[arg(long = "gains", value_name = "KD,KP,KI", requires = "report")]
     pub gains: Vec<String>,
     /// Controller structure the flights were flown with (report): pi-d or i-pd.
     #[arg(long, default_value = "pi-d", requires = "report")]
@@ -191,10 +191,10 @@ fn print_text(id: &Identification, out: Option<&Path>) {
     for e in &id.estimates {
         let se = e.se.map_or(String::new(), |s| format!("{s:.3e}"));
         let what = match e.status {
-            Status::Identified => "identified".to_string(),
-            Status::Dropped => format!("dropped: {}", e.reason),
-            Status::NotIdentifiable => format!("not identifiable: {}", e.reason),
-            Status::Given => format!("given: {}", e.reason),
+            ParamStatus::Identified => "identified".to_string(),
+            ParamStatus::Dropped => format!("dropped: {}", e.reason),
+            ParamStatus::NotIdentifiable => format!("not identifiable: {}", e.reason),
+            ParamStatus::Given => format!("given: {}", e.reason),
         };
         say!(
             "{:<17} {:>14.6} {:>11}  {:<10} {what}",

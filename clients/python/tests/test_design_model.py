@@ -9,11 +9,11 @@ import math
 import subprocess
 
 import pytest
-
 from conftest import SERVER_BIN, Server
+
 from tworotor_client import Rig
-from tworotor_client.errors import InvalidArgument
 from tworotor_client.cli import main as client_main
+from tworotor_client.errors import InvalidArgument
 
 MODEL = """format = 1
 source = "test rig"

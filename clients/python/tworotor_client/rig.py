@@ -28,6 +28,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from pathlib import Path
 from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Tuple, Union
 
 import grpc
@@ -481,17 +482,11 @@ class Rig:
     def get_gains(self) -> Dict[str, Any]:
         return _convert.to_dict(self._read(self._controller.GetGains, common_pb2.Empty()))
 
-    def design(self, alpha1: float, tau: Optional[float] = None, apply: bool = False, structure: Any = None,
-               model: Optional[Union[str, os.PathLike]] = None) -> Dict[str, Any]:
-        """CRA design for alpha_1 (tau imposes tau instead of alpha_3). ``apply`` needs the lease.
-        ``model``: a rig-model.toml (``tworotor identify --log --out``) to design for; its text
-        goes to the server, which checks it (unset: the server's ``--model``, else Table 2)."""
-        req = controller_pb2.DesignRequest(alpha1=float(alpha1), apply=bool(apply))
-        if tau is not None:
-            req.tau = float(tau)
-        if model is not None:
-            with open(model, encoding="utf-8") as f:
-                req.model_toml = f.read()
+    def design(self, alpha1: float, tau: Optional[float] = None, apply: bool = False, structure: Any = None, model: Any = None) -> Dict[str, Any]:
+        """CRA design for alpha_1 (tau imposes tau instead of alpha_3). ``apply`` needs the lease. ``model``: a rig-model.toml
+        path to design for, whose text the server checks (unset: the server's ``--model``, else Table 2)."""
+        text = None if model is None else Path(model).read_text(encoding="utf-8")
+        req = controller_pb2.DesignRequest(alpha1=float(alpha1), apply=bool(apply), tau=None if tau is None else float(tau), model_toml=text)
         if structure is not None:
             req.structure = structure_value(structure)
         if apply:

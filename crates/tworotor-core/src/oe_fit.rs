@@ -98,7 +98,7 @@ impl Default for FitOptions {
 /// What the fit made of a parameter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Status {
+pub enum ParamStatus {
     /// Estimated, and supported by the data.
     Identified,
     /// Tried and dropped (the reason says why); its value is 0.
@@ -111,7 +111,7 @@ pub enum Status {
 
 /// One parameter of the identified model.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct Estimate {
+pub struct ParamEstimate {
     /// Name in the model file.
     pub name: &'static str,
     /// Value in the model.
@@ -121,7 +121,7 @@ pub struct Estimate {
     /// Its unit.
     pub unit: &'static str,
     /// What the fit made of it.
-    pub status: Status,
+    pub status: ParamStatus,
     /// Why, in words (the estimate it had when dropped, the test it failed).
     pub reason: String,
 }
@@ -214,7 +214,7 @@ pub struct Identification {
     /// The identified model (what `--out` writes).
     pub model: RigModel,
     /// Every parameter of the model file with what the fit made of it.
-    pub estimates: Vec<Estimate>,
+    pub estimates: Vec<ParamEstimate>,
     /// Correlations of identified parameters with |r| >= 0.5, largest first.
     pub correlations: Vec<Correlation>,
     /// Per flight: the fit of both models.
@@ -608,12 +608,118 @@ impl<'a> Fitter<'a> {
 }
 
 /// Identifies the rig model from `fit` flights, holding out `validate` flights. See the
-/// module docs for the procedure.
+/// module docs for the procedure; each of its steps is one function below.
 pub fn identify(
     fit: &[Flight],
     validate: &[Flight],
     opts: &FitOptions,
 ) -> Result<Identification, FitError> {
+    check_options(fit, opts)?;
+    let all: Vec<Flight> = fit.iter().chain(validate).cloned().collect();
+    let ts = flight::check_all(&all)?;
+    let tries = |e: &str| opts.effects.iter().any(|x| x == e);
+
+    // 1. The operating point.
+    let (start, log, asym) = operating_point(fit, &opts.start, ts);
+    let rows = (opts.window_s / ts).round().max(8.0) as usize;
+    let mut fx = Fitter::new(fit, ts, rows, start.clone());
+    fx.log = log;
+    // The start model's own linear part; the effects start at zero.
+    let mut template = start.clone();
+    for name in &FITTED[ALWAYS..] {
+        if tries(name) {
+            set(&mut template, name, 0.0);
+        }
+    }
+    if tries("delay") {
+        template.delay = 0;
+    }
+    let mut base_free = [false; G];
+    for (i, name) in FITTED.iter().enumerate().take(BASE) {
+        base_free[i] = i < ALWAYS || tries(name);
+    }
+
+    // 2. Multi-start over gain and pole.
+    let (best, starts) = multi_start(&mut fx, &template, &start, base_free)?;
+    let mut run = Run {
+        fx,
+        template,
+        free: base_free,
+        best,
+        reasons: Vec::new(),
+    };
+    // 3. Every candidate effect, at delay 0; then the delay.
+    run.free_effects(&tries, asym)?;
+    let delays = if tries("delay") && opts.max_delay > 0 {
+        run.delay_scan(opts.max_delay)?
+    } else {
+        Vec::new()
+    };
+    // 4. Backward elimination by significance.
+    let mut cov = run.eliminate(opts.significance)?;
+    // 5. Held-out flights.
+    let mut validated_delay = None;
+    if !validate.is_empty() {
+        validated_delay = run.hold_out(validate)?;
+        cov = covariance(&mut run.fx, &run.template, run.free, &run.best)?;
+    }
+    // 6. Gyro bias from the y_g residual.
+    let mut model = run.fx.model(&run.template, &run.best.x);
+    let bias = run.gyro_bias(&mut model, &cov, tries("gyro_bias"), opts.significance);
+    for i in 0..G {
+        if run.free[i] {
+            model.se.insert(FITTED[i].into(), cov.se[i]);
+        }
+    }
+    model.source = format!(
+        "identify: {}",
+        fit.iter()
+            .map(|f| f.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+
+    let why = Why {
+        run: &run,
+        cov: &cov,
+        tries: &tries,
+        validated_delay,
+        bias,
+    };
+    let estimates = rig_model::PARAMS
+        .iter()
+        .map(|p| {
+            let (status, se, reason) = why.of(p.name, &model);
+            ParamEstimate {
+                name: p.name,
+                value: (p.get)(&model),
+                se,
+                unit: p.unit,
+                status,
+                reason,
+            }
+        })
+        .collect();
+    let correlations = correlations(&run.free, &cov);
+    let (flights, traces) = flight_fits(&run.fx, fit, validate, &model, &opts.start)?;
+    Ok(Identification {
+        model,
+        estimates,
+        correlations,
+        flights,
+        traces,
+        starts,
+        delays,
+        window_s: opts.window_s,
+        windows: run.fx.wins.len(),
+        simulations: run.fx.sims.get(),
+        log: run.fx.log,
+        ts,
+    })
+}
+
+/// Rejects options the procedure cannot run with, naming them.
+fn check_options(fit: &[Flight], opts: &FitOptions) -> Result<(), FitError> {
     if fit.is_empty() {
         return Err(FitError::Options(
             "no flight to fit: give at least one --log".into(),
@@ -640,11 +746,14 @@ pub fn identify(
             )));
         }
     }
-    let all: Vec<Flight> = fit.iter().chain(validate).cloned().collect();
-    let ts = flight::check_all(&all)?;
-    let tries = |e: &str| opts.effects.iter().any(|x| x == e);
+    Ok(())
+}
 
-    let mut start = opts.start.clone();
+/// Step 1: the start model at the flights' period and u_nom (the median of (u_R + u_L)/2), the
+/// log line saying so, and the share of rows whose commands are not symmetric about u_nom
+/// (what decides whether the thrust curve's quadratic term can show).
+fn operating_point(fit: &[Flight], start: &RigModel, ts: f64) -> (RigModel, Vec<String>, f64) {
+    let mut start = start.clone();
     start.ts = ts;
     let mut log = Vec::new();
     let mut mean: Vec<f64> = fit
@@ -671,55 +780,45 @@ pub fn identify(
         .filter(|d| *d > 0.5)
         .count() as f64
         / mean.len() as f64;
-    let quad_visible = asym >= 0.05;
+    (start, log, asym)
+}
 
-    let rows = (opts.window_s / ts).round().max(8.0) as usize;
-    let mut fx = Fitter::new(fit, ts, rows, start.clone());
-    fx.log = log;
-    // The start model's own linear part; the effects start at zero.
-    let mut template = start.clone();
-    for name in &FITTED[ALWAYS..] {
-        if tries(name) {
-            set(&mut template, name, 0.0);
-        }
-    }
-    if tries("delay") {
-        template.delay = 0;
-    }
+/// Step 2: a 3 x 3 grid of gain and pole around the start model, the best [`REFINED`] of them
+/// refined with the linear terms; the best result and the report of every start.
+fn multi_start(
+    fx: &mut Fitter<'_>,
+    template: &RigModel,
+    start: &RigModel,
+    base_free: [bool; G],
+) -> Result<(Solved, Vec<Start>), FitError> {
     let nuis = fx.nuisance_guess();
-
-    // 2. Multi-start over gain and pole.
     let mut starts = Vec::new();
     for kg in [0.6, 1.0, 1.6] {
         for kp in [0.5, 1.0, 2.0] {
             let mut m = template.clone();
             m.gain = start.gain * kg;
-            m.motor_pole = (start.motor_pole * kp).min(19.0 / ts);
+            m.motor_pole = (start.motor_pole * kp).min(19.0 / fx.ts);
             let mut x = Fitter::globals(&m);
             x.extend(&nuis);
-            let c = fx.cost(&template, &x);
+            let c = fx.cost(template, &x);
             starts.push((c, m));
         }
     }
     let mut order: Vec<usize> = (0..starts.len()).collect();
     order.sort_by(|&a, &b| starts[a].0.rss.total_cmp(&starts[b].0.rss));
-    let mut base_free = [false; G];
-    for (i, name) in FITTED.iter().enumerate().take(BASE) {
-        base_free[i] = i < ALWAYS || tries(name);
-    }
     let mut best: Option<Solved> = None;
     let mut refined = vec![None; starts.len()];
     for &i in order.iter().take(REFINED) {
         // Only a start for what follows: the linear terms alone cannot fit a rig with a dead
         // band or friction closely, so a few iterations find the basin.
-        let s = fx.solve(&template, base_free, &starts[i].0.x, 8)?;
+        let s = fx.solve(template, base_free, &starts[i].0.x, 8)?;
         refined[i] = Some([s.x[0], s.x[1], s.rms()]);
         if best.as_ref().is_none_or(|b| s.rss < b.rss) {
             best = Some(s);
         }
     }
-    let mut best = best.ok_or_else(|| FitError::Optimiser("no start converged".into()))?;
-    let start_report: Vec<Start> = starts
+    let best = best.ok_or_else(|| FitError::Optimiser("no start converged".into()))?;
+    let report: Vec<Start> = starts
         .iter()
         .zip(&refined)
         .map(|((c, m), r)| Start {
@@ -736,133 +835,159 @@ pub fn identify(
         best.x[0],
         best.x[1]
     ));
+    Ok((best, report))
+}
 
-    // 3. Every candidate effect, at delay 0; then the delay, each with every candidate.
-    let mut free = base_free;
-    let mut reasons: Vec<(usize, Status, String)> = Vec::new();
-    for (i, name) in FITTED.iter().enumerate().skip(BASE) {
-        if !tries(name) {
-            continue;
+/// The state that steps 3 to 6 hand on: the fitter, the model template (the delay, and the
+/// effects that are not fitted), which globals are free, the best solution so far, and why
+/// each tried global that is not free was left out.
+struct Run<'a> {
+    fx: Fitter<'a>,
+    template: RigModel,
+    free: [bool; G],
+    best: Solved,
+    reasons: Vec<(usize, ParamStatus, String)>,
+}
+
+impl Run<'_> {
+    /// Step 3a: every candidate effect freed and fitted (the quadratic thrust term only when
+    /// the commands are not symmetric about u_nom in at least 5 % of the rows).
+    fn free_effects(&mut self, tries: &dyn Fn(&str) -> bool, asym: f64) -> Result<(), FitError> {
+        let base_free = self.free;
+        for (i, name) in FITTED.iter().enumerate().skip(BASE) {
+            if !tries(name) {
+                continue;
+            }
+            if *name == "thrust_quadratic" && asym < 0.05 {
+                self.reasons.push((
+                    i,
+                    ParamStatus::NotIdentifiable,
+                    format!(
+                        "it cancels in T_R - T_L: the commands are symmetric about u_nom (|u_R + u_L - 2 u_nom| > 0.5 % in only {:.1} % of the rows)",
+                        100.0 * asym
+                    ),
+                ));
+                continue;
+            }
+            self.free[i] = true;
         }
-        if *name == "thrust_quadratic" && !quad_visible {
-            reasons.push((
-                i,
-                Status::NotIdentifiable,
-                format!(
-                    "it cancels in T_R - T_L: the commands are symmetric about u_nom (|u_R + u_L - 2 u_nom| > 0.5 % in only {:.1} % of the rows)",
-                    100.0 * asym
-                ),
+        if self.free != base_free {
+            self.best = self.fx.solve(&self.template, self.free, &self.best.x, 60)?;
+            self.fx.log.push(format!(
+                "all candidate effects free: RMS {:.4} deg",
+                self.best.rms()
             ));
-            continue;
         }
-        free[i] = true;
+        Ok(())
     }
-    if free != base_free {
-        best = fx.solve(&template, free, &best.x, 60)?;
-        fx.log.push(format!(
-            "all candidate effects free: RMS {:.4} deg",
-            best.rms()
-        ));
-    }
-    let mut delays = Vec::new();
-    if tries("delay") && opts.max_delay > 0 {
-        // Upwards from 0 while the error falls (the criterion is unimodal in the delay: too
-        // long a delay is as wrong as too short a one).
-        delays.push(DelayFit {
+
+    /// Step 3b: the delay, upwards from 0 while the error falls (the criterion is unimodal in
+    /// the delay: too long a delay is as wrong as too short a one), each warm-started.
+    fn delay_scan(&mut self, max_delay: u32) -> Result<Vec<DelayFit>, FitError> {
+        let mut delays = vec![DelayFit {
             delay: 0,
-            rms: best.rms(),
-        });
-        for d in 1..=opts.max_delay {
-            let mut t = template.clone();
+            rms: self.best.rms(),
+        }];
+        for d in 1..=max_delay {
+            let mut t = self.template.clone();
             t.delay = d;
-            let s = fx.solve(&t, free, &best.x, 12)?;
+            let s = self.fx.solve(&t, self.free, &self.best.x, 12)?;
             delays.push(DelayFit {
                 delay: d,
                 rms: s.rms(),
             });
-            if s.rss >= best.rss {
+            if s.rss >= self.best.rss {
                 break;
             }
-            template.delay = d;
-            best = s;
+            self.template.delay = d;
+            self.best = s;
         }
-        fx.log.push(format!(
+        self.fx.log.push(format!(
             "delay: {} periods gives the smallest error ({})",
-            template.delay,
+            self.template.delay,
             delays
                 .iter()
                 .map(|x| format!("{}: {:.4} deg", x.delay, x.rms))
                 .collect::<Vec<_>>()
                 .join(", ")
         ));
+        Ok(delays)
     }
 
-    // 4. Backward elimination by significance.
-    let mut cov = covariance(&mut fx, &template, free, &best)?;
-    loop {
-        let mut worst: Option<(usize, f64)> = None;
-        for i in ALWAYS..G {
-            if !free[i] {
-                continue;
+    /// Step 4: one at a time, the effect least distinguishable from zero dropped and the rest
+    /// refitted; the covariance of what is left.
+    fn eliminate(&mut self, significance: f64) -> Result<Cov, FitError> {
+        let mut cov = covariance(&mut self.fx, &self.template, self.free, &self.best)?;
+        loop {
+            let mut worst: Option<(usize, f64)> = None;
+            for i in ALWAYS..G {
+                if !self.free[i] {
+                    continue;
+                }
+                let b = bound(FITTED[i], &self.fx.start, self.fx.ts);
+                let v = self.best.x[i];
+                let se = cov.se[i];
+                let t = if v == b.lo && b.lo == 0.0 {
+                    0.0
+                } else if se > 0.0 {
+                    v.abs() / se
+                } else {
+                    f64::INFINITY
+                };
+                if t < significance && worst.is_none_or(|w| t < w.1) {
+                    worst = Some((i, t));
+                }
             }
-            let b = bound(FITTED[i], &fx.start, ts);
-            let v = best.x[i];
-            let se = cov.se[i];
-            let t = if v == b.lo && b.lo == 0.0 {
-                0.0
-            } else if se > 0.0 {
-                v.abs() / se
-            } else {
-                f64::INFINITY
+            let Some((i, t)) = worst else {
+                return Ok(cov);
             };
-            if t < opts.significance && worst.is_none_or(|w| t < w.1) {
-                worst = Some((i, t));
-            }
+            let v = self.best.x[i];
+            let se = cov.se[i];
+            self.free[i] = false;
+            self.best.x[i] = 0.0;
+            let why = if se.is_finite() && se > 0.0 {
+                format!(
+                    "not distinguishable from zero: {v:.4} +- {se:.2e} {} (|value|/se = {t:.2} < {significance})",
+                    unit(FITTED[i]),
+                )
+            } else {
+                format!("not distinguishable from zero: {v:.4} (at its bound)")
+            };
+            self.fx.log.push(format!("dropped {}: {why}", FITTED[i]));
+            self.reasons.push((i, ParamStatus::Dropped, why));
+            self.best = self.fx.solve(&self.template, self.free, &self.best.x, 40)?;
+            cov = covariance(&mut self.fx, &self.template, self.free, &self.best)?;
         }
-        let Some((i, t)) = worst else { break };
-        let v = best.x[i];
-        let se = cov.se[i];
-        free[i] = false;
-        best.x[i] = 0.0;
-        let why = if se.is_finite() && se > 0.0 {
-            format!(
-                "not distinguishable from zero: {v:.4} +- {se:.2e} {} (|value|/se = {t:.2} < {})",
-                unit(FITTED[i]),
-                opts.significance
-            )
-        } else {
-            format!("not distinguishable from zero: {v:.4} (at its bound)")
-        };
-        fx.log.push(format!("dropped {}: {why}", FITTED[i]));
-        reasons.push((i, Status::Dropped, why));
-        best = fx.solve(&template, free, &best.x, 40)?;
-        cov = covariance(&mut fx, &template, free, &best)?;
     }
 
-    // 5. Held-out flights.
-    let mut validated_delay: Option<String> = None;
-    if !validate.is_empty() {
-        let mut current = held_out_rms(&fx, validate, &fx.model(&template, &best.x))?;
+    /// Step 5: each kept effect (then a non-zero delay) dropped if the model refitted without
+    /// it predicts the held-out flights no worse. Returns why the delay went, if it did.
+    fn hold_out(&mut self, validate: &[Flight]) -> Result<Option<String>, FitError> {
+        let fx = &mut self.fx;
+        let mut current = held_out_rms(fx, validate, &fx.model(&self.template, &self.best.x))?;
         fx.log.push(format!(
             "held-out RMS with every kept term: {current:.4} deg"
         ));
-        let mut kept: Vec<usize> = (BASE..G).filter(|&i| free[i]).collect();
-        kept.extend((ALWAYS..BASE).filter(|&i| free[i]));
+        let worse = |r: f64, current: f64| {
+            format!(
+                "does not lower the held-out error: {r:.4} deg without it, {current:.4} deg with it"
+            )
+        };
+        let mut kept: Vec<usize> = (BASE..G).filter(|&i| self.free[i]).collect();
+        kept.extend((ALWAYS..BASE).filter(|&i| self.free[i]));
         for i in kept {
-            let mut f2 = free;
+            let mut f2 = self.free;
             f2[i] = false;
-            let mut x2 = best.x.clone();
+            let mut x2 = self.best.x.clone();
             x2[i] = 0.0;
-            let s = fx.solve(&template, f2, &x2, 40)?;
-            let r = held_out_rms(&fx, validate, &fx.model(&template, &s.x))?;
+            let s = fx.solve(&self.template, f2, &x2, 40)?;
+            let r = held_out_rms(fx, validate, &fx.model(&self.template, &s.x))?;
             if r <= current {
-                let why = format!(
-                    "does not lower the held-out error: {r:.4} deg without it, {current:.4} deg with it"
-                );
+                let why = worse(r, current);
                 fx.log.push(format!("dropped {}: {why}", FITTED[i]));
-                reasons.push((i, Status::Dropped, why));
-                free = f2;
-                best = s;
+                self.reasons.push((i, ParamStatus::Dropped, why));
+                self.free = f2;
+                self.best = s;
                 current = r;
             } else {
                 fx.log.push(format!(
@@ -871,142 +996,124 @@ pub fn identify(
                 ));
             }
         }
-        if template.delay > 0 {
-            let mut t0 = template.clone();
-            t0.delay = 0;
-            let s = fx.solve(&t0, free, &best.x, 40)?;
-            let r = held_out_rms(&fx, validate, &fx.model(&t0, &s.x))?;
-            if r <= current {
-                let why = format!(
-                    "does not lower the held-out error: {r:.4} deg without it, {current:.4} deg with it"
-                );
-                fx.log.push(format!(
-                    "dropped the delay of {} periods: {why}",
-                    template.delay
-                ));
-                validated_delay = Some(why);
-                template = t0;
-                best = s;
-            }
+        if self.template.delay == 0 {
+            return Ok(None);
         }
-        cov = covariance(&mut fx, &template, free, &best)?;
+        let mut t0 = self.template.clone();
+        t0.delay = 0;
+        let s = fx.solve(&t0, self.free, &self.best.x, 40)?;
+        let r = held_out_rms(fx, validate, &fx.model(&t0, &s.x))?;
+        if r > current {
+            return Ok(None);
+        }
+        let why = worse(r, current);
+        fx.log.push(format!(
+            "dropped the delay of {} periods: {why}",
+            self.template.delay
+        ));
+        self.template = t0;
+        self.best = s;
+        Ok(Some(why))
     }
 
-    // 6. Gyro bias from the y_g residual.
-    let mut model = fx.model(&template, &best.x);
-    let (bias, bias_se) = gyro_bias(&mut fx, &model, &best.x, cov.lag);
-    let mut bias_reason = None;
-    if tries("gyro_bias") {
-        if bias.abs() >= opts.significance * bias_se {
+    /// Step 6: the gyro bias (mean of y_g minus the simulated rate) set on `model` when it is
+    /// tried and distinguishable from zero; its estimate, standard error and, if dropped, why.
+    fn gyro_bias(
+        &mut self,
+        model: &mut RigModel,
+        cov: &Cov,
+        tried: bool,
+        significance: f64,
+    ) -> (f64, f64, Option<String>) {
+        let (bias, se) = gyro_bias(&mut self.fx, model, &self.best.x, cov.lag);
+        if !tried {
+            return (bias, se, None);
+        }
+        if bias.abs() >= significance * se {
             model.gyro_bias = bias;
-            model.se.insert("gyro_bias".into(), bias_se);
+            model.se.insert("gyro_bias".into(), se);
+            (bias, se, None)
         } else {
             model.gyro_bias = 0.0;
-            bias_reason = Some(format!(
-                "not distinguishable from zero: {bias:.4} +- {bias_se:.2e} deg/s"
-            ));
+            let why = format!("not distinguishable from zero: {bias:.4} +- {se:.2e} deg/s");
+            (bias, se, Some(why))
         }
     }
-    for i in 0..G {
-        if free[i] {
-            model.se.insert(FITTED[i].into(), cov.se[i]);
-        }
-    }
-    model.source = format!(
-        "identify: {}",
-        fit.iter()
-            .map(|f| f.name.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+}
 
-    // The report's tables.
-    let mut estimates = Vec::new();
-    for p in rig_model::PARAMS.iter() {
-        let name = p.name;
-        let value = (p.get)(&model);
-        let gi = FITTED.iter().position(|n| *n == name);
-        let (status, se, reason) = if let Some(i) = gi {
-            if free[i] {
-                (Status::Identified, Some(cov.se[i]), String::new())
-            } else if let Some((_, s, r)) = reasons.iter().rev().find(|(j, _, _)| *j == i) {
+/// What the fit made of each parameter of the file, for the report's table.
+struct Why<'a, 'r> {
+    run: &'a Run<'r>,
+    cov: &'a Cov,
+    tries: &'a dyn Fn(&str) -> bool,
+    validated_delay: Option<String>,
+    /// The gyro bias: estimate, standard error, why it was dropped.
+    bias: (f64, f64, Option<String>),
+}
+
+impl Why<'_, '_> {
+    fn of(&self, name: &str, model: &RigModel) -> (ParamStatus, Option<f64>, String) {
+        let not_tried = || {
+            (
+                ParamStatus::Given,
+                None,
+                "not tried (start model's value)".into(),
+            )
+        };
+        if let Some(i) = FITTED.iter().position(|n| *n == name) {
+            return if self.run.free[i] {
+                (ParamStatus::Identified, Some(self.cov.se[i]), String::new())
+            } else if let Some((_, s, r)) = self.run.reasons.iter().rev().find(|(j, _, _)| *j == i)
+            {
                 (*s, None, r.clone())
             } else {
-                (
-                    Status::Given,
-                    None,
-                    "not tried (start model's value)".into(),
-                )
-            }
-        } else if name == "delay" {
-            if !tries("delay") {
-                (
-                    Status::Given,
-                    None,
-                    "not tried (start model's value)".into(),
-                )
-            } else if let Some(r) = &validated_delay {
-                (Status::Dropped, None, r.clone())
-            } else if model.delay == 0 {
-                (
-                    Status::Dropped,
+                not_tried()
+            };
+        }
+        let given = |why: &str| (ParamStatus::Given, None, why.to_string());
+        match name {
+            "delay" if !(self.tries)("delay") => not_tried(),
+            "delay" => match &self.validated_delay {
+                Some(r) => (ParamStatus::Dropped, None, r.clone()),
+                None if model.delay == 0 => (
+                    ParamStatus::Dropped,
                     None,
                     "no delay fits better than none".into(),
-                )
-            } else {
-                (
-                    Status::Identified,
+                ),
+                None => (
+                    ParamStatus::Identified,
                     None,
                     "smallest error of the delay scan".into(),
-                )
-            }
-        } else if name == "gyro_bias" {
-            match (&bias_reason, tries("gyro_bias")) {
-                (_, false) => (
-                    Status::Given,
-                    None,
-                    "not tried (start model's value)".into(),
                 ),
-                (Some(r), _) => (Status::Dropped, None, r.clone()),
-                (None, _) => (
-                    Status::Identified,
-                    Some(bias_se),
+            },
+            "gyro_bias" if !(self.tries)("gyro_bias") => not_tried(),
+            "gyro_bias" => match &self.bias.2 {
+                Some(r) => (ParamStatus::Dropped, None, r.clone()),
+                None => (
+                    ParamStatus::Identified,
+                    Some(self.bias.1),
                     "mean of y_g minus the simulated rate".into(),
                 ),
+            },
+            "ts" => given("the flights' period"),
+            "u_nom" => given("median of (u_R + u_L)/2 of the flights"),
+            "j" | "l" => {
+                given("not identifiable from the angle (only gain = 2 l b / J is): as given")
             }
-        } else if name == "ts" {
-            (Status::Given, None, "the flights' period".into())
-        } else if name == "u_nom" {
-            (
-                Status::Given,
-                None,
-                "median of (u_R + u_L)/2 of the flights".into(),
-            )
-        } else if name == "j" || name == "l" {
-            (
-                Status::Given,
-                None,
-                "not identifiable from the angle (only gain = 2 l b / J is): as given".into(),
-            )
-        } else {
-            (Status::Given, None, "not fitted: as given".into())
-        };
-        estimates.push(Estimate {
-            name,
-            value,
-            se,
-            unit: p.unit,
-            status,
-            reason,
-        });
+            _ => given("not fitted: as given"),
+        }
     }
-    let mut correlations = Vec::new();
+}
+
+/// The correlations between free globals of at least 0.5 in magnitude, largest first.
+fn correlations(free: &[bool; G], cov: &Cov) -> Vec<Correlation> {
+    let mut out = Vec::new();
     for i in 0..G {
         for j in i + 1..G {
             if free[i] && free[j] {
                 let r = cov.corr[(i, j)];
                 if r.abs() >= 0.5 {
-                    correlations.push(Correlation {
+                    out.push(Correlation {
                         a: FITTED[i],
                         b: FITTED[j],
                         r,
@@ -1015,24 +1122,8 @@ pub fn identify(
             }
         }
     }
-    correlations.sort_by(|a, b| b.r.abs().total_cmp(&a.r.abs()));
-
-    let (flights, traces) = flight_fits(&fx, fit, validate, &model, &opts.start)?;
-    let n_windows = fx.wins.len();
-    Ok(Identification {
-        model,
-        estimates,
-        correlations,
-        flights,
-        traces,
-        starts: start_report,
-        delays,
-        log: fx.log,
-        window_s: opts.window_s,
-        windows: n_windows,
-        simulations: fx.sims.get(),
-        ts,
-    })
+    out.sort_by(|a, b| b.r.abs().total_cmp(&a.r.abs()));
+    out
 }
 
 fn unit(name: &str) -> &'static str {

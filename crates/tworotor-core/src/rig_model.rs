@@ -65,7 +65,7 @@ pub struct RigModel {
 
 /// How a parameter's value is written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
+pub enum ParamKind {
     /// A real number.
     Real,
     /// A whole number (the delay).
@@ -111,7 +111,7 @@ pub struct ParamSpec {
     /// What it is.
     pub doc: &'static str,
     /// Value kind.
-    pub kind: Kind,
+    pub kind: ParamKind,
     /// Reads the value (flags as 0/1).
     pub get: fn(&RigModel) -> f64,
     /// Sets the value (flags from 0/1; counts rounded by the caller).
@@ -125,7 +125,7 @@ macro_rules! real {
             section: Section::$section,
             unit: $unit,
             doc: $doc,
-            kind: Kind::Real,
+            kind: ParamKind::Real,
             get: |m| m.$name,
             set: |m, v| m.$name = v,
         }
@@ -192,7 +192,7 @@ pub const PARAMS: [ParamSpec; 18] = [
         section: Section::Effects,
         unit: "",
         doc: "clamp each motor's PWM to [pwm_min, pwm_max]",
-        kind: Kind::Flag,
+        kind: ParamKind::Flag,
         get: |m| f64::from(u8::from(m.saturation)),
         set: |m, v| m.saturation = v != 0.0,
     },
@@ -203,7 +203,7 @@ pub const PARAMS: [ParamSpec; 18] = [
         section: Section::Effects,
         unit: "periods",
         doc: "input delay in whole periods of ts",
-        kind: Kind::Count,
+        kind: ParamKind::Count,
         get: |m| f64::from(m.delay),
         set: |m, v| m.delay = v as u32,
     },
@@ -377,7 +377,7 @@ mod tests {
         for (i, p) in PARAMS.iter().enumerate() {
             (p.set)(&mut m, 1.0 + i as f64);
             let want = match p.kind {
-                Kind::Flag => 1.0,
+                ParamKind::Flag => 1.0,
                 _ => 1.0 + i as f64,
             };
             assert_eq!((p.get)(&m), want, "{}", p.name);

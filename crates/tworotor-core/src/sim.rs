@@ -44,14 +44,14 @@ pub struct Sample {
 
 /// The rig's model: plant and sensors.
 #[derive(Debug, Clone)]
-pub struct RigModel {
+pub struct SimulatedRig {
     /// The plant.
     pub plant: Plant,
     /// The sensors.
     pub sensors: Sensors,
 }
 
-impl RigModel {
+impl SimulatedRig {
     /// A rig at rest at theta = 0.
     pub fn new(
         rig: RigParams,
@@ -59,7 +59,7 @@ impl RigModel {
         ts: f64,
         seed: u64,
     ) -> Result<Self, ConfigError> {
-        Ok(RigModel {
+        Ok(SimulatedRig {
             plant: Plant::new(rig, ts)?,
             sensors: Sensors::new(sensors, seed)?,
         })
@@ -224,7 +224,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<Vec<Sample>, ConfigError> {
     )?;
     let n = (dur / ts).round() as usize;
     let mut law = ControlLaw::new(cfg.law)?;
-    let mut rig = RigModel::new(cfg.rig, cfg.sensors, ts, cfg.seed)?;
+    let mut rig = SimulatedRig::new(cfg.rig, cfg.sensors, ts, cfg.seed)?;
     let mut out = Vec::with_capacity(n);
     if let Scenario::Handshake(hand) = &cfg.scenario {
         // Rotors off: the hand moves the bar, the estimator watches.

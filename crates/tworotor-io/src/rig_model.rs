@@ -7,7 +7,7 @@
 //! an out-of-range value is an error naming the file and the key.
 
 use std::path::Path;
-use tworotor_core::rig_model::{FORMAT, Kind, PARAMS, ParamSpec, RigModel, Section};
+use tworotor_core::rig_model::{FORMAT, PARAMS, ParamKind, ParamSpec, RigModel, Section};
 
 /// A model file that cannot be read or written; the message names the file and the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -95,7 +95,7 @@ fn number(v: &toml::Value) -> Option<f64> {
 }
 
 fn read_one(p: &ParamSpec, v: &toml::Value, m: &mut RigModel) -> Result<(), String> {
-    if p.kind == Kind::Flag {
+    if p.kind == ParamKind::Flag {
         let b = v
             .as_bool()
             .ok_or_else(|| format!("must be true or false, got {v}"))?;
@@ -127,7 +127,7 @@ fn read_one(p: &ParamSpec, v: &toml::Value, m: &mut RigModel) -> Result<(), Stri
     if !value.is_finite() {
         return Err(format!("value {value} is not a finite number"));
     }
-    if p.kind == Kind::Count && (value < 0.0 || value.fract() != 0.0 || value > 1e6) {
+    if p.kind == ParamKind::Count && (value < 0.0 || value.fract() != 0.0 || value > 1e6) {
         return Err(format!(
             "value {value} must be a whole number of {}",
             p.unit
@@ -152,9 +152,9 @@ pub fn read(path: &Path) -> Result<RigModel, ModelFileError> {
     parse(&text, path)
 }
 
-fn value(v: f64, kind: Kind) -> String {
+fn value(v: f64, kind: ParamKind) -> String {
     match kind {
-        Kind::Count => format!("{}", v as u64),
+        ParamKind::Count => format!("{}", v as u64),
         // Debug is the shortest round trip and always a TOML float (1.0, 1e-7, 2.5e20).
         _ => format!("{v:?}"),
     }
@@ -183,7 +183,7 @@ pub fn to_toml(m: &RigModel) -> String {
         }
         let v = (p.get)(m);
         let line = match p.kind {
-            Kind::Flag => format!("{} = {}", p.name, v != 0.0),
+            ParamKind::Flag => format!("{} = {}", p.name, v != 0.0),
             _ => {
                 let se =
                     m.se.get(p.name)

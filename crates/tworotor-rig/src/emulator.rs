@@ -176,7 +176,7 @@ pub struct Emulator {
 impl Emulator {
     /// Opens the link (a pty linked from `cfg.link`, or a TCP listener) and starts answering.
     pub fn start(mut cfg: EmulatorConfig) -> Result<Emulator, String> {
-        let rig = sim::RigModel::new(cfg.rig, cfg.sensors, cfg.ts, cfg.seed)
+        let rig = sim::SimulatedRig::new(cfg.rig, cfg.sensors, cfg.ts, cfg.seed)
             .map_err(|e| format!("firmware emulator: {e}"))?;
         cfg.hardware
             .validate()
@@ -291,7 +291,7 @@ struct Mcu {
 /// The peripherals the firmware core drives: the simulated rig and sensors, the motor outputs,
 /// and the link as its UART (None while disconnected), with the injected transport faults.
 struct Periph {
-    rig: sim::RigModel,
+    rig: sim::SimulatedRig,
     hardware: Calibration,
     uart: Option<Uart>,
     shared: Arc<Shared>,
@@ -311,7 +311,7 @@ struct Periph {
 impl Mcu {
     fn new(
         cfg: EmulatorConfig,
-        rig: sim::RigModel,
+        rig: sim::SimulatedRig,
         uart: Uart,
         shared: Arc<Shared>,
         start: Instant,

@@ -112,7 +112,7 @@ pub trait Rig: Send {
 /// The core's plant and sensors as a rig, advanced one period per command.
 #[derive(Debug)]
 pub struct SimRig {
-    inner: sim::RigModel,
+    inner: sim::SimulatedRig,
     params: RigParams,
     k: u64,
     ts: f64,
@@ -127,7 +127,7 @@ impl SimRig {
         seed: u64,
     ) -> Result<Self, ConfigError> {
         Ok(SimRig {
-            inner: sim::RigModel::new(params, sensors, ts, seed)?,
+            inner: sim::SimulatedRig::new(params, sensors, ts, seed)?,
             params,
             k: 0,
             ts,
