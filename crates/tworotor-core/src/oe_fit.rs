@@ -666,9 +666,9 @@ pub fn identify(
     // 6. Gyro bias from the y_g residual.
     let mut model = run.fx.model(&run.template, &run.best.x);
     let bias = run.gyro_bias(&mut model, &cov, tries("gyro_bias"), opts.significance);
-    for i in 0..G {
+    for (i, name) in FITTED.iter().enumerate() {
         if run.free[i] {
-            model.se.insert(FITTED[i].into(), cov.se[i]);
+            model.se.insert((*name).into(), cov.se[i]);
         }
     }
     model.source = format!(
@@ -920,11 +920,11 @@ impl Run<'_> {
         let mut cov = covariance(&mut self.fx, &self.template, self.free, &self.best)?;
         loop {
             let mut worst: Option<(usize, f64)> = None;
-            for i in ALWAYS..G {
+            for (i, name) in FITTED.iter().enumerate().skip(ALWAYS) {
                 if !self.free[i] {
                     continue;
                 }
-                let b = bound(FITTED[i], &self.fx.start, self.fx.ts);
+                let b = bound(name, &self.fx.start, self.fx.ts);
                 let v = self.best.x[i];
                 let se = cov.se[i];
                 let t = if v == b.lo && b.lo == 0.0 {
