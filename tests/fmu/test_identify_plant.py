@@ -138,7 +138,7 @@ def test_identified_model_predicts_a_held_out_flight(unpack, rig_plant, tworotor
 def test_gains_designed_on_the_identified_model_fly_as_predicted(unpack, rig_plant, tworotor, identified):
     tmp, model, _ = identified
     d = json.loads(tworotor("design", "--model", model, "--alpha1", "2.6", "--json"))
-    gains = (d["b2"], d["b1"], d["b0"])
+    gains = (d["kd"], d["kp"], d["ki"])
     predicted = json.loads(tworotor(
         "simulate", "--model", model, "--scenario", "paper-steps", "--no-noise",
         "--gains", ",".join(map(str, gains)), "--json"))

@@ -20,7 +20,8 @@
 //! 2. Starts: a 3 x 3 grid of gain and motor pole around the start model; the two best by the
 //!    criterion are refined with the linear terms (gain, pole, viscous, pendulum, imbalance),
 //!    and the best result goes on.
-//! 3. Every candidate effect is freed and fitted at delay 0, then at delays 1, 2, ..
+//! 3. Every candidate effect is freed and fitted at delay 0 (the torque terms first, then the
+//!    input terms: thrust curve and dead band), then at delays 1, 2, ..
 //!    `max_delay` periods (each warm-started from the last) while the error falls.
 //! 4. One at a time, the effect whose estimate is least distinguishable from zero
 //!    (|value| < `significance` x its standard error, or on its zero bound) is dropped and the
@@ -850,33 +851,45 @@ struct Run<'a> {
 }
 
 impl Run<'_> {
-    /// Step 3a: every candidate effect freed and fitted (the quadratic thrust term only when
-    /// the commands are not symmetric about u_nom in at least 5 % of the rows).
+    /// Step 3a: every candidate effect freed and fitted, in two stages: first the torque terms
+    /// (Coulomb friction, with the linear ones), then the input terms (the thrust curve and the
+    /// dead band). Freed all at once from a poor linear fit, the input terms can hold the fit
+    /// in a basin of its own (a rig with strong friction fitted by a fast motor pole and a
+    /// large dead band); the torque terms first bring the gain and pole near their values. The
+    /// quadratic thrust term is tried only when the commands are not symmetric about u_nom in
+    /// at least 5 % of the rows.
     fn free_effects(&mut self, tries: &dyn Fn(&str) -> bool, asym: f64) -> Result<(), FitError> {
-        let base_free = self.free;
-        for (i, name) in FITTED.iter().enumerate().skip(BASE) {
-            if !tries(name) {
-                continue;
+        let input_terms = FITTED
+            .iter()
+            .position(|n| *n == "thrust_quadratic")
+            .unwrap_or(G);
+        for (stage, range) in [("torque", BASE..input_terms), ("input", input_terms..G)] {
+            let before = self.free;
+            for i in range {
+                let name = FITTED[i];
+                if !tries(name) {
+                    continue;
+                }
+                if name == "thrust_quadratic" && asym < 0.05 {
+                    self.reasons.push((
+                        i,
+                        ParamStatus::NotIdentifiable,
+                        format!(
+                            "it cancels in T_R - T_L: the commands are symmetric about u_nom (|u_R + u_L - 2 u_nom| > 0.5 % in only {:.1} % of the rows)",
+                            100.0 * asym
+                        ),
+                    ));
+                    continue;
+                }
+                self.free[i] = true;
             }
-            if *name == "thrust_quadratic" && asym < 0.05 {
-                self.reasons.push((
-                    i,
-                    ParamStatus::NotIdentifiable,
-                    format!(
-                        "it cancels in T_R - T_L: the commands are symmetric about u_nom (|u_R + u_L - 2 u_nom| > 0.5 % in only {:.1} % of the rows)",
-                        100.0 * asym
-                    ),
+            if self.free != before {
+                self.best = self.fx.solve(&self.template, self.free, &self.best.x, 60)?;
+                self.fx.log.push(format!(
+                    "the {stage} effects free: RMS {:.4} deg",
+                    self.best.rms()
                 ));
-                continue;
             }
-            self.free[i] = true;
-        }
-        if self.free != base_free {
-            self.best = self.fx.solve(&self.template, self.free, &self.best.x, 60)?;
-            self.fx.log.push(format!(
-                "all candidate effects free: RMS {:.4} deg",
-                self.best.rms()
-            ));
         }
         Ok(())
     }
