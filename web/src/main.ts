@@ -17,7 +17,7 @@ import type { MotorStates } from "./gen/tworotor/v1/motors_pb";
 import { Telemetry } from "./gen/tworotor/v1/telemetry_pb";
 import type { TelemetrySample } from "./gen/tworotor/v1/telemetry_pb";
 import { Structure, FilterKind } from "./gen/tworotor/v1/common_pb";
-import { Ring, COL, COLUMNS, capacityFor } from "./ring";
+import { Ring, COLUMNS, capacityFor, fillRow } from "./ring";
 import { toCsv } from "./csv";
 import { describe, connectFailure, sequenceEnd, type Failure } from "./messages";
 import { safetyText } from "./safety";
@@ -30,10 +30,11 @@ import { Readouts } from "./readouts";
 const WINDOW_S = 20; // rig seconds on the plots
 const RUN_ROWS = 60_000; // the CSV's run: 10 rig minutes at 100 Hz, then the oldest rows go
 const TOKEN_KEY = "tworotor.token";
-// At most eight repaints a second: each is a frame the browser composites, about a millisecond
-// of CPU under software rendering (BENCHMARKS.md: 10, 8 and 5 Hz measured), and the console's
-// budget is 15 % of a core; the plotted data stays a few tens of ms old.
-const REDRAW_MS = 125;
+// At most five repaints a second: each is a frame the browser composites, a millisecond or more
+// of CPU under software rendering whatever it shows, and the console's budget is 15 % of a core
+// on a loaded machine (BENCHMARKS.md: 10, 8 and 5 Hz measured); the newest plotted sample is
+// still a few tens of ms old when drawn, since a sample after a quiet interval is drawn at once.
+const REDRAW_MS = 200;
 // The angle and plot-lag numbers change in every repaint; written twice a second they stay
 // readable, and a repaint without a text change skips the page's layout and paint.
 const NUMBERS_MS = 500;
@@ -254,18 +255,7 @@ function pushSample(s: TelemetrySample): void {
     state.run.clear();
   }
   const wallMs = Number(s.wallTimeUnixNs / 1000n) / 1000;
-  r[COL.t_s] = t;
-  r[COL.seq] = Number(s.seq);
-  r[COL.wall_ms] = wallMs;
-  r[COL.theta_ref_deg] = s.thetaRefDeg;
-  r[COL.theta_deg] = s.thetaDeg;
-  r[COL.theta_hat_deg] = s.thetaHatDeg;
-  r[COL.u_r] = s.uR;
-  r[COL.u_l] = s.uL;
-  r[COL.u] = s.u;
-  r[COL.y_a_deg] = s.yADeg;
-  r[COL.y_g_dps] = s.yGDps;
-  r[COL.safety] = s.safety;
+  fillRow(s, r);
   state.plot.push(plotRow(s, wallMs, state.plotRow));
   state.run.push(r);
   redraw.request();
