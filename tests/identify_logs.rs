@@ -381,7 +381,13 @@ fn cli_reads_the_servers_mcap_recording() {
     let f = fly(&m, Gains::PAPER_HARDWARE, Scenario::paper_steps(), 5, "rec");
     let dir = tmp("rec");
     let _ = std::fs::remove_dir_all(&dir);
-    let (tx, path, h) = tworotor_server::record::start(&dir).expect("recorder");
+    let tworotor_server::record::Recorder {
+        samples: tx,
+        audit,
+        path,
+        thread: h,
+    } = tworotor_server::record::start(&dir).expect("recorder");
+    drop(audit);
     // Two seconds disarmed at the safe PWM, then the flight armed, then disarmed again.
     let pre = 82;
     for k in 0..pre {
