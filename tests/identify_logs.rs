@@ -240,7 +240,7 @@ fn absent_terms_are_dropped() {
         .iter()
         .find(|f| f.name == "held")
         .expect("held-out flight");
-    assert_eq!(h.role, oe_fit::Role::Validate);
+    assert_eq!(h.role, oe_fit::FlightRole::Validate);
     assert!(h.rms < 0.05, "{h:?}");
     check_flight_numbers(&id);
 }

@@ -141,7 +141,7 @@ pub struct Correlation {
 /// Whether a flight was fitted or held out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Role {
+pub enum FlightRole {
     /// Used in the fit.
     Fit,
     /// Held out (`--validate`).
@@ -155,7 +155,7 @@ pub struct FlightFit {
     /// The flight.
     pub name: String,
     /// Fitted or held out.
-    pub role: Role,
+    pub role: FlightRole,
     /// Rows.
     pub n: usize,
     /// RMS of simulated minus measured theta, identified model (deg).
@@ -174,7 +174,7 @@ pub struct Trace {
     /// The flight.
     pub name: String,
     /// Fitted or held out.
-    pub role: Role,
+    pub role: FlightRole,
     /// Time (s).
     pub t: Vec<f64>,
     /// Measured encoder angle (deg).
@@ -1324,7 +1324,7 @@ fn flight_fits(
     let rows = fx.wins.first().map_or(200, Window::len);
     let mut out = Vec::new();
     let mut traces = Vec::new();
-    for (role, set) in [(Role::Fit, fit), (Role::Validate, validate)] {
+    for (role, set) in [(FlightRole::Fit, fit), (FlightRole::Validate, validate)] {
         for f in set {
             let one = std::slice::from_ref(f);
             let mut v = Fitter::new(one, fx.ts, rows, fx.start.clone());

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use tworotor_core::controller::{Gains, Structure};
 use tworotor_core::flight::Flight;
 use tworotor_core::metrics::StepMetrics;
-use tworotor_core::oe_fit::{Identification, Role, Trace};
+use tworotor_core::oe_fit::{FlightRole, Identification, Trace};
 use tworotor_core::predict;
 use tworotor_core::rig_model::RigModel;
 use tworotor_core::sim::Sample;
@@ -24,7 +24,7 @@ pub struct Prediction {
     /// The flight's name.
     pub name: String,
     /// Fitted or held out.
-    pub role: Role,
+    pub role: FlightRole,
     /// The identified model's run.
     pub identified: Vec<Sample>,
     /// The start model's run.
