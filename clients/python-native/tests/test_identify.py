@@ -83,7 +83,7 @@ def test_the_identified_model_simulates_and_designs(flights):
     assert float(np.sqrt(np.mean((df["theta"] - truth["theta"]) ** 2))) < 0.1
     d = tworotor.design(2.6, model=r["model"])
     plain = tworotor.design(2.6)
-    assert d["b2"] != plain["b2"] and {s["structure"] for s in d["nonlinear"]} == {"pi-d", "i-pd"}
+    assert d["kd"] != plain["kd"] and {s["structure"] for s in d["nonlinear"]} == {"pi-d", "i-pd"}
     assert "nonlinear" not in plain
 
 

@@ -42,15 +42,15 @@ def test_design_takes_a_model_over_grpc(server, tmp_path):
         d = rig.design(2.6, model=path)
         t2 = rig.design(2.6)
     g = d["gains"]
-    assert (g["kd"], g["kp"], g["ki"]) == (want["b2"], want["b1"], want["b0"])
-    assert (g["kd"], g["kp"], g["ki"]) != (plain["b2"], plain["b1"], plain["b0"])
+    assert (g["kd"], g["kp"], g["ki"]) == (want["kd"], want["kp"], want["ki"])
+    assert (g["kd"], g["kp"], g["ki"]) != (plain["kd"], plain["kp"], plain["ki"])
     assert d["model_source"] == "test rig"
     pid = next(s for s in want["nonlinear"] if s["structure"] == "pi-d")
     assert d["overshoot_model_pct"] == pytest.approx(pid["model_pct"], abs=1e-9)
     assert d["overshoot_linear_pct"] == pytest.approx(pid["linear_pct"], abs=1e-9)
     # Without a model: Table 2 exactly as before, and no nonlinear figures.
     g2 = t2["gains"]
-    assert (g2["kd"], g2["kp"], g2["ki"]) == (plain["b2"], plain["b1"], plain["b0"])
+    assert (g2["kd"], g2["kp"], g2["ki"]) == (plain["kd"], plain["kp"], plain["ki"])
     assert t2["model_source"] == "Table 2" and math.isnan(t2["overshoot_model_pct"])
 
 
