@@ -19,15 +19,34 @@ pub struct DesignArgs {
     /// Analyse these gains kd,kp,ki instead of designing.
     #[arg(long, value_name = "KD,KP,KI")]
     analyze: Option<String>,
+    #[command(flatten)]
+    model: super::model::ModelArg,
     /// Print JSON.
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(a: &DesignArgs) -> Result<(), CliError> {
-    let rig = RigParams::default();
+    let rig_model = a.model.load()?;
+    let rig = rig_model
+        .as_ref()
+        .map_or_else(RigParams::default, |m| m.linear_part().rig_params());
+    let mut model_lines = Vec::new();
     let (analysis, extra) = if let Some(g) = &a.analyze {
         (cra::analyze(&rig, &Gains::parse_list(g)?), json!({}))
+    } else if let (Some(m), Some(file)) = (&rig_model, &a.model.model) {
+        let mode = a.tau.map_or(Mode::Ratios, Mode::Tau);
+        let md = tworotor_core::model_design::design(m, a.alpha1, mode)?;
+        let d = &md.design;
+        let mut extra = json!({ "alpha1": d.alpha1, "mode": d.mode, "targets": d.targets });
+        if let (Some(o), Some(e)) = (
+            extra.as_object_mut(),
+            super::model::design_extra(file, &md).as_object(),
+        ) {
+            o.extend(e.clone());
+        }
+        model_lines = super::model::design_text(file, &md);
+        (md.design.analysis, extra)
     } else {
         let mode = a.tau.map_or(Mode::Ratios, Mode::Tau);
         let d = cra::design(&rig, a.alpha1, mode)?;
@@ -43,6 +62,9 @@ pub fn run(a: &DesignArgs) -> Result<(), CliError> {
         print_json(&v);
     } else {
         print_text(&analysis);
+        for l in model_lines {
+            say!("{l}");
+        }
     }
     Ok(())
 }

@@ -11,8 +11,8 @@ use tworotor_core::ident::{self, Fit, IdentConfig, Method};
 pub struct IdentifyArgs {
     /// Thrust-test CSV: t_s,pwm_r,pwm_l,theta_deg,y_g_dps, optionally thrust_r,thrust_l (a load
     /// cell; then the fit uses the thrust instead of the angle).
-    #[arg(long)]
-    input: PathBuf,
+    #[arg(long, required_unless_present = "log", conflicts_with = "log")]
+    input: Option<PathBuf>,
     /// Bar moment of inertia J (kg m^2); default Table 2's.
     #[arg(long = "j")]
     j: Option<f64>,
@@ -22,9 +22,14 @@ pub struct IdentifyArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    logs: super::identify_logs::LogArgs,
 }
 
 pub fn run(a: &IdentifyArgs) -> Result<(), CliError> {
+    let Some(input) = &a.input else {
+        return super::identify_logs::run(&a.logs, a.json);
+    };
     let d = IdentConfig::default();
     let cfg = IdentConfig {
         j: a.j.unwrap_or(d.j),
@@ -33,17 +38,17 @@ pub fn run(a: &IdentifyArgs) -> Result<(), CliError> {
     // Named as the options before the file is read, so the message does not blame the file.
     tworotor_core::positive("--j", cfg.j)?;
     tworotor_core::positive("--l", cfg.l)?;
-    let log = tworotor_io::thrust::read_thrust_test(&a.input)?;
+    let log = tworotor_io::thrust::read_thrust_test(input)?;
     let f = ident::identify(&log.record, &cfg).map_err(|e| {
         let at = e
             .row()
             .and_then(|r| log.lines.get(r))
             .map_or(String::new(), |l| format!(":{l}"));
-        CliError::Identify(format!("{}{at}: {e}", a.input.display()))
+        CliError::Identify(format!("{}{at}: {e}", input.display()))
     })?;
     if a.json {
         print_json(&json!({
-            "input": a.input.display().to_string(),
+            "input": input.display().to_string(),
             "method": f.method, "a": f.a, "b": f.b, "se_a": f.se_a, "se_b": f.se_b,
             "time_constant_s": f.time_constant, "pole_rad_s": f.pole,
             "residual": { "rms": f.rms, "max": f.max_abs, "unit": f.residual_unit },
@@ -54,19 +59,19 @@ pub fn run(a: &IdentifyArgs) -> Result<(), CliError> {
             "gyro": f.gyro.map(|g| json!({ "bias_dps": g.bias, "rms_dps": g.rms })),
         }));
     } else {
-        print_text(a, &f);
+        print_text(input, &f);
     }
     Ok(())
 }
 
-fn print_text(a: &IdentifyArgs, f: &Fit) {
+fn print_text(input: &std::path::Path, f: &Fit) {
     let how = match f.method {
         Method::Angle => "fit to the encoder angle",
         Method::Thrust => "fit to the measured thrust",
     };
     say!(
         "{}: {} samples at Ts = {:.6} s, {how} (J = {}, l = {})",
-        a.input.display(),
+        input.display(),
         f.n,
         f.ts,
         f.j,

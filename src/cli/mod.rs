@@ -25,7 +25,9 @@ mod error;
 mod estimate;
 mod firmware_emulator;
 mod identify;
+mod identify_logs;
 mod log_export;
+mod model;
 mod reproduce;
 mod serve;
 mod serve_access;
@@ -61,10 +63,14 @@ enum Command {
     /// Simulate the closed loop (plant, sensors, estimator, controller at Ts).
     #[command(allow_negative_numbers = true)]
     Simulate(simulate::SimulateArgs),
-    /// Fit the motor model's a and b to a thrust test (CSV t_s,pwm_r,pwm_l,theta_deg,y_g_dps
-    /// [,thrust_r,thrust_l]), with J and l known.
+    /// Fit the motor model's a and b to a thrust test (--input CSV t_s,pwm_r,pwm_l,theta_deg,
+    /// y_g_dps[,thrust_r,thrust_l]) with J and l known; or, with --log, the whole rig model to
+    /// closed-loop flights (output error), written as rig-model.toml.
     #[command(allow_negative_numbers = true)]
     Identify(identify::IdentifyArgs),
+    /// Rig model files: `model fmu-params FILE` prints the plant FMU's parameters for one.
+    #[command(subcommand)]
+    Model(model::ModelCmd),
     /// Regenerate the paper's figures and tables with report.md into a directory.
     Reproduce(reproduce::ReproduceArgs),
     /// Run the gRPC control service on a rig (default: the built-in simulated rig).
@@ -130,6 +136,7 @@ pub fn main() -> i32 {
         Command::Dataset(a) => dataset::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Identify(a) => identify::run(a),
+        Command::Model(c) => model::run(c),
         Command::Reproduce(a) => reproduce::run(a),
         Command::Serve(a) => serve::run(a),
         Command::Cosim(a) => cosim::run(a),

@@ -6,6 +6,8 @@ use clap::Args;
 use std::path::PathBuf;
 use std::time::Duration;
 use tworotor_core::TS_PAPER;
+use tworotor_core::rig_model::RigModel;
+use tworotor_core::sensors::SensorParams;
 use tworotor_rig::link_endpoint::Endpoint;
 use tworotor_rig::serial::SerialConfig;
 use tworotor_server::{RigSpec, ServeOptions, TlsFiles};
@@ -75,14 +77,24 @@ pub struct ServeArgs {
     /// Noise seed of the simulated rig.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Rig model (rig-model.toml): the simulated rig flies it (with --rig sim), and DesignGains
+    /// designs for it unless a request brings its own.
+    #[command(flatten)]
+    model: super::model::ModelArg,
 }
 
 impl ServeArgs {
     /// The rig `--rig` names (after the options are checked: the link limits need a valid Ts).
-    fn rig(&self, ts: f64) -> Result<RigSpec, CliError> {
+    fn rig(&self, ts: f64, model: Option<&RigModel>) -> Result<RigSpec, CliError> {
         let r = self.rig.as_str();
         if r == "sim" {
-            Ok(RigSpec::Sim)
+            Ok(match model {
+                None => RigSpec::Sim,
+                Some(m) => RigSpec::SimModel {
+                    rig: m.rig_params(),
+                    sensors: m.sensor_params(SensorParams::default()),
+                },
+            })
         } else if let Some(path) = r.strip_prefix("fmu:") {
             let map = tworotor_rig::FmuMapping::parse(self.fmu_map.as_deref().unwrap_or(""))
                 .map_err(|e| CliError::Usage(format!("--fmu-map: {e}")))?;
@@ -120,6 +132,10 @@ impl ServeArgs {
 
     /// The checked options; a bad value is usage.
     fn options(&self) -> Result<ServeOptions, CliError> {
+        let model = self.model.load()?;
+        if let Some(m) = &model {
+            m.check_period(self.ts)?;
+        }
         let mut opts = ServeOptions {
             listen: self.listen,
             rig: RigSpec::Sim,
@@ -143,10 +159,11 @@ impl ServeArgs {
             insecure: self.insecure,
             record: self.record.clone(),
             seed: self.seed,
+            model,
         };
         opts.validate()
             .map_err(|e| CliError::Usage(e.to_string()))?;
-        opts.rig = self.rig(opts.ts)?;
+        opts.rig = self.rig(opts.ts, opts.model.as_ref())?;
         Ok(opts)
     }
 }

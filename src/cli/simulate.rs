@@ -23,8 +23,10 @@ pub struct SimulateArgs {
     #[arg(long, default_value = "pi-d")]
     structure: String,
     /// Switch on the plant's nonlinear effects (saturation, dead band, friction, pendulum).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "model")]
     nonlinear: bool,
+    #[command(flatten)]
+    model: super::model::ModelArg,
     #[command(flatten)]
     sensors: SensorArgs,
     /// Controller period (s).
@@ -56,6 +58,7 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
             .unwrap_or_default(),
         structure: Structure::parse(&a.structure)?,
         nonlinear: a.nonlinear,
+        model: a.model.load()?,
         sensors: a.sensors.params(),
         ts: a.ts,
         duration: a.duration,

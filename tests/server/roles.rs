@@ -193,6 +193,7 @@ async fn the_role_is_checked_before_the_lease_and_design_with_apply_needs_an_ope
         tau: None,
         apply,
         structure: 0,
+        model_toml: None,
     };
     let d = srv
         .controller()

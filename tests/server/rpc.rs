@@ -1131,6 +1131,7 @@ async fn controller_gains_and_design() {
             tau: None,
             apply: false,
             structure: 0,
+            model_toml: None,
         })
         .await
         .expect("design")
@@ -1157,9 +1158,10 @@ async fn controller_gains_and_design() {
         tau: None,
         apply: true,
         structure: pb::Structure::PiD as i32,
+        model_toml: None,
     };
     expect_err(
-        c.design_gains(apply).await,
+        c.design_gains(apply.clone()).await,
         Code::PermissionDenied,
         &["tworotor-lease"],
     );
@@ -1182,6 +1184,7 @@ async fn controller_gains_and_design() {
             tau: Some(1.5),
             apply: false,
             structure: 0,
+            model_toml: None,
         })
         .await
         .expect("tau design")
@@ -1602,6 +1605,7 @@ async fn lease_calls_are_denied_without_or_with_a_wrong_lease() {
                     tau: None,
                     apply: true,
                     structure: 0,
+                    model_toml: None,
                 },
                 lease,
             ))
@@ -1653,6 +1657,7 @@ async fn lease_calls_are_denied_without_or_with_a_wrong_lease() {
             tau: None,
             apply: false,
             structure: 0,
+            model_toml: None,
         })
         .await
         .expect("design without lease")
@@ -1791,6 +1796,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
                         tau: None,
                         apply,
                         structure: 0,
+                        model_toml: None,
                     },
                     &id,
                 ))
@@ -1805,6 +1811,7 @@ async fn nan_and_inf_are_invalid_in_every_float_field() {
                         tau: Some(v),
                         apply,
                         structure: 0,
+                        model_toml: None,
                     },
                     &id,
                 ))

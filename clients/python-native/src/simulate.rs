@@ -1,6 +1,6 @@
 //! `simulate`: the closed loop of `tworotor simulate` (the core's `SimOptions`, built from the
-//! same names and defaults as the CLI's flags), its run columns as arrays and its `--json`
-//! summary (`RunSummary`).
+//! same names and defaults as the CLI's flags; on a rig model with `model=`, as `--model`), its
+//! run columns as arrays and its `--json` summary (`RunSummary`).
 
 use crate::convert::{config_err, json_to_py};
 use crate::estimate::filter_config;
@@ -38,7 +38,7 @@ fn gains(g: Option<&Bound<'_, PyAny>>) -> PyResult<Gains> {
 #[pyo3(signature = (scenario = "step:15", *, filter = "cf", a_c = None, q = None, r_a = None,
     r_g = None, q_bias = None, gains = None, structure = "pi-d", nonlinear = false,
     gyro_bias = 0.0, gyro_bias_rw = 0.0, lever_arm = 0.0, noise = true,
-    ts = tworotor_core::TS_PAPER, duration = None, seed = 1))]
+    ts = tworotor_core::TS_PAPER, duration = None, seed = 1, model = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -59,6 +59,7 @@ pub fn simulate<'py>(
     ts: f64,
     duration: Option<f64>,
     seed: u64,
+    model: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyAny>)> {
     let opts = SimOptions {
         scenario: scenario.to_string(),
@@ -66,6 +67,7 @@ pub fn simulate<'py>(
         gains: self::gains(gains)?,
         structure: Structure::parse(structure).map_err(config_err)?,
         nonlinear,
+        model: crate::identify::model_arg(model.as_ref())?,
         sensors: SensorParams {
             noise,
             gyro_bias,

@@ -249,7 +249,8 @@ def cmd_gains(args) -> int:
 
 def cmd_design(args) -> int:
     with _rig(args, control=args.apply) as rig:
-        _print_obj(rig.design(args.alpha1, tau=args.tau, apply=args.apply, structure=args.structure), args.json)
+        _print_obj(rig.design(args.alpha1, tau=args.tau, apply=args.apply, structure=args.structure,
+                              model=args.model), args.json)
     return 0
 
 
@@ -440,6 +441,8 @@ def _control_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
     p.add_argument("--tau", type=float, help="impose tau (s) instead of alpha_3")
     p.add_argument("--structure", type=_names.normalize, choices=list(_names.STRUCTURE_NAMES))
     p.add_argument("--apply", action="store_true", help="apply the gains (needs the lease)")
+    p.add_argument("--model", metavar="FILE",
+                   help="rig-model.toml to design for (tworotor identify --log --out); default the server's")
     p.set_defaults(func=cmd_design)
 
 

@@ -44,14 +44,14 @@ pub struct Sample {
 
 /// The rig's model: plant and sensors.
 #[derive(Debug, Clone)]
-pub struct RigModel {
+pub struct SimulatedRig {
     /// The plant.
     pub plant: Plant,
     /// The sensors.
     pub sensors: Sensors,
 }
 
-impl RigModel {
+impl SimulatedRig {
     /// A rig at rest at theta = 0.
     pub fn new(
         rig: RigParams,
@@ -59,7 +59,7 @@ impl RigModel {
         ts: f64,
         seed: u64,
     ) -> Result<Self, ConfigError> {
-        Ok(RigModel {
+        Ok(SimulatedRig {
             plant: Plant::new(rig, ts)?,
             sensors: Sensors::new(sensors, seed)?,
         })
@@ -143,6 +143,9 @@ pub struct SimOptions {
     pub structure: Structure,
     /// The plant's nonlinear effects on ([`RigParams::with_nonlinear_effects`]).
     pub nonlinear: bool,
+    /// A rig model (`rig-model.toml`) to fly instead of Table 2: its plant, its gyro bias added
+    /// to `sensors`', its u_nom. None: Table 2, bit for bit.
+    pub model: Option<crate::rig_model::RigModel>,
     pub sensors: SensorParams,
     pub ts: f64,
     /// None: the scenario's own.
@@ -153,20 +156,36 @@ pub struct SimOptions {
 impl SimOptions {
     /// The simulation these options describe (the scenario parsed, the limits the defaults).
     pub fn config(&self) -> Result<SimConfig, ConfigError> {
-        let rig = if self.nonlinear {
-            RigParams::default().with_nonlinear_effects()
-        } else {
-            RigParams::default()
+        let (rig, sensors, limits) = match &self.model {
+            None if self.nonlinear => (
+                RigParams::default().with_nonlinear_effects(),
+                self.sensors,
+                Limits::default(),
+            ),
+            None => (RigParams::default(), self.sensors, Limits::default()),
+            Some(_) if self.nonlinear => {
+                return Err(ConfigError::Invalid(
+                    "nonlinear and a rig model: the model says which effects are on".into(),
+                ));
+            }
+            Some(m) => {
+                m.check_period(self.ts)?;
+                let limits = Limits {
+                    u_nom: m.u_nom,
+                    ..Limits::default()
+                };
+                (m.rig_params(), m.sensor_params(self.sensors), limits)
+            }
         };
         Ok(SimConfig {
             rig,
-            sensors: self.sensors,
+            sensors,
             law: LawConfig {
                 filter: self.filter,
                 controller: ControllerConfig {
                     gains: self.gains,
                     structure: self.structure,
-                    limits: Limits::default(),
+                    limits,
                 },
                 ts: self.ts,
             },
@@ -229,7 +248,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<Vec<Sample>, ConfigError> {
     )?;
     let n = (dur / ts).round() as usize;
     let mut law = ControlLaw::new(cfg.law)?;
-    let mut rig = RigModel::new(cfg.rig, cfg.sensors, ts, cfg.seed)?;
+    let mut rig = SimulatedRig::new(cfg.rig, cfg.sensors, ts, cfg.seed)?;
     let mut out = Vec::with_capacity(n);
     if let Scenario::Handshake(hand) = &cfg.scenario {
         // Rotors off: the hand moves the bar, the estimator watches.

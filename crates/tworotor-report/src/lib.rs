@@ -8,6 +8,7 @@
 
 mod data;
 mod figures;
+pub mod identify;
 mod markdown;
 pub mod plot;
 

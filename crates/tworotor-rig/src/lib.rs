@@ -121,7 +121,7 @@ pub trait Rig: Send {
 /// would be possible again without a restart.
 #[derive(Debug)]
 pub struct SimRig {
-    inner: sim::RigModel,
+    inner: sim::SimulatedRig,
     params: RigParams,
     k: u64,
     ts: f64,
@@ -138,7 +138,7 @@ impl SimRig {
         seed: u64,
     ) -> Result<Self, ConfigError> {
         Ok(SimRig {
-            inner: sim::RigModel::new(params, sensors, ts, seed)?,
+            inner: sim::SimulatedRig::new(params, sensors, ts, seed)?,
             params,
             k: 0,
             ts,

@@ -42,6 +42,9 @@ pub struct ServeOptions {
     pub insecure: bool,
     pub record: Option<PathBuf>,
     pub seed: u64,
+    /// The rig model DesignGains designs for when a request brings none (`serve --model`);
+    /// None: Table 2.
+    pub model: Option<tworotor_core::rig_model::RigModel>,
 }
 
 impl Default for ServeOptions {
@@ -61,6 +64,7 @@ impl Default for ServeOptions {
             insecure: false,
             record: None,
             seed: 1,
+            model: None,
         }
     }
 }
