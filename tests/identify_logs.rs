@@ -579,3 +579,24 @@ fn readme_documents_every_model_parameter() {
         }
     }
 }
+
+/// The fit over threads (four, more than these two cores: chunks of five windows, run in any
+/// order) is the serial fit, bit for bit: every job writes only its own window's rows.
+#[test]
+fn the_threaded_fit_is_the_serial_fit_bit_for_bit() {
+    fn four(n: usize, job: &(dyn Fn(usize) + Sync)) {
+        tworotor_io::threads::spread_on(4, n, job);
+    }
+    let m = truth();
+    let flights = two_flights(&m);
+    let opts = |spread: tworotor_core::spread::Spread| FitOptions {
+        effects: vec!["coulomb".into(), "dead_band".into(), "delay".into()],
+        spread,
+        ..FitOptions::default()
+    };
+    let serial =
+        oe_fit::identify(&flights, &[], &opts(tworotor_core::spread::serial)).expect("serial");
+    let threaded = oe_fit::identify(&flights, &[], &opts(four)).expect("threaded");
+    assert!(serial.windows >= 8, "{} windows", serial.windows);
+    assert_eq!(format!("{serial:?}"), format!("{threaded:?}"));
+}

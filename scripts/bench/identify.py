@@ -13,7 +13,9 @@ noise on), the paper's steps (50 s each) with different gains. Rows:
   period, written here in numpy, vectorized across the windows), on the same 2 flights at the
   true delay, from the same Table 2 start; beside it tworotor's own figure per simulation.
 
-Medians of `--repeat` runs (wall clock). Writes a Markdown fragment.
+Medians of `--repeat` runs (wall clock). With `--baseline BIN`, every tworotor row is timed
+with BIN too, each repeat of BIN right before the same repeat of `--cli`, and the table gives the
+ratio. Writes a Markdown fragment.
 """
 from __future__ import annotations
 
@@ -175,6 +177,7 @@ def main():
     ap.add_argument("--cli", default="target/release/tworotor")
     ap.add_argument("--out", required=True)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", default=None, help="another tworotor binary, timed beside --cli")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
     model = tmp / "truth.toml"
@@ -187,20 +190,34 @@ def main():
 
     rows = []
 
+    base = {}
+
     def ours(n, *extra):
         args = ["identify", "--json", *extra]
         for p in csvs[:n]:
             args += ["--log", p]
-        t, out = timed(lambda: json.loads(run(a.cli, *args)), a.repeat)
+        if a.baseline is None:
+            t, out = timed(lambda: json.loads(run(a.cli, *args)), a.repeat)
+        else:
+            tb, tc = [], []
+            for _ in range(a.repeat):
+                tb.append(timed(lambda: json.loads(run(a.baseline, *args)), 1)[0])
+                t1, out = timed(lambda: json.loads(run(a.cli, *args)), 1)
+                tc.append(t1)
+            t = statistics.median(tc)
+            base.setdefault((n, extra), (statistics.median(tb), [b / c for b, c in zip(tb, tc)]))
         free = sum(1 for p in out["parameters"] if p["status"] == "identified")
         return t, out, free
 
+    keys = []
     for n in (1, 2, 4):
         t, out, free = ours(n)
+        keys.append((n, ()))
         rows.append((f"tworotor identify, {n} flight{'s' if n > 1 else ''} of 50 s, every effect",
                      t, out["simulations"], out["windows"], free,
                      max(f["rms"] for f in out["flights"])))
     t, out, free = ours(2, "--effects", "none")
+    keys.append((2, ("--effects", "none")))
     rows.append(("tworotor identify, 2 flights, linear terms only (--effects none)", t,
                  out["simulations"], out["windows"], free, max(f["rms"] for f in out["flights"])))
     t2, out2, _ = ours(2)
@@ -224,6 +241,15 @@ def main():
         f"| peer: scipy least_squares (trf), 2 flights, one fit of the same model at the true delay | "
         f"{tp:.2f} s | {r.nfev + r.njev * (len(r.x)):.0f} | {Windows(flights).W} | 8 | {rms:.4f} |"
     )
+    if base:
+        lines += ["", f"Beside the baseline `{a.baseline}` (each of its repeats right before the "
+                  f"same repeat of `{a.cli}`):", "",
+                  "| fit | baseline median | this median | baseline / this (median; each repeat) |",
+                  "|---|---|---|---|"]
+        for (name, t, *_), k in zip(rows, keys):
+            tb, ratios = base[k]
+            lines.append(f"| {name} | {tb:.2f} s | {t:.2f} s | **{statistics.median(ratios):.2f}x** "
+                         f"({', '.join(f'{r:.2f}' for r in ratios)}) |")
     lines.append("")
     lines.append(
         f"One simulation of the 2 flights (4,116 rows, 20 windows): tworotor {per_sim_ours * 1e3:.2f} ms "

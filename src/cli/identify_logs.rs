@@ -95,6 +95,7 @@ fn options(a: &LogArgs) -> Result<FitOptions, CliError> {
         window_s: a.window,
         max_delay: a.max_delay,
         significance: a.significance,
+        spread: tworotor_io::threads::spread,
         ..FitOptions::default()
     };
     if let Some(p) = &a.start {

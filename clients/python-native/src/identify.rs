@@ -106,6 +106,7 @@ pub fn identify<'py>(
         window_s: window,
         max_delay,
         significance,
+        spread: tworotor_io::threads::spread,
         ..FitOptions::default()
     };
     if let Some(m) = model_arg(start.as_ref())? {

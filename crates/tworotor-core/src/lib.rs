@@ -28,6 +28,7 @@ pub mod rng;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod spread;
 
 /// The paper's controller period, Ts = 24.3 ms.
 pub const TS_PAPER: f64 = tworotor_paper::TS;

@@ -40,6 +40,7 @@ use super::flight::{self, Flight, FlightError};
 use super::oe_sim::{Drive, Sim, Window, windows};
 use super::plant::RigParams;
 use super::rig_model::{self, RigModel};
+use super::spread::{self, Spread};
 use nalgebra::DMatrix;
 use rmpfit::{MPConfig, MPError, MPFitter, MPMaxFev, MPPar, MPResult, MPSide};
 
@@ -65,7 +66,7 @@ const G: usize = FITTED.len();
 const REFINED: usize = 2;
 
 /// How to identify.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct FitOptions {
     /// Start values, and the given J, l, saturation and PWM range.
     pub start: RigModel,
@@ -78,6 +79,10 @@ pub struct FitOptions {
     /// Effects to try (names from [`FITTED`] after the first two, plus "delay" and
     /// "gyro_bias"); the others stay at the start model's value.
     pub effects: Vec<String>,
+    /// How the windows' simulations spread over threads ([`spread::serial`] by default; the
+    /// CLI and the Python module pass `tworotor_io::threads::spread`). The result does not
+    /// depend on it.
+    pub spread: Spread,
 }
 
 impl Default for FitOptions {
@@ -92,6 +97,7 @@ impl Default for FitOptions {
                 .map(|s| s.to_string())
                 .chain(["delay".to_string(), "gyro_bias".to_string()])
                 .collect(),
+            spread: spread::serial,
         }
     }
 }
@@ -299,18 +305,19 @@ struct Problem<'a> {
     cfg: MPConfig,
     /// Whole-data-set simulations so far (a window counts as its share of the rows).
     sims: f64,
+    spread: Spread,
 }
 
 impl<'a> Problem<'a> {
     fn new(
-        sim: &'a Sim<'a>,
-        wins: &'a [Window],
+        fx: &'a Fitter<'a>,
         template: RigModel,
         free: [bool; G],
-        bounds: [Bound; G],
         x: &[f64],
         max_iter: usize,
     ) -> Self {
+        let (sim, wins, spread) = (&fx.sim, &fx.wins[..], fx.spread);
+        let bounds: [Bound; G] = std::array::from_fn(|i| bound(FITTED[i], &fx.start, fx.ts));
         let mut offsets = Vec::with_capacity(wins.len());
         let mut m = 0;
         for w in wins {
@@ -357,6 +364,7 @@ impl<'a> Problem<'a> {
             pars,
             cfg,
             sims: 0.0,
+            spread,
         }
     }
 
@@ -374,33 +382,19 @@ impl<'a> Problem<'a> {
             .collect()
     }
 
-    /// Residuals of window `i` into `out` (its rows).
-    fn window_residuals(
-        &mut self,
-        p: &RigParams,
-        d: &Drive,
-        i: usize,
-        x0: [f64; 2],
-        out: &mut [f64],
-    ) {
-        let w = &self.wins[i];
-        self.sim.window(p, d, w, x0, out, None);
-        let th = &self.sim.flights()[w.flight].theta[w.k0..w.k1];
-        for (o, m) in out.iter_mut().zip(th) {
-            *o -= m;
-        }
-        self.sims += w.len() as f64 / self.m as f64;
-    }
-
+    /// Residuals of every window at `x` into `out`, the windows spread over the cores.
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) {
         let p = self.rig(x);
         let drives = self.drives(&p);
-        for i in 0..self.wins.len() {
-            let (o, n) = (self.offsets[i], self.wins[i].len());
-            let f = self.wins[i].flight;
+        let lengths: Vec<usize> = self.wins.iter().map(Window::len).collect();
+        let mut pieces = spread::split_lengths(out, &lengths);
+        let (sim, wins) = (self.sim, self.wins);
+        spread::each_mut(self.spread, &mut pieces, |i, o| {
+            let w = &wins[i];
             let x0 = [x[G + 2 * i], x[G + 2 * i + 1]];
-            self.window_residuals(&p, &drives[f], i, x0, &mut out[o..o + n]);
-        }
+            window_residuals(sim, w, &p, &drives[w.flight], x0, o);
+        });
+        self.sims += 1.0;
     }
 
     fn step(&self, j: usize, v: f64) -> f64 {
@@ -429,28 +423,52 @@ impl<'a> Problem<'a> {
                 }
             }
         }
+        // The nuisance columns: window i's two are zero outside its rows and cost one window's
+        // simulation each; the windows spread over the cores.
         let p = self.rig(x);
         let drives = self.drives(&p);
-        for i in 0..self.wins.len() {
-            let (o, n) = (self.offsets[i], self.wins[i].len());
-            let f = self.wins[i].flight;
-            for s in 0..2 {
+        let m = self.m;
+        let (sim, wins, offsets) = (self.sim, self.wins, &self.offsets);
+        let mut pairs: Vec<&mut [Option<Vec<f64>>]> = want[G..].chunks_mut(2).collect();
+        self.sims += pairs
+            .iter()
+            .zip(wins)
+            .map(|(pair, w)| pair.iter().flatten().count() as f64 * w.len() as f64 / m as f64)
+            .sum::<f64>();
+        let step = |j: usize, v: f64| self.step(j, v);
+        spread::each_mut(self.spread, &mut pairs, |i, pair| {
+            let w = &wins[i];
+            let (o, n) = (offsets[i], w.len());
+            let mut tmp = vec![0.0; n];
+            for (s, col) in pair.iter_mut().enumerate() {
+                let Some(col) = col.as_mut() else { continue };
                 let j = G + 2 * i + s;
-                if want[j].is_none() {
-                    continue;
-                }
-                let h = self.step(j, x[j]);
+                let h = step(j, x[j]);
                 let mut x0 = [x[G + 2 * i], x[G + 2 * i + 1]];
                 x0[s] += h;
-                self.window_residuals(&p, &drives[f], i, x0, &mut tmp[o..o + n]);
-                if let Some(col) = want[j].as_mut() {
-                    col.iter_mut().for_each(|c| *c = 0.0);
-                    for r in o..o + n {
-                        col[r] = (tmp[r] - base[r]) / h;
-                    }
+                window_residuals(sim, w, &p, &drives[w.flight], x0, &mut tmp);
+                col.iter_mut().for_each(|c| *c = 0.0);
+                for (r, t) in tmp.iter().enumerate() {
+                    col[o + r] = (t - base[o + r]) / h;
                 }
             }
-        }
+        });
+    }
+}
+
+/// Residuals (simulated minus measured angle) of window `w` from `x0` into `out` (its rows).
+fn window_residuals(
+    sim: &Sim<'_>,
+    w: &Window,
+    p: &RigParams,
+    d: &Drive,
+    x0: [f64; 2],
+    out: &mut [f64],
+) {
+    sim.window(p, d, w, x0, out, None);
+    let th = &sim.flights()[w.flight].theta[w.k0..w.k1];
+    for (o, m) in out.iter_mut().zip(th) {
+        *o -= m;
     }
 }
 
@@ -508,10 +526,11 @@ struct Fitter<'a> {
     /// Simulations run (a `Cell`: problems borrow the fitter while they count).
     sims: std::cell::Cell<f64>,
     log: Vec<String>,
+    spread: Spread,
 }
 
 impl<'a> Fitter<'a> {
-    fn new(flights: &'a [Flight], ts: f64, rows: usize, start: RigModel) -> Self {
+    fn new(flights: &'a [Flight], ts: f64, rows: usize, start: RigModel, spread: Spread) -> Self {
         Fitter {
             sim: Sim::new(flights, ts),
             wins: windows(flights, rows),
@@ -519,6 +538,7 @@ impl<'a> Fitter<'a> {
             ts,
             sims: std::cell::Cell::new(0.0),
             log: Vec::new(),
+            spread,
         }
     }
 
@@ -553,8 +573,7 @@ impl<'a> Fitter<'a> {
     }
 
     fn problem(&self, template: &RigModel, free: [bool; G], x: &[f64], it: usize) -> Problem<'_> {
-        let bounds: [Bound; G] = std::array::from_fn(|i| bound(FITTED[i], &self.start, self.ts));
-        Problem::new(&self.sim, &self.wins, template.clone(), free, bounds, x, it)
+        Problem::new(self, template.clone(), free, x, it)
     }
 
     /// The criterion at `x` without fitting.
@@ -623,7 +642,7 @@ pub fn identify(
     // 1. The operating point.
     let (start, log, asym) = operating_point(fit, &opts.start, ts);
     let rows = (opts.window_s / ts).round().max(8.0) as usize;
-    let mut fx = Fitter::new(fit, ts, rows, start.clone());
+    let mut fx = Fitter::new(fit, ts, rows, start.clone(), opts.spread);
     fx.log = log;
     // The start model's own linear part; the effects start at zero.
     let mut template = start.clone();
@@ -1306,7 +1325,7 @@ fn gyro_bias(fx: &mut Fitter<'_>, model: &RigModel, x: &[f64], lag: usize) -> (f
 /// RMS of a model on held-out flights, their window nuisance parameters fitted alone.
 fn held_out_rms(fx: &Fitter<'_>, flights: &[Flight], model: &RigModel) -> Result<f64, FitError> {
     let rows = fx.wins.first().map_or(200, Window::len);
-    let mut v = Fitter::new(flights, fx.ts, rows, fx.start.clone());
+    let mut v = Fitter::new(flights, fx.ts, rows, fx.start.clone(), fx.spread);
     let mut x = Fitter::globals(model);
     x.extend(v.nuisance_guess());
     let s = v.solve(model, [false; G], &x, 30)?;
@@ -1327,7 +1346,7 @@ fn flight_fits(
     for (role, set) in [(FlightRole::Fit, fit), (FlightRole::Validate, validate)] {
         for f in set {
             let one = std::slice::from_ref(f);
-            let mut v = Fitter::new(one, fx.ts, rows, fx.start.clone());
+            let mut v = Fitter::new(one, fx.ts, rows, fx.start.clone(), fx.spread);
             let guess = v.nuisance_guess();
             let sim_of = |m: &RigModel, v: &mut Fitter<'_>| -> Result<Vec<f64>, FitError> {
                 let mut x = Fitter::globals(m);

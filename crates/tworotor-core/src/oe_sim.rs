@@ -15,7 +15,7 @@
 //! command arrives through the delay, as in [`crate::plant::Plant`].
 
 use super::flight::Flight;
-use super::plant::RigParams;
+use super::plant::{BarTerms, RigParams};
 
 /// Longest RK4 sub-step (s).
 pub const MAX_SUBSTEP: f64 = 0.0085;
@@ -135,7 +135,8 @@ impl<'a> Sim<'a> {
         let h = self.ts / self.substeps as f64;
         let r = (-pole * h / 2.0).exp();
         let (mut th, mut om) = (x0[0], x0[1]);
-        let f = |th: f64, om: f64, q: f64| (om, p.bar_accel(th, om, q));
+        let bar = BarTerms::of(p);
+        let f = |th: f64, om: f64, q: f64| (om, bar.accel(th, om, q));
         for k in w.k0..w.k1 {
             let i = k - w.k0;
             theta[i] = th;

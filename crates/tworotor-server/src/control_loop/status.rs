@@ -1,9 +1,14 @@
 //! What the loop publishes for the handlers: the status snapshot (refreshed every period without
 //! blocking) and the lease deadline, in one [`Shared`].
+//!
+//! The snapshot is swapped in whole (`arc_swap`): a reader never holds up the loop and the loop
+//! never skips a publication because a reader was in the middle of one, so what a command's
+//! reply reports (the latched e-stop of an EmergencyStop) is the state the loop just reached.
 
 use super::messages::Safety;
 use super::{Loop, LoopSample};
-use std::sync::Mutex;
+use arc_swap::ArcSwap;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use tworotor_core::controller::ControllerConfig;
@@ -40,7 +45,7 @@ pub struct Shared {
     epoch: Instant,
     /// Lease deadline in ns since `epoch`; 0 when nobody holds the lease.
     lease_deadline_ns: AtomicU64,
-    pub(super) status: Mutex<StatusSnap>,
+    pub(super) status: ArcSwap<StatusSnap>,
 }
 
 impl Shared {
@@ -48,7 +53,7 @@ impl Shared {
         Shared {
             epoch: Instant::now(),
             lease_deadline_ns: AtomicU64::new(0),
-            status: Mutex::new(StatusSnap::default()),
+            status: ArcSwap::from_pointee(StatusSnap::default()),
         }
     }
 
@@ -76,41 +81,40 @@ impl Shared {
 
     /// A copy of the latest status.
     pub fn status(&self) -> StatusSnap {
-        self.status.lock().map(|s| s.clone()).unwrap_or_default()
+        StatusSnap::clone(&self.status.load())
     }
 }
 
 impl Loop {
-    /// Publishes the status with `last` as the latest sample (skipped if a reader holds the
-    /// lock: the loop never waits; the next period publishes again).
+    /// Publishes the status with `last` as the latest sample.
     pub(super) fn publish_status(&self, last: &LoopSample) {
-        if let Ok(mut s) = self.shared.status.try_lock() {
-            s.safety = self.safe.safety;
-            s.latched_cause.clone_from(&self.safe.cause);
-            s.later_estops = self.safe.later_estops;
-            s.last_estop_reason.clone_from(&self.safe.last_estop_reason);
-            s.estop = self.safe.estop;
-            s.rig_healthy = self.health.healthy;
-            s.last = *last;
-            s.settled = self.settle.settled(self.cfg.ts);
-            s.overruns = self.timing.overruns;
-            s.late_periods = self.timing.late_periods;
-            s.sequence_running = self.reference.run.is_some();
-            s.filter = Some(self.law.config().filter);
-            s.controller = Some(self.law.config().controller);
-            s.pwm_cmd = self.motors.cmd;
-            s.pwm_target = self.motors.target;
-            s.realtime = self.timing.realtime;
-            s.link.clone_from(&self.health.link);
-        }
+        let mut s = StatusSnap::clone(&self.shared.status.load());
+        s.safety = self.safe.safety;
+        s.latched_cause.clone_from(&self.safe.cause);
+        s.later_estops = self.safe.later_estops;
+        s.last_estop_reason.clone_from(&self.safe.last_estop_reason);
+        s.estop = self.safe.estop;
+        s.rig_healthy = self.health.healthy;
+        s.last = *last;
+        s.settled = self.settle.settled(self.cfg.ts);
+        s.overruns = self.timing.overruns;
+        s.late_periods = self.timing.late_periods;
+        s.sequence_running = self.reference.run.is_some();
+        s.filter = Some(self.law.config().filter);
+        s.controller = Some(self.law.config().controller);
+        s.pwm_cmd = self.motors.cmd;
+        s.pwm_target = self.motors.target;
+        s.realtime = self.timing.realtime;
+        s.link.clone_from(&self.health.link);
+        self.shared.status.store(Arc::new(s));
     }
 
     /// Publishes the rig's fixed facts once, before the first period.
     pub(super) fn publish_rig(&self) {
-        if let Ok(mut s) = self.shared.status.lock() {
-            s.rig = self.rig.name();
-            s.u_nom = self.rig.u_nom();
-            s.pwm_range = self.rig.pwm_range();
-        }
+        let mut s = StatusSnap::clone(&self.shared.status.load());
+        s.rig = self.rig.name();
+        s.u_nom = self.rig.u_nom();
+        s.pwm_range = self.rig.pwm_range();
+        self.shared.status.store(Arc::new(s));
     }
 }
