@@ -56,7 +56,8 @@ def test_design_takes_a_model_over_grpc(server, tmp_path):
 
 def test_a_bad_model_is_invalid_argument_naming_the_key(server, tmp_path):
     path = tmp_path / "bad.toml"
-    path.write_text(MODEL.replace('unit = "1/s" }', 'unit = "1/min" }', 1))
+    path.write_text(MODEL.replace('viscous = { value = 0.5, unit = "1/s" }',
+                                  'viscous = { value = 0.5, unit = "1/min" }'))
     with Rig(server.addr, control=False) as rig:
         with pytest.raises(InvalidArgument) as e:
             rig.design(2.6, model=path)
@@ -74,5 +75,5 @@ def test_serve_model_is_the_default_of_design(tmp_path, capsys):
         d = json.loads(capsys.readouterr().out)
     finally:
         s.stop()
-    assert (d["gains"]["kd"], d["gains"]["kp"]) == (want["b2"], want["b1"])
+    assert (d["gains"]["kd"], d["gains"]["kp"]) == (want["kd"], want["kp"])
     assert d["model_source"] == "test rig"
