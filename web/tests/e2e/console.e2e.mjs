@@ -462,6 +462,30 @@ try {
   check(of.telemetryUp && of.rows > 50 && of.drawn > 0, `observer: live plots (${of.rows} rows, ${of.drawn} repaints)`);
   await accessible(obs, "observer");
   await shot(obs, "08-observer");
+  // The design panel on a rig model file (issue 24): the file's text goes in DesignGains, and
+  // the gains are what `tworotor design --model FILE` computes for it, not Table 2's.
+  const modelFile = join(work, "rig-model.toml");
+  writeFileSync(modelFile, [
+    "format = 1", 'source = "e2e rig"', "[linear]",
+    'gain = { value = 280.0, unit = "deg/s^3/%" }', 'motor_pole = { value = 11.5, unit = "1/s" }',
+    "[effects]", 'viscous = { value = 0.5, unit = "1/s" }', 'coulomb = { value = 6.0, unit = "deg/s^2" }',
+    'pendulum = { value = 2.0, unit = "1/s^2" }', ""].join("\n"));
+  const cliDesign = (...extra) => {
+    const r = spawnSync(BIN, ["design", "--alpha1", "2.5", "--json", ...extra], { encoding: "utf8" });
+    if (r.status !== 0) throw new Error(`tworotor design ${extra.join(" ")}: ${r.stderr}`);
+    return JSON.parse(r.stdout);
+  };
+  const want = cliDesign("--model", modelFile);
+  const table2 = cliDesign();
+  await obs.locator("#rig-model").setInputFiles(modelFile);
+  await obs.getByRole("button", { name: "Design gains", exact: true }).click();
+  const out = obs.getByLabel("Design result", { exact: true });
+  await waitText(out, /model e2e rig: 15 deg step .* on its linear part$/, 5000, "the design on the model file");
+  const [, kd, kp, ki] = /^kd (\S+) kp (\S+) ki (\S+),/.exec(await out.textContent()).map(Number);
+  const near = (a, b) => Math.abs(a - b) <= 5e-5 + 1e-4 * Math.abs(b);
+  check(near(kd, want.kd) && near(kp, want.kp) && near(ki, want.ki) && !near(kp, table2.kp),
+    `observer: designed on the model file kd ${kd} kp ${kp} ki ${ki} (CLI --model ${want.kd.toFixed(4)} ${want.kp.toFixed(4)} ${want.ki.toFixed(4)}; Table 2 kp ${table2.kp.toFixed(4)})`);
+  await obs.locator("#rig-model").setInputFiles([]);
   await obs.getByRole("button", { name: "Emergency stop", exact: true }).click();
   await waitText(obs.getByLabel("Safety state", { exact: true }), /^Emergency stop/, 3000, "the observer's e-stop");
   st = await status(usrv.addr, oscarFile);
