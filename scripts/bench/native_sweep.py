@@ -103,6 +103,8 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     ap.add_argument("--points", type=int, default=10_000)
     ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--batch-only", action="store_true",
+                    help="only part 1 (the batch call against the per-core limit), printed")
     a = ap.parse_args()
     invocation = " ".join(shlex.quote(x) for x in [os.path.relpath(sys.executable), *sys.argv])
     grid = sweep_limit.square_grid(a.points)
@@ -120,6 +122,12 @@ def main() -> None:
         plan.run("step:15", 10.0, values)
         batch.append(n / (time.perf_counter() - t0))
     batch_ratio = statistics.median(b / lim for b, lim in zip(batch, limits))
+    if a.batch_only:
+        print(f"{invocation}: {n:,} points, {a.runs} rounds: batch / limit median "
+              f"**{batch_ratio:.3f}** (rounds: "
+              + ", ".join(f"{b / lim:.2f} = {b:,.0f} / {lim:,.0f} points/s"
+                          for b, lim in zip(batch, limits)) + ")")
+        return
     # Per point in-process, for the engines' table (the batch call; fmpy one point at a time).
     per_point = {"native": n / statistics.median(batch) * 1.0, "fmpy": 0.0}
     sweep.run_point(fmu_dir, {}, "step:15", 10.0, engine="fmpy")
