@@ -89,7 +89,7 @@ async fn leaving_the_envelope_while_armed_disarms() {
         .await
         .expect_err("refused");
     assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{}", e.message());
-    // The simulated bar, motors off, returns to rest (tworotor_rig::REST_RATE), and the rig
+    // The simulated bar, motors off, returns to rest (tworotor_core::sim::REST_RATE), and the rig
     // arms again without a restart.
     wait_sample(&mut st, (5.0 / TS) as usize, "the bar back at rest", |m| {
         m.theta_deg.abs() < 1.0

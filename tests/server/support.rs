@@ -582,7 +582,8 @@ fn serve_process_with<S: AsRef<std::ffi::OsStr>>(
             });
         }
     }
-    let mut c = cmd.spawn().expect("spawn serve");
+    // Wrapped at once: a panic while reading the address below still kills it.
+    let mut c = ServeChild(cmd.spawn().expect("spawn serve"));
     let mut lines = BufReader::new(c.stdout.take().expect("stdout")).lines();
     let first = lines.next().expect("a line").expect("utf8");
     let addr = first
@@ -592,5 +593,5 @@ fn serve_process_with<S: AsRef<std::ffi::OsStr>>(
         .expect("address")
         .to_string();
     std::thread::spawn(move || for _ in lines {});
-    (ServeChild(c), addr)
+    (c, addr)
 }

@@ -78,8 +78,8 @@ impl SimulatedRig {
     }
 
     /// Holds the PWM pair over one period with the motors off: the bar returns to rest at 0 deg
-    /// as a real bar drops back onto its rest. The plant of eq. (4) has no gravity torque, so a
-    /// bar let go far out would otherwise stop wherever friction left it, its encoder angle
+    /// as a real bar drops back onto its rest. The plant of eq. (4) has no gravity torque (nor has
+    /// a model file without a pendulum or an imbalance term), so a bar let go far out would otherwise stop wherever friction left it, its encoder angle
     /// outside the arming envelope. The bar follows the exact solution of the critically damped
     /// theta'' = -2 w theta' - w^2 theta (w = [`REST_RATE`]) over Ts from the period's start;
     /// the rotor thrusts keep following the plant's own lags.

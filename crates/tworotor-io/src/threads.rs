@@ -1,7 +1,9 @@
 //! The machine's cores for the core's data-parallel work: a [`tworotor_core::spread::Spread`]
 //! on scoped threads, one contiguous chunk of the jobs per core, the caller's thread taking the
-//! first. Threads are spawned per call: the core's jobs (the output-error fit's windows) take
-//! milliseconds against tens of microseconds for a spawn.
+//! first. Threads are spawned per call, which pays where the jobs take milliseconds (the
+//! output-error fit's windows with friction and gravity terms on) against tens of microseconds
+//! for a spawn; on the fit's cheapest jobs (`--effects none`) it costs more than it saves
+//! (BENCHMARKS.md: 0.16 -> 0.20 s), which a persistent pool would avoid.
 
 use std::sync::OnceLock;
 

@@ -111,8 +111,9 @@ impl EscPlant {
     pub fn step(&mut self, right_us: f64, left_us: f64) -> &PlantOut {
         let (u_r, u_l) = (self.pwm_of_pulse(right_us), self.pwm_of_pulse(left_us));
         // Both ESCs at motors-off (or without a signal): the firmware has disarmed, and the bar
-        // drops back onto its rest, as SimRig's does from a halt.
-        let off = self.params.pwm_min;
+        // drops back onto its rest, as SimRig's does from a halt. Within 1 µs of the motors-off
+        // pulse, as measured on the emulated pins (the firmware's is 999.999 µs).
+        let off = self.pwm_of_pulse(self.esc_us.0 + 1.0);
         if u_r <= off && u_l <= off {
             self.rig.apply_resting(u_r, u_l);
         } else {
