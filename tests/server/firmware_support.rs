@@ -144,12 +144,14 @@ pub fn sensor(f: &[Frame<McuMsg>]) -> wire::SensorFrame {
 
 /// The flight over a firmware against the simulated rig's in the same run, step by step after the
 /// settle step (0, -15, 0, 15, 0 deg): overshoot within 12 percentage points, steady-state error
-/// within 1 deg (docs/firmware.md says why). The same plant and sensor model, estimator and
+/// within 2 deg (docs/firmware.md says why). The same plant and sensor model, estimator and
 /// controller: only the noise draws differ (the firmware's or the sidecar's against the host's
 /// generator, and where in its stream the rig is when the sequence starts). The accelerometer's
 /// noise is 1.85 deg rms per sample; over the peak of a 15 deg step it moves the overshoot by a
-/// few percentage points (the QEMU runs here differed by 0 to 7.0 points) and the steady-state
-/// error by a few tenths of a degree (0.1 to 0.45 deg).
+/// few percentage points (the QEMU runs here differed by 0 to 7.0 points). The steady-state error
+/// is one sample, the step's last, of an angle that still wanders under that noise: the QEMU runs
+/// differed from the simulated rig's by 0.1 to 0.45 deg, the RP2040 runs by 0 to 1.06 deg (four
+/// runs, 16 steps; about 0.55 deg rms), so 2 deg is 3.6 of those rms per step.
 pub fn assert_flight_like_sim(board: &str, fw: &[pb::StepSummary], base: &[pb::StepSummary]) {
     assert_eq!(fw.len(), 5, "{fw:?}");
     assert_eq!(base.len(), 5, "{base:?}");
@@ -176,7 +178,7 @@ pub fn assert_flight_like_sim(board: &str, fw: &[pb::StepSummary], base: &[pb::S
             b.overshoot_pct
         );
         assert!(
-            (f.steady_state_error_deg - b.steady_state_error_deg).abs() < 1.0,
+            (f.steady_state_error_deg - b.steady_state_error_deg).abs() < 2.0,
             "{board}: steady-state error {} vs {}",
             f.steady_state_error_deg,
             b.steady_state_error_deg

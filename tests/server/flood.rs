@@ -195,7 +195,10 @@ async fn an_idle_flood_under_a_soft_limit_of_1024_files_cannot_keep_out_an_e_sto
     let _serial = exclusive().await;
     // The hard limit this process has (raised to it first); the server starts at 1,024.
     let hard = raise_own_nofile();
-    let msg = idle_flood("flood-soft", (1024, hard), 2000, &[]).await;
+    // The handshake timeout outlasts the connects on a loaded machine too (they took 6.2 s once
+    // in the test command, beside the RP2040 emulator: with 2 s the earliest were closed before
+    // the cap was reached).
+    let msg = idle_flood("flood-soft", (1024, hard), 10_000, &[]).await;
     println!("{msg}");
 }
 
