@@ -2,13 +2,12 @@
 //! [`RigModel::linear_part`]), and how far the terms beyond it move the step, found by flying
 //! the design in the sampled closed loop twice, on the linear part and on the whole model.
 
-use super::control::LawConfig;
-use super::controller::{ControllerConfig, Gains, Structure};
+use super::controller::{Gains, Structure};
 use super::cra::{self, Design, Mode};
+use super::predict::noise_free;
 use super::rig_model::RigModel;
 use super::scenario::Scenario;
-use super::sensors::SensorParams;
-use super::sim::{SimConfig, scenario_metrics, simulate};
+use super::sim::{scenario_metrics, simulate};
 use super::{ConfigError, TS_PAPER};
 
 /// The step the comparison flies (deg).
@@ -46,31 +45,11 @@ pub fn step_overshoot(
     structure: Structure,
 ) -> Result<f64, ConfigError> {
     let ts = if model.delay > 0 { model.ts } else { TS_PAPER };
-    let cfg = SimConfig {
-        rig: model.rig_params(),
-        sensors: model.sensor_params(SensorParams {
-            noise: false,
-            ..SensorParams::default()
-        }),
-        law: LawConfig {
-            controller: ControllerConfig {
-                gains: g,
-                structure,
-                limits: super::controller::Limits {
-                    u_nom: model.u_nom,
-                    ..Default::default()
-                },
-            },
-            ts,
-            ..Default::default()
-        },
-        scenario: Scenario::Step {
-            amplitude: STEP_DEG,
-            t_step: 1.0,
-        },
-        duration: Some(16.0),
-        seed: 1,
+    let scenario = Scenario::Step {
+        amplitude: STEP_DEG,
+        t_step: 1.0,
     };
+    let cfg = noise_free(model, g, structure, ts, scenario, 16.0);
     let s = simulate(&cfg)?;
     Ok(scenario_metrics(&cfg.scenario, &s)
         .first()

@@ -42,7 +42,22 @@ pub fn fly(
         TS_PAPER
     };
     model.check_period(ts)?;
-    let cfg = SimConfig {
+    let cfg = noise_free(model, g, structure, ts, scenario_of(f), f.len() as f64 * ts);
+    simulate(&cfg)
+}
+
+/// A run of `model` flown by gains `g` in `structure` at period `ts` over `scenario` for
+/// `duration` s, with noise-free sensors (the encoder still quantizes, the gyro keeps the
+/// model's bias) and the model's operating point: what a prediction and a design's check fly.
+pub fn noise_free(
+    model: &RigModel,
+    g: Gains,
+    structure: Structure,
+    ts: f64,
+    scenario: Scenario,
+    duration: f64,
+) -> SimConfig {
+    SimConfig {
         rig: model.rig_params(),
         sensors: model.sensor_params(SensorParams {
             noise: false,
@@ -60,11 +75,10 @@ pub fn fly(
             ts,
             ..Default::default()
         },
-        scenario: scenario_of(f),
-        duration: Some(f.len() as f64 * ts),
+        scenario,
+        duration: Some(duration),
         seed: 1,
-    };
-    simulate(&cfg)
+    }
 }
 
 /// The measured step metrics of a flight (its encoder angle against its reference).
