@@ -14,7 +14,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tworotor_rig::wire::{self, HostMsg, fault};
 use tworotor_server::RigSpec;
-use tworotor_server::pb;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -212,36 +211,7 @@ async fn the_firmware_under_qemu_flies_trips_refuses_and_panics_safe() {
 
     // 3. The server SIGKILLed while armed: the firmware's watchdog (100 ms) cuts the motors.
     let trips = q.stat("watchdog_trips");
-    let (mut server, addr) = serve_process(&[
-        "--lease-timeout-ms".to_string(),
-        "1000".into(),
-        "--rig".into(),
-        format!("serial:{}", link.display()),
-        "--calibration".into(),
-        cal.display().to_string(),
-    ]);
-    let ch = connect(&format!("http://{addr}")).await;
-    let mut session = pb::session_client::SessionClient::new(ch.clone());
-    let lease = session
-        .acquire_control(pb::AcquireControlRequest {
-            client_name: "kill-test".into(),
-            takeover: false,
-        })
-        .await
-        .expect("lease")
-        .into_inner()
-        .lease_id;
-    let _hb = Heartbeat::spawn(ch.clone(), lease.clone(), Duration::from_millis(40));
-    let t_end = Instant::now() + Duration::from_secs(15);
-    loop {
-        match session.arm(with_lease(pb::Empty {}, &lease)).await {
-            Ok(_) => break,
-            Err(e) => {
-                assert!(Instant::now() < t_end, "never armed: {e:?}");
-                tokio::time::sleep(Duration::from_millis(50)).await;
-            }
-        }
-    }
+    let (mut server, _hb) = serve_armed(&link, &cal).await;
     tokio::time::sleep(Duration::from_millis(500)).await;
     let t_kill = Instant::now();
     assert!(

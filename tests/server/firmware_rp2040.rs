@@ -21,7 +21,6 @@ use std::time::{Duration, Instant};
 use tworotor_rig::calib::Calibration;
 use tworotor_rig::wire::{self, HostMsg, fault};
 use tworotor_server::RigSpec;
-use tworotor_server::pb;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -347,36 +346,7 @@ async fn the_rp2040_image_in_its_emulator_flies_trips_refuses_and_reports_a_miss
     let trips = sim.counter("watchdog_trips");
     // (The ESCs have been on the off pulse since the flight's server went: its Disarm.)
     let t_serve = Instant::now();
-    let (mut server, addr) = serve_process(&[
-        "--lease-timeout-ms".to_string(),
-        "1000".into(),
-        "--rig".into(),
-        format!("serial:{}", link.display()),
-        "--calibration".into(),
-        cal.display().to_string(),
-    ]);
-    let ch = connect(&format!("http://{addr}")).await;
-    let mut session = pb::session_client::SessionClient::new(ch.clone());
-    let lease = session
-        .acquire_control(pb::AcquireControlRequest {
-            client_name: "kill-test".into(),
-            takeover: false,
-        })
-        .await
-        .expect("lease")
-        .into_inner()
-        .lease_id;
-    let _hb = Heartbeat::spawn(ch.clone(), lease.clone(), Duration::from_millis(40));
-    let t_end = Instant::now() + Duration::from_secs(15);
-    loop {
-        match session.arm(with_lease(pb::Empty {}, &lease)).await {
-            Ok(_) => break,
-            Err(e) => {
-                assert!(Instant::now() < t_end, "never armed: {e:?}");
-                tokio::time::sleep(Duration::from_millis(50)).await;
-            }
-        }
-    }
+    let (mut server, _hb) = serve_armed(&link, &cal).await;
     // Armed: the ESCs leave the off pulse (u_nom is 50 %: about 1500 µs, one side perhaps at its
     // limit while the loop brings the bar back from where it came to rest), perhaps before the
     // Arm's answer came back.

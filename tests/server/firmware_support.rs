@@ -9,6 +9,42 @@ use std::time::{Duration, Instant};
 use tworotor_rig::wire::{self, Deframer, Frame, HostMsg, McuMsg};
 use tworotor_server::pb;
 
+/// A `tworotor serve` process (a 1 s lease) on the firmware at `link`, calibrated by `cal`,
+/// armed by a client that keeps heartbeating (the returned `Heartbeat`, every 40 ms): what the
+/// SIGKILL checks kill. Arming is retried for up to 15 s while the estimator settles.
+pub async fn serve_armed(link: &Path, cal: &Path) -> (ServeChild, Heartbeat) {
+    let (server, addr) = serve_process(&[
+        "--lease-timeout-ms".to_string(),
+        "1000".into(),
+        "--rig".into(),
+        format!("serial:{}", link.display()),
+        "--calibration".into(),
+        cal.display().to_string(),
+    ]);
+    let ch = connect(&format!("http://{addr}")).await;
+    let mut session = pb::session_client::SessionClient::new(ch.clone());
+    let lease = session
+        .acquire_control(pb::AcquireControlRequest {
+            client_name: "kill-test".into(),
+            takeover: false,
+        })
+        .await
+        .expect("lease")
+        .into_inner()
+        .lease_id;
+    let hb = Heartbeat::spawn(ch, lease.clone(), Duration::from_millis(40));
+    let t_end = Instant::now() + Duration::from_secs(15);
+    loop {
+        match session.arm(with_lease(pb::Empty {}, &lease)).await {
+            Ok(_) => return (server, hb),
+            Err(e) => {
+                assert!(Instant::now() < t_end, "never armed: {e:?}");
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        }
+    }
+}
+
 /// Runs the paper's sequence and returns the per-step summaries.
 pub async fn fly_paper(srv: &Srv, lease: &str) -> Vec<pb::StepSummary> {
     arm(srv, lease).await;
